@@ -1,0 +1,87 @@
+"""The diagnosis statistics on an analytic throw world with known hidden effects.
+
+Launch speed v = eta * omega * R_plate; range of a point mass launched at 15 deg, with a drag
+factor that the candidates supply. Truth is made with a hidden effect; the diagnosis is never
+told which one.
+"""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipelines.compare import compare, observables_from_measurements
+from pipelines.diagnose import Candidate, diagnose
+
+RPMS = [400, 450, 500, 550, 600, 650, 700]
+R_PLATE = 0.2
+THETA = math.radians(15)
+
+
+def _distance(rpm, eta, effect=None, ep=None):
+    v = eta * rpm * 2 * math.pi / 60 * R_PLATE
+    d = v * v * math.sin(2 * THETA) / 9.81 * 1000
+    ep = ep or {}
+    if effect == "quadratic_drag":
+        d /= 1 + ep["c2"] * v * v
+    elif effect == "linear_drag":
+        d /= 1 + ep["c1"] * v
+    elif effect == "wobble":   # not in the library: non-monotonic in rpm
+        d *= 1 + 0.08 * math.sin(rpm / 40.0)
+    return d
+
+
+def _lab(effect, ep, seed=3, reps=5, noise=5.0):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for rpm in RPMS:
+        for i in range(reps):
+            rows.append({"run_id": f"t{rpm}_{i}", "test": "throw", "rpm": rpm,
+                         "distance_mm": _distance(rpm, 0.8, effect, ep) + rng.normal(0, noise),
+                         "distance_mm_u": 2.0})
+    return observables_from_measurements(pd.DataFrame(rows))
+
+
+def _model(bp, effect, ep):
+    return pd.DataFrame([{"test": "throw", "condition": f"rpm={rpm}", "quantity": "distance_mm",
+                          "predicted": _distance(rpm, bp["eta"], effect, ep),
+                          "predicted_u": 0.0} for rpm in RPMS])
+
+
+CANDIDATES = [
+    Candidate("linear_drag", {"c1": (0.01, 0.0, 0.5)}, "Stokes-like drag", ("throw",)),
+    Candidate("quadratic_drag", {"c2": (0.001, 0.0, 0.05)}, "Newton drag", ("throw",)),
+]
+FREE = {"eta": (0.7, 0.3, 1.2)}
+
+
+def test_compare_flags_and_trend():
+    obs = _lab("quadratic_drag", {"c2": 0.01})
+    res = compare(obs, _model({"eta": 0.8}, None, {}))
+    assert res.table["flag"].sum() >= 5
+    tr = res.trends.iloc[0]
+    assert tr["condition"] == "rpm" and tr["significant"] and tr["slope"] > 0
+    assert "grows with rpm" in tr["statement"]
+
+
+def test_hidden_quadratic_drag_is_ranked_first_and_removes_error():
+    d = diagnose(_lab("quadratic_drag", {"c2": 0.01}), _model, {"eta": 0.8}, FREE, CANDIDATES)
+    assert d.missing_effect == "quadratic_drag"
+    best = d.ranked[0]
+    assert best["effect"] == "quadratic_drag"
+    assert best["error_removed_frac"] > 0.7
+    assert best["parameters"]["c2"] == pytest.approx(0.01, rel=0.15)
+    assert best["delta_bic"] < -6 and best["p_value"] < 0.01
+
+
+def test_no_hidden_effect_reports_nothing():
+    d = diagnose(_lab(None, {}), _model, {"eta": 0.7}, FREE, CANDIDATES)
+    assert d.missing_effect is None and d.ranked == []
+    assert d.baseline["params"]["eta"] == pytest.approx(0.8, abs=0.005)
+    assert "no missing effect" in d.verdict
+
+
+def test_effect_outside_library_is_not_forced():
+    d = diagnose(_lab("wobble", {}), _model, {"eta": 0.8}, FREE, CANDIDATES)
+    assert d.missing_effect is None
+    assert d.verdict.startswith("No candidate in the library explains the residual")

@@ -1,0 +1,162 @@
+"""Media: videos (anything OpenCV reads), frame folders (natural sort) and single images.
+
+Frames are streamed one at a time (generators), so memory does not grow with the number of
+frames; only ``sample_frames`` holds a few frames at once, for background models.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from kgvision.errors import UserError
+
+IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
+
+
+@dataclass(frozen=True)
+class MediaInfo:
+    path: Path
+    kind: str            # "video", "folder" or "image"
+    n_frames: int
+    width: int
+    height: int
+    fps: float           # container frame rate, NaN for folders and images
+
+
+def natural_key(name: str):
+    """Natural sort: frame2 before frame10."""
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
+
+
+def frame_files(folder: Path) -> list[Path]:
+    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXT]
+    return sorted(files, key=lambda p: natural_key(p.name))
+
+
+def _read_image(path: Path, gray: bool = True) -> np.ndarray | None:
+    flag = cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR
+    img = cv2.imread(str(path), flag | cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        return None
+    if img.dtype != np.uint8:  # 16-bit TIFF and friends: scale to 8 bits
+        img = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return img
+
+
+def probe_media(path: Path) -> tuple[str | None, MediaInfo | None]:
+    """(message, None) if the media cannot be read, else (None, info)."""
+    path = Path(path)
+    if path.is_dir():
+        files = frame_files(path)
+        if not files:
+            return f"frame folder {path} holds no PNG/TIFF/JPEG frames", None
+        img = _read_image(files[0])
+        if img is None:
+            return f"frame {files[0]} is unreadable", None
+        return None, MediaInfo(path, "folder", len(files), img.shape[1], img.shape[0], math.nan)
+    if path.suffix.lower() in IMAGE_EXT:
+        img = _read_image(path)
+        if img is None:
+            return f"image {path} is unreadable (not a valid {path.suffix} file)", None
+        return None, MediaInfo(path, "image", 1, img.shape[1], img.shape[0], math.nan)
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return f"media {path} is unreadable (OpenCV cannot open it as video or image)", None
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            return f"video {path} has no readable frame", None
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+        fps = fps if fps > 0 and math.isfinite(fps) else math.nan
+        return None, MediaInfo(path, "video", max(n, 1), frame.shape[1], frame.shape[0], fps)
+    finally:
+        cap.release()
+
+
+def media_info(path) -> MediaInfo:
+    msg, info = probe_media(Path(path))
+    if msg:
+        raise UserError(msg)
+    return info
+
+
+def _gray(frame: np.ndarray) -> np.ndarray:
+    if frame.ndim == 3:
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    return frame
+
+
+def iter_frames(path, gray: bool = True, start: int = 0,
+                stop: int | None = None) -> Iterator[np.ndarray]:
+    """Stream the frames of a video, frame folder or image (one frame), 8-bit."""
+    path = Path(path)
+    if path.is_dir():
+        for f in frame_files(path)[start:stop]:
+            img = _read_image(f, gray)
+            if img is None:
+                raise UserError(f"frame {f} is unreadable")
+            yield img
+        return
+    if path.suffix.lower() in IMAGE_EXT:
+        if start == 0 and (stop is None or stop > 0):
+            img = _read_image(path, gray)
+            if img is None:
+                raise UserError(f"image {path} is unreadable")
+            yield img
+        return
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise UserError(f"video {path} is unreadable")
+    try:
+        if start:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, start)
+        i = start
+        while stop is None or i < stop:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield _gray(frame) if gray else frame
+            i += 1
+    finally:
+        cap.release()
+
+
+def read_image(path, gray: bool = True) -> np.ndarray:
+    """The first frame of any media (the photo itself for an image)."""
+    for f in iter_frames(path, gray=gray, stop=1):
+        return f
+    raise UserError(f"media {path} has no readable frame")
+
+
+def sample_frames(path, n: int = 25, gray: bool = True) -> np.ndarray:
+    """``n`` frames spread evenly over the media, stacked (n, H, W): for background models."""
+    info = media_info(path)
+    count = info.n_frames
+    idx = np.unique(np.linspace(0, max(count - 1, 0), min(n, count)).round().astype(int))
+    if info.kind == "folder":
+        files = frame_files(Path(path))
+        out = [_read_image(files[i], gray) for i in idx]
+    elif info.kind == "image":
+        out = [read_image(path, gray)]
+    else:
+        cap = cv2.VideoCapture(str(path))
+        out = []
+        try:
+            for i in idx:
+                cap.set(cv2.CAP_PROP_POS_FRAMES, int(i))
+                ok, frame = cap.read()
+                if ok:
+                    out.append(_gray(frame) if gray else frame)
+        finally:
+            cap.release()
+    out = [o for o in out if o is not None]
+    if not out:
+        raise UserError(f"media {path} has no readable frame")
+    return np.stack(out)

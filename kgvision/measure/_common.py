@@ -1,0 +1,96 @@
+"""Helpers shared by the measurements: illumination flattening, robust line fits."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from scipy import stats
+
+
+def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
+                         iters: int = 4) -> tuple[np.ndarray, float]:
+    """Divide out a smooth illumination field; returns (relative contrast image, noise).
+
+    The field is a low-order 2-D polynomial fitted to the background pixels by iterative
+    outlier rejection (objects are excluded once they leave the 3-sigma band), the classic
+    flat-field correction of uneven lighting (Russ, The Image Processing Handbook, ch. 4).
+    Output: ``gray / field - 1`` (0 on the background, signed on objects).
+    """
+    g = gray.astype(np.float32)
+    h, w = g.shape
+    small = g[::step, ::step]
+    yy, xx = np.mgrid[0:h:step, 0:w:step]
+    u, v = xx.ravel() / w - 0.5, yy.ravel() / h - 0.5
+    cols = [u ** i * v ** j for i in range(order + 1) for j in range(order + 1 - i)]
+    A = np.stack(cols, axis=1)
+    z = small.ravel().astype(np.float64)
+    # start from the image's top band and sides (background in every bench view), then let
+    # every pixel within 3 sigma of the field join
+    sy, sx = yy.ravel(), xx.ravel()
+    keep = (sy < 0.2 * h) | (((sx < 0.1 * w) | (sx > 0.9 * w)) & (sy < 0.7 * h))
+    for _ in range(iters):
+        coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
+        r = z - A @ coef
+        s = 1.4826 * np.median(np.abs(r[keep] - np.median(r[keep]))) + 1e-6
+        new = np.abs(r - np.median(r[keep])) < 3 * s
+        if new.sum() < 0.05 * len(z):
+            break
+        keep = new
+    yyf, xxf = np.mgrid[0:h, 0:w].astype(np.float32)
+    uf, vf = xxf / w - 0.5, yyf / h - 0.5
+    field = np.zeros((h, w), np.float32)
+    k = 0
+    for i in range(order + 1):
+        for j in range(order + 1 - i):
+            field += np.float32(coef[k]) * uf ** i * vf ** j
+            k += 1
+    field = np.maximum(field, 1.0)
+    rel = g / field - 1.0
+    noise = float(1.4826 * np.median(np.abs(rel[::step, ::step].ravel()[keep])))
+    return rel, noise
+
+
+def object_mask(gray: np.ndarray, polarity: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Foreground mask robust to uneven lighting: flatten, then Otsu on the signed contrast.
+
+    ``polarity`` +1 for objects brighter than the background, -1 darker, None to decide from
+    the image (the sign of the larger tail of the contrast).
+    Returns (mask bool, contrast image with the object positive, threshold on the contrast).
+    """
+    rel, noise = flatten_illumination(gray)
+    if polarity is None:
+        lo, hi = np.percentile(rel, [2, 98])
+        polarity = 1 if hi > -lo else -1
+    c = rel * polarity
+    c8 = np.clip(c / max(float(c.max()), 1e-6) * 255, 0, 255).astype(np.uint8)
+    t, _ = cv2.threshold(c8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    thr = max(t / 255 * float(c.max()), 4 * noise)
+    mask = c > thr
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN,
+                            np.ones((3, 3), np.uint8)).astype(bool)
+    return mask, c, thr
+
+
+def robust_line(x: np.ndarray, y: np.ndarray, k: float = 2.5):
+    """Robust straight line y = a + b x: Theil-Sen start (breakdown 29 %, Sen 1968), then
+    least squares on the points within k robust sigmas (MAD) of it.
+
+    Returns (a, b, se_b, inlier mask).
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    b, a, _, _ = stats.theilslopes(y, x)
+    inl = np.ones(len(x), bool)
+    se = math.nan
+    for _ in range(3):
+        r = y - (a + b * x)
+        med = np.median(r[inl])
+        s = 1.4826 * np.median(np.abs(r[inl] - med)) + 1e-9
+        new = np.abs(r - med) < k * max(s, 0.1)
+        if new.sum() < 3:
+            break
+        inl = new
+        res = stats.linregress(x[inl], y[inl])
+        a, b, se = res.intercept, res.slope, res.stderr
+    return a, b, se, inl

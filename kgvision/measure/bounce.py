@@ -1,0 +1,326 @@
+"""Bounce: track the stalk's centroid in high-speed frames, find release, first contact and the
+apex after the first bounce; ``H0``, ``H1`` and ``e = sqrt(H1/H0)`` (paper Eq. 3).
+
+Pipeline (streamed; one frame in memory at a time):
+
+1. ``background_model(samples)``: per-pixel median of frames spread over the video (the stalk
+   is elsewhere in most of them) and the sensor noise from the median absolute deviation.
+2. ``BounceTracker.update(frame)``: difference to the background, threshold, largest blob,
+   soft-weighted image moments (sub-pixel centroid; orientation from the second central moments,
+   Hu 1962), after the first detection only in a region of interest around the predicted
+   position (cv2 operations, no Python loops over pixels).
+3. ``analyse_track(track, ...)``: between release and the first contact, and between the first
+   and the second contact, the centroid is in free flight, so its image row is a parabola in
+   time with one common curvature g/(2 mm_per_px fps^2).  A joint least-squares fit of both
+   segments gives the sub-frame contact (intersection of the parabolas), the release point (the
+   vertex of the fall parabola: release from rest) and the apex (vertex of the rebound parabola).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from kgvision.errors import MeasurementFailure
+from kgvision.records import BounceRecord
+
+G_MPS2 = 9.80665
+
+
+@dataclass
+class Background:
+    image: np.ndarray        # uint8 median background
+    noise: float             # sensor noise sigma, grey levels
+    threshold: float         # difference threshold for the stalk
+
+
+def background_model(samples: np.ndarray, k_sigma: float = 6.0,
+                     min_threshold: float = 12.0) -> Background:
+    """Median background of sampled frames (n, H, W) and a noise-based threshold."""
+    samples = np.asarray(samples)
+    med = np.median(samples, axis=0).astype(np.uint8) if len(samples) > 1 else samples[0].copy()
+    if len(samples) > 2:
+        res = np.abs(samples[:, ::4, ::4].astype(np.int16) - med[None, ::4, ::4])
+        sigma = 1.4826 * float(np.median(res)) / 0.6745 if np.median(res) > 0 else 1.0
+    else:
+        sigma = 2.0
+    return Background(med, sigma, max(k_sigma * sigma, min_threshold))
+
+
+@dataclass
+class Detection:
+    found: bool
+    x: float = math.nan
+    y: float = math.nan
+    area: float = 0.0
+    angle_deg: float = math.nan    # long axis from the image x axis, counter-clockwise (y up)
+    length_px: float = math.nan
+    at_border: bool = False
+
+
+class BounceTracker:
+    """Per-frame stalk detector with a region of interest around the predicted position."""
+
+    def __init__(self, bg: Background, margin: int = 24, min_area: int = 12):
+        self.bg = bg
+        self.bgi = bg.image
+        self.h, self.w = bg.image.shape[:2]
+        self.margin = margin
+        self.min_area = min_area
+        self.thr = int(round(bg.threshold))
+        self.lo = max(bg.threshold * 0.5, 2 * bg.noise)  # soft edge from lo to thr
+        self.prev: Detection | None = None
+        self.vel = (0.0, 0.0)
+        self.half = (0, 0)
+
+    def _detect(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> Detection:
+        sub = frame[y0:y1, x0:x1]
+        diff = cv2.absdiff(sub, self.bgi[y0:y1, x0:x1])
+        _, mask = cv2.threshold(diff, self.thr, 255, cv2.THRESH_BINARY)
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n < 2:
+            return Detection(False)
+        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        area = stats[k, cv2.CC_STAT_AREA]
+        if area < self.min_area:
+            return Detection(False)
+        bx, by, bw, bh = (int(v) for v in stats[k, :4])
+        # soft weights on the blob (dilated by 2 px to keep the blurred rim): sub-pixel moments
+        p = 3
+        cx0, cy0 = max(bx - p, 0), max(by - p, 0)
+        cx1, cy1 = min(bx + bw + p, sub.shape[1]), min(by + bh + p, sub.shape[0])
+        blob = (lab[cy0:cy1, cx0:cx1] == k).astype(np.uint8)
+        blob = cv2.dilate(blob, np.ones((5, 5), np.uint8))
+        d = diff[cy0:cy1, cx0:cx1].astype(np.float32)
+        wgt = np.clip((d - self.lo) * (1.0 / (self.thr - self.lo)), 0.0, 1.0) * blob
+        m = cv2.moments(wgt)
+        if m["m00"] <= 0:
+            return Detection(False)
+        x = x0 + cx0 + m["m10"] / m["m00"]
+        y = y0 + cy0 + m["m01"] / m["m00"]
+        mu20, mu02, mu11 = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+        ang = -0.5 * math.degrees(math.atan2(2 * mu11, mu20 - mu02))   # y up
+        lam1 = 0.5 * (mu20 + mu02) + math.sqrt(0.25 * (mu20 - mu02) ** 2 + mu11 ** 2)
+        gx0, gy0 = x0 + bx, y0 + by
+        border = gx0 <= 0 or gy0 <= 0 or gx0 + bw >= self.w or gy0 + bh >= self.h
+        return Detection(True, x, y, float(m["m00"]), ang, math.sqrt(12 * lam1), border)
+
+    def update(self, frame: np.ndarray) -> Detection:
+        if frame.ndim == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        det = Detection(False)
+        if self.prev is not None:
+            px, py = self.prev.x + self.vel[0], self.prev.y + self.vel[1]
+            hx = self.half[0] + self.margin + int(abs(self.vel[0]))
+            hy = self.half[1] + self.margin + int(abs(self.vel[1]))
+            x0, x1 = max(int(px) - hx, 0), min(int(px) + hx + 1, self.w)
+            y0, y1 = max(int(py) - hy, 0), min(int(py) + hy + 1, self.h)
+            if x1 - x0 > 4 and y1 - y0 > 4:
+                det = self._detect(frame, x0, y0, x1, y1)
+                # a blob cut by the ROI's edge (not the image's) means the ROI was too small
+                if det.found and det.length_px > 2 * min(x1 - x0, y1 - y0) / 2.5:
+                    det = Detection(False)
+        if not det.found:
+            det = self._detect(frame, 0, 0, self.w, self.h)
+        if det.found:
+            if self.prev is not None:
+                self.vel = (det.x - self.prev.x, det.y - self.prev.y)
+            hl = int(det.length_px * 0.6) + 2 if math.isfinite(det.length_px) else 20
+            self.half = (hl, hl)
+            self.prev = det
+        else:
+            self.prev = None
+            self.vel = (0.0, 0.0)
+        return det
+
+
+@dataclass
+class Track:
+    """Per-frame detections, stored as compact arrays (a few numbers per frame)."""
+
+    x: list = field(default_factory=list)
+    y: list = field(default_factory=list)
+    angle: list = field(default_factory=list)
+    found: list = field(default_factory=list)
+    border: list = field(default_factory=list)
+
+    def add(self, d: Detection):
+        self.x.append(d.x)
+        self.y.append(d.y)
+        self.angle.append(d.angle_deg)
+        self.found.append(d.found)
+        self.border.append(d.at_border)
+
+    def arrays(self):
+        return (np.asarray(self.x, float), np.asarray(self.y, float),
+                np.asarray(self.angle, float), np.asarray(self.found, bool),
+                np.asarray(self.border, bool))
+
+
+def track_frames(frames, bg: Background) -> Track:
+    """Run the tracker over an iterable of frames (streamed)."""
+    tr = BounceTracker(bg)
+    track = Track()
+    for f in frames:
+        track.add(tr.update(f))
+    return track
+
+
+def _joint_fit(t1, y1, t2, y2):
+    """y = a t^2 + b1 t + c1 (fall), y = a t^2 + b2 t + c2 (rebound): shared curvature a."""
+    n1, n2 = len(t1), len(t2)
+    A = np.zeros((n1 + n2, 5))
+    A[:n1, 0], A[n1:, 0] = t1 ** 2, t2 ** 2
+    A[:n1, 1], A[:n1, 2] = t1, 1.0
+    A[n1:, 3], A[n1:, 4] = t2, 1.0
+    yy = np.concatenate([y1, y2])
+    p, *_ = np.linalg.lstsq(A, yy, rcond=None)
+    r = yy - A @ p
+    dof = max(len(yy) - 5, 1)
+    s2 = float(r @ r) / dof
+    cov = s2 * np.linalg.inv(A.T @ A)
+    return p, cov, r
+
+
+def _events(p):
+    a, b1, c1, b2, c2 = p
+    t_rel = -b1 / (2 * a)
+    y_rel = c1 - b1 ** 2 / (4 * a)
+    t_c = (c2 - c1) / (b1 - b2)             # parabolas with equal a cross where lines meet
+    y_c = a * t_c ** 2 + b1 * t_c + c1
+    t_ap = -b2 / (2 * a)
+    y_ap = c2 - b2 ** 2 / (4 * a)
+    return np.array([t_rel, y_rel, t_c, y_c, t_ap, y_ap])
+
+
+def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
+                  run_id: str = "", conditions: dict | None = None,
+                  provenance: dict | None = None, rebound_px: float = 3.0
+                  ) -> BounceRecord | MeasurementFailure:
+    """Release, first contact and apex from a centroid track; heights in mm (contract)."""
+    x, y, ang, found, border = track.arrays()
+    n = len(y)
+    ok = found & ~border
+    if not found.any():
+        return MeasurementFailure("stalk never found: no object differs from the background "
+                                  "in any frame", run_id)
+    idx = np.flatnonzero(ok)
+    if len(idx) < 8:
+        return MeasurementFailure(f"stalk leaves the frame: seen whole in only {len(idx)} "
+                                  "frames", run_id)
+    # first contact: the lowest point (max image row) before the centroid rises by rebound_px
+    yv = y[idx]
+    run_max = np.maximum.accumulate(yv)
+    rises = np.flatnonzero(run_max - yv > rebound_px)
+    if len(rises) == 0:
+        last_border = bool(border[idx[-1]:].any()) or idx[-1] < n - 1
+        if last_border and found[idx[-1]:].any() and border[idx[-1]:].any():
+            return MeasurementFailure("stalk leaves the frame before it bounces", run_id)
+        return MeasurementFailure("stalk never bounces: the centroid never rises after its "
+                                  "fall", run_id)
+    j_up = rises[0]
+    j_c = int(np.argmax(yv[: j_up + 1]))
+    i_c = idx[j_c]
+    # the stalk must be seen through the fall and the rebound: gaps mean it left the frame
+    if (~ok[idx[0]:i_c + 1]).sum() > 2:
+        return MeasurementFailure("stalk leaves the frame during the fall (frames "
+                                  f"{int(np.flatnonzero(~ok[idx[0]:i_c])[0]) + idx[0]}...)",
+                                  run_id)
+    # release: the first frame where the centroid has moved down 2 px from where it was held
+    y_init = float(np.median(yv[:3]))
+    moving = np.flatnonzero(yv[:j_c] > y_init + 2.0)
+    if len(moving) < 3:
+        return MeasurementFailure("no free fall seen before the first contact", run_id)
+    j_r = moving[0]
+    fall = idx[j_r:j_c - 1]        # drop the frames at the contact itself
+    # rebound: from after the contact to before the second contact (next lowest point)
+    after = np.flatnonzero(ok[i_c + 1:]) + i_c + 1
+    if len(after) < 5:
+        return MeasurementFailure("stalk leaves the frame after the first contact", run_id)
+    ya = y[after]
+    j_ap = None
+    # second contact: the centroid falls back to within rebound_px of the contact row
+    back = np.flatnonzero((ya > y[i_c] - rebound_px) & (np.arange(len(ya)) > 2))
+    end = back[0] if len(back) else len(ya)
+    if end < len(ya):
+        gap = ~ok[i_c + 1:after[end - 1] + 1]
+    else:
+        gap = ~ok[i_c + 1:after[-1] + 1]
+    seg = after[2:end - 1] if end - 1 > 2 else after[:0]
+    if gap.sum() > 2 or (end == len(ya) and border[after[-1]:].any()):
+        # apex not seen whole (stalk left the frame at the top or the sides)
+        j_ap = int(np.argmin(ya[:end]))
+        if j_ap >= end - 2 or gap.sum() > 2:
+            return MeasurementFailure("stalk leaves the frame during the rebound", run_id)
+    if len(seg) < 5:
+        return MeasurementFailure(f"rebound too short to fit ({len(seg)} frames in flight)",
+                                  run_id)
+    t = np.arange(n, dtype=float)
+    p, cov, r = _joint_fit(t[fall], y[fall], t[seg], y[seg])
+    if p[0] <= 0:
+        return MeasurementFailure("fitted fall does not accelerate downwards", run_id)
+    # apex must lie inside the fitted rebound, else the rebound is cut (left the frame or ended)
+    ev = _events(p)
+    flags = []
+    if not (t[seg[0]] - 1 <= ev[4] <= t[seg[-1]] + 1):
+        return MeasurementFailure("apex after the first bounce is not in the frames "
+                                  "(recording ends or stalk leaves the frame)", run_id)
+    if ev[0] < t[idx[0]] - 3:
+        flags.append("release_not_seen")
+    # uncertainties by the delta method (numerical Jacobian of the events wrt parameters)
+    J = np.zeros((6, 5))
+    for k in range(5):
+        dp = np.zeros(5)
+        dp[k] = 1e-6 * max(abs(p[k]), 1e-3)
+        J[:, k] = (_events(p + dp) - _events(p - dp)) / (2 * dp[k])
+    ce = J @ cov @ J.T
+    # heights in px (image rows grow downward) and their variances
+    h0_px = ev[3] - ev[1]
+    h1_px = ev[3] - ev[5]
+    g0 = np.array([0, -1, 0, 1, 0, 0.0])
+    g1 = np.array([0, 0, 0, 1, 0, -1.0])
+    u0_px = math.sqrt(max(g0 @ ce @ g0, 0.0))
+    u1_px = math.sqrt(max(g1 @ ce @ g1, 0.0))
+    c01 = g0 @ ce @ g1
+    s = mm_per_px
+    H0, H1 = h0_px * s, h1_px * s
+    rel_s = mm_per_px_u / s if s > 0 else 0.0
+    H0_u = math.hypot(u0_px * s, H0 * rel_s)
+    H1_u = math.hypot(u1_px * s, H1 * rel_s)
+    if H0 <= 0 or H1 <= 0:
+        return MeasurementFailure("fitted heights are not positive", run_id)
+    e = math.sqrt(H1 / H0)
+    # scale cancels in e; fit covariance of the two heights kept (delta method)
+    var_e = (e / 2) ** 2 * ((u1_px / h1_px) ** 2 + (u0_px / h0_px) ** 2
+                            - 2 * c01 / (h0_px * h1_px))
+    e_u = math.sqrt(max(var_e, 0.0))
+    # free-fall curvature vs g: a check on scale and frame rate together
+    g_meas = 2 * p[0] * fps ** 2 * s / 1000.0
+    if abs(g_meas / G_MPS2 - 1) > 0.05:
+        flags.append("gravity_mismatch")
+    if float(np.sqrt(np.mean(r ** 2))) > 1.0:
+        flags.append("poor_parabola_fit")
+    height = (ev[3] - y) * s
+    height[~found] = np.nan
+    angle = np.where(found, ang, np.nan)
+    return BounceRecord(
+        run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
+        provenance=dict(provenance or {}) | {"g_fit_mps2": g_meas, "n_frames": n,
+                                              "fit_rms_px": float(np.sqrt(np.mean(r ** 2))),
+                                              "y_contact_px": ev[3], "y_release_px": ev[1],
+                                              "y_apex_px": ev[5],
+                                              "frames_fit": (int(fall[0]), int(seg[-1]))},
+        H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,
+        mm_per_px=s, mm_per_px_u=mm_per_px_u,
+        t_release_s=ev[0] / fps, t_contact_s=ev[2] / fps, t_apex_s=ev[4] / fps,
+        t_s=t / fps, height_mm=height, orientation_deg=angle)
+
+
+def measure_bounce(frames, background: Background, fps: float, mm_per_px: float,
+                   mm_per_px_u: float = 0.0, run_id: str = "", conditions=None,
+                   provenance=None) -> BounceRecord | MeasurementFailure:
+    """Track an iterable of frames against a background model and analyse the track."""
+    track = track_frames(frames, background)
+    return analyse_track(track, fps, mm_per_px, mm_per_px_u, run_id, conditions, provenance)

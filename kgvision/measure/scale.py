@@ -1,0 +1,137 @@
+"""Pixel scale from the coordinate paper behind the bounce: grid pitch and rotation.
+
+The grid's lines make sharp peaks in the 2-D Fourier spectrum at spatial frequency 1/pitch
+along the two line normals (Gonzalez & Woods, Digital Image Processing, 4th ed., sec. 4.11).
+The coarse peak from the FFT is refined off the bin grid by maximising the discrete-time
+Fourier transform magnitude |sum I(x) exp(-2 pi i f.x)| (the maximum-likelihood frequency
+estimator of a sinusoid in white noise, Rife & Boorstyn 1974).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import optimize
+
+from kgvision.errors import MeasurementFailure
+
+
+@dataclass(frozen=True)
+class GridScale:
+    pitch_px: float
+    pitch_px_u: float
+    rotation_deg: float         # rotation of the grid lines from the image axes, (-45, 45]
+    mm_per_px: float
+    mm_per_px_u: float
+    flags: tuple = ()
+
+
+def _dtft_mag(img: np.ndarray, xs: np.ndarray, ys: np.ndarray, f: np.ndarray) -> float:
+    ph = np.exp(-2j * np.pi * f[0] * xs)          # separable: sum_y e^{-i fy y} sum_x ...
+    py = np.exp(-2j * np.pi * f[1] * ys)
+    return float(abs(py @ (img @ ph)))
+
+
+def _refine(img, xs, ys, f0, step):
+    res = optimize.minimize(lambda f: -_dtft_mag(img, xs, ys, f), f0, method="Nelder-Mead",
+                            options={"xatol": step * 1e-4, "fatol": 1e-9,
+                                     "initial_simplex": [f0, f0 + [step, 0], f0 + [0, step]]})
+    return res.x, -res.fun
+
+
+def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0,
+                    mask: np.ndarray | None = None) -> GridScale | MeasurementFailure:
+    """Find the coordinate paper's line pitch (px) and rotation; mm per pixel = grid_mm / pitch.
+
+    Parameters
+    ----------
+    image : (M, N) ndarray
+        A frame without the stalk (e.g. a background model).
+    grid_mm : float
+        Pitch of the paper's lines in mm (runs.csv ``grid_mm``).
+    mask : (M, N) bool ndarray, optional
+        Pixels to use (True); e.g. exclude the plate.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    h, w = img.shape
+    if mask is not None:
+        fill = np.median(img[mask]) if mask.any() else img.mean()
+        img = np.where(mask, img, fill)
+    # flatten the illumination, then a window against leakage from the image edges
+    img = img - cv2.GaussianBlur(img, (0, 0), sigmaX=max(h, w) / 20)
+    win = np.outer(np.hanning(h), np.hanning(w))
+    imgw = img * win
+    spec = np.abs(np.fft.rfft2(imgw))
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.rfftfreq(w)[None, :]
+    fr = np.hypot(fx, fy)
+    valid = (fr > 1.0 / (min(h, w) / 3)) & (fr < 1.0 / min_pitch_px)
+    spec = np.where(valid, spec, 0.0)
+    if spec.max() <= 0:
+        return MeasurementFailure("no grid found: image too small for the grid pitch")
+    iy, ix = np.unravel_index(np.argmax(spec), spec.shape)
+    f_peak = np.array([fx[0, ix], fy[iy, 0]])
+    # the strongest peak may be a harmonic of thin lines: take the lowest sub-harmonic present
+    noise = np.median(spec[valid])
+    peak = spec[iy, ix]
+    if peak < 8 * noise:
+        return MeasurementFailure(f"no grid found: spectral peak only {peak / noise:.1f}x "
+                                  "the background (is the coordinate paper visible?)")
+    best = f_peak
+    for m in (5, 4, 3, 2):
+        fsub = f_peak / m
+        if np.hypot(*fsub) <= 1.0 / (min(h, w) / 3):
+            continue
+        jx = int(round(abs(fsub[0]) * w)) if fsub[0] >= 0 else None
+        if jx is None:
+            fsub = -fsub
+            jx = int(round(fsub[0] * w))
+        jy = int(round(fsub[1] * h)) % h
+        nb = spec[max(jy - 1, 0):jy + 2, max(jx - 1, 0):jx + 2]
+        if nb.size and nb.max() > 0.25 * peak:
+            best = fsub
+            break
+    f1 = best
+    f2 = np.array([-f1[1], f1[0]])   # the perpendicular family of lines
+    if f2[0] < 0:
+        f2 = -f2
+    ys = np.arange(h, dtype=np.float64)
+    xs = np.arange(w, dtype=np.float64)
+    step = 0.5 / max(h, w)
+    pitches, angles = [], []
+    for f0 in (f1, f2):
+        # refine on a harmonic when present: its frequency error divides by the order
+        f, mag1 = _refine(imgw, xs, ys, f0, step)
+        order = 1
+        for m in (4, 3, 2):
+            if np.hypot(*(m * f)) < 0.5 / 1.2 and _dtft_mag(imgw, xs, ys, m * f) > 0.3 * mag1:
+                order = m
+                break
+        if order > 1:
+            fm, _ = _refine(imgw, xs, ys, order * f, step)
+            f = fm / order
+        fn = np.hypot(*f)
+        pitches.append(1.0 / fn)
+        angles.append(math.degrees(math.atan2(f[1], f[0])))
+    # spread of the pitch over image quarters: the uncertainty of one pitch estimate
+    quarter = []
+    for sy in (slice(0, h // 2), slice(h // 2, h)):
+        for sx in (slice(0, w // 2), slice(w // 2, w)):
+            sub = img[sy, sx]
+            sw = sub * np.outer(np.hanning(sub.shape[0]), np.hanning(sub.shape[1]))
+            fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], f1, step * 2)
+            quarter.append(1.0 / np.hypot(*fq))
+    pitch = float(np.mean(pitches))
+    flags = []
+    if abs(pitches[0] - pitches[1]) > 0.01 * pitch:
+        flags.append("grid_not_square")
+    u = float(np.std(quarter, ddof=1) / 2.0) if len(quarter) > 1 else 0.0
+    u = max(u, abs(pitches[0] - pitches[1]) / 2, 1e-4 * pitch)
+    rot = ((angles[0] + 45.0) % 90.0) - 45.0
+    mpp = grid_mm / pitch
+    return GridScale(pitch_px=pitch, pitch_px_u=u, rotation_deg=rot, mm_per_px=mpp,
+                     mm_per_px_u=mpp * u / pitch, flags=tuple(flags))

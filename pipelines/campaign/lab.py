@@ -1,0 +1,155 @@
+"""The lab side of a campaign: a summary table of measured means per test and condition.
+
+Columns: ``test``, ``observable`` (a measured value's name: ``angle_deg``, ``H1_mm``, ...),
+``condition`` (``key=value`` pairs separated by ``;``, empty when the test has none, e.g.
+``surface=steel;release_height_mm=350``), ``mean``, ``std`` (repeat scatter), ``n`` (repeats)
+and optionally ``u_instr`` (one standard uncertainty of the instrument/vision: pixels, scale,
+frame rate). The uncertainty of the lab mean is ``sqrt(std^2/n + u_instr^2)`` (GUM, JCGM
+100:2008, 4.2 and 5.1: type A of the mean combined with type B in quadrature).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from kgvision.errors import UserError
+
+REQUIRED = ("test", "observable", "condition", "mean", "std", "n")
+
+
+def _value(v: str):
+    v = v.strip()
+    try:
+        f = float(v)
+    except ValueError:
+        return v
+    return int(f) if f == int(f) else f
+
+
+def parse_condition(text, where: str = "condition") -> dict:
+    if text is None or (isinstance(text, float) and math.isnan(text)):
+        return {}
+    out = {}
+    for part in str(text).split(";"):
+        if not part.strip():
+            continue
+        if "=" not in part:
+            raise UserError(f"{where}: expected key=value pairs separated by ';', got {part!r}")
+        k, v = part.split("=", 1)
+        out[k.strip()] = _value(v)
+    return out
+
+
+def format_condition(cond: dict) -> str:
+    return ";".join(f"{k}={cond[k]:g}" if isinstance(cond[k], float) else f"{k}={cond[k]}"
+                    for k in sorted(cond))
+
+
+def _same(a: dict, b: dict) -> bool:
+    if set(a) != set(b):
+        return False
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, (int, float)) and isinstance(y, (int, float)):
+            if not math.isclose(float(x), float(y), rel_tol=1e-9, abs_tol=1e-12):
+                return False
+        elif str(x) != str(y):
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class LabValue:
+    test: str
+    observable: str
+    conditions: dict
+    mean: float
+    std: float
+    n: int
+    u_instr: float = 0.0
+
+    @property
+    def u(self) -> float:
+        """Standard uncertainty of the lab mean."""
+        return math.sqrt(self.std ** 2 / max(self.n, 1) + self.u_instr ** 2)
+
+
+class LabSummary:
+    """Measured means by (test, observable, conditions)."""
+
+    def __init__(self, values: list[LabValue], source: str = "lab summary"):
+        self.values = values
+        self.source = source
+
+    @classmethod
+    def from_frame(cls, df: pd.DataFrame, source: str = "lab summary") -> "LabSummary":
+        missing = [c for c in REQUIRED if c not in df.columns]
+        if missing:
+            raise UserError(f"{source}: missing column(s) {', '.join(missing)}; expected "
+                            f"{', '.join(REQUIRED)} (and optionally u_instr)")
+        vals = []
+        for i, row in enumerate(df.to_dict("records"), start=1):
+            where = f"{source}, row {i}"
+            nums = {}
+            for c in ("mean", "std", "n") + (("u_instr",) if "u_instr" in df.columns else ()):
+                v = row.get(c)
+                try:
+                    v = float(v) if v is not None and str(v).strip() != "" else (
+                        0.0 if c in ("std", "u_instr") else math.nan)
+                except ValueError:
+                    raise UserError(f"{where}, column '{c}': expected a number, got {v!r}")
+                if c == "mean" and not math.isfinite(v):
+                    raise UserError(f"{where}, column 'mean': expected a finite number")
+                if c in ("std", "u_instr") and (not math.isfinite(v) or v < 0):
+                    v = 0.0 if not math.isfinite(v) else v
+                    if v < 0:
+                        raise UserError(f"{where}, column '{c}': must not be negative")
+                if c == "n" and (not math.isfinite(v) or v < 1):
+                    raise UserError(f"{where}, column 'n': expected a count >= 1, got {v!r}")
+                nums[c] = v
+            vals.append(LabValue(str(row["test"]).strip(), str(row["observable"]).strip(),
+                                 parse_condition(row["condition"], f"{where}, column 'condition'"),
+                                 nums["mean"], nums["std"], int(nums["n"]),
+                                 nums.get("u_instr", 0.0)))
+        return cls(vals, source)
+
+    @classmethod
+    def read_csv(cls, path) -> "LabSummary":
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: lab summary not found")
+        return cls.from_frame(pd.read_csv(path, dtype={"condition": str},
+                                          keep_default_na=False), str(path))
+
+    @classmethod
+    def coerce(cls, obj) -> "LabSummary":
+        if isinstance(obj, LabSummary):
+            return obj
+        if isinstance(obj, pd.DataFrame):
+            return cls.from_frame(obj)
+        if isinstance(obj, (str, Path)):
+            return cls.read_csv(obj)
+        raise TypeError(f"lab summary: expected a DataFrame, a CSV path or LabSummary")
+
+    def find(self, test: str, observable: str, conditions: dict | None = None,
+             required: bool = True) -> LabValue | None:
+        for v in self.values:
+            if v.test == test and v.observable == observable and _same(v.conditions,
+                                                                       conditions or {}):
+                return v
+        if required:
+            have = sorted({f"{v.test}/{v.observable} [{format_condition(v.conditions)}]"
+                           for v in self.values if v.test == test})
+            raise UserError(f"{self.source}: no measurement of {test}/{observable} at "
+                            f"[{format_condition(conditions or {})}]; the table has: "
+                            f"{'; '.join(have) or 'nothing for this test'}")
+        return None
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame([{"test": v.test, "observable": v.observable,
+                              "condition": format_condition(v.conditions), "mean": v.mean,
+                              "std": v.std, "n": v.n, "u_instr": v.u_instr}
+                             for v in self.values])

@@ -1,0 +1,158 @@
+"""Run lists of virtual bench tests in parallel, storing each run the moment it finishes.
+
+Local processes by default (``concurrent.futures.ProcessPoolExecutor``, one worker per core);
+with ``scheduler="tcp://ADDRESS"`` (or a ``distributed.Client``) the runs go to a Dask
+distributed cluster through ``Client.submit`` / ``distributed.as_completed``. Finished runs
+are looked up in the store first and never run again, so an interrupted campaign (Ctrl-C, a
+killed process, a lost cluster) resumes where it stopped.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+
+from .spec import RunSpec, Simulator, as_simulator
+from .store import ResultStore
+
+
+def _execute(sim: Simulator, spec: RunSpec):
+    """Worker side: run one spec; a simulator exception is a failed run, not a crash."""
+    t0 = time.perf_counter()
+    try:
+        result = dict(sim(spec))
+        err = None
+    except Exception as exc:  # noqa: BLE001 - the failure is stored with its message
+        result, err = {}, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
+    return result, err, time.perf_counter() - t0
+
+
+@dataclass
+class RunStats:
+    simulated: int = 0      # runs executed in this session
+    reused: int = 0         # runs found finished in the store
+    failed: int = 0
+
+
+class Runner:
+    """Execute run specs with a store in front.
+
+    Parameters
+    ----------
+    simulator : Simulator or callable ``spec -> dict``
+    store : ResultStore
+    scheduler : None (local processes), ``"tcp://host:port"`` or a ``distributed.Client``
+    workers : local worker processes (default: number of cores); 0 runs in this process
+    progress : show a tqdm bar (count, rate and remaining time)
+    """
+
+    def __init__(self, simulator, store: ResultStore, scheduler=None, workers: int | None = None,
+                 progress: bool = True, mp_context: str = "spawn"):
+        self.sim = as_simulator(simulator)
+        self.store = store
+        self.scheduler = scheduler
+        self.workers = (os.cpu_count() or 1) if workers is None else int(workers)
+        self.progress = progress
+        self.mp_context = mp_context
+        self.stats = RunStats()
+        self._pool = None
+        self._client = None
+        self._own_client = False
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None and self._own_client:
+            self._client.close()
+        self._client = None
+
+    def _get_client(self):
+        if self._client is None:
+            from distributed import Client
+            if isinstance(self.scheduler, str):
+                self._client = Client(self.scheduler)
+                self._own_client = True
+            else:
+                self._client = self.scheduler
+        return self._client
+
+    def _get_pool(self):
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context(self.mp_context))
+        return self._pool
+
+    # -- running ---------------------------------------------------------------------------
+    def run(self, specs: list[RunSpec], desc: str = "runs") -> list[dict]:
+        """Results of ``specs`` in their order (a finished run is taken from the store)."""
+        keys = [self.sim.key(s) for s in specs]
+        unique = dict(zip(keys, specs))
+        done = self.store.get_many(unique)
+        self.stats.reused += len(done)
+        todo = {k: s for k, s in unique.items() if k not in done}
+        if todo:
+            bar = None
+            if self.progress:
+                from tqdm import tqdm
+                bar = tqdm(total=len(unique), initial=len(done), desc=desc, unit="run",
+                           dynamic_ncols=True, leave=False)
+            try:
+                for key, spec, (result, err, wall) in self._iter_results(todo):
+                    self.store.put(key, spec, result, status="failed" if err else "ok",
+                                   error=err, wall_s=wall)
+                    self.stats.simulated += 1
+                    self.stats.failed += bool(err)
+                    done[key] = self.store.get(key)
+                    if bar is not None:
+                        bar.update(1)
+            finally:
+                if bar is not None:
+                    bar.close()
+        return [done[k] for k in keys]
+
+    def _iter_results(self, todo: dict[str, RunSpec]):
+        if self.scheduler is not None:
+            yield from self._iter_dask(todo)
+        elif self.workers == 0:
+            for key, spec in todo.items():
+                yield key, spec, _execute(self.sim, spec)
+        else:
+            pool = self._get_pool()
+            futs = {pool.submit(_execute, self.sim, spec): key for key, spec in todo.items()}
+            try:
+                for fut in as_completed(futs):
+                    key = futs[fut]
+                    yield key, todo[key], fut.result()
+            except BaseException:
+                # Ctrl-C or an error: drop queued runs; finished ones are already stored
+                for f in futs:
+                    f.cancel()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+                raise
+
+    def _iter_dask(self, todo: dict[str, RunSpec]):
+        from distributed import as_completed as dask_as_completed
+        client = self._get_client()
+        futs = {}
+        for key, spec in todo.items():
+            fut = client.submit(_execute, self.sim, spec, key=f"kgrun-{key}", pure=False)
+            futs[fut.key] = (key, fut)
+        try:
+            for fut, res in dask_as_completed([f for _, f in futs.values()], with_results=True):
+                key, _ = futs[fut.key]
+                yield key, todo[key], res
+        except BaseException:
+            client.cancel([f for _, f in futs.values()])
+            raise

@@ -1,0 +1,481 @@
+"""numba kernels of the sphere + plane-wall fast path.
+
+Layout (structure chosen for the pair loop, which is ~85 % of the time):
+
+* ``st`` (N, 10) float64, one row per sphere: x y z vx vy vz wx wy wz r.  One row is what a
+  contact reads of its partner, so a gather touches 1-2 cache lines instead of 10 arrays.
+* half Verlet list in CSR form: ``nstart`` (N+1), ``nbr`` (M) partner indices j > i, ``sh``
+  (M, 3) tangential history of each pair; ``wsh`` (N, 3*nw) history of each sphere on each wall.
+* ``buf`` (T, N, 6): per-thread force and torque accumulators, so a pair writes to j without a
+  race; the integrator sums the T buffers and zeroes them.
+* ``chunks`` (T+1): sphere ranges of the T threads, balanced by list length.
+
+On each rebuild the spheres are re-ordered by cell (cell order = spatial sorting), the list is
+built from a half stencil (own cell j > i plus the 13 forward cells), and the tangential history
+of every pair in contact is carried over through the permutation.
+
+Time integration is LIGGGHTS' ``fix nve/sphere`` (velocity Verlet: half kick, drift, forces,
+half kick), with the two half kicks of consecutive steps fused into one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._law import cdt_torque, hm_normal, mindlin_tangential
+
+_FM = {"nsz", "arcp", "contract"}   # no NaN/inf assumptions: health checks must still see NaN
+_C43PI = 4.0 / 3.0 * math.pi
+
+# indices into the parameter tuple P
+# (dt, gx, gy, gz, rho, Ypp, Gpp, beta_pp, mu_pp, rmu_pp, Ypw, Gpw, beta_pw, mu_pw, rmu_pw)
+
+
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=_FM)
+def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
+    """Sphere-sphere and sphere-plane contact forces and torques into ``buf[t]``.
+
+    Contact law: EDEM Hertz-Mindlin no-slip + CDT rolling (see ``_law``), with LIGGGHTS'
+    contact-point arm r_i - d/2 (surface_model_default.h).  ``ncont[t]`` gets the number of
+    sphere-sphere contacts of chunk t.
+    """
+    dt = P[0]
+    rho = P[4]
+    ypp = P[5]
+    gpp = P[6]
+    bpp = P[7]
+    mupp = P[8]
+    rmupp = P[9]
+    ypw = P[10]
+    gpw = P[11]
+    bpw = P[12]
+    mupw = P[13]
+    rmupw = P[14]
+    nw = planes.shape[0]
+    nT = chunks.shape[0] - 1
+    for t in prange(nT):
+        b = buf[t]
+        nc = 0
+        for i in range(chunks[t], chunks[t + 1]):
+            xi = st[i, 0]
+            yi = st[i, 1]
+            zi = st[i, 2]
+            vxi = st[i, 3]
+            vyi = st[i, 4]
+            vzi = st[i, 5]
+            wxi = st[i, 6]
+            wyi = st[i, 7]
+            wzi = st[i, 8]
+            ri = st[i, 9]
+            mi = rho * _C43PI * ri * ri * ri
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for k in range(nstart[i], nstart[i + 1]):
+                j = nbr[k]
+                dx = xi - st[j, 0]
+                dy = yi - st[j, 1]
+                dz = zi - st[j, 2]
+                rj = st[j, 9]
+                radsum = ri + rj
+                rsq = dx * dx + dy * dy + dz * dz
+                if rsq >= radsum * radsum:
+                    sh[k, 0] = 0.0
+                    sh[k, 1] = 0.0
+                    sh[k, 2] = 0.0
+                    continue
+                nc += 1
+                r = math.sqrt(rsq)
+                rinv = 1.0 / r
+                enx = dx * rinv
+                eny = dy * rinv
+                enz = dz * rinv
+                deltan = radsum - r
+                vrx = vxi - st[j, 3]
+                vry = vyi - st[j, 4]
+                vrz = vzi - st[j, 5]
+                wxj = st[j, 6]
+                wyj = st[j, 7]
+                wzj = st[j, 8]
+                vn = vrx * enx + vry * eny + vrz * enz
+                # contact-point arms (LIGGGHTS surface_model_default.h)
+                cri = ri - 0.5 * deltan
+                crj = rj - 0.5 * deltan
+                wrx = cri * wxi + crj * wxj
+                wry = cri * wyi + crj * wyj
+                wrz = cri * wzi + crj * wzj
+                # tangential relative velocity of the contact points: vt + n x (cri wi + crj wj)
+                vtx = vrx - vn * enx + (eny * wrz - enz * wry)
+                vty = vry - vn * eny + (enz * wrx - enx * wrz)
+                vtz = vrz - vn * enz + (enx * wry - eny * wrx)
+                mj = rho * _C43PI * rj * rj * rj
+                reff = ri * rj / radsum
+                meff = mi * mj / (mi + mj)
+                fn, kn, kt, gammat = hm_normal(ypp, gpp, bpp, reff, meff, deltan, vn)
+                ftx, fty, ftz, sx, sy, sz = mindlin_tangential(
+                    sh[k, 0], sh[k, 1], sh[k, 2], vtx, vty, vtz, enx, eny, enz,
+                    kt, gammat, mupp, fn, dt, upd)
+                sh[k, 0] = sx
+                sh[k, 1] = sy
+                sh[k, 2] = sz
+                rtx, rty, rtz = cdt_torque(wxi - wxj, wyi - wyj, wzi - wzj, enx, eny, enz,
+                                           rmupp, kn * deltan, reff)
+                Fx = fn * enx + ftx
+                Fy = fn * eny + fty
+                Fz = fn * enz + ftz
+                # n x Ft, torque on i = -cri (n x Ft), on j = -crj (n x Ft)
+                cx = eny * ftz - enz * fty
+                cy = enz * ftx - enx * ftz
+                cz = enx * fty - eny * ftx
+                fx += Fx
+                fy += Fy
+                fz += Fz
+                tx -= cri * cx + rtx
+                ty -= cri * cy + rty
+                tz -= cri * cz + rtz
+                b[j, 0] -= Fx
+                b[j, 1] -= Fy
+                b[j, 2] -= Fz
+                b[j, 3] += rtx - crj * cx
+                b[j, 4] += rty - crj * cy
+                b[j, 5] += rtz - crj * cz
+            # infinite static planes (LIGGGHTS fix wall/gran primitive): meff = m_i, R* = r_i
+            mask = wmask[i]
+            for w in range(nw):
+                if (mask >> w) & 1 == 0:
+                    continue
+                enx = planes[w, 3]
+                eny = planes[w, 4]
+                enz = planes[w, 5]
+                dist = (xi - planes[w, 0]) * enx + (yi - planes[w, 1]) * eny \
+                    + (zi - planes[w, 2]) * enz
+                if dist >= ri:
+                    wsh[i, 3 * w] = 0.0
+                    wsh[i, 3 * w + 1] = 0.0
+                    wsh[i, 3 * w + 2] = 0.0
+                    continue
+                deltan = ri - dist
+                vn = vxi * enx + vyi * eny + vzi * enz
+                cri = ri - 0.5 * deltan
+                vtx = vxi - vn * enx + cri * (eny * wzi - enz * wyi)
+                vty = vyi - vn * eny + cri * (enz * wxi - enx * wzi)
+                vtz = vzi - vn * enz + cri * (enx * wyi - eny * wxi)
+                fn, kn, kt, gammat = hm_normal(ypw, gpw, bpw, ri, mi, deltan, vn)
+                ftx, fty, ftz, sx, sy, sz = mindlin_tangential(
+                    wsh[i, 3 * w], wsh[i, 3 * w + 1], wsh[i, 3 * w + 2], vtx, vty, vtz,
+                    enx, eny, enz, kt, gammat, mupw, fn, dt, upd)
+                wsh[i, 3 * w] = sx
+                wsh[i, 3 * w + 1] = sy
+                wsh[i, 3 * w + 2] = sz
+                rtx, rty, rtz = cdt_torque(wxi, wyi, wzi, enx, eny, enz, rmupw, kn * deltan, cri)
+                fx += fn * enx + ftx
+                fy += fn * eny + fty
+                fz += fn * enz + ftz
+                tx -= cri * (eny * ftz - enz * fty) + rtx
+                ty -= cri * (enz * ftx - enx * ftz) + rty
+                tz -= cri * (enx * fty - eny * ftx) + rtz
+            b[i, 0] += fx
+            b[i, 1] += fy
+            b[i, 2] += fz
+            b[i, 3] += tx
+            b[i, 4] += ty
+            b[i, 5] += tz
+        ncont[t] = nc
+
+
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=_FM)
+def kick(st, buf, x0, P, c, drift, half_skin):
+    """Velocity-Verlet kick of c*dt (c = 0.5 or 1: two fused half kicks), then drift if asked.
+
+    LIGGGHTS fix nve/sphere: v += c dt F/m, w += c dt T/(0.4 m r^2), x += dt v.  Gravity is added
+    here.  On a drift the force buffers are consumed (zeroed).  Returns the number of spheres
+    that moved more than half the skin since the last list build (rebuild needed if > 0).
+    """
+    dt = P[0]
+    gx = P[1]
+    gy = P[2]
+    gz = P[3]
+    rho = P[4]
+    nT = buf.shape[0]
+    n = st.shape[0]
+    hs2 = half_skin * half_skin
+    nmove = 0
+    for i in prange(n):
+        r = st[i, 9]
+        m = rho * _C43PI * r * r * r
+        cm = c * dt / m
+        ci = cm / (0.4 * r * r)
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for t in range(nT):
+            fx += buf[t, i, 0]
+            fy += buf[t, i, 1]
+            fz += buf[t, i, 2]
+            tx += buf[t, i, 3]
+            ty += buf[t, i, 4]
+            tz += buf[t, i, 5]
+        st[i, 3] += cm * fx + c * dt * gx
+        st[i, 4] += cm * fy + c * dt * gy
+        st[i, 5] += cm * fz + c * dt * gz
+        st[i, 6] += ci * tx
+        st[i, 7] += ci * ty
+        st[i, 8] += ci * tz
+        if drift:
+            for t in range(nT):
+                for q in range(6):
+                    buf[t, i, q] = 0.0
+            st[i, 0] += dt * st[i, 3]
+            st[i, 1] += dt * st[i, 4]
+            st[i, 2] += dt * st[i, 5]
+            ex = st[i, 0] - x0[i, 0]
+            ey = st[i, 1] - x0[i, 1]
+            ez = st[i, 2] - x0[i, 2]
+            if ex * ex + ey * ey + ez * ez > hs2:
+                nmove += 1
+    return nmove
+
+
+# ---------------------------------------------------------------- neighbour list rebuild
+
+@njit(cache=True)
+def _cell_grid(st, cutoff):
+    n = st.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for d in range(3):
+        lo[d] = st[0, d]
+        hi[d] = st[0, d]
+    for i in range(n):
+        for d in range(3):
+            v = st[i, d]
+            if v < lo[d]:
+                lo[d] = v
+            if v > hi[d]:
+                hi[d] = v
+    cs = cutoff
+    limit = 4 * n + 64
+    while True:
+        nx = max(1, int((hi[0] - lo[0]) / cs) + 1)
+        ny = max(1, int((hi[1] - lo[1]) / cs) + 1)
+        nz = max(1, int((hi[2] - lo[2]) / cs) + 1)
+        if nx * ny * nz <= limit:
+            break
+        cs *= 1.26      # a far-flung sphere: coarser cells stay correct, only slower
+    return lo, cs, nx, ny, nz
+
+
+@njit(cache=True)
+def _sort_by_cell(st, cutoff):
+    """Counting sort of the spheres by linear cell index (x fastest, z slowest)."""
+    n = st.shape[0]
+    lo, cs, nx, ny, nz = _cell_grid(st, cutoff)
+    ncell = nx * ny * nz
+    cell = np.empty(n, np.int64)
+    for i in range(n):
+        ix = min(nx - 1, int((st[i, 0] - lo[0]) / cs))
+        iy = min(ny - 1, int((st[i, 1] - lo[1]) / cs))
+        iz = min(nz - 1, int((st[i, 2] - lo[2]) / cs))
+        cell[i] = (iz * ny + iy) * nx + ix
+    cstart = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        cstart[cell[i] + 1] += 1
+    for c in range(ncell):
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return order, cstart, nx, ny, nz
+
+
+@njit(parallel=True, cache=True)
+def _permute_rows(a, order):
+    out = np.empty_like(a)
+    for p in prange(order.shape[0]):
+        for q in range(a.shape[1]):
+            out[p, q] = a[order[p], q]
+    return out
+
+
+@njit(parallel=True, cache=True, fastmath=_FM)
+def _scan_pairs(st, cstart, nx, ny, nz, skin, nstart, nbr, sh, hstart, hj, hs, count_only,
+                cellof):
+    """Half-stencil pair search; count pass (count_only) or fill pass with history lookup."""
+    n = st.shape[0]
+    for i in prange(n):
+        xi = st[i, 0]
+        yi = st[i, 1]
+        zi = st[i, 2]
+        ri = st[i, 9]
+        c = cellof[i]
+        ix = c % nx
+        iy = (c // nx) % ny
+        iz = c // (nx * ny)
+        cnt = 0
+        k = 0
+        if not count_only:
+            k = nstart[i]
+        for oz in range(0, 2):
+            for oy in range(-1, 2):
+                for ox in range(-1, 2):
+                    if oz == 0 and (oy < 0 or (oy == 0 and ox < 0)):
+                        continue
+                    jx = ix + ox
+                    jy = iy + oy
+                    jz = iz + oz
+                    if jx < 0 or jx >= nx or jy < 0 or jy >= ny or jz >= nz:
+                        continue
+                    cc = (jz * ny + jy) * nx + jx
+                    j0 = cstart[cc]
+                    if cc == c:
+                        j0 = i + 1
+                    for j in range(j0, cstart[cc + 1]):
+                        dx = xi - st[j, 0]
+                        dy = yi - st[j, 1]
+                        dz = zi - st[j, 2]
+                        cut = ri + st[j, 9] + skin
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                            if count_only:
+                                cnt += 1
+                            else:
+                                nbr[k] = j
+                                s0 = 0.0
+                                s1 = 0.0
+                                s2 = 0.0
+                                for h in range(hstart[i], hstart[i + 1]):
+                                    if hj[h] == j:
+                                        s0 = hs[h, 0]
+                                        s1 = hs[h, 1]
+                                        s2 = hs[h, 2]
+                                        break
+                                sh[k, 0] = s0
+                                sh[k, 1] = s1
+                                sh[k, 2] = s2
+                                k += 1
+        if count_only:
+            nstart[i + 1] = cnt
+
+
+@njit(cache=True)
+def rebuild(st, ids, wsh, nstart, nbr, sh, planes, skin, nthreads):
+    """Re-order spheres by cell, build the half list, carry the tangential history over.
+
+    Also marks, per sphere, the walls it can touch before the next rebuild (distance below
+    r + skin/2).  Returns (st, ids, wsh, wmask, x0, nstart, nbr, sh, chunks), new order.
+    """
+    n = st.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, st[i, 9])
+    order, cstart, nx, ny, nz = _sort_by_cell(st, 2.0 * rmax + skin)
+    newpos = np.empty(n, np.int64)
+    for p in range(n):
+        newpos[order[p]] = p
+    # history of pairs in contact, keyed by the lower new index (sign flips with the order)
+    hcount = np.zeros(n + 1, np.int64)
+    nold = nbr.shape[0]
+    for i in range(n):
+        for k in range(nstart[i], nstart[i + 1]):
+            if sh[k, 0] != 0.0 or sh[k, 1] != 0.0 or sh[k, 2] != 0.0:
+                a = newpos[i]
+                b = newpos[nbr[k]]
+                hcount[min(a, b) + 1] += 1
+    for i in range(n):
+        hcount[i + 1] += hcount[i]
+    nh = hcount[n]
+    hj = np.empty(nh, np.int64)
+    hs = np.empty((nh, 3))
+    fill = hcount[:-1].copy()
+    for i in range(n):
+        for k in range(nstart[i], nstart[i + 1]):
+            if sh[k, 0] != 0.0 or sh[k, 1] != 0.0 or sh[k, 2] != 0.0:
+                a = newpos[i]
+                b = newpos[nbr[k]]
+                sgn = 1.0
+                if b < a:
+                    a, b = b, a
+                    sgn = -1.0
+                h = fill[a]
+                hj[h] = b
+                hs[h, 0] = sgn * sh[k, 0]
+                hs[h, 1] = sgn * sh[k, 1]
+                hs[h, 2] = sgn * sh[k, 2]
+                fill[a] += 1
+    st2 = _permute_rows(st, order)
+    wsh2 = _permute_rows(wsh, order)
+    ids2 = np.empty_like(ids)
+    for p in range(n):
+        ids2[p] = ids[order[p]]
+    cellof = np.empty(n, np.int64)
+    for c in range(cstart.shape[0] - 1):
+        for p in range(cstart[c], cstart[c + 1]):
+            cellof[p] = c
+    ns = np.zeros(n + 1, np.int64)
+    dummy_i = np.empty(0, np.int64)
+    dummy_s = np.empty((0, 3))
+    _scan_pairs(st2, cstart, nx, ny, nz, skin, ns, dummy_i, dummy_s, hcount, hj, hs, True,
+                cellof)
+    for i in range(n):
+        ns[i + 1] += ns[i]
+    m = ns[n]
+    nbr2 = np.empty(m, np.int64)
+    sh2 = np.empty((m, 3))
+    _scan_pairs(st2, cstart, nx, ny, nz, skin, ns, nbr2, sh2, hcount, hj, hs, False, cellof)
+    x0 = np.empty((n, 3))
+    wmask = np.zeros(n, np.int64)
+    for i in range(n):
+        for w in range(planes.shape[0]):
+            dist = (st2[i, 0] - planes[w, 0]) * planes[w, 3] + (st2[i, 1] - planes[w, 1]) \
+                * planes[w, 4] + (st2[i, 2] - planes[w, 2]) * planes[w, 5]
+            if dist < st2[i, 9] + 0.5 * skin:
+                wmask[i] |= 1 << w
+        x0[i, 0] = st2[i, 0]
+        x0[i, 1] = st2[i, 1]
+        x0[i, 2] = st2[i, 2]
+    # thread ranges balanced on list length plus a per-sphere cost (walls, bookkeeping)
+    chunks = np.empty(nthreads + 1, np.int64)
+    chunks[0] = 0
+    total = m + 2 * n
+    p = 0
+    for t in range(1, nthreads):
+        target = total * t / nthreads
+        while p < n and ns[p] + 2 * p < target:
+            p += 1
+        chunks[t] = p
+    chunks[nthreads] = n
+    return st2, ids2, wsh2, wmask, x0, ns, nbr2, sh2, chunks
+
+
+@njit(cache=True)
+def advance(st, ids, wsh, wmask, x0, nstart, nbr, sh, chunks, planes, buf, P, skin, nsteps,
+            ncont):
+    """nsteps velocity-Verlet steps; on entry v is at a full step and F of that step is in buf.
+
+    Returns the (possibly re-ordered) arrays and the number of list rebuilds.  On exit v is at a
+    full step again and buf holds the last forces.
+    """
+    nthreads = buf.shape[0]
+    nreb = 0
+    for s in range(nsteps):
+        c = 1.0
+        if s == 0:
+            c = 0.5
+        nmove = kick(st, buf, x0, P, c, True, 0.5 * skin)
+        if nmove > 0:
+            st, ids, wsh, wmask, x0, nstart, nbr, sh, chunks = rebuild(
+                st, ids, wsh, nstart, nbr, sh, planes, skin, nthreads)
+            nreb += 1
+        forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, True, ncont)
+    kick(st, buf, x0, P, 0.5, False, 0.5 * skin)
+    return st, ids, wsh, wmask, x0, nstart, nbr, sh, chunks, nreb

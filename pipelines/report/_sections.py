@@ -1,0 +1,749 @@
+"""The report's sections, in the issue's order. Each takes the context and returns HTML.
+
+A section raises ``Missing`` when none of its artifacts is in the folder, and lets
+``ArtifactError`` through when one is there but unreadable; ``_report`` turns both into a
+plain message in place of the section.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from kgvision.records import TESTS, TRUTH_COLUMNS
+
+from . import _figures as F
+from ._artifacts import ArtifactError, Artifacts
+from ._html import Doc, esc, figure, fig_to_png, fmt, note
+
+# conditions that define a group of repeats, per test (as pipelines.compare.CONDITION_COLUMNS)
+CONDITIONS = {
+    "bounce": ["surface", "release_height_mm"],
+    "slope": ["orientation"],
+    "pile": [],
+    "throw": ["rpm"],
+}
+ALL_CONDITIONS = ["surface", "release_height_mm", "orientation", "rpm"]
+VALUE_COLUMNS = list(dict.fromkeys(c for cols in TRUTH_COLUMNS.values() for c in cols))
+TEST_TITLES = {"bounce": "Bounce (restitution)", "slope": "Slope (static friction)",
+               "pile": "Stacking (pile angle)", "throw": "Throwing"}
+
+
+class Missing(Exception):
+    """None of a section's artifacts is in the folder; ``files`` says which were looked for."""
+
+    def __init__(self, files, producer: str = ""):
+        super().__init__(", ".join(files))
+        self.files = list(files)
+        self.producer = producer
+
+
+@dataclass
+class Ctx:
+    art: Artifacts
+    doc: Doc
+    sub: list = field(default_factory=list)      # (anchor, title) of the current section
+    absent: list = field(default_factory=list)   # artifacts a present section did without
+    problems: list = field(default_factory=list)  # ArtifactError messages met inside a section
+
+    def h3(self, anchor: str, title: str) -> str:
+        self.sub.append((anchor, title))
+        return f'<h3 id="{esc(anchor)}">{esc(title)}</h3>'
+
+    def soft(self, fn, *a, **kw):
+        """Run a reader; a corrupt file becomes a visible message, not a lost section."""
+        try:
+            return fn(*a, **kw), ""
+        except ArtifactError as exc:
+            self.problems.append(str(exc))
+            return None, note(f"Could not read <code>{esc(exc.rel)}</code>: {esc(exc.message)}",
+                              "error")
+
+
+def cond_label(row, cols) -> str:
+    parts = []
+    for c in cols:
+        v = row.get(c)
+        if v is None or (isinstance(v, float) and math.isnan(v)) or v == "":
+            continue
+        parts.append(f"{c}={F._num(v)}")
+    return ";".join(parts) if parts else "all"
+
+
+def parse_condition(key) -> dict:
+    out: dict = {}
+    if not isinstance(key, str) or key.strip() in ("", "all"):
+        return out
+    for part in key.replace(",", ";").split(";"):
+        k, eq, v = part.strip().partition("=")
+        if not eq:
+            continue
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            out[k.strip()] = v.strip()
+    return out
+
+
+def _flagged(s: pd.Series) -> pd.Series:
+    return s.map(F._truthy) if s is not None else None
+
+
+def _lab(m: pd.DataFrame) -> pd.DataFrame:
+    if "source" in m.columns and (m["source"].astype(str) == "lab").any():
+        return m[m["source"].astype(str) == "lab"]
+    return m
+
+
+def _png(ctx: Ctx, fig, caption: str) -> str:
+    return figure(fig_to_png(fig), caption)
+
+
+# ================================================================ 1. lab folder summary
+def lab_summary(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("measurements.csv") and not a.exists("failures.csv"):
+        raise Missing(["measurements.csv", "failures.csv"], "kg measure")
+    out = []
+    m, err = ctx.soft(a.csv, "measurements.csv")
+    out.append(err)
+    fails, err2 = ctx.soft(a.csv, "failures.csv")
+    if m is not None:
+        lab = _lab(m)
+        flags = lab["flags"] if "flags" in lab.columns else pd.Series("", index=lab.index)
+        flagged = _flagged(flags)
+        rows = []
+        for test in _tests_in(lab["test"]):
+            g = lab[lab["test"] == test]
+            cols = [c for c in CONDITIONS.get(test, []) if c in g.columns]
+            keys = g.apply(lambda r: cond_label(r, cols), axis=1) if len(g) else pd.Series()
+            for key in dict.fromkeys(keys):
+                sel = g[keys == key]
+                nf = 0
+                if fails is not None:
+                    nf = int(sel["run_id"].astype(str).isin(fails["run_id"].astype(str)).sum())
+                rows.append({"test": test, "condition": key, "runs": len(sel),
+                             "flagged": int(flagged[sel.index].sum()), "failed": nf})
+        summ = pd.DataFrame(rows, columns=["test", "condition", "runs", "flagged", "failed"])
+        nflag = int(flagged.sum())
+        out.append(f"<p>{len(lab)} runs in {lab['test'].nunique()} bench test(s); "
+                   f"{nflag} flagged; "
+                   f"{0 if fails is None else len(fails)} could not be measured.</p>")
+        out.append(ctx.doc.table(summ, "lab_runs_per_condition",
+                                 "Runs per test and condition (lab source).", flag_col="flagged"))
+        if nflag:
+            fr = lab[flagged]
+            ft = pd.DataFrame({
+                "run_id": fr["run_id"], "test": fr["test"],
+                "condition": fr.apply(lambda r: cond_label(r, [c for c in CONDITIONS.get(
+                    r["test"], []) if c in fr.columns]), axis=1),
+                "flags": fr["flags"]})
+            out.append("<h4>Flagged runs</h4>")
+            out.append(ctx.doc.table(ft, "lab_flagged_runs",
+                                     "Runs whose measurement carries a quality flag."))
+    else:
+        ctx.absent.append("measurements.csv")
+    out.append(err2)
+    if fails is not None and len(fails):
+        out.append("<h4>Runs that could not be measured</h4>")
+        out.append(ctx.doc.table(fails[["run_id", "message"] + [
+            c for c in fails.columns if c not in ("run_id", "message")]],
+            "lab_failures", "failures.csv: the run and why it could not be measured."))
+    elif fails is None and not err2:
+        ctx.absent.append("failures.csv")
+    return "".join(out)
+
+
+def _tests_in(s: pd.Series) -> list[str]:
+    present = list(dict.fromkeys(s.dropna().astype(str)))
+    return [t for t in TESTS if t in present] + [t for t in present if t not in TESTS]
+
+
+# ================================================================ 2. bench tests
+def bench(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("measurements.csv") and not a.exists("summary.csv"):
+        raise Missing(["measurements.csv", "summary.csv", "overlays/"], "kg measure")
+    out = []
+    m, err = ctx.soft(a.csv, "measurements.csv")
+    s, err2 = ctx.soft(a.csv, "summary.csv")
+    out += [err, err2]
+    tests = _tests_in(pd.concat([x["test"] for x in (m, s) if x is not None])) \
+        if (m is not None or s is not None) else []
+    if s is None and not err2:
+        ctx.absent.append("summary.csv")
+        if m is not None:
+            out.append(note("summary.csv is missing: the tables below are computed from "
+                            "measurements.csv (mean, sample std, n over unflagged lab runs).",
+                            "missing"))
+    for test in tests:
+        out.append(ctx.h3(f"bench-{test}", TEST_TITLES.get(test, test)))
+        if m is not None:
+            out.append(_overlays(ctx, _lab(m), test))
+        if s is not None:
+            t = _order(s[s["test"].astype(str) == test].dropna(axis=1, how="all"))
+            cap = f"summary.csv, test {test}: mean, standard deviation and number of runs."
+        elif m is not None:
+            t = _order(_summarise(_lab(m), test))
+            cap = f"Computed from measurements.csv, test {test}."
+        else:
+            continue
+        if len(t):
+            out.append(ctx.doc.table(t.reset_index(drop=True), f"bench_{test}_summary", cap))
+        else:
+            out.append(note(f"No summary rows for test {test}.", "missing"))
+    return "".join(out)
+
+
+def _order(t: pd.DataFrame) -> pd.DataFrame:
+    """test, conditions, quantity, mean, std, n, then the rest; rows by quantity."""
+    first = ["test"] + [c for c in ALL_CONDITIONS if c in t.columns] + ["quantity", "mean",
+                                                                        "std", "n"]
+    cols = [c for c in first if c in t.columns] + [c for c in t.columns if c not in first]
+    t = t[cols]
+    if "quantity" in t.columns:
+        q = list(dict.fromkeys(t["quantity"]))
+        t = t.assign(_q=t["quantity"].map({k: i for i, k in enumerate(q)})) \
+            .sort_values("_q", kind="stable").drop(columns="_q")
+    return t
+
+
+def _summarise(m: pd.DataFrame, test: str) -> pd.DataFrame:
+    g = m[m["test"].astype(str) == test]
+    if "flags" in g.columns:
+        g = g[~_flagged(g["flags"])]
+    cols = [c for c in CONDITIONS.get(test, []) if c in g.columns]
+    rows = []
+    for q in TRUTH_COLUMNS.get(test, ()):
+        if q not in g.columns:
+            continue
+        groups = g.groupby(cols, dropna=False) if cols else [((), g)]
+        for key, gg in groups:
+            v = pd.to_numeric(gg[q], errors="coerce").dropna()
+            if not len(v):
+                continue
+            key = key if isinstance(key, tuple) else (key,)
+            row = {"test": test, **dict(zip(cols, key)), "quantity": q, "mean": v.mean(),
+                   "std": v.std(ddof=1) if len(v) > 1 else np.nan, "n": len(v)}
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _overlays(ctx: Ctx, m: pd.DataFrame, test: str, k: int = 2) -> str:
+    g = m[m["test"].astype(str) == test]
+    if not len(g):
+        return ""
+    ok = ~_flagged(g["flags"]) if "flags" in g.columns else pd.Series(True, index=g.index)
+    cols = [c for c in CONDITIONS.get(test, []) if c in g.columns]
+    order = list(g[ok].index) + list(g[~ok].index)
+    picked, seen = [], set()
+    for pass_ in (0, 1):  # first different conditions, then anything
+        for i in order:
+            if len(picked) >= k:
+                break
+            r = g.loc[i]
+            key = cond_label(r, cols)
+            if i in picked or (pass_ == 0 and key in seen):
+                continue
+            if ctx.art.exists(f"overlays/{r['run_id']}.png"):
+                picked.append(i)
+                seen.add(key)
+    if not picked:
+        ctx.absent.append(f"overlays/ for {test}")
+        return note(f"No overlay image for the {test} runs (overlays/&lt;run_id&gt;.png).",
+                    "missing")
+    figs = []
+    for i in picked:
+        r = g.loc[i]
+        rel = f"overlays/{r['run_id']}.png"
+        png, err = ctx.soft(ctx.art.png, rel)
+        if png is None:
+            figs.append(err)
+            continue
+        cap = f"{r['run_id']} ({cond_label(r, cols)}): what kg measure detected."
+        figs.append(figure(png, cap))
+    return '<div class="row">' + "".join(figs) + "</div>"
+
+
+# ================================================================ 3. calibration steps
+def _pick(d: dict, *keys, default=None):
+    for src in (d, d.get("inversion") if isinstance(d.get("inversion"), dict) else {}):
+        for k in keys:
+            if k in src and src[k] is not None:
+                return src[k]
+    return default
+
+
+def _float(v):
+    try:
+        f = float(v)
+        return f if math.isfinite(f) else None
+    except (TypeError, ValueError):
+        return None
+
+
+def calibration(ctx: Ctx) -> str:
+    a = ctx.art
+    steps = a.steps()
+    if not steps and not a.exists("calibration.json"):
+        raise Missing(["calibration.json", "steps/<step>/"], "kg calibrate")
+    cal, err = ctx.soft(a.json, "calibration.json")
+    out = [err]
+    info = {}
+    if cal is not None:
+        for s in cal.get("steps", []) or []:
+            if isinstance(s, dict) and isinstance(s.get("name"), str):
+                info[s["name"]] = s
+    if not steps:
+        return "".join(out) + note("calibration.json lists no steps and there is no steps/ "
+                                   "folder.", "missing")
+    for i, name in enumerate(steps, 1):
+        out.append(ctx.h3(f"step-{name}", f"Step {i}: {name}"))
+        out.append(_step(ctx, name, info.get(name, {})))
+    return "".join(out)
+
+
+def _step(ctx: Ctx, name: str, info: dict) -> str:
+    a = ctx.art
+    base = f"steps/{name}"
+    out = []
+    desc = [f"{k}: {fmt(v)}" for k, v in info.items()
+            if k not in ("name",) and isinstance(v, (str, int, float, list))]
+    if desc:
+        out.append(f'<p class="meta">{esc("; ".join(desc))}</p>')
+    design, e1 = ctx.soft(a.csv, f"{base}/design.csv", ())
+    fit, e2 = ctx.soft(a.json, f"{base}/fit.json")
+    anova, e3 = ctx.soft(a.csv, f"{base}/anova.csv")
+    opt, e4 = ctx.soft(a.json, f"{base}/optimum.json")
+    out += [e1]
+    found = [n for n, v in (("design.csv", design), ("fit.json", fit), ("anova.csv", anova),
+                            ("optimum.json", opt)) if v is not None]
+    drew = False
+    if design is not None:
+        out.append("<h4>Design</h4>")
+        out.append(ctx.doc.table(design, f"step_{name}_design",
+                                 f"{base}/design.csv: the simulated runs of this step."))
+    out.append(e2)
+    factors: list[str] = []
+    if fit is not None:
+        out.append("<h4>Fit</h4>")
+        factors = fit.get("factors") or []
+        x = _pick(fit, "parameter", "x", "factor")
+        if not factors and isinstance(x, str):
+            factors = [x]
+        if not factors and design is not None:
+            factors = [design.columns[0]]
+        y = _pick(fit, "response", "y")
+        if y is None and design is not None:
+            num = [c for c in design.columns if c not in factors
+                   and pd.api.types.is_numeric_dtype(design[c])]
+            y = num[-1] if num else None
+        eq = _pick(fit, "equation", "formula", default="")
+        r2 = _float(_pick(fit, "r2", "R2", "r_squared", "rsquared"))
+        r2a = _float(_pick(fit, "r2_adj", "adj_r2", "rsquared_adj"))
+        meas = _float(_pick(fit, "measured", "measured_value", "target", "bench"))
+        meas_u = _float(_pick(fit, "measured_u", "measured_uncertainty"))
+        inv = _float(_pick(fit, "inverted", "inverted_value", "value", "calibrated"))
+        inv_u = _float(_pick(fit, "inverted_u", "inverted_uncertainty", "uncertainty"))
+        facts = []
+        if eq:
+            facts.append(f"<b>Equation</b>: <code>{esc(eq)}</code>")
+        if r2 is not None:
+            facts.append(f"<b>R²</b> = {r2:.4f}" + (f", adjusted R² = {r2a:.4f}" if r2a else ""))
+        if meas is not None:
+            facts.append(f"<b>bench value</b> {esc(y or '')} = {meas:.4g}"
+                         + (f" ± {meas_u:.2g}" if meas_u else ""))
+        if inv is not None:
+            facts.append(f"<b>inverted</b> {esc(factors[0] if factors else '')} = {inv:.4g}"
+                         + (f" ± {inv_u:.2g}" if inv_u else ""))
+        out.append("<p>" + "<br>".join(facts) + "</p>")
+        coefs = fit.get("coefficients")
+        if isinstance(coefs, dict) and coefs:
+            ct = pd.DataFrame({"term": list(coefs), "coefficient": [
+                _float(v) if not isinstance(v, dict) else _float(v.get("value"))
+                for v in coefs.values()]})
+            out.append(ctx.doc.table(ct, f"step_{name}_coefficients",
+                                     f"{base}/fit.json: fitted coefficients"
+                                     f" ({fit.get('units', 'actual')} units)."))
+            coefs = dict(zip(ct["term"], ct["coefficient"]))
+        f = F.polynomial(coefs, factors) if coefs is not None and factors else None
+        if coefs is not None and f is None:
+            out.append(note(f"{base}/fit.json: the coefficient names could not be read as "
+                            "polynomial terms, so the curve is not drawn.", "missing"))
+        if len(factors) == 1 and design is not None and y in design.columns \
+                and factors[0] in design.columns:
+            out.append(_png(ctx, F.fit_figure(design, factors[0], y, f, measured=meas,
+                                              inverted=inv, inverted_u=inv_u, equation=eq,
+                                              r2=r2, title=name),
+                            f"{name}: simulated {y} against {factors[0]}, the fit and the "
+                            "inversion at the bench value (as the paper's Figs. 6 to 8)."))
+            drew = True
+        elif len(factors) == 1 and design is not None:
+            out.append(note(f"design.csv has no column {factors[0]!r} or {y!r}; the fit "
+                            "plot is not drawn.", "missing"))
+    out.append(e3)
+    if anova is not None:
+        out.append("<h4>ANOVA</h4>")
+        out.append(ctx.doc.table(anova, f"step_{name}_anova",
+                                 f"{base}/anova.csv (as the paper's Table 8)."))
+    out.append(e4)
+    optimum = {}
+    if opt is not None:
+        optimum = _optimum_values(opt, factors)
+        resp = _pick(opt, "response", "predicted", "value")
+        ot = pd.DataFrame({"parameter": list(optimum), "optimum": list(optimum.values())})
+        out.append("<h4>Optimum</h4>")
+        out.append(ctx.doc.table(ot, f"step_{name}_optimum", f"{base}/optimum.json"
+                                 + (f"; predicted response {fmt(_float(resp))}"
+                                    if _float(resp) is not None else "") + "."))
+    if fit is not None and len(factors) >= 2:
+        coefs = fit.get("coefficients")
+        f = F.polynomial(coefs, factors) if isinstance(coefs, dict) else None
+        bounds = _bounds(fit, opt, design, factors)
+        if f is not None and bounds is not None:
+            out.append(_png(ctx, F.contour_figure(f, factors, bounds, optimum,
+                                                  _pick(fit, "response", "y", default="response")),
+                            f"{name}: response-surface contours from the fitted coefficients, "
+                            "the other factor at its optimum; star: the optimum (as the paper's "
+                            "Fig. 13)."))
+            drew = True
+        elif bounds is None:
+            out.append(note("No factor bounds (fit.json 'bounds', optimum.json 'bounds' or the "
+                            "factor columns of design.csv): contours not drawn.", "missing"))
+    pngs = sorted(p for p in (a.root / base).glob("*.png")) if (a.root / base).is_dir() else []
+    if pngs and not drew:
+        figs = []
+        for p in pngs:
+            png, err = ctx.soft(a.png, f"{base}/{p.name}", 900)
+            figs.append(err if png is None else figure(png, f"{base}/{p.name}"))
+        out.append('<div class="row">' + "".join(figs) + "</div>")
+    elif pngs:
+        out.append('<p class="meta">Figures written by the step: ' + ", ".join(
+            f"<code>{esc(base)}/{esc(p.name)}</code>" for p in pngs) + "</p>")
+    if not found and not pngs:
+        out.append(note(f"{base}/ holds none of design.csv, fit.json, anova.csv, "
+                        "optimum.json.", "missing"))
+    return "".join(out)
+
+
+def _optimum_values(opt: dict, factors: list[str]) -> dict:
+    for k in ("parameters", "optimum", "x", "point"):
+        v = opt.get(k)
+        if isinstance(v, dict):
+            return {n: _float(x) for n, x in v.items() if _float(x) is not None}
+    return {n: _float(v) for n, v in opt.items()
+            if _float(v) is not None and (not factors or n in factors)}
+
+
+def _bounds(fit, opt, design, factors):
+    for src in (fit, opt or {}):
+        b = src.get("bounds")
+        if isinstance(b, dict) and all(n in b for n in factors):
+            return {n: (float(b[n][0]), float(b[n][1])) for n in factors}
+    if design is not None and all(n in design.columns for n in factors):
+        return {n: (float(design[n].min()), float(design[n].max())) for n in factors}
+    return None
+
+
+# ================================================================ 4. verification
+def verification(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("verification.csv") and not a.exists("trajectories.csv"):
+        raise Missing(["verification.csv", "trajectories.csv"], "kg calibrate")
+    out = []
+    v, err = ctx.soft(a.csv, "verification.csv")
+    out.append(err)
+    if v is not None:
+        v = v.copy()
+        b = pd.to_numeric(v["bench"], errors="coerce")
+        sim = pd.to_numeric(v["simulation"], errors="coerce")
+        v["recomputed_pct"] = 100 * (sim - b).abs() / b.abs()
+        if "rel_error_pct" not in v.columns:
+            v["rel_error_pct"] = v.pop("recomputed_pct")
+            out.append(note("verification.csv has no rel_error_pct column: computed as "
+                            "100 |simulation - bench| / |bench|.", "missing"))
+        out.append(ctx.doc.table(v, "verification", "Bench against simulation at the "
+                                 "calibrated parameters (as the paper's Table 9); recomputed_pct"
+                                 " = 100 |simulation - bench| / bench, as a check."))
+    elif not err:
+        ctx.absent.append("verification.csv")
+    t, err = ctx.soft(a.csv, "trajectories.csv")
+    out.append(err)
+    if t is not None:
+        out.append(_trajectories(ctx, t))
+    elif not err:
+        ctx.absent.append("trajectories.csv")
+    return "".join(out)
+
+
+def _trajectories(ctx: Ctx, t: pd.DataFrame) -> str:
+    out = []
+    t = t.copy()
+    m = None
+    if ctx.art.exists("measurements.csv"):
+        try:
+            m = ctx.art.csv("measurements.csv")
+        except ArtifactError:
+            m = None
+    if "test" not in t.columns and m is not None:
+        t = t.merge(m[["run_id", "test"]].drop_duplicates("run_id"), on="run_id", how="left")
+    throws = t[t["test"].astype(str) == "throw"] if "test" in t.columns else t
+    ycol = "y_mm" if "y_mm" in t.columns else ("height_mm" if "height_mm" in t.columns else None)
+    if len(throws) and ycol is not None:
+        if "rpm" not in throws.columns and m is not None and "rpm" in m.columns:
+            throws = throws.merge(m[["run_id", "rpm"]].drop_duplicates("run_id"), on="run_id",
+                                  how="left")
+        group = "rpm" if "rpm" in throws.columns and throws["rpm"].notna().any() else None
+        out.append(ctx.h3("verification-throw-trajectories", "Throw trajectories"))
+        out.append(_png(ctx, F.trajectory_figure(throws, group, ycol),
+                        "Throw trajectories: lab points (open circles) against simulated "
+                        "flights (lines) at each plate speed (as the paper's Fig. 14)."))
+    if "test" in t.columns and "height_mm" in t.columns and "t_s" in t.columns:
+        bo = t[t["test"].astype(str) == "bounce"]
+        if len(bo):
+            out.append(ctx.h3("verification-bounce-series", "Bounce height-time series"))
+            out.append(_png(ctx, _bounce_figure(bo), "Bounce: height of the stalk's centroid "
+                            "against time, lab and simulation."))
+    return "".join(out)
+
+
+def _bounce_figure(bo: pd.DataFrame):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.2, 3.6))
+    src = bo["source"].astype(str) if "source" in bo.columns else pd.Series("lab", bo.index)
+    colors = {"lab": "#1f5fa8", "sim": "#c0392b"}
+    for s in dict.fromkeys(src):
+        ids = list(dict.fromkeys(bo.loc[src == s, "run_id"]))[:4]
+        for j, rid in enumerate(ids):
+            r = bo[bo["run_id"] == rid].sort_values("t_s")
+            ax.plot(r["t_s"], r["height_mm"], "-" if s == "sim" else ".",
+                    color=colors.get(s, "#555"), lw=1.2, ms=3, alpha=0.85,
+                    label=s if j == 0 else None)
+    ax.set_xlabel(F.label("t_s", "time"))
+    ax.set_ylabel(F.label("height_mm", "height of centroid"))
+    F._style(ax)
+    ax.legend(fontsize=8, frameon=False)
+    return fig
+
+
+# ================================================================ 5. final parameters
+def parameters(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("calibration.json"):
+        raise Missing(["calibration.json"], "kg calibrate")
+    cal = a.json("calibration.json")
+    params = cal.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise ArtifactError("calibration.json", "no 'parameters' object "
+                            "({name: {value, uncertainty, interval, pinned_by_data}})")
+    truth, err = ctx.soft(a.json, "truth_params.json")
+    tv = _truth_values(truth) if truth is not None else {}
+    rows = []
+    for n, p in params.items():
+        p = p if isinstance(p, dict) else {"value": p}
+        iv = p.get("interval") or [None, None]
+        if not isinstance(iv, (list, tuple)) or len(iv) != 2:
+            raise ArtifactError("calibration.json", f"parameter {n!r}: 'interval' must be "
+                                f"[low, high], found {iv!r}")
+        row = {"parameter": n, "value": _float(p.get("value")),
+               "uncertainty": _float(p.get("uncertainty")),
+               "interval_low": _float(iv[0]), "interval_high": _float(iv[1]),
+               "pinned_by_data": p.get("pinned_by_data")}
+        if tv:
+            t = tv.get(n)
+            row["truth"] = t
+            row["value_minus_truth"] = None if t is None or row["value"] is None \
+                else row["value"] - t
+            lo, hi = row["interval_low"], row["interval_high"]
+            row["truth_in_interval"] = (None if t is None or lo is None or hi is None
+                                        else bool(lo <= t <= hi))
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    out = [err]
+    if truth is None and not err:
+        out.append('<p class="meta">No truth_params.json: the lab is not synthetic, so there '
+                   "is no truth to show beside the calibrated values.</p>")
+    out.append(ctx.doc.table(df, "parameters", "calibration.json: the calibrated parameters "
+                             "(one standard uncertainty; interval as calibration.json gives it)"
+                             + ("; truth from truth_params.json." if tv else ".")))
+    nan = float("nan")
+    fig = F.parameters_figure(
+        list(df["parameter"]), df["value"].astype(float).fillna(nan),
+        [x if x is not None else (v - u if v is not None and u is not None else nan)
+         for x, v, u in zip(df["interval_low"], df["value"], df["uncertainty"])],
+        [x if x is not None else (v + u if v is not None and u is not None else nan)
+         for x, v, u in zip(df["interval_high"], df["value"], df["uncertainty"])], tv)
+    out.append(_png(ctx, fig, "Calibrated parameters with their intervals"
+                    + (" and the truth (crosses)." if tv else ".")))
+    return "".join(out)
+
+
+def _truth_values(truth: dict) -> dict:
+    t = truth.get("parameters", truth) if isinstance(truth.get("parameters"), dict) else truth
+    out = {}
+    for k, v in t.items():
+        if isinstance(v, dict):
+            v = v.get("value")
+        if _float(v) is not None:
+            out[k] = _float(v)
+    return out
+
+
+# ================================================================ 6. comparison
+def comparison(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("compare.csv") and not a.exists("trends.csv"):
+        raise Missing(["compare.csv", "trends.csv"], "kg compare")
+    out = []
+    c, err = ctx.soft(a.csv, "compare.csv")
+    out.append(err)
+    if c is not None:
+        flag = "flag" if "flag" in c.columns else None
+        nflag = int(c["flag"].map(F._truthy).sum()) if flag else 0
+        out.append(f"<p>{len(c)} measured quantities beside the model's predictions; "
+                   f"<b>{nflag}</b> differ by more than their uncertainties allow "
+                   "(highlighted).</p>")
+        out.append(ctx.doc.table(c, "compare", "compare.csv: measured mean and uncertainty, "
+                                 "prediction and its uncertainty, error = predicted - measured,"
+                                 " rel_error = error / measured (fraction).", flag_col=flag))
+        out.append(_png(ctx, F.parity_figure(c), "Parity plot: predicted against measured, "
+                        "bars are one standard uncertainty; red points are flagged."))
+        conds = pd.DataFrame([parse_condition(k) for k in c.get("condition", pd.Series(
+            "", index=c.index))], index=c.index)
+        for k in ALL_CONDITIONS:
+            if k in c.columns and k not in conds.columns:
+                conds[k] = c[k]
+        if "rel_error_pct" in c.columns:
+            rel = pd.to_numeric(c["rel_error_pct"], errors="coerce")
+        elif "rel_error" in c.columns:
+            rel = 100 * pd.to_numeric(c["rel_error"], errors="coerce")
+        else:
+            rel = 100 * (pd.to_numeric(c["predicted"], errors="coerce")
+                         - pd.to_numeric(c["measured_mean"], errors="coerce")) \
+                / pd.to_numeric(c["measured_mean"], errors="coerce")
+        cols = [k for k in conds.columns if conds[k].notna().any()]
+        if cols:
+            out.append(_png(ctx, F.residual_figure(pd.concat([c[["quantity"]], conds], axis=1),
+                                                   cols, rel),
+                            "Relative error (model - lab) against each condition."))
+    elif not err:
+        ctx.absent.append("compare.csv")
+    tr, err = ctx.soft(a.csv, "trends.csv")
+    out.append(err)
+    if tr is not None:
+        out.append(ctx.h3("comparison-trends", "Residual trends"))
+        sig = tr["significant"].map(F._truthy) if "significant" in tr.columns else None
+        items = []
+        for i, r in tr.iterrows():
+            strong = sig is not None and sig[i]
+            s = esc(r["statement"])
+            items.append(f"<li>{'<b>' + s + '</b>' if strong else s}</li>")
+        out.append('<ul class="statements">' + "".join(items) + "</ul>")
+        out.append(ctx.doc.table(tr, "trends", "trends.csv: residuals regressed on each "
+                                 "condition (slope, p-value).",
+                                 flag_col="significant" if sig is not None else None))
+    elif not err:
+        ctx.absent.append("trends.csv")
+    return "".join(out)
+
+
+# ================================================================ 7. diagnosis
+def diagnosis(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("diagnosis.json") and not a.exists("ledger.csv"):
+        raise Missing(["diagnosis.json", "ledger.csv"], "kg diagnose")
+    out = []
+    d, err = ctx.soft(a.json, "diagnosis.json")
+    out.append(err)
+    if d is not None:
+        verdict = d.get("verdict") or "(diagnosis.json has no verdict)"
+        me = d.get("missing_effect")
+        out.append(f'<div class="verdict"><b>Verdict.</b> {esc(verdict)}<br>'
+                   f"<b>Missing effect:</b> {esc(me) if me else 'none reported'}</div>")
+        ranked = d.get("ranked") or []
+        if not isinstance(ranked, list):
+            raise ArtifactError("diagnosis.json", "'ranked' must be a list of objects")
+        rows = []
+        for i, r in enumerate(ranked, 1):
+            if not isinstance(r, dict):
+                raise ArtifactError("diagnosis.json", f"ranked[{i - 1}] is not an object")
+            p = r.get("parameters")
+            ps = ", ".join(f"{k}={fmt(v)}" for k, v in p.items()) if isinstance(p, dict) \
+                else fmt(p)
+            eb, ea = _float(r.get("error_before")), _float(r.get("error_after"))
+            rows.append({"rank": i, "effect": r.get("effect"), "parameters": ps,
+                         "error_before_pct": None if eb is None else 100 * eb,
+                         "error_after_pct": None if ea is None else 100 * ea,
+                         "removed_pct": None if not eb or ea is None else 100 * (1 - ea / eb),
+                         "delta_bic": _float(r.get("delta_bic")),
+                         "p_value": _float(r.get("p_value"))})
+        if rows:
+            out.append(ctx.doc.table(pd.DataFrame(rows), "diagnosis_ranked",
+                                     "diagnosis.json: candidate effects, best first; errors are "
+                                     "RMS relative errors of the failing observables (%), "
+                                     "delta_bic < 0 favours the effect."))
+        else:
+            out.append(note("diagnosis.json ranks no candidate effect.", "missing"))
+    elif not err:
+        ctx.absent.append("diagnosis.json")
+    led, err = ctx.soft(a.csv, "ledger.csv")
+    out.append(err)
+    if led is not None:
+        out.append(ctx.h3("diagnosis-ledger", "Ledger of model versions"))
+        err_pct = 100 * pd.to_numeric(led["error"], errors="coerce")
+        out.append(_png(ctx, F.ledger_figure(led.assign(error=err_pct), "RMS relative, %"),
+                        "Error per model version against this lab folder: thin lines per "
+                        "test, bold the mean over all tests and conditions."))
+        summ = led.assign(error_pct=err_pct).groupby("version", sort=False).agg(
+            **({"effects": ("effects", "first")} if "effects" in led.columns else {}),
+            mean_error_pct=("error_pct", "mean"), rows=("error_pct", "size")).reset_index()
+        out.append(ctx.doc.table(summ, "ledger_versions", "ledger.csv: mean error per model "
+                                 "version (the full ledger is ledger.csv itself)."))
+    elif not err:
+        ctx.absent.append("ledger.csv")
+    return "".join(out)
+
+
+# ================================================================ 8. provenance
+def provenance(ctx: Ctx) -> str:
+    a = ctx.art
+    if not a.exists("provenance.json"):
+        raise Missing(["provenance.json"], "kg measure / calibrate / compare / diagnose")
+    p = a.json("provenance.json")
+    out = []
+    scal = {k: v for k, v in p.items() if not isinstance(v, (dict, list))}
+    if scal:
+        out.append(ctx.doc.table(pd.DataFrame({"item": list(scal),
+                                               "value": [fmt(v) for v in scal.values()]}),
+                                 "provenance", "provenance.json"))
+    for k, v in p.items():
+        if isinstance(v, dict):
+            out.append(f"<h4>{esc(k)}</h4>")
+            out.append(ctx.doc.table(pd.DataFrame({
+                "key": list(v), "value": [fmt(x) if not isinstance(x, dict) else
+                                          "; ".join(f"{a}={fmt(b)}" for a, b in x.items())
+                                          for x in v.values()]}),
+                f"provenance_{k}", f"provenance.json: {k}"))
+        elif isinstance(v, list):
+            out.append(f"<h4>{esc(k)}</h4>")
+            if v and all(isinstance(x, dict) for x in v):
+                out.append(ctx.doc.table(pd.DataFrame(v), f"provenance_{k}",
+                                         f"provenance.json: {k}"))
+            else:
+                out.append("<p>" + esc(", ".join(fmt(x) for x in v)) + "</p>")
+    return "".join(out)
+
+
+SECTIONS = (
+    ("lab", "Lab folder summary", lab_summary),
+    ("bench", "Bench tests: detections and measured values", bench),
+    ("calibration", "Calibration steps", calibration),
+    ("verification", "Verification: bench against simulation", verification),
+    ("parameters", "Calibrated parameters", parameters),
+    ("comparison", "Model against measurement", comparison),
+    ("diagnosis", "Diagnosis: the missing effect", diagnosis),
+    ("provenance", "Provenance", provenance),
+)

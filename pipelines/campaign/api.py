@@ -1,0 +1,161 @@
+"""``run_campaign``: lab summary + simulator + campaign file -> ``calibration.json``."""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import re
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from pipelines import __version__
+
+from .config import load_campaign
+from .lab import LabSummary
+from .runner import Runner
+from .spec import RunSpec, as_simulator
+from .store import ResultStore
+
+STORE_NAME = "runs.sqlite"
+SCREEN_SEED_OFFSET = 9000
+
+
+def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict, tables: dict):
+    """Before the campaign: for each ``rsm`` step (several parameters, one test), a small
+    screening design over its factors (``identifiability.screening_design``), run, and
+    ``identifiability.analyze_identifiability`` with the lab's uncertainty as the noise.
+    Returns (warnings, {parameter: flagged}, run keys)."""
+    from pipelines import identifiability as idf
+    warnings, flags, keys = [], {}, set()
+    cfg = camp.raw.get("identifiability", {})
+    if not cfg.get("enabled", True):
+        return warnings, flags, keys
+    bounds = camp.bounds()
+    for i, step in enumerate(camp.steps, start=1):
+        if step["kind"] != "rsm":
+            continue
+        factors = list(step["factors"])
+        design = idf.screening_design({f: bounds[f] for f in factors}, cfg.get("n"),
+                                      seed=camp.seed)
+        cond = dict(step.get("conditions", {}))
+        specs = [RunSpec(step["test"], cond, {**camp.start(), **{f: float(r[f]) for f in factors}},
+                         camp.seed + SCREEN_SEED_OFFSET + j, options)
+                 for j, r in enumerate(design.to_dict("records"))]
+        res = runner.run(specs, desc=f"screen {step['name']}")
+        keys.update(runner.sim.key(s) for s in specs)
+        obs = step["observable"]
+        design[obs] = [r.get(obs, math.nan) if r.get("_status") == "ok" else math.nan
+                       for r in res]
+        design = design[design[obs].notna()]
+        lab_v = lab.find(step["test"], obs, cond, required=False)
+        noise = {obs: lab_v.u} if lab_v is not None and lab_v.u > 0 else None
+        ident = idf.analyze_identifiability(design, factors, [obs],
+                                            bounds={f: bounds[f] for f in factors}, noise=noise)
+        tables[f"{i}_{step['name']}_screening"] = design
+        tables[f"{i}_{step['name']}_sensitivity"] = ident.jacobian.reset_index(
+            names="observable")
+        for w in ident.warnings:
+            warnings.append(f"identifiability ({step['name']}): {w}")
+            for f in factors:
+                if re.search(rf"\b{re.escape(f)}\b", w):
+                    flags[f] = True
+    return warnings, flags, keys
+
+
+def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler=None,
+                 quick: bool = False, *, workers: int | None = None, progress: bool = True,
+                 calibrators: list[str] | None = None, options: dict | None = None):
+    """Run a calibration campaign and write ``OUT/calibration.json``, the tables, the store.
+
+    Parameters
+    ----------
+    lab_summary : DataFrame, CSV path or LabSummary
+        Measured means (columns test, observable, condition, mean, std, n[, u_instr]).
+    simulator : Simulator or callable ``RunSpec -> dict``
+        The virtual bench tests (picklable for worker processes and Dask).
+    campaign : path, dict, Campaign or None
+        The campaign file (None: the paper's, ``pipelines/data/campaign_paper.toml``).
+    out_dir : path
+        Output folder; its ``runs.sqlite`` makes a rerun resume.
+    scheduler : None, ``"tcp://host:port"`` or a ``distributed.Client``
+        None runs in local processes (``workers``, default one per core; 0: in this process).
+    quick : bool
+        Apply the campaign's ``[quick]`` overrides; the runs get ``options["quick"] = True``.
+    calibrators : list, optional
+        ``["sequential"]``, ``["joint"]`` or both (default: the campaign's ``calibrators``);
+        the first one's values go to ``calibration.json``'s ``parameters``.
+
+    Returns
+    -------
+    CalibrationResult
+    """
+    from pipelines.calibrate.joint import calibrate_joint
+    from pipelines.calibrate.result import write_calibration_json, write_tables
+    from pipelines.calibrate.sequential import calibrate_sequential
+
+    t0 = time.perf_counter()
+    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    lab = LabSummary.coerce(lab_summary)
+    camp = load_campaign(campaign, quick=quick)
+    sim = as_simulator(simulator)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    opts = dict(options or {})
+    if quick:
+        opts["quick"] = True
+    which = list(calibrators or camp.calibrators)
+    bad = [c for c in which if c not in ("sequential", "joint")]
+    if bad or not which:
+        from kgvision.errors import UserError
+        raise UserError(f"{camp.source}: calibrators must be 'sequential' and/or 'joint', "
+                        f"got {which}")
+    lab.to_frame().to_csv(out / "lab_summary.csv", index=False)
+    with ResultStore(out / STORE_NAME, session=started) as store, \
+            Runner(sim, store, scheduler=scheduler, workers=workers, progress=progress) as runner:
+        tables: dict = {}
+        warn, flags, screen_keys = screen_identifiability(lab, runner, camp, opts, tables)
+        results = {}
+        for c in which:
+            if c == "sequential":
+                r = calibrate_sequential(lab, runner, camp, opts, ident_flags=flags)
+            else:
+                r = calibrate_joint(lab, runner, camp, opts)
+            r.warnings[:0] = warn
+            results[c] = r
+        stats = runner.stats
+    main = results[which[0]]
+    main.others = {c: r for c, r in results.items() if c != which[0]}
+    for r in results.values():
+        tables.update(r.tables)
+    if len(results) > 1:
+        rows = []
+        for n in main.parameters:
+            row = {"parameter": n}
+            for c, r in results.items():
+                p = r.parameters[n]
+                row.update({f"{c}_value": p.value, f"{c}_uncertainty": p.uncertainty,
+                            f"{c}_pinned": p.pinned_by_data})
+            rows.append(row)
+        rows.append({"parameter": "n_simulations",
+                     **{f"{c}_value": r.n_simulations for c, r in results.items()}})
+        tables["calibrator_comparison"] = pd.DataFrame(rows)
+    main.tables = tables
+    write_tables(tables, out / "tables")
+    main.provenance = {
+        "campaign_file": camp.source, "campaign_sha256": camp.sha256, "campaign": camp.name,
+        "quick": quick, "base_seed": camp.seed,
+        "seeds": "design repeat r: base+r; confirmation: base+1000+r; joint: base+5000+i; "
+                 "screening: base+9000+i",
+        "simulator_version": sim.version, "effects": list(sim.effects),
+        "run_options": opts, "scheduler": None if scheduler is None else str(scheduler),
+        "n_simulations": {c: r.n_simulations for c, r in results.items()}
+        | {"screening": len(screen_keys)},
+        "n_simulated_this_session": stats.simulated, "n_reused_from_store": stats.reused,
+        "n_failed": stats.failed, "run_time_s": round(time.perf_counter() - t0, 3),
+        "started_at": started, "kgcal_version": __version__, "store": str(out / STORE_NAME),
+        "calibrators": which}
+    for r in main.others.values():
+        r.provenance = main.provenance
+    write_calibration_json(main, out / "calibration.json")
+    return main

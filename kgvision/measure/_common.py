@@ -80,7 +80,8 @@ def robust_line(x: np.ndarray, y: np.ndarray, k: float = 2.5):
     """
     x = np.asarray(x, float)
     y = np.asarray(y, float)
-    b, a, _, _ = stats.theilslopes(y, x)
+    sub = slice(None, None, max(len(x) // 150, 1))   # Theil-Sen is O(n^2): a start only
+    b, a, _, _ = stats.theilslopes(y[sub], x[sub])
     inl = np.ones(len(x), bool)
     se = math.nan
     for _ in range(3):

@@ -1,0 +1,23 @@
+"""kgvision.measure: pure functions from arrays (frames, photos, tracks) to measurement records.
+
+A trial that cannot be measured gives a falsy ``MeasurementFailure`` with the reason, never an
+exception.
+
+* ``find_grid_scale(image, grid_mm) -> GridScale``: coordinate-paper pitch, rotation, mm/px;
+* bounce: ``background_model(samples)``, ``track_frames(frames, bg) -> Track``,
+  ``analyse_track(track, fps, mm_per_px, ...) -> BounceRecord``, ``measure_bounce(...)``;
+* pile: ``measure_pile(image) -> PileRecord``;
+* throw: ``detect_in_frames``, ``link``, ``detect_in_photo``, ``measure_throw(points_px, ...)``;
+* slope: ``slope_from_angle(angle_deg)``, ``measure_slope_video(frames, fps) -> SlopeRecord``.
+"""
+from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_track,
+                                     background_model, measure_bounce, track_frames)
+from kgvision.measure.pile import measure_pile
+from kgvision.measure.scale import GridScale, find_grid_scale
+from kgvision.measure.slope import measure_slope_video, slope_from_angle
+from kgvision.measure.throw import detect_in_frames, detect_in_photo, link, measure_throw
+
+__all__ = ["Background", "BounceTracker", "Track", "analyse_track", "background_model",
+           "measure_bounce", "track_frames", "measure_pile", "GridScale", "find_grid_scale",
+           "measure_slope_video", "slope_from_angle", "detect_in_frames", "detect_in_photo",
+           "link", "measure_throw"]

@@ -1,0 +1,201 @@
+"""Throw: stalk trajectory from frames or one multi-exposure photo; distance to the landing level.
+
+* frames: background subtraction (median of the frames), the largest moving blob per frame,
+  linked into one trajectory by nearest neighbour to the constant-velocity prediction
+  (the predict-then-associate step of Crocker & Grier 1996 / trackpy's linking);
+* one photo: the stalk images are the connected components of the flattened, binarized photo,
+  ordered along the path (by x, the direction of travel).
+
+Points go to lab coordinates (mm, y up, origin at the outlet). The paper's trajectory model is a
+quadratic polynomial y(x); the distance is where it crosses the landing level. With frame times a
+ballistic least-squares fit x = x0 + vx t, y = y0 + vy t - g t^2 / 2 (scipy.optimize.least_squares)
+gives the launch speed and angle at the outlet (where the fitted path passes x = 0).
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from scipy import optimize
+
+from kgvision.errors import MeasurementFailure
+from kgvision.measure._common import object_mask
+from kgvision.records import ThrowRecord
+
+G_MPS2 = 9.80665
+
+
+def _blobs(mask: np.ndarray, weight: np.ndarray, min_area: int):
+    n, lab, st, cen = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    out = []
+    for k in range(1, n):
+        if st[k, cv2.CC_STAT_AREA] < min_area:
+            continue
+        x0, y0, w, h = st[k, :4]
+        sub = (lab[y0:y0 + h, x0:x0 + w] == k) * weight[y0:y0 + h, x0:x0 + w]
+        m = cv2.moments(sub.astype(np.float32))
+        if m["m00"] <= 0:
+            continue
+        out.append((x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"],
+                    float(st[k, cv2.CC_STAT_AREA]), (int(x0), int(y0), int(w), int(h))))
+    return out
+
+
+def detect_in_frames(frames, background: np.ndarray, threshold: float, min_area: int = 10):
+    """Per frame: every blob (x, y, area, bbox) differing from the background (streamed)."""
+    kernel = np.ones((3, 3), np.uint8)
+    for f in frames:
+        d = cv2.absdiff(f, background)
+        m = cv2.morphologyEx((d > threshold).astype(np.uint8), cv2.MORPH_OPEN, kernel)
+        yield _blobs(m, d.astype(np.float32), min_area)
+
+
+def link(detections, max_jump: float = 80.0):
+    """Link per-frame blobs into one trajectory: (frame, x, y) for the stalk.
+
+    The first frame with a blob starts the track (largest blob); afterwards the blob nearest to
+    the constant-velocity prediction within ``max_jump`` px is taken.
+    """
+    pts = []
+    vel = None
+    for i, blobs in enumerate(detections):
+        if not blobs:
+            continue
+        if not pts:
+            b = max(blobs, key=lambda b: b[2])
+            pts.append((i, b[0], b[1]))
+            continue
+        fi, xi, yi = pts[-1]
+        gap = i - fi
+        px, py = (xi + vel[0] * gap, yi + vel[1] * gap) if vel is not None else (xi, yi)
+        d = [math.hypot(b[0] - px, b[1] - py) for b in blobs]
+        j = int(np.argmin(d))
+        lim = max_jump * gap if vel is None else max_jump
+        if d[j] > lim:
+            continue
+        b = blobs[j]
+        vel = ((b[0] - xi) / gap, (b[1] - yi) / gap)
+        pts.append((i, b[0], b[1]))
+    return np.array(pts, float).reshape(-1, 3)
+
+
+def detect_in_photo(image: np.ndarray, min_area: int = 10, exclude_below_px: float | None = None):
+    """Stalk images in one multi-exposure photo: (x, y) px ordered along the path."""
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    mask, c, _thr = object_mask(gray)
+    blobs = _blobs(mask, np.clip(c, 0, None), min_area)
+    if exclude_below_px is not None:
+        blobs = [b for b in blobs if b[1] < exclude_below_px]
+    if not blobs:
+        return np.zeros((0, 2))
+    areas = np.array([b[2] for b in blobs])
+    med = np.median(areas)
+    # stalk images have similar areas; the chamber, floor or merged clutter are far larger
+    keep = [b for b, a in zip(blobs, areas) if 0.3 * med <= a <= 3.0 * med]
+    keep.sort(key=lambda b: b[0])
+    return np.array([(b[0], b[1]) for b in keep], float).reshape(-1, 2)
+
+
+def _ballistic(p, t):
+    x0, y0, vx, vy, g = p
+    return x0 + vx * t, y0 + vy * t - 0.5 * g * t * t
+
+
+def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[float, float],
+                  floor_y_px: float, t_s: np.ndarray | None = None, run_id: str = "",
+                  conditions: dict | None = None, provenance: dict | None = None,
+                  px_sigma: float = 0.5) -> ThrowRecord | MeasurementFailure:
+    """Distance (mm) from the outlet to where the quadratic fit y(x) crosses the landing level;
+    with frame times also launch speed (m/s) and angle (deg) from a ballistic fit."""
+    pts = np.asarray(points_px, float)
+    if len(pts) < 4:
+        return MeasurementFailure(f"only {len(pts)} stalk positions found (need 4 to fit the "
+                                  "trajectory)", run_id)
+    s = mm_per_px
+    x = (pts[:, 0] - outlet_px[0]) * s
+    y = (outlet_px[1] - pts[:, 1]) * s
+    y_floor = (outlet_px[1] - floor_y_px) * s
+    direction = 1.0 if x[-1] >= x[0] else -1.0
+    coef, cov = np.polyfit(x, y, 2, cov="unscaled") if len(x) > 3 else (None, None)
+    r = y - np.polyval(coef, x)
+    dof = max(len(x) - 3, 1)
+    s2 = max(float(r @ r) / dof, (px_sigma * s) ** 2)
+    cov = cov * s2
+
+    def crossing(c):
+        c2 = np.array(c, float).copy()
+        c2[-1] -= y_floor
+        roots = np.roots(c2)
+        roots = roots[np.isreal(roots)].real
+        roots = roots[roots * direction > 0] if np.any(roots * direction > 0) else roots
+        if len(roots) == 0:
+            return math.nan
+        # the crossing on the way down: beyond the last points in the direction of travel
+        return float(roots[np.argmax(roots * direction)])
+
+    xd = crossing(coef)
+    if not math.isfinite(xd):
+        return MeasurementFailure("fitted trajectory never reaches the landing level", run_id)
+    J = np.zeros(3)
+    for k in range(3):
+        dc = np.zeros(3)
+        dc[k] = 1e-7 * max(abs(coef[k]), 1e-9)
+        J[k] = (crossing(coef + dc) - crossing(coef - dc)) / (2 * dc[k])
+    dist = abs(xd)
+    dist_u = math.sqrt(max(J @ cov @ J, 0.0))
+    flags = []
+    if coef[0] >= 0:
+        flags.append("trajectory_not_falling")
+    extrap = (dist - np.max(np.abs(x))) / max(dist, 1e-9)
+    if extrap > 0.2:
+        flags.append("long_extrapolation_to_floor")
+    speed = speed_u = angle = angle_u = math.nan
+    t = None
+    if t_s is not None and len(t_s) == len(pts):
+        t = np.asarray(t_s, float)
+        t = t - t[0]
+        xm, ym = x / 1000.0, y / 1000.0           # m
+        A = np.stack([np.ones_like(t), t], 1)
+        vx0 = np.linalg.lstsq(A, xm, rcond=None)[0]
+        p0 = [vx0[0], ym[0], vx0[1], 0.0, G_MPS2]
+
+        def res(p):
+            xx, yy = _ballistic(p, t)
+            return np.concatenate([xx - xm, yy - ym])
+
+        sol = optimize.least_squares(res, p0, x_scale="jac")
+        p = sol.x
+        dof = max(2 * len(t) - 5, 1)
+        s2b = max(float(sol.fun @ sol.fun) / dof, (px_sigma * s / 1000.0) ** 2)
+        try:
+            covb = np.linalg.inv(sol.jac.T @ sol.jac) * s2b
+        except np.linalg.LinAlgError:
+            covb = np.full((5, 5), np.nan)
+
+        def launch(p):
+            x0, y0, vx, vy, g = p
+            t0 = -x0 / vx if vx != 0 else 0.0    # time the fitted path passes the outlet
+            vyt = vy - g * t0
+            return np.array([math.hypot(vx, vyt), math.degrees(math.atan2(vyt, abs(vx)))])
+
+        sv = launch(p)
+        Jb = np.zeros((2, 5))
+        for k in range(5):
+            dp = np.zeros(5)
+            dp[k] = 1e-6 * max(abs(p[k]), 1e-3)
+            Jb[:, k] = (launch(p + dp) - launch(p - dp)) / (2 * dp[k])
+        cl = Jb @ covb @ Jb.T
+        speed, angle = float(sv[0]), float(sv[1])
+        speed_u, angle_u = (math.sqrt(max(cl[0, 0], 0)), math.sqrt(max(cl[1, 1], 0)))
+        if abs(p[4] / G_MPS2 - 1) > 0.1:
+            flags.append("gravity_mismatch")
+        provenance = dict(provenance or {}) | {"g_fit_mps2": float(p[4])}
+    return ThrowRecord(
+        run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
+        provenance=dict(provenance or {}) | {"n_points": len(pts), "points_px": pts.tolist(),
+                                             "x_landing_mm": xd, "y_floor_mm": y_floor},
+        distance_mm=dist, distance_mm_u=dist_u, launch_speed_mps=speed,
+        launch_speed_mps_u=speed_u, launch_angle_deg=angle, launch_angle_deg_u=angle_u,
+        poly_coef=tuple(float(c) for c in coef), x_mm=x, y_mm=y,
+        t_s=t + (t_s[0] if t is not None else 0) if t is not None else None)

@@ -244,9 +244,14 @@ def _render_slope(run: SlopeRun, out: Path, rng):
     motion = run.motion or slope_motion(run.mu, rate_dps=float(rng.uniform(1.8, 2.2)),
                                         pre_s=float(rng.uniform(0.3, 0.7)))
     if run.motion is not None:
-        i = int(np.argmax(np.asarray(motion.slide_mm) > 0))
-        truth = {"angle_deg": float(motion.plate_angle_deg[max(i - 1, 0)]),
-                 "mu": float(math.tan(math.radians(motion.plate_angle_deg[max(i - 1, 0)])))}
+        # a given motion's truth is its own onset: the generator's exact time, or else the
+        # last sample before the pair moves
+        if math.isfinite(motion.t_onset_s):
+            a_on = float(np.interp(motion.t_onset_s, motion.t_s, motion.plate_angle_deg))
+        else:
+            i = int(np.argmax(np.asarray(motion.slide_mm) > 0))
+            a_on = float(motion.plate_angle_deg[max(i - 1, 0)])
+        truth = {"angle_deg": a_on, "mu": float(math.tan(math.radians(a_on)))}
     frames = render_slope_video(motion, run.shape, run.orientation, cam, rng)
     media = _write_frames(out / rel, frames, run.media, cam.fps)
     return media, {"orientation": run.orientation, "angle_deg": "",

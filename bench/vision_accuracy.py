@@ -1,0 +1,155 @@
+"""Accuracy of kgvision against the truth of synthetic labs (issue 2 acceptance).
+
+Renders seeded trials of every test with ``kgvision.synth`` (random conditions around the
+paper's, random camera placement and nuisances), measures the folder with
+``kgvision.lab.measure_lab`` exactly as ``kg measure`` would, and compares with truth.csv.
+Prints one table of median / worst absolute errors against the targets; the last line is the
+summary. A run that fails to measure counts as a miss of its test's targets.
+
+    python3 bench/vision_accuracy.py                   # 20 trials per test
+    python3 bench/vision_accuracy.py --trials 5 --tests pile,throw --keep /tmp/acc
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from kgvision import synth
+
+# (test, quantity, error kind, target median, target worst); errors are absolute, in the
+# quantity's unit, or relative in % for kind "rel"
+TARGETS = [
+    ("bounce", "H1_mm", "abs", 0.5, 1.5),
+    ("bounce", "e", "abs", 0.005, 0.015),
+    ("pile", "angle_deg", "abs", 0.3, 1.0),
+    ("throw", "distance_mm", "rel", 0.5, 1.5),
+    ("slope", "angle_deg", "abs", 0.2, 0.5),
+]
+# reported for information, no target
+EXTRA = [
+    ("bounce", "H0_mm", "abs"),
+    ("pile", "angle_left_deg", "abs"),
+    ("pile", "angle_right_deg", "abs"),
+    ("throw", "launch_speed_mps", "rel"),
+    ("throw", "launch_angle_deg", "abs"),
+    ("slope", "mu", "abs"),
+]
+
+
+def trial_runs(tests, n: int, seed: int) -> list:
+    """``n`` seeded trials per test, conditions drawn around the paper's values."""
+    rng = np.random.default_rng([seed, 11])
+    runs = []
+    for i in range(n):
+        if "bounce" in tests:
+            surface = ("steel", "stalk")[i % 2]
+            h = (300, 350, 400)[i % 3]
+            runs.append(synth.BounceRun(
+                f"bounce_{i:02d}", surface=surface, release_height_mm=h,
+                H0_mm=float(h + rng.normal(0, 3)),
+                e=float(synth._lab.PAPER_BOUNCE_E[surface][h] + rng.normal(0, 0.02)),
+                shape=synth.random_shape(rng), media="avi"))
+        if "pile" in tests:
+            runs.append(synth.PileRun(f"pile_{i:02d}",
+                                      angle_left_deg=float(rng.uniform(22, 30)),
+                                      angle_right_deg=float(rng.uniform(22, 30))))
+        if "throw" in tests:
+            rpm = (400, 500, 600, 700)[i % 4]
+            runs.append(synth.ThrowRun(
+                f"throw_{i:02d}", rpm=rpm, distance_mm=float(rng.uniform(600, 1400)),
+                launch_angle_deg=float(rng.uniform(6, 18)), shape=synth.random_shape(rng),
+                media="photo" if i % 4 == 3 else "avi"))
+        if "slope" in tests:
+            o = ("transverse", "longitudinal", "oblique")[i % 3]
+            ang = float(rng.normal(22.4, 1.0))
+            runs.append(synth.SlopeRun(
+                f"slope_{i:02d}", orientation=o, mu=math.tan(math.radians(ang)), video=True,
+                shape=synth.random_shape(rng), media="avi"))
+    return runs
+
+
+def errors(meas: pd.DataFrame, truth: pd.DataFrame, test: str, q: str, kind: str):
+    t = truth[truth.run_id.str.startswith(test + "_")].set_index("run_id")[q].dropna()
+    m = meas.set_index("run_id")[q] if q in meas.columns else pd.Series(dtype=float)
+    m = pd.to_numeric(m.reindex(t.index), errors="coerce")
+    err = (m - t).abs()
+    if kind == "rel":
+        err = 100 * err / t.abs()
+    return err
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--tests", default="bounce,pile,throw,slope")
+    ap.add_argument("--keep", default=None, help="write the lab here and keep it")
+    args = ap.parse_args(argv)
+    tests = tuple(args.tests.split(","))
+    from kgvision.lab import measure_lab
+
+    tmp = None
+    if args.keep:
+        lab = Path(args.keep)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="kg_acc_")
+        lab = Path(tmp.name)
+    t0 = time.perf_counter()
+    runs = trial_runs(tests, args.trials, args.seed)
+    truth = synth.write_lab(lab, runs, seed=args.seed)
+    t1 = time.perf_counter()
+    res = measure_lab(lab, progress=False)
+    t2 = time.perf_counter()
+    meas = res.table()
+    fails = {}
+    for f in getattr(res, "failures", []) or []:
+        rid = getattr(f, "run_id", None) or str(f).split(":")[0]
+        fails[rid] = str(f)
+    print(f"# {len(runs)} runs rendered in {t1 - t0:.0f} s, measured in {t2 - t1:.0f} s; "
+          f"{len(fails)} failed to measure")
+    for rid, msg in sorted(fails.items()):
+        print(f"#   failed: {msg}")
+
+    rows = []
+    met = total = 0
+    for test, q, kind, tmed, tmax in TARGETS + [(a, b, c, None, None) for a, b, c in EXTRA]:
+        if test not in tests:
+            continue
+        err = errors(meas, truth, test, q, kind)
+        n = len(err)
+        bad = int(err.isna().sum())
+        ok = err.dropna()
+        med = float(ok.median()) if len(ok) else math.nan
+        worst = float(ok.max()) if len(ok) else math.nan
+        unit = "%" if kind == "rel" else {"H1_mm": "mm", "H0_mm": "mm", "e": "",
+                                          "mu": ""}.get(q, "deg")
+        if q.endswith("_mps") and kind == "rel":
+            unit = "%"
+        verdict = ""
+        if tmed is not None:
+            total += 1
+            good = bad == 0 and med <= tmed and worst <= tmax
+            met += good
+            verdict = "met" if good else "MISSED"
+        rows.append((test, q, unit, n, bad, med, worst,
+                     "" if tmed is None else f"{tmed:g} / {tmax:g}", verdict))
+    df = pd.DataFrame(rows, columns=["test", "quantity", "unit", "n", "failed", "median",
+                                     "worst", "target med / worst", "verdict"])
+    with pd.option_context("display.width", 140, "display.max_columns", 20):
+        print(df.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if tmp is not None:
+        tmp.cleanup()
+    print(f"vision_accuracy: {met}/{total} targets met over {args.trials} trials per test "
+          f"({', '.join(tests)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

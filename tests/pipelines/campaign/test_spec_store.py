@@ -1,0 +1,111 @@
+"""Run keys, the SQLite store, the lab summary and the campaign file."""
+import multiprocessing
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from kgvision.errors import UserError
+from pipelines.campaign import LabSummary, ResultStore, RunSpec, Simulator, load_campaign, run_key
+from pipelines.campaign.analytic import AnalyticBench
+
+SPEC = RunSpec("bounce", {"surface": "steel", "release_height_mm": 350},
+               {"stalk_steel_cr": 0.656, "stalk_steel_csf": 0.372}, 3, {"quick": True})
+
+
+def test_key_is_stable_and_canonical():
+    k = run_key(SPEC, "v1", ("drag",))
+    # same inputs in another order / number type / effects order give the same key
+    same = RunSpec("bounce", {"release_height_mm": 350.0, "surface": "steel"},
+                   {"stalk_steel_csf": 0.372, "stalk_steel_cr": 0.1 * 6.56}, 3, {"quick": True})
+    assert run_key(same, "v1", ["drag"]) == k
+    assert len(k) == 64 and int(k, 16) >= 0
+    # a fresh interpreter (other hash seed) computes the same key
+    code = ("from pipelines.campaign import RunSpec, run_key;"
+            "print(run_key(RunSpec('bounce', {'surface': 'steel', 'release_height_mm': 350},"
+            "{'stalk_steel_cr': 0.656, 'stalk_steel_csf': 0.372}, 3, {'quick': True}),"
+            "'v1', ('drag',)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={"PYTHONHASHSEED": "123", "PATH": ""}).stdout.strip()
+    assert out == k
+
+
+@pytest.mark.parametrize("change", [
+    dict(params={"stalk_steel_cr": 0.657, "stalk_steel_csf": 0.372}),
+    dict(seed=4), dict(conditions={"surface": "stalk", "release_height_mm": 350}),
+    dict(options={"quick": False}), dict(test="slope")])
+def test_key_changes_with_any_input(change):
+    d = {"test": SPEC.test, "conditions": SPEC.conditions, "params": SPEC.params,
+         "seed": SPEC.seed, "options": SPEC.options, **change}
+    assert run_key(RunSpec(**d), "v1", ("drag",)) != run_key(SPEC, "v1", ("drag",))
+
+
+def test_key_changes_with_model_version_and_effects():
+    k = run_key(SPEC, "v1", ("drag",))
+    assert run_key(SPEC, "v2", ("drag",)) != k
+    assert run_key(SPEC, "v1", ()) != k
+    assert Simulator(AnalyticBench(), "v1", ("drag",)).key(SPEC) == k
+
+
+def _writer(path, start, n):
+    with ResultStore(path) as st:
+        for i in range(start, start + n):
+            st.put(f"k{i:04d}", RunSpec("slope", {}, {"stalk_steel_csf": i / 1000}, i),
+                   {"angle_deg": float(i)})
+
+
+def test_store_put_once_and_concurrent_writers(tmp_path):
+    path = tmp_path / "runs.sqlite"
+    with ResultStore(path) as st:
+        assert st.put("a", SPEC, {"H1_mm": 99.8, "e": float("nan")})
+        assert not st.put("a", SPEC, {"H1_mm": 0.0})      # stored once, first value kept
+        got = st.get("a")
+        assert got["H1_mm"] == 99.8 and got["e"] != got["e"] and got["_status"] == "ok"
+        assert st.get("missing") is None
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_writer, args=(str(path), 100 * j, 60)) for j in range(3)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    with ResultStore(path) as st:
+        assert st.count() == 181
+        assert st.get("k0259")["angle_deg"] == 259.0
+        assert len(st.table()) == 181
+
+
+def test_lab_summary_errors_name_row_and_column():
+    good = pd.DataFrame([{"test": "slope", "observable": "angle_deg", "condition": "",
+                          "mean": 22.4, "std": 0.1, "n": 7}])
+    lab = LabSummary.from_frame(good)
+    v = lab.find("slope", "angle_deg", {})
+    assert v.u == pytest.approx(0.1 / 7 ** 0.5)
+    with pytest.raises(UserError, match="row 1, column 'mean'"):
+        LabSummary.from_frame(good.assign(mean="abc"))
+    with pytest.raises(UserError, match="row 1, column 'n'"):
+        LabSummary.from_frame(good.assign(n=0))
+    with pytest.raises(UserError, match="missing column"):
+        LabSummary.from_frame(good.drop(columns="std"))
+    with pytest.raises(UserError, match="no measurement of bounce/H1_mm"):
+        lab.find("bounce", "H1_mm", {"surface": "steel"})
+
+
+def test_campaign_file_default_quick_and_errors(tmp_path):
+    full, quick = load_campaign(), load_campaign(quick=True)
+    assert [s["name"] for s in full.steps] == ["slope", "bounce_steel", "bounce_stalk",
+                                                 "stacking", "throw"]
+    from pipelines.campaign.config import sweep_levels
+    assert list(sweep_levels(full.steps[0])) == pytest.approx(
+        [0.25, 0.30, 0.35, 0.40, 0.45, 0.50, 0.55])
+    assert len(sweep_levels(quick.steps[0])) == 4 and quick.steps[0]["repeats"] == 1
+    assert full.sha256 == quick.sha256
+    text = load_campaign().source
+    bad = tmp_path / "bad.toml"
+    bad.write_text(open(text).read().replace('kind = "sweep"', 'kind = "sweeep"', 1))
+    with pytest.raises(UserError, match=r"bad.toml: step 1 \(slope\) kind"):
+        load_campaign(bad)
+    bad.write_text("[campaign\n")
+    with pytest.raises(UserError, match="not a valid TOML"):
+        load_campaign(bad)

@@ -1,0 +1,216 @@
+"""Virtual impact-bounce test (paper Figs. 4-5, Eq. 3, Tables 3-4).
+
+A stalk (a multi-sphere template) is released from rest with its lowest point ``H0_mm`` above
+a steel plate (``surface="steel"``) or above a row of fixed stalks laid side by side
+(``surface="stalk"``, the paper's "stalk row which was neatly strung together"), in a given or
+random orientation. The centroid's height-time series gives ``H0_mm``, ``H1_mm`` and
+``e = sqrt(H1/H0)`` with the lab's definitions (``docs/lab_format.md``); the record also carries
+what the lab's own bounce analysis (``kgvision.measure.bounce.analyse_track``) reads from the
+same motion seen by an ideal camera.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from kgvision.errors import MeasurementFailure, UserError
+from kgvision.records import BounceRecord
+
+from . import _engine as E
+from ._params import Params
+from ._series import bounce_heights
+
+SURFACES = ("steel", "stalk")
+
+
+@dataclass(frozen=True)
+class BounceConfig:
+    """Geometry and run settings (SI inside, mm at the edges as named).
+
+    ``orientation``: ``"random"`` (uniform on the rotation group, seeded), ``"horizontal"``
+    (axis level, along x, the camera's plane), ``"vertical"``, or ``(tilt_deg, yaw_deg)``: the
+    axis tilted ``tilt_deg`` from the horizontal, turned ``yaw_deg`` about the vertical.
+    Paper values: H0 = 350 mm for the sweeps, 300/350/400 mm on the bench; the template is not
+    named, the medium stalk (18.3 mm, the commonest class) is the default. Plate and row sizes
+    are not given: a 300 mm plate and a row of 9 medium stalks are used.
+    """
+
+    H0_mm: float = 350.0
+    surface: str = "steel"
+    template: str = "medium"
+    orientation: object = "random"
+    row_count: int = 9
+    row_template: str = "medium"
+    after_contact_s: float = 0.40       # long enough for an apex up to 0.78 m (t = sqrt(2h/g))
+    sample_hz: float = 5000.0
+    camera_fps: float = 1000.0          # ideal camera for the lab analysis (Phantom v9.1 class)
+
+    def __post_init__(self):
+        if self.surface not in SURFACES:
+            raise UserError(f"bounce surface {self.surface!r}: expected one of {SURFACES}")
+        if not self.H0_mm > 0:
+            raise UserError(f"bounce H0_mm must be > 0, got {self.H0_mm}")
+
+
+def orientation_quat(orientation, rng) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) taking the template's frame (long axis x) to the world."""
+    if isinstance(orientation, str):
+        if orientation == "random":
+            # uniform random rotation (Shoemake 1992, Graphics Gems III, "Uniform random
+            # rotations")
+            u1, u2, u3 = rng.random(3)
+            a, b = math.sqrt(1 - u1), math.sqrt(u1)
+            q = np.array([b * math.cos(2 * math.pi * u3), a * math.sin(2 * math.pi * u2),
+                          a * math.cos(2 * math.pi * u2), b * math.sin(2 * math.pi * u3)])
+            return q / np.linalg.norm(q)
+        if orientation == "horizontal":
+            return np.array([1.0, 0.0, 0.0, 0.0])
+        if orientation == "vertical":
+            return quat_axis_angle((0, 1, 0), -math.pi / 2)
+        raise UserError(f"bounce orientation {orientation!r}: expected 'random', 'horizontal', "
+                        "'vertical' or (tilt_deg, yaw_deg)")
+    tilt, yaw = (float(v) for v in orientation)
+    return quat_mul(quat_axis_angle((0, 0, 1), math.radians(yaw)),
+                    quat_axis_angle((0, 1, 0), -math.radians(tilt)))
+
+
+def quat_axis_angle(axis, angle) -> np.ndarray:
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * a])
+
+
+def quat_mul(p, q) -> np.ndarray:
+    w1, x1, y1, z1 = p
+    w2, x2, y2, z2 = q
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate vectors v (..., 3) by the unit quaternion q (w, x, y, z)."""
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.asarray(v, float) @ R.T
+
+
+def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(), seed: int = 0,
+               run_id: str | None = None, template=None) -> BounceRecord | MeasurementFailure:
+    """Drop one stalk and measure its first bounce as the lab does.
+
+    ``template`` overrides ``config.template`` with a ``kgsim.shapes.Template`` (e.g. the
+    one-sphere case ``kgsim.shapes.sphere_template(0.005)``).
+    Returns a ``BounceRecord`` (``source="sim"``) or a ``MeasurementFailure``.
+    """
+    t_wall = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    tpl = template if template is not None else E.template(config.template)
+    q = orientation_quat(config.orientation, rng)
+    body = quat_rotate(q, tpl.centers)
+    lowest = float(np.min(body[:, 2] - tpl.radii))
+    bench = E.Bench(params, templates=[tpl])
+    if config.surface == "steel":
+        bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.15, 0.15))
+        surface_top = 0.0
+        surf_c = surf_r = None
+    else:
+        rt = E.template(config.row_template)
+        bench.add_template(rt)
+        D = 2.0 * float(np.max(np.hypot(rt.centers[:, 1], rt.centers[:, 2]) + rt.radii))
+        # row: stalks side by side across x, axes along y, resting on the plate
+        rq = quat_axis_angle((0, 0, 1), math.pi / 2)
+        rbody = quat_rotate(rq, rt.centers)
+        z_row = -float(np.min(rbody[:, 2] - rt.radii))
+        xs = (np.arange(config.row_count) - (config.row_count - 1) / 2) * D
+        bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.3, 0.15))
+        surf_c, surf_r = [], []
+        for x in xs:
+            bench.add_clump(rt, (x, 0.0, z_row), rq, fixed=True)
+            surf_c.append(rbody + [x, 0.0, z_row])
+            surf_r.append(rt.radii)
+        surf_c = np.concatenate(surf_c)
+        surf_r = np.concatenate(surf_r)
+        surface_top = float(np.max(surf_c[:, 2] + surf_r))
+        # drop point: above the middle of a stalk of the row, offset a random fraction of D
+        # (the operator cannot aim at the crest)
+    x0 = 0.0 if config.surface == "steel" else float(rng.uniform(-0.5, 0.5)) * D
+    z0 = surface_top + config.H0_mm / 1000.0 - lowest
+    k = bench.add_clump(tpl, (x0, 0.0, z0), q)
+    T_fall = math.sqrt(2 * config.H0_mm / 1000.0 / 9.81)
+    duration = T_fall + config.after_contact_s
+    dt_s = 1.0 / config.sample_hz
+    ts, zs, xs_, gaps, angs = [], [], [], [], []
+
+    def sample(b):
+        p = b.position(k)
+        sp = b.sphere_positions(k)
+        if surf_c is None:
+            gap = float(np.min(sp[:, 2] - tpl.radii)) - surface_top
+        else:
+            d = np.linalg.norm(sp[:, None, :] - surf_c[None, :, :], axis=2)
+            gap = float(np.min(d - tpl.radii[:, None] - surf_r[None, :]))
+        ax = quat_rotate(b.quaternion(k), [1.0, 0.0, 0.0])
+        ts.append(b.time)
+        zs.append(p[2])
+        xs_.append(p[0])
+        gaps.append(gap)
+        angs.append(math.degrees(math.atan2(ax[2], ax[0])))
+
+    bench.run(duration, every_s=dt_s, callback=sample, stop=None)
+    t = np.asarray(ts)
+    z = np.asarray(zs)
+    h = bounce_heights(t, z, np.asarray(gaps))
+    run_id = run_id or f"sim-bounce-{config.surface}-{config.H0_mm:g}-s{seed}"
+    cond = {"surface": config.surface, "release_height_mm": config.H0_mm}
+    prov = {"seed": seed, "params": params.to_dict(), "config": _cfg_dict(config),
+            "template": tpl.name, "n_spheres": int(len(tpl.radii)),
+            "orientation_quat": q.tolist(), "engine": E.engine_info(bench),
+            "wall_s": time.perf_counter() - t_wall}
+    if not h:
+        return MeasurementFailure(h.message, run_id, prov)
+    lab = lab_analysis(t, np.asarray(xs_), z, np.asarray(angs), h, config.camera_fps)
+    prov["lab_analysis"] = lab
+    # the motion for a renderer: centroid in mm above the surface's top, the axis angle
+    prov["x_mm"] = np.asarray(xs_) * 1000.0
+    prov["z_mm"] = (z - surface_top) * 1000.0
+    prov["diameter_mm"] = 2000.0 * float(np.max(np.hypot(tpl.centers[:, 1], tpl.centers[:, 2])
+                                                + tpl.radii))
+    return BounceRecord(
+        run_id=run_id, source="sim", conditions=cond, provenance=prov,
+        H0_mm=h.H0_mm, H0_mm_u=0.0, H1_mm=h.H1_mm, H1_mm_u=0.0, e=h.e, e_u=0.0,
+        t_release_s=0.0, t_contact_s=h.t_contact_s, t_apex_s=h.t_apex_s,
+        t_s=t, height_mm=h.height_mm, orientation_deg=np.asarray(angs))
+
+
+def lab_analysis(t, x_m, z_m, ang_deg, h, fps, mm_per_px: float = 0.5) -> dict:
+    """What the lab's bounce analysis reads from this motion seen by an ideal camera (exact
+    centroid per frame at ``fps``, ``mm_per_px``): ``kgvision.measure.bounce.analyse_track``
+    fits free-flight parabolas before and after the impact and intersects them, so for a
+    tumbling stalk its contact point differs from the first touch used above."""
+    try:
+        from kgvision.measure.bounce import Detection, Track, analyse_track
+    except ImportError as exc:          # kgvision's bounce analysis not available
+        return {"error": str(exc)}
+    tf = np.arange(0.0, t[-1], 1.0 / fps)
+    x = np.interp(tf, t, x_m) * 1000.0
+    z = np.interp(tf, t, z_m) * 1000.0
+    a = np.interp(tf, t, ang_deg)
+    tr = Track()
+    z_ref = z.min() - 50.0
+    for xi, zi, ai in zip(x, z, a):
+        tr.add(Detection(True, 500.0 + xi / mm_per_px, 1000.0 - (zi - z_ref) / mm_per_px,
+                         100.0, ai, 48.0, False))
+    rec = analyse_track(tr, fps, mm_per_px)
+    if not rec:
+        return {"error": rec.message}
+    return {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e, "fps": fps}
+
+
+def _cfg_dict(c) -> dict:
+    d = asdict(c)
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}

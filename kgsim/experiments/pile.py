@@ -1,0 +1,222 @@
+"""Virtual stacking test (paper Figs. 9-10, Tables 5-7).
+
+A Q235 funnel (a cone frustum mesh) whose lower end face is 75 mm above a steel plate (paper) is
+filled by the factory with the paper's 6:15:3:7 mix of small, medium, large and half-cylinder
+stalks while a gate closes its outlet. The filled funnel is cached (it is the same for every run
+of a design with one shape mix and seed). The gate is removed, the stalks run out onto the
+plate, and the run ends when the pile is at rest (kinetic energy per stalk under a threshold for
+a hold time). The pile's front view (all spheres projected onto the x-z plane, below the funnel)
+is turned into a photo at a known scale and measured by ``kgvision.measure.pile.measure_pile``,
+the code that measures the lab's photos: left, right and mean angle.
+
+Funnel dimensions are not in the paper; a funnel of 240 mm top diameter, 100 mm outlet and
+150 mm height is used (outlet about 4 stalk lengths, so it does not bridge), see
+docs/virtual_tests.md.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from kgvision.errors import MeasurementFailure, UserError
+from kgvision.records import PileRecord
+
+from . import _cache
+from . import _engine as E
+from . import _geometry as geo
+from ._params import Params
+from ._series import disc_mask
+
+PAPER_MIX = (("small", 6), ("medium", 15), ("large", 3), ("semi", 7))
+
+
+@dataclass(frozen=True)
+class PileConfig:
+    """Stacking-test geometry and run settings (mm, s; SI inside).
+
+    ``n_stalks``: the paper does not give it; 200 stalks at paper scale (a pile whose apex
+    nearly reaches the funnel's outlet), 60 in quick mode.
+    Rest: mean kinetic energy (translational + rotational) per stalk under ``rest_ke_J`` for
+    ``rest_hold_s``; ``max_s`` ends a run that never comes to rest (flagged ``not_at_rest``).
+    """
+
+    n_stalks: int = 200
+    mix: tuple = PAPER_MIX
+    funnel_top_diameter_mm: float = 240.0
+    funnel_outlet_diameter_mm: float = 100.0
+    funnel_height_mm: float = 150.0
+    outlet_above_plate_mm: float = 75.0
+    plate_half_mm: float = 300.0
+    fill_settle_s: float = 0.5
+    rest_ke_J: float = 2e-7
+    rest_hold_s: float = 0.1
+    check_s: float = 0.2
+    max_s: float = 6.0
+    mm_per_px: float = 0.5
+    sample_s: float = 0.02
+
+    def __post_init__(self):
+        if self.n_stalks < 5:
+            raise UserError(f"pile n_stalks must be at least 5, got {self.n_stalks}")
+        if self.funnel_outlet_diameter_mm >= self.funnel_top_diameter_mm:
+            raise UserError("pile funnel: outlet diameter must be smaller than the top diameter")
+
+    @property
+    def outlet_z(self) -> float:
+        return self.outlet_above_plate_mm / 1000.0
+
+
+QUICK = PileConfig(n_stalks=60, fill_settle_s=0.35, max_s=3.0)
+
+
+def funnel_mesh(c: PileConfig):
+    return geo.frustum(c.funnel_outlet_diameter_mm / 2000.0, c.funnel_top_diameter_mm / 2000.0,
+                       c.outlet_z, c.outlet_z + c.funnel_height_mm / 1000.0, n=36)
+
+
+def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
+    return {"what": "pile-fill", "n": c.n_stalks, "mix": [list(m) for m in c.mix],
+            "funnel": [c.funnel_top_diameter_mm, c.funnel_outlet_diameter_mm,
+                       c.funnel_height_mm, c.outlet_above_plate_mm],
+            "settle": c.fill_settle_s, "seed": seed, "params": fill_params.to_dict(),
+            "templates": E.templates_signature([m[0] for m in c.mix]),
+            "engine": E.engine_version()}
+
+
+def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cache_dir=None,
+                  use_cache: bool = True) -> tuple[dict, bool, float]:
+    """The funnel filled with ``c.n_stalks`` stalks of the mix, settled on the closed gate.
+
+    Returns ``(state, from_cache, seconds)``; ``state`` holds the clumps' template names,
+    positions and quaternions (velocities are zeroed on release). Filling uses ``fill_params``
+    (not the run's), so one filled funnel serves every run of a design.
+    """
+    key = _cache.key_of(_fill_key(c, seed, fill_params))
+    if use_cache:
+        hit = _cache.load("pile-fill", key, cache_dir)
+        if hit is not None:
+            return hit, True, 0.0
+    t0 = time.perf_counter()
+    bench = _bench(c, fill_params, gate=True)
+    r_top = c.funnel_top_diameter_mm / 2000.0
+    z_top = c.outlet_z + c.funnel_height_mm / 1000.0
+    # insertion: a column above the funnel's mouth, tall enough for the count at a loose
+    # packing of ~0.25 (spheres must not overlap on insertion; the factory checks it)
+    vol = sum(E.template(n).volume * w for n, w in c.mix) / sum(w for _, w in c.mix)
+    r_ins = 0.85 * r_top
+    height = max(0.1, c.n_stalks * vol / 0.25 / (math.pi * r_ins ** 2))
+    bench.fill(region=("cylinder", (0.0, 0.0, z_top + 0.02), r_ins, height),
+               n=c.n_stalks, mix=c.mix, seed=seed)
+    # fall into the funnel and settle on the gate (time to fall the column, then settle)
+    t_fall = math.sqrt(2 * (height + c.funnel_height_mm / 1000) / 9.81)
+    bench.run(t_fall + c.fill_settle_s)
+    st = bench.clump_state()
+    state = {"names": np.array(st["names"]), "pos": st["pos"], "quat": st["quat"]}
+    sec = time.perf_counter() - t0
+    if use_cache:
+        _cache.store("pile-fill", key, state, cache_dir)
+    return state, False, sec
+
+
+def _bench(c: PileConfig, params: Params, gate: bool):
+    tpls = [E.template(n) for n, _ in c.mix]
+    bench = E.Bench(params, templates=tpls)
+    h = c.plate_half_mm / 1000.0
+    bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(h, h))
+    V, T = funnel_mesh(c)
+    bench.mesh(V, T)
+    if gate:
+        Vg, Tg = geo.annulus(0.0, c.funnel_outlet_diameter_mm / 2000.0 + 0.01, c.outlet_z, n=24)
+        bench.gate = bench.mesh(Vg, Tg)
+    return bench
+
+
+def pile_photo(centres, radii, c: PileConfig):
+    """Front view of the pile as a grey photo at ``c.mm_per_px``: spheres projected onto the
+    x-z plane below the funnel's outlet (the camera's frame ends there), dark on a light wall,
+    standing on a dark 10 mm plate band. Returns (image uint8 (M, N), mask bool, x0_mm)."""
+    s = c.mm_per_px
+    keep = centres[:, 2] < c.outlet_z
+    band_mm = 10.0
+    w = int(round(2 * c.plate_half_mm / s))
+    hgt = int(round((c.outlet_above_plate_mm + 20.0 + band_mm) / s))
+    x0 = -c.plate_half_mm
+    mask = disc_mask(centres[keep, 0] * 1000, centres[keep, 2] * 1000, radii[keep] * 1000,
+                     mm_per_px=s, x0_mm=x0, z0_mm=-band_mm, width_px=w, height_px=hgt)
+    img = np.full(mask.shape, 205, np.uint8)
+    img[mask] = 55
+    band = int(round(band_mm / s))
+    img[-band:] = 70                        # the plate's front face
+    return img, mask, x0
+
+
+def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed: int = 0,
+             run_id: str | None = None, cache_dir=None, use_cache: bool = True,
+             fill_params: Params = Params()) -> PileRecord | MeasurementFailure:
+    """Release the (cached) filled funnel, run until the pile is at rest, measure its angle."""
+    t_wall = time.perf_counter()
+    state, cached, fill_s = filled_funnel(config, seed, fill_params, cache_dir, use_cache)
+    bench = _bench(config, params, gate=False)
+    names = [str(n) for n in state["names"]]
+    bench.add_clumps(names, state["pos"], state["quat"])
+    n = len(names)
+    ke_hist, t_hist = [], []
+    hold = {"t": None}
+
+    def sample(b):
+        ke = b.kinetic_energy() / n
+        ke_hist.append(ke)
+        t_hist.append(b.time)
+        # at rest: everything out of the funnel's reach is still (the run starts at rest in
+        # the funnel, so wait for the outflow to start: t > 0.2 s)
+        if b.time > 0.2 and ke < config.rest_ke_J:
+            if hold["t"] is None:
+                hold["t"] = b.time
+            return b.time - hold["t"] >= config.rest_hold_s
+        hold["t"] = None
+        return False
+
+    t_run0 = time.perf_counter()
+    bench.run(config.max_s, every_s=config.sample_s, callback=sample)
+    at_rest = hold["t"] is not None and bench.time - hold["t"] >= config.rest_hold_s - 1e-9
+    centres, radii = bench.sphere_arrays()
+    img, mask, x0 = pile_photo(centres, radii, config)
+    # settling check: keep running and see whether the pile still moves (constant-torque
+    # rolling friction can leave stalks rocking)
+    ke_end = ke_hist[-1] if ke_hist else math.nan
+    drift = math.nan
+    if config.check_s > 0:
+        p_before = bench.clump_state()["pos"].copy()
+        bench.run(config.check_s, every_s=config.sample_s, callback=lambda b: (
+            ke_hist.append(b.kinetic_energy() / n), t_hist.append(b.time), False)[-1])
+        drift = float(np.max(np.linalg.norm(bench.clump_state()["pos"] - p_before, axis=1)))
+    run_s = time.perf_counter() - t_run0
+    from kgvision.measure.pile import measure_pile
+    run_id = run_id or f"sim-pile-{params.rolling_model}-s{seed}"
+    n_below = int(np.sum(bench.clump_state()["pos"][:, 2] < config.outlet_z))
+    prov = {"seed": seed, "params": params.to_dict(), "config": _cfg(config),
+            "n_stalks": n, "n_spheres": int(len(radii)), "n_on_plate": n_below,
+            "fill_cached": cached, "fill_s": fill_s, "run_s": run_s,
+            "sim_time_s": bench.time, "at_rest": at_rest,
+            "ke_per_stalk_J": (np.asarray(t_hist), np.asarray(ke_hist)),
+            "ke_end_J": ke_end, "drift_after_rest_mm": drift * 1000.0,
+            "mm_per_px": config.mm_per_px, "engine": E.engine_info(bench),
+            "wall_s": time.perf_counter() - t_wall}
+    rec = measure_pile(img, run_id=run_id, conditions={}, provenance=prov, polarity=-1)
+    if not rec:
+        return MeasurementFailure(rec.message, run_id, prov | {"image": img})
+    flags = tuple(rec.flags) + (() if at_rest else ("not_at_rest",))
+    prov = dict(rec.provenance)
+    prov["image"] = img
+    return rec.replace(source="sim", flags=flags, provenance=prov,
+                       profile_x=rec.profile_x * config.mm_per_px + x0,
+                       profile_h=rec.profile_h * config.mm_per_px)
+
+
+def _cfg(c) -> dict:
+    d = asdict(c)
+    d["mix"] = [list(m) for m in c.mix]
+    return d

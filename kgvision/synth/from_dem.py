@@ -1,0 +1,197 @@
+"""A synthetic lab made by the DEM: the virtual bench tests rendered as lab media.
+
+``write_dem_lab(out_dir, tests, quick, params, seed)`` runs ``kgsim.experiments`` with known
+parameters (default: the paper's calibrated set), turns each simulated trial into a motion or a
+silhouette, renders it through ``kgvision.synth`` (bounce frames, slope video, throw frames, pile
+photo) and writes ``runs.csv``, the media and ``truth.csv`` (the contract's columns) with the
+DEM's own values, so ``kg measure`` on the folder can be checked against the model that made it.
+
+Truth is the DEM's record of each trial: bounce ``H0_mm, H1_mm, e`` (centroid heights above the
+first-contact centroid), slope ``angle_deg, mu`` at the onset of sliding, pile the angles the
+kgvision pile code measures on the exact silhouette (the silhouette has no "true" angle other
+than that fit), throw ``distance_mm`` where the stalk's centroid path crosses the landing level
+and its launch speed and angle at the outlet.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from ._lab import RUNS_COLUMNS, TRUTH_COLUMNS, BounceRun, SlopeRun, ThrowRun, write_lab
+from ._motion import BounceMotion, Motion, SlopeMotion, StalkShape
+from ._throw import ThrowCamera
+
+ALL_TESTS = ("bounce", "slope", "pile", "throw")
+
+
+def _conditions(quick: bool):
+    bounce = ([("steel", 350.0), ("stalk", 350.0)] if quick else
+              [(s, h) for s in ("steel", "stalk") for h in (300.0, 350.0, 400.0)])
+    slope = ["transverse"] if quick else ["transverse", "longitudinal", "oblique"]
+    throw = [500.0] if quick else [400.0, 500.0, 600.0, 700.0]
+    return bounce, slope, throw
+
+
+def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
+             repeats: int = 1, cache_dir=None):
+    """Simulate the trials; returns ``(runs, truths, records, pile_images)`` where ``runs`` are
+    ``kgvision.synth`` run specs carrying the DEM motions, ``truths`` the DEM's values per
+    run_id, ``records`` the simulation records and ``pile_images`` {run_id: photo}."""
+    from kgsim import experiments as X
+    from kgsim.experiments.bounce import BounceConfig
+
+    params = params or X.Params()
+    bounce_c, slope_c, throw_c = _conditions(quick)
+    runs, truths, recs, piles = [], {}, [], {}
+    rng = np.random.default_rng([seed, 99])
+    for k in range(repeats):
+        s = seed * 1000 + k
+        if "bounce" in tests:
+            for surf, h in bounce_c:
+                rid = f"dem_bounce_{surf}_{h:g}_{k + 1}"
+                # axis in the camera's plane (x-z), random tilt: what the side view draws
+                tilt = float(rng.uniform(-35, 35))
+                cfg = BounceConfig(H0_mm=h, surface=surf, orientation=(tilt, 0.0))
+                rec = X.run_bounce(cfg, params, seed=s, run_id=rid)
+                recs.append(rec)
+                if not rec:
+                    continue
+                pv = rec.provenance
+                motion = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
+                                      np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
+                                      t_release_s=0.0, t_contact_s=rec.t_contact_s,
+                                      t_apex_s=rec.t_apex_s)
+                # pad 30 ms at rest before the release (the camera runs before the drop)
+                motion = _pad_before(motion, 0.03)
+                shape = StalkShape(24.0, pv["diameter_mm"])
+                runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=h,
+                                      shape=shape, motion=motion, media="avi"))
+                truths[rid] = {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e}
+        if "slope" in tests:
+            for o in slope_c:
+                rid = f"dem_slope_{o}_{k + 1}"
+                rec = X.simulate("slope", {"orientation": o}, params, seed=s, quick=quick,
+                                 run_id=rid)
+                recs.append(rec)
+                if not rec:
+                    continue
+                pv = rec.provenance
+                t = np.asarray(rec.t_s)
+                slide = np.clip(np.asarray(pv["slip_mm"]), 0, None)
+                # the instrument's view: before the onset the pair has not moved
+                slide = np.where(t < rec.t_onset_s, 0.0, slide)
+                motion = SlopeMotion(t, np.asarray(rec.plate_angle_deg), slide,
+                                     t_onset_s=rec.t_onset_s)
+                runs.append(SlopeRun(run_id=rid, orientation=o, mu=rec.mu, video=True,
+                                     motion=motion, shape=StalkShape(24.0, pv["diameter_mm"])))
+                truths[rid] = {"angle_deg": rec.angle_deg, "mu": rec.mu}
+        if "pile" in tests:
+            rid = f"dem_pile_{k + 1}"
+            rec = X.simulate("pile", {}, params, seed=s, quick=quick, run_id=rid,
+                             cache_dir=cache_dir)
+            recs.append(rec)
+            if rec:
+                piles[rid] = rec.provenance["image"]
+                truths[rid] = {"angle_left_deg": rec.angle_left_deg,
+                               "angle_right_deg": rec.angle_right_deg,
+                               "angle_deg": rec.angle_deg}
+        if "throw" in tests:
+            for rpm in throw_c:
+                rec = X.simulate("throw", {"rpm": rpm}, params, seed=s, quick=quick,
+                                 run_id=f"dem_throw_{rpm:g}_{k + 1}")
+                recs.append(rec)
+                if not rec:
+                    continue
+                pv = rec.provenance
+                cam = ThrowCamera(drop_mm=pv["drop_mm"])
+                # one lab run per thrown stalk (the lab films one stalk per trial)
+                for j, tr in enumerate(pv["dense_tracks"]):
+                    rid = f"dem_throw_{rpm:g}_{k + 1}_{j + 1}"
+                    t, x, y, a = (np.asarray(v) for v in tr)
+                    if x.max() > (cam.width_px - cam.outlet_x_px - 20) * cam.mm_per_px:
+                        continue                      # leaves the camera's view
+                    motion = Motion(t, x, y, a)
+                    runs.append(ThrowRun(run_id=rid, rpm=rpm, motion=motion, camera=cam,
+                                         shape=StalkShape(24.0, 18.3), media="avi"))
+                    truths[rid] = _throw_truth(t, x, y, pv["drop_mm"])
+    return runs, truths, recs, piles
+
+
+def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:
+    tp = np.arange(0.0, pad_s, 1e-3)
+    return BounceMotion(np.concatenate([tp, m.t_s + pad_s]),
+                        np.concatenate([np.full(len(tp), m.x_mm[0]), m.x_mm]),
+                        np.concatenate([np.full(len(tp), m.y_mm[0]), m.y_mm]),
+                        np.concatenate([np.full(len(tp), m.angle_deg[0]), m.angle_deg]),
+                        t_release_s=pad_s, t_contact_s=m.t_contact_s + pad_s,
+                        t_apex_s=m.t_apex_s + pad_s)
+
+
+def _throw_truth(t, x, y, drop_mm) -> dict:
+    """The centroid path's crossing of the landing level (linear between dense samples) and
+    the velocity at the outlet (first samples, quadratic in time)."""
+    yy = y + drop_mm
+    i = np.flatnonzero((yy[:-1] > 0) & (yy[1:] <= 0))
+    d = math.nan
+    if len(i):
+        i = int(i[0])
+        f = yy[i] / (yy[i] - yy[i + 1])
+        d = float(x[i] + f * (x[i + 1] - x[i]))
+    n = min(len(t), 8)
+    vx = np.polyfit(t[:n] - t[0], x[:n], 2)[1] / 1000
+    vy = np.polyfit(t[:n] - t[0], y[:n], 2)[1] / 1000
+    return {"distance_mm": d, "launch_speed_mps": float(math.hypot(vx, vy)),
+            "launch_angle_deg": float(math.degrees(math.atan2(vy, vx)))}
+
+
+def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
+                  repeats: int = 1, cache_dir=None) -> pd.DataFrame:
+    """Simulate, render and write a lab folder; returns the truth table (DEM values).
+
+    Parameters
+    ----------
+    out_dir : path
+        Folder to write (``runs.csv``, ``<test>/`` media, ``truth.csv``).
+    tests : iterable of {"bounce", "slope", "pile", "throw"}
+    quick : bool
+        Quick sizes (a few runs; seconds to a minute each) or the paper's conditions.
+    params : kgsim.experiments.Params, dict, path or None
+        Contact parameters (None: the paper's calibrated set); a path is a JSON file.
+    seed : int
+    """
+    from kgsim.experiments import Params
+
+    if params is None:
+        params = Params()
+    elif isinstance(params, (str, Path)):
+        params = Params.from_file(params)
+    elif isinstance(params, dict):
+        params = Params.from_dict(params)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs, truths, recs, piles = dem_runs(tuple(tests), quick, params, seed, repeats, cache_dir)
+    rows = []
+    if runs:
+        write_lab(out, runs, seed=seed)
+        rows = pd.read_csv(out / "runs.csv", dtype=str, keep_default_na=False).to_dict("records")
+    for rid, img in piles.items():
+        fn = out / "pile" / f"{rid}.png"
+        fn.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(fn), img)
+        rows.append({"run_id": rid, "test": "pile", "media": f"pile/{rid}.png"})
+    runs_df = pd.DataFrame(rows).fillna("")
+    cols = [c for c in RUNS_COLUMNS if c in runs_df.columns] + \
+        [c for c in runs_df.columns if c not in RUNS_COLUMNS]
+    runs_df[cols].to_csv(out / "runs.csv", index=False)
+    truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
+    truth = truth[[c for c in TRUTH_COLUMNS if c in truth.columns]]
+    truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
+    meta = {"params": params.to_dict(), "seed": seed, "quick": quick, "tests": list(tests),
+            "failures": [str(r) for r in recs if not r]}
+    import json
+    (out / "dem_params.json").write_text(json.dumps(meta, indent=2))
+    return truth

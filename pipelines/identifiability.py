@@ -49,8 +49,8 @@ def screening_design(bounds: Mapping[str, tuple[float, float]], n: int | None = 
     bounds : mapping
         Parameter -> (low, high), actual units.
     n : int, optional
-        Number of points for "lhs" and "sobol" (default ``max(2k + 2, 8)`` for "lhs" and
-        the next power of two for "sobol").
+        Number of points for "lhs" and "sobol" (default ``max(2k + 2, 8)``); "sobol" rounds
+        it up to a power of two (at least 8), which its balance properties need.
     method : {"lhs", "sobol", "factorial"}
         Latin hypercube (``scipy.stats.qmc.LatinHypercube``, optimised by random CD),
         scrambled Sobol, or the full 2-level factorial (2^k corners).
@@ -77,8 +77,9 @@ def screening_design(bounds: Mapping[str, tuple[float, float]], n: int | None = 
         n = n or max(2 * k + 2, 8)
         u = qmc.LatinHypercube(k, seed=seed, optimization="random-cd").random(n)
     elif method == "sobol":
-        n = n or 2 ** int(np.ceil(np.log2(max(2 * k + 2, 8))))
-        u = qmc.Sobol(k, scramble=True, seed=seed).random(n)
+        # Sobol' balance needs a power of two: n is rounded up to one
+        m = int(np.ceil(np.log2(max(n or 2 * k + 2, 8))))
+        u = qmc.Sobol(k, scramble=True, seed=seed).random_base2(m)
     elif method == "factorial":
         u = np.array(list(itertools.product((0.0, 1.0), repeat=k)))
     else:

@@ -1,0 +1,226 @@
+"""Measure a whole lab folder: every run of runs.csv, one record or one failure each.
+
+``measure_lab(lab_dir)`` is the entry point of ``kg measure`` and of the accuracy benchmark.
+I/O goes through ``kgvision.io``; the measurements are the pure functions of
+``kgvision.measure``. ``truth.csv`` is never opened here.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from kgvision import io as kio
+from kgvision import measure as M
+from kgvision.errors import MeasurementFailure
+from kgvision.records import TRUTH_COLUMNS
+
+# conditions that group trials in the paper's tables
+GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": ("orientation",),
+            "pile": (), "throw": ("rpm",)}
+
+
+@dataclass
+class MeasureResult:
+    records: list = field(default_factory=list)
+    failures: list = field(default_factory=list)
+    details: dict = field(default_factory=dict)     # run_id -> what the overlay draws
+    runs: list = field(default_factory=list)
+
+    def table(self) -> pd.DataFrame:
+        """One row per measured run (record.to_row()), plus failed runs with their reason."""
+        rows = [r.to_row() for r in self.records]
+        for f in self.failures:
+            run = next((r for r in self.runs if r.run_id == f.run_id), None)
+            row = {"run_id": f.run_id, "test": run.test if run else "", "source": "lab"}
+            if run:
+                row.update(run.conditions())
+            row["flags"] = "failed"
+            row["failure"] = f.message
+            rows.append(row)
+        df = pd.DataFrame(rows)
+        if not df.empty and self.runs:
+            order = {r.run_id: i for i, r in enumerate(self.runs)}
+            df = df.sort_values("run_id", key=lambda s: s.map(order)).reset_index(drop=True)
+        return df
+
+    def trajectories(self) -> pd.DataFrame:
+        """Long format: run_id, test, point, t_s, x_mm, y_mm, height_mm, orientation_deg,
+        plate_angle_deg (what applies to the test; NaN elsewhere)."""
+        parts = []
+        for r in self.records:
+            d = {}
+            if r.test == "bounce" and r.t_s is not None:
+                d = {"t_s": r.t_s, "height_mm": r.height_mm, "orientation_deg": r.orientation_deg}
+            elif r.test == "throw" and r.x_mm is not None:
+                d = {"x_mm": r.x_mm, "y_mm": r.y_mm}
+                if r.t_s is not None:
+                    d["t_s"] = r.t_s
+            elif r.test == "slope" and r.t_s is not None:
+                d = {"t_s": r.t_s, "plate_angle_deg": r.plate_angle_deg}
+            elif r.test == "pile" and r.profile_x is not None:
+                d = {"x_px": r.profile_x, "height_px": r.profile_h}
+            if not d:
+                continue
+            n = len(next(iter(d.values())))
+            df = pd.DataFrame(d)
+            df.insert(0, "point", np.arange(n))
+            df.insert(0, "test", r.test)
+            df.insert(0, "run_id", r.run_id)
+            parts.append(df)
+        cols = ["run_id", "test", "point", "t_s", "x_mm", "y_mm", "height_mm",
+                "orientation_deg", "plate_angle_deg", "x_px", "height_px"]
+        if not parts:
+            return pd.DataFrame(columns=cols)
+        out = pd.concat(parts, ignore_index=True)
+        return out[[c for c in cols if c in out.columns]]
+
+    def summary(self) -> pd.DataFrame:
+        """Mean, standard deviation and n of each measured value per test and condition."""
+        tab = pd.DataFrame([r.to_row() for r in self.records])
+        rows = []
+        if tab.empty:
+            return pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n"])
+        for test, sub in tab.groupby("test", sort=False):
+            keys = [k for k in GROUP_BY[test] if k in sub.columns]
+            groups = sub.groupby(keys, sort=True, dropna=False) if keys else [((), sub)]
+            for key, g in groups:
+                key = key if isinstance(key, tuple) else (key,)
+                cond = ", ".join(f"{k}={_fmt(v)}" for k, v in zip(keys, key)) or "all"
+                for q in TRUTH_COLUMNS[test]:
+                    v = pd.to_numeric(g[q], errors="coerce").dropna()
+                    if v.empty:
+                        continue
+                    rows.append({"test": test, "condition": cond, "quantity": q,
+                                 "mean": float(v.mean()),
+                                 "std": float(v.std(ddof=1)) if len(v) > 1 else math.nan,
+                                 "n": int(len(v))})
+        return pd.DataFrame(rows)
+
+
+def _fmt(v):
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v))
+    return str(v)
+
+
+def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
+    fps = run.num("fps")
+    if not math.isfinite(fps):
+        fps = info.fps
+    if not math.isfinite(fps):
+        return MeasurementFailure("no frame rate: fps blank and the video container has none "
+                                  "(runs.csv column 'fps')", run.run_id)
+    samples = kio.sample_frames(run.media, n=31)
+    bg = M.background_model(samples)
+    # the paper's grid is behind the stalk, above the plate: its scale from the background
+    sc = M.find_grid_scale(bg.image, run.num("grid_mm"))
+    if not sc:
+        return MeasurementFailure(f"pixel scale: {sc.message}", run.run_id)
+    track = M.track_frames(kio.iter_frames(run.media), bg)
+    rec = M.analyse_track(track, fps, sc.mm_per_px, sc.mm_per_px_u, run.run_id,
+                          run.conditions(), {"media": str(run.media), "fps": fps,
+                                             "grid_pitch_px": sc.pitch_px,
+                                             "grid_rotation_deg": sc.rotation_deg})
+    details["background"] = bg.image
+    details["track"] = track.arrays()
+    if rec and sc.flags:
+        rec = rec.replace(flags=rec.flags + sc.flags)
+    return rec
+
+
+def _pile(run, info, details):
+    img = kio.read_image(run.media)
+    details["image"] = img
+    return M.measure_pile(img, run.run_id, run.conditions(), {"media": str(run.media)})
+
+
+def _throw(run, info, details):
+    s = run.num("mm_per_px")
+    outlet = (run.num("outlet_x_px"), run.num("outlet_y_px"))
+    floor = run.num("floor_y_px")
+    prov = {"media": str(run.media)}
+    if info.kind == "image":
+        img = kio.read_image(run.media)
+        details["image"] = img
+        pts = M.detect_in_photo(img, exclude_below_px=floor + 2)
+        return M.measure_throw(pts, s, outlet, floor, None, run.run_id, run.conditions(), prov)
+    fps = run.num("fps")
+    if not math.isfinite(fps):
+        fps = info.fps
+    if not math.isfinite(fps):
+        return MeasurementFailure("no frame rate for the throw frames (runs.csv column 'fps')",
+                                  run.run_id)
+    samples = kio.sample_frames(run.media, n=31)
+    bg = M.background_model(samples, k_sigma=6.0, min_threshold=15.0)
+    details["image"] = bg.image
+    dets = M.detect_in_frames(kio.iter_frames(run.media), bg.image, bg.threshold)
+    tr = M.link(dets)
+    # the landing level ends the flight: points below it are not in free flight
+    tr = tr[tr[:, 2] < floor] if len(tr) else tr
+    return M.measure_throw(tr[:, 1:], s, outlet, floor, tr[:, 0] / fps, run.run_id,
+                           run.conditions(), prov | {"fps": fps})
+
+
+def _slope(run, info, details):
+    ang = run.num("angle_deg")
+    if math.isfinite(ang):
+        return M.slope_from_angle(ang, run_id=run.run_id, conditions=run.conditions(),
+                                  provenance={"media": str(run.media)})
+    fps = run.num("fps")
+    if not math.isfinite(fps):
+        fps = info.fps
+    if not math.isfinite(fps):
+        return MeasurementFailure("no frame rate for the tilting-plate video "
+                                  "(runs.csv column 'fps')", run.run_id)
+    details["image"] = kio.read_image(run.media)
+    return M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run.conditions(),
+                                 {"media": str(run.media), "fps": fps})
+
+
+_MEASURE = {"bounce": _bounce, "pile": _pile, "throw": _throw, "slope": _slope}
+
+
+def measure_run(run: kio.Run, keep_details: bool = False):
+    """Measure one run; returns (record or MeasurementFailure, details for the overlay)."""
+    details: dict = {}
+    info = kio.media_info(run.media)
+    try:
+        rec = _MEASURE[run.test](run, info, details)
+    except (ValueError, np.linalg.LinAlgError) as exc:   # a degenerate fit: this run only
+        rec = MeasurementFailure(f"measurement failed: {exc}", run.run_id)
+    if not rec and rec.run_id is None:
+        rec = MeasurementFailure(rec.message, run.run_id, rec.details)
+    return rec, (details if keep_details else {})
+
+
+def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
+                keep_details: bool = False, on_run=None) -> MeasureResult:
+    """Measure every run of a lab folder (runs.csv + media, docs/lab_format.md).
+
+    Raises UserError (listing every problem) if the folder does not pass ``check_lab``.
+    A run that cannot be measured is in ``.failures`` with its reason; the others are still
+    measured. ``on_run(run, record_or_failure, details)`` is called after each run (the CLI
+    draws overlays there, so details need not be kept for all runs).
+    """
+    runs = kio.read_manifest(Path(lab_dir))
+    res = MeasureResult(runs=runs)
+    it = runs
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(runs, desc="measure", unit="run")
+    for run in it:
+        rec, det = measure_run(run, keep_details or on_run is not None)
+        if rec:
+            res.records.append(rec)
+        else:
+            res.failures.append(rec)
+        if on_run is not None:
+            on_run(run, rec, det)
+        if keep_details:
+            res.details[run.run_id] = det
+    return res

@@ -315,38 +315,54 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
         out.append(f'<p class="meta">{esc("; ".join(desc))}</p>')
     design, e1 = ctx.soft(a.csv, f"{base}/design.csv", ())
     fit, e2 = ctx.soft(a.json, f"{base}/fit.json")
+    coefcsv, e5 = ctx.soft(a.csv, f"{base}/coefficients.csv", ("term",))
     anova, e3 = ctx.soft(a.csv, f"{base}/anova.csv")
     opt, e4 = ctx.soft(a.json, f"{base}/optimum.json")
-    out += [e1]
+    fitd, optd = fit or {}, opt or {}
     found = [n for n, v in (("design.csv", design), ("fit.json", fit), ("anova.csv", anova),
-                            ("optimum.json", opt)) if v is not None]
+                            ("optimum.json", opt), ("coefficients.csv", coefcsv))
+             if v is not None]
     drew = False
+    out.append(e1)
     if design is not None:
         out.append("<h4>Design</h4>")
         out.append(ctx.doc.table(design, f"step_{name}_design",
                                  f"{base}/design.csv: the simulated runs of this step."))
-    out.append(e2)
-    factors: list[str] = []
-    if fit is not None:
+    # what the fit is over: fit.json, else optimum.json (kg rsm writes factors there)
+    factors = list(fitd.get("factors") or optd.get("factors") or [])
+    x = _pick(fitd, "parameter", "x", "factor", "x_name")
+    if not factors and isinstance(x, str):
+        factors = [x]
+    if not factors and fit is not None and design is not None:
+        factors = [design.columns[0]]
+    y = _pick(fitd, "response", "y", "y_name") or optd.get("response")
+    if y is None and design is not None:
+        num = [c for c in design.columns if c not in factors
+               and pd.api.types.is_numeric_dtype(design[c])]
+        y = num[-1] if num else None
+    coefs, units = fitd.get("coefficients"), fitd.get("units", "actual")
+    out += [e2, e5]
+    if coefs is None and coefcsv is not None:
+        col = next((c for c in ("actual", "coefficient", "value", "coded") if c in coefcsv
+                    and pd.to_numeric(coefcsv[c], errors="coerce").notna().any()), None)
+        if col is not None:
+            coefs = dict(zip(coefcsv["term"].astype(str),
+                             pd.to_numeric(coefcsv[col], errors="coerce")))
+            units = "coded" if col == "coded" else "actual"
+    if isinstance(coefs, dict):
+        coefs = {k: (_float(v.get("value")) if isinstance(v, dict) else _float(v))
+                 for k, v in coefs.items()}
+    if fit is not None or coefs is not None:
         out.append("<h4>Fit</h4>")
-        factors = fit.get("factors") or []
-        x = _pick(fit, "parameter", "x", "factor")
-        if not factors and isinstance(x, str):
-            factors = [x]
-        if not factors and design is not None:
-            factors = [design.columns[0]]
-        y = _pick(fit, "response", "y")
-        if y is None and design is not None:
-            num = [c for c in design.columns if c not in factors
-                   and pd.api.types.is_numeric_dtype(design[c])]
-            y = num[-1] if num else None
-        eq = _pick(fit, "equation", "formula", default="")
-        r2 = _float(_pick(fit, "r2", "R2", "r_squared", "rsquared"))
-        r2a = _float(_pick(fit, "r2_adj", "adj_r2", "rsquared_adj"))
-        meas = _float(_pick(fit, "measured", "measured_value", "target", "bench"))
-        meas_u = _float(_pick(fit, "measured_u", "measured_uncertainty"))
-        inv = _float(_pick(fit, "inverted", "inverted_value", "value", "calibrated"))
-        inv_u = _float(_pick(fit, "inverted_u", "inverted_uncertainty", "uncertainty"))
+        eq = _pick(fitd, "equation", "formula", default="")
+        r2 = _float(_pick(fitd, "r2", "R2", "r_squared", "rsquared")
+                    if fit is not None else optd.get("r2"))
+        r2a = _float(_pick(fitd, "r2_adj", "adj_r2", "rsquared_adj")
+                     if fit is not None else optd.get("adj_r2"))
+        meas = _float(_pick(fitd, "measured", "measured_value", "y_measured", "target", "bench"))
+        meas_u = _float(_pick(fitd, "measured_u", "measured_uncertainty", "u_y"))
+        inv = _float(_pick(fitd, "inverted", "inverted_value", "value", "calibrated"))
+        inv_u = _float(_pick(fitd, "inverted_u", "inverted_uncertainty", "uncertainty", "u"))
         facts = []
         if eq:
             facts.append(f"<b>Equation</b>: <code>{esc(eq)}</code>")
@@ -358,30 +374,31 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
         if inv is not None:
             facts.append(f"<b>inverted</b> {esc(factors[0] if factors else '')} = {inv:.4g}"
                          + (f" ± {inv_u:.2g}" if inv_u else ""))
-        out.append("<p>" + "<br>".join(facts) + "</p>")
-        coefs = fit.get("coefficients")
+        if facts:
+            out.append("<p>" + "<br>".join(facts) + "</p>")
         if isinstance(coefs, dict) and coefs:
-            ct = pd.DataFrame({"term": list(coefs), "coefficient": [
-                _float(v) if not isinstance(v, dict) else _float(v.get("value"))
-                for v in coefs.values()]})
+            ct = pd.DataFrame({"term": list(coefs), "coefficient": list(coefs.values())})
             out.append(ctx.doc.table(ct, f"step_{name}_coefficients",
-                                     f"{base}/fit.json: fitted coefficients"
-                                     f" ({fit.get('units', 'actual')} units)."))
-            coefs = dict(zip(ct["term"], ct["coefficient"]))
-        f = F.polynomial(coefs, factors) if coefs is not None and factors else None
-        if coefs is not None and f is None:
-            out.append(note(f"{base}/fit.json: the coefficient names could not be read as "
-                            "polynomial terms, so the curve is not drawn.", "missing"))
-        if len(factors) == 1 and design is not None and y in design.columns \
-                and factors[0] in design.columns:
+                                     f"{base}/{'fit.json' if fitd.get('coefficients') is not None else 'coefficients.csv'}"
+                                     f": fitted coefficients ({units} units)."))
+        elif isinstance(coefs, (list, tuple)):
+            out.append(f'<p class="meta">coefficients, highest power first: '
+                       f"{esc(fmt(list(coefs)))}</p>")
+    f = _surface(coefs, factors, units, fitd, optd) if coefs is not None and factors else None
+    if coefs is not None and factors and f is None:
+        out.append(note(f"{base}: the coefficient names could not be read as polynomial terms "
+                        f"of {', '.join(factors)}, so the curve or surface is not drawn.",
+                        "missing"))
+    if len(factors) == 1 and design is not None and fit is not None:
+        if y in design.columns and factors[0] in design.columns:
             out.append(_png(ctx, F.fit_figure(design, factors[0], y, f, measured=meas,
                                               inverted=inv, inverted_u=inv_u, equation=eq,
                                               r2=r2, title=name),
                             f"{name}: simulated {y} against {factors[0]}, the fit and the "
                             "inversion at the bench value (as the paper's Figs. 6 to 8)."))
             drew = True
-        elif len(factors) == 1 and design is not None:
-            out.append(note(f"design.csv has no column {factors[0]!r} or {y!r}; the fit "
+        else:
+            out.append(note(f"{base}/design.csv has no column {factors[0]!r} or {y!r}; the fit "
                             "plot is not drawn.", "missing"))
     out.append(e3)
     if anova is not None:
@@ -393,23 +410,22 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
     if opt is not None:
         optimum = _optimum_values(opt, factors)
         resp = _pick(opt, "response", "predicted", "value")
+        if not isinstance(resp, (int, float)) and isinstance(opt.get("optimum"), dict):
+            resp = opt["optimum"].get("predicted")
         ot = pd.DataFrame({"parameter": list(optimum), "optimum": list(optimum.values())})
         out.append("<h4>Optimum</h4>")
         out.append(ctx.doc.table(ot, f"step_{name}_optimum", f"{base}/optimum.json"
                                  + (f"; predicted response {fmt(_float(resp))}"
                                     if _float(resp) is not None else "") + "."))
-    if fit is not None and len(factors) >= 2:
-        coefs = fit.get("coefficients")
-        f = F.polynomial(coefs, factors) if isinstance(coefs, dict) else None
-        bounds = _bounds(fit, opt, design, factors)
-        if f is not None and bounds is not None:
-            out.append(_png(ctx, F.contour_figure(f, factors, bounds, optimum,
-                                                  _pick(fit, "response", "y", default="response")),
+    if len(factors) >= 2 and f is not None:
+        bounds = _bounds(fitd, optd, design, factors)
+        if bounds is not None:
+            out.append(_png(ctx, F.contour_figure(f, factors, bounds, optimum, y or "response"),
                             f"{name}: response-surface contours from the fitted coefficients, "
                             "the other factor at its optimum; star: the optimum (as the paper's "
                             "Fig. 13)."))
             drew = True
-        elif bounds is None:
+        else:
             out.append(note("No factor bounds (fit.json 'bounds', optimum.json 'bounds' or the "
                             "factor columns of design.csv): contours not drawn.", "missing"))
     pngs = sorted(p for p in (a.root / base).glob("*.png")) if (a.root / base).is_dir() else []
@@ -428,22 +444,59 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
     return "".join(out)
 
 
+def _surface(coefs, factors, units, fitd, optd):
+    """The fitted polynomial in actual units; coded coefficients are mapped with the codings
+    (``{name: {centre, half_range}}``) when they are given, else drawn in coded units."""
+    f = F.polynomial(coefs, factors)
+    if f is None or units != "coded":
+        return f
+    cod = fitd.get("codings") or optd.get("codings")
+    if not isinstance(cod, dict) or not all(isinstance(cod.get(n), dict) for n in factors):
+        return f
+    c = [_float(cod[n].get("centre", cod[n].get("center"))) for n in factors]
+    h = [_float(cod[n].get("half_range", cod[n].get("step"))) for n in factors]
+    if any(v is None for v in c + h):
+        return f
+    return lambda *xs: f(*[(np.asarray(x, float) - ci) / hi for x, ci, hi in zip(xs, c, h)])
+
+
 def _optimum_values(opt: dict, factors: list[str]) -> dict:
-    for k in ("parameters", "optimum", "x", "point"):
+    for k in ("parameters", "optimum", "actual", "x", "point"):
         v = opt.get(k)
+        if isinstance(v, dict) and isinstance(v.get("actual"), dict):
+            v = v["actual"]
+        elif isinstance(v, dict) and isinstance(v.get("coded"), dict):
+            v = v["coded"]
         if isinstance(v, dict):
-            return {n: _float(x) for n, x in v.items() if _float(x) is not None}
+            vals = {n: _float(x) for n, x in v.items() if _float(x) is not None}
+            if vals:
+                return vals
     return {n: _float(v) for n, v in opt.items()
             if _float(v) is not None and (not factors or n in factors)}
 
 
 def _bounds(fit, opt, design, factors):
-    for src in (fit, opt or {}):
-        b = src.get("bounds")
+    for src in (fit, opt or {}, (opt or {}).get("optimum") or {}):
+        b = src.get("bounds") if isinstance(src, dict) else None
         if isinstance(b, dict) and all(n in b for n in factors):
             return {n: (float(b[n][0]), float(b[n][1])) for n in factors}
     if design is not None and all(n in design.columns for n in factors):
         return {n: (float(design[n].min()), float(design[n].max())) for n in factors}
+    # kg rsm: coded bounds of the optimum search and the codings (actual = centre + c * half)
+    opt = opt or {}
+    bc = (opt.get("optimum") or {}).get("bounds_coded") if isinstance(opt.get("optimum"),
+                                                                       dict) else None
+    cod = fit.get("codings") or opt.get("codings")
+    if isinstance(bc, dict) and isinstance(cod, dict) and all(
+            n in bc and isinstance(cod.get(n), dict) for n in factors):
+        out = {}
+        for n in factors:
+            c = _float(cod[n].get("centre", cod[n].get("center")))
+            h = _float(cod[n].get("half_range", cod[n].get("step")))
+            if c is None or h is None:
+                return None
+            out[n] = (c + float(bc[n][0]) * h, c + float(bc[n][1]) * h)
+        return out
     return None
 
 

@@ -153,3 +153,53 @@ class LabSummary:
                               "condition": format_condition(v.conditions), "mean": v.mean,
                               "std": v.std, "n": v.n, "u_instr": v.u_instr}
                              for v in self.values])
+
+
+# condition columns of runs.csv that define a lab target, per test (docs/lab_format.md);
+# slope orientations are pooled, as the paper averages its three orientations (22.40 deg)
+GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": (), "pile": (),
+            "throw": ("rpm",)}
+
+
+def summarize_measurements(df: pd.DataFrame, group_by: dict | None = None,
+                           source: str = "measurements") -> LabSummary:
+    """Lab summary from ``measurements.csv`` rows (one per trial, ``kgvision.records`` rows).
+
+    Each (test, conditions) group gives one target per measured value column (``truth.csv``
+    names): ``mean``, ``std`` (ddof 1), ``n`` and ``u_instr = sqrt(mean(u_i^2) / n)`` from the
+    trials' ``<value>_u`` (vision uncertainty, independent per trial; a shared systematic part
+    such as one scale error for the whole set does not average and belongs in ``u_instr``
+    directly). Trials with a missing value (a failed measurement) are left out.
+    """
+    from kgvision.records import TRUTH_COLUMNS
+    group_by = dict(GROUP_BY if group_by is None else group_by)
+    if "test" not in df.columns:
+        raise UserError(f"{source}: missing column 'test'")
+    rows = []
+    for test, cols in group_by.items():
+        sub = df[df["test"] == test]
+        if sub.empty:
+            continue
+        miss = [c for c in cols if c not in sub.columns]
+        if miss:
+            raise UserError(f"{source}: {test} rows lack condition column(s) {', '.join(miss)}")
+        groups = sub.groupby(list(cols), dropna=False) if cols else [((), sub)]
+        for key, g in groups:
+            key = key if isinstance(key, tuple) else (key,)
+            cond = {c: _value(str(v)) for c, v in zip(cols, key)}
+            for obs in TRUTH_COLUMNS[test]:
+                if obs not in g.columns:
+                    continue
+                y = pd.to_numeric(g[obs], errors="coerce")
+                ok = y.notna()
+                if ok.sum() == 0:
+                    continue
+                u = pd.to_numeric(g.get(obs + "_u", pd.Series(0.0, index=g.index)),
+                                  errors="coerce").fillna(0.0)[ok]
+                n = int(ok.sum())
+                rows.append(LabValue(test, obs, cond, float(y[ok].mean()),
+                                     float(y[ok].std(ddof=1)) if n > 1 else 0.0, n,
+                                     float(math.sqrt((u ** 2).mean() / n))))
+    if not rows:
+        raise UserError(f"{source}: no measured values of the tests {', '.join(group_by)}")
+    return LabSummary(rows, source)

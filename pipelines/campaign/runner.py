@@ -23,11 +23,20 @@ def _execute(sim: Simulator, spec: RunSpec):
     """Worker side: run one spec; a simulator exception is a failed run, not a crash."""
     t0 = time.perf_counter()
     try:
-        result = dict(sim(spec))
+        result = as_result(sim(spec))
         err = None
     except Exception as exc:  # noqa: BLE001 - the failure is stored with its message
         result, err = {}, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
     return result, err, time.perf_counter() - t0
+
+
+def as_result(out) -> dict:
+    """A simulator may return a dict or a ``kgvision.records`` record; a record becomes its
+    flat row (measured values, ``_u`` uncertainties; arrays and text fields are dropped)."""
+    if hasattr(out, "to_row"):
+        out = {k: v for k, v in out.to_row().items()
+               if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return dict(out)
 
 
 @dataclass
@@ -47,16 +56,20 @@ class Runner:
     scheduler : None (local processes), ``"tcp://host:port"`` or a ``distributed.Client``
     workers : local worker processes (default: number of cores); 0 runs in this process
     progress : show a tqdm bar (count, rate and remaining time)
+    retry_failed : run again the runs stored as failed (default: a failure is a result too,
+        so a deterministic blow-up is not repeated on every resume)
+    mp_context : start method of the local workers ("spawn": safe with threads and numba)
     """
 
     def __init__(self, simulator, store: ResultStore, scheduler=None, workers: int | None = None,
-                 progress: bool = True, mp_context: str = "spawn"):
+                 progress: bool = True, mp_context: str = "spawn", retry_failed: bool = False):
         self.sim = as_simulator(simulator)
         self.store = store
         self.scheduler = scheduler
         self.workers = (os.cpu_count() or 1) if workers is None else int(workers)
         self.progress = progress
         self.mp_context = mp_context
+        self.retry_failed = retry_failed
         self.stats = RunStats()
         self._pool = None
         self._client = None
@@ -99,6 +112,11 @@ class Runner:
         keys = [self.sim.key(s) for s in specs]
         unique = dict(zip(keys, specs))
         done = self.store.get_many(unique)
+        if self.retry_failed:
+            failed = [k for k, r in done.items() if r.get("_status") == "failed"]
+            self.store.delete(failed)
+            for k in failed:
+                del done[k]
         self.stats.reused += len(done)
         todo = {k: s for k, s in unique.items() if k not in done}
         if todo:

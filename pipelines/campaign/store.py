@@ -82,6 +82,10 @@ class ResultStore:
              self.session))
         return cur.rowcount == 1
 
+    def delete(self, keys) -> None:
+        """Forget runs (to run them again, e.g. failed ones)."""
+        self._con.executemany("DELETE FROM runs WHERE key=?", [(k,) for k in keys])
+
     def get(self, key: str) -> dict | None:
         row = self._con.execute("SELECT result, status, error FROM runs WHERE key=?",
                                 (key,)).fetchone()

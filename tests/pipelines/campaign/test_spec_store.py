@@ -109,3 +109,51 @@ def test_campaign_file_default_quick_and_errors(tmp_path):
     bad.write_text("[campaign\n")
     with pytest.raises(UserError, match="not a valid TOML"):
         load_campaign(bad)
+
+
+def test_summarize_measurements_groups_by_condition():
+    from pipelines.campaign.lab import summarize_measurements
+    df = pd.DataFrame(
+        [{"test": "bounce", "surface": "steel", "release_height_mm": 350, "H1_mm": h,
+          "H1_mm_u": 0.6} for h in (98.0, 100.0, 102.0, float("nan"))]
+        + [{"test": "throw", "rpm": r, "distance_mm": d} for r, d in
+           ((400, 600.0), (400, 610.0), (500, 700.0))])
+    lab = summarize_measurements(df)
+    b = lab.find("bounce", "H1_mm", {"surface": "steel", "release_height_mm": 350})
+    assert (b.mean, b.std, b.n) == (100.0, 2.0, 3)
+    assert b.u_instr == pytest.approx(0.6 / 3 ** 0.5)
+    assert b.u == pytest.approx((4 / 3 + 0.36 / 3) ** 0.5)
+    assert lab.find("throw", "distance_mm", {"rpm": 400}).mean == 605.0
+    assert lab.find("throw", "distance_mm", {"rpm": 500}).n == 1
+
+
+class _Flaky:
+    """Fails on odd seeds; returns a kgvision record otherwise."""
+    version, effects = "flaky-1", ()
+
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self, spec):
+        from kgvision.records import SlopeRecord
+        self.calls += 1
+        if spec.seed % 2:
+            raise RuntimeError("DEM blew up")
+        return SlopeRecord(run_id="sim", source="sim", angle_deg=20.0 + spec.seed, mu=0.4)
+
+
+def test_runner_stores_failures_and_records(tmp_path):
+    from pipelines.campaign import Runner
+    sim = _Flaky()
+    specs = [RunSpec("slope", {}, {"stalk_steel_csf": 0.3}, s) for s in range(4)]
+    with ResultStore(tmp_path / "r.sqlite") as st:
+        with Runner(sim, st, workers=0, progress=False) as r:
+            res = r.run(specs + specs[:1])
+            assert [x["_status"] for x in res] == ["ok", "failed", "ok", "failed", "ok"]
+            assert res[2]["angle_deg"] == 22.0 and "DEM blew up" in res[1]["_error"]
+            assert sim.calls == 4 and r.stats.failed == 2
+            r.run(specs)
+            assert sim.calls == 4                     # failures are results: not rerun
+        with Runner(sim, st, workers=0, progress=False, retry_failed=True) as r:
+            r.run(specs)
+            assert sim.calls == 6 and st.count("failed") == 2

@@ -1,0 +1,1 @@
+"""The general DEM engine: structure-of-arrays state, kernels, generated step loop."""

@@ -1,0 +1,493 @@
+"""Engine kernels that do not depend on the active effects (njit, cache=True).
+
+Conventions: quaternions q = (w, x, y, z) map body to world; bodies carry world angular momentum
+L and principal inertia I (body frame = principal frame); omega_world = R diag(1/I) R^T L.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# ip (int params) slots
+IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_GROW, IP_ROLL = range(8)
+# gp (float params) slots
+GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX = range(7)
+# info slots: code, step, body, value
+ERR_NONE, ERR_NAN, ERR_OVERLAP, ERR_SPEED, ERR_ENERGY = 0, 1, 2, 3, 4
+ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH = 0, 1, 2, 3
+H = 7   # history per contact: tangential overlap (3), EPSD rolling torque (3), impact vn (1)
+
+
+# ---------------------------------------------------------------- quaternions (scalar)
+@njit(cache=True)
+def qrot(q0, q1, q2, q3, x, y, z):
+    # v' = q v q*, expanded (e.g. Kuipers, Quaternions and Rotation Sequences, 1999)
+    tx = 2.0 * (q2 * z - q3 * y)
+    ty = 2.0 * (q3 * x - q1 * z)
+    tz = 2.0 * (q1 * y - q2 * x)
+    return (x + q0 * tx + (q2 * tz - q3 * ty),
+            y + q0 * ty + (q3 * tx - q1 * tz),
+            z + q0 * tz + (q1 * ty - q2 * tx))
+
+
+@njit(cache=True)
+def qrot_inv(q0, q1, q2, q3, x, y, z):
+    return qrot(q0, -q1, -q2, -q3, x, y, z)
+
+
+@njit(cache=True)
+def qmul(a0, a1, a2, a3, b0, b1, b2, b3):
+    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
+
+
+@njit(cache=True)
+def axis_angle_rot(ax, ay, az, th, x, y, z):
+    # Rodrigues' rotation formula about the unit axis a by angle th
+    c = math.cos(th)
+    s = math.sin(th)
+    d = (ax * x + ay * y + az * z) * (1.0 - c)
+    return (x * c + (ay * z - az * y) * s + ax * d,
+            y * c + (az * x - ax * z) * s + ay * d,
+            z * c + (ax * y - ay * x) * s + az * d)
+
+
+# ---------------------------------------------------------------- integration
+@njit(cache=True)
+def half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags):
+    # velocity Verlet half kick (as LIGGGHTS fix nve/sphere): v += dt/2 F/m, L += dt/2 T
+    h = 0.5 * dt
+    for b in range(nb):
+        if b_flags[b] & 1:
+            continue
+        im = h / b_mass[b]
+        b_vel[b, 0] += im * b_force[b, 0]
+        b_vel[b, 1] += im * b_force[b, 1]
+        b_vel[b, 2] += im * b_force[b, 2]
+        b_L[b, 0] += h * b_torque[b, 0]
+        b_L[b, 1] += h * b_torque[b, 1]
+        b_L[b, 2] += h * b_torque[b, 2]
+
+
+@njit(cache=True)
+def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
+    # exact free rotation about principal body axis k for time h (Dullweber, Leimkuhler &
+    # McLachlan 1997, J. Chem. Phys. 107, 5840; NO_SQUISH of Miller et al. 2002 is equivalent)
+    bx, by, bz = qrot_inv(q0, q1, q2, q3, Lx, Ly, Lz)
+    if k == 0:
+        phi = h * bx / I0
+        c, s = math.cos(0.5 * phi), math.sin(0.5 * phi)
+        return qmul(q0, q1, q2, q3, c, s, 0.0, 0.0)
+    if k == 1:
+        phi = h * by / I1
+        c, s = math.cos(0.5 * phi), math.sin(0.5 * phi)
+        return qmul(q0, q1, q2, q3, c, 0.0, s, 0.0)
+    phi = h * bz / I2
+    c, s = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    return qmul(q0, q1, q2, q3, c, 0.0, 0.0, s)
+
+
+@njit(cache=True)
+def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
+    for b in range(nb):
+        if b_flags[b] & 1:
+            continue
+        b_pos[b, 0] += dt * b_vel[b, 0]
+        b_pos[b, 1] += dt * b_vel[b, 1]
+        b_pos[b, 2] += dt * b_vel[b, 2]
+        q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
+        Lx, Ly, Lz = b_L[b, 0], b_L[b, 1], b_L[b, 2]
+        I0, I1, I2 = b_inertia[b, 0], b_inertia[b, 1], b_inertia[b, 2]
+        if Lx != 0.0 or Ly != 0.0 or Lz != 0.0:
+            # symmetric (Strang) splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2)
+            q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
+            q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt)
+            q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 2, dt)
+            q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt)
+            q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
+            nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = q0 * nq, q1 * nq, q2 * nq, q3 * nq
+    update_omega(nb, b_q, b_L, b_omega, b_inertia, b_flags)
+
+
+@njit(cache=True)
+def update_omega(nb, b_q, b_L, b_omega, b_inertia, b_flags):
+    for b in range(nb):
+        if b_flags[b] & 1:
+            continue
+        q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
+        bx, by, bz = qrot_inv(q0, q1, q2, q3, b_L[b, 0], b_L[b, 1], b_L[b, 2])
+        wx, wy, wz = qrot(q0, q1, q2, q3, bx / b_inertia[b, 0], by / b_inertia[b, 1], bz / b_inertia[b, 2])
+        b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+
+
+@njit(cache=True)
+def update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega):
+    for i in range(ns):
+        b = s_body[i]
+        rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
+        s_pos[i, 0] = b_pos[b, 0] + rx
+        s_pos[i, 1] = b_pos[b, 1] + ry
+        s_pos[i, 2] = b_pos[b, 2] + rz
+        wx, wy, wz = b_omega[b, 0], b_omega[b, 1], b_omega[b, 2]
+        s_vel[i, 0] = b_vel[b, 0] + wy * rz - wz * ry
+        s_vel[i, 1] = b_vel[b, 1] + wz * rx - wx * rz
+        s_vel[i, 2] = b_vel[b, 2] + wx * ry - wy * rx
+
+
+# ---------------------------------------------------------------- walls
+# w_kin row: px py pz (axis point), ax ay az (unit axis), omega [rad/s], vx vy vz, t0, t1
+@njit(cache=True)
+def wall_motion(w_kin, w, t):
+    """(theta, dx, dy, dz, active): rotation angle and translation of wall w at time t."""
+    t0, t1 = w_kin[w, 10], w_kin[w, 11]
+    tau = min(max(t, t0), t1) - t0
+    active = 1.0 if (t >= t0 and t < t1) else 0.0
+    return w_kin[w, 6] * tau, w_kin[w, 7] * tau, w_kin[w, 8] * tau, w_kin[w, 9] * tau, active
+
+
+@njit(cache=True)
+def wall_point_velocity(w_kin, w, t, cx, cy, cz):
+    th, dx, dy, dz, act = wall_motion(w_kin, w, t)
+    if act == 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    om = w_kin[w, 6]
+    wx, wy, wz = om * w_kin[w, 3], om * w_kin[w, 4], om * w_kin[w, 5]
+    rx = cx - (w_kin[w, 0] + dx)
+    ry = cy - (w_kin[w, 1] + dy)
+    rz = cz - (w_kin[w, 2] + dz)
+    return (w_kin[w, 7] + wy * rz - wz * ry, w_kin[w, 8] + wz * rx - wx * rz,
+            w_kin[w, 9] + wx * ry - wy * rx, wx, wy, wz)
+
+
+@njit(cache=True)
+def _move_point(w_kin, w, th, dx, dy, dz, x, y, z):
+    px, py, pz = w_kin[w, 0], w_kin[w, 1], w_kin[w, 2]
+    rx, ry, rz = axis_angle_rot(w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], th, x - px, y - py, z - pz)
+    return rx + px + dx, ry + py + dy, rz + pz + dz
+
+
+@njit(cache=True)
+def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall):
+    for p in range(pl_ref.shape[0]):
+        w = pl_wall[p]
+        th, dx, dy, dz, act = wall_motion(w_kin, w, t)
+        x, y, z = _move_point(w_kin, w, th, dx, dy, dz, pl_ref[p, 0], pl_ref[p, 1], pl_ref[p, 2])
+        pl_cur[p, 0], pl_cur[p, 1], pl_cur[p, 2] = x, y, z
+        x, y, z = axis_angle_rot(w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], th, pl_ref[p, 3], pl_ref[p, 4], pl_ref[p, 5])
+        pl_cur[p, 3], pl_cur[p, 4], pl_cur[p, 5] = x, y, z
+    for f in range(fa_ref.shape[0]):
+        w = fa_wall[f]
+        th, dx, dy, dz, act = wall_motion(w_kin, w, t)
+        npts = 3 if fa_type[f] == 0 else 1      # tri: 3 points + normal; rect: centre + 3 vectors
+        for s in range(4):
+            x0, y0, z0 = fa_ref[f, 3 * s], fa_ref[f, 3 * s + 1], fa_ref[f, 3 * s + 2]
+            if s < npts:
+                x, y, z = _move_point(w_kin, w, th, dx, dy, dz, x0, y0, z0)
+            else:
+                x, y, z = axis_angle_rot(w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], th, x0, y0, z0)
+            fa_cur[f, 3 * s], fa_cur[f, 3 * s + 1], fa_cur[f, 3 * s + 2] = x, y, z
+
+
+@njit(cache=True)
+def closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """Closest point of triangle abc to p and its region (0 face, 1 edge/vertex).
+    Ericson, Real-Time Collision Detection (2005), section 5.1.5."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return ax, ay, az, 1
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return bx, by, bz, 1
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return ax + v * abx, ay + v * aby, az + v * abz, 1
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return cx, cy, cz, 1
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return ax + w * acx, ay + w * acy, az + w * acz, 1
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz), 1
+    den = 1.0 / (va + vb + vc)
+    v = vb * den
+    w = vc * den
+    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 0
+
+
+@njit(cache=True)
+def closest_on_facet(fa_type, fa_cur, f, px, py, pz):
+    if fa_type[f] == 0:
+        return closest_on_triangle(px, py, pz, fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2],
+                                   fa_cur[f, 3], fa_cur[f, 4], fa_cur[f, 5],
+                                   fa_cur[f, 6], fa_cur[f, 7], fa_cur[f, 8])
+    # rectangle: centre c, half-edge vectors eu, ev; clamp the in-plane coordinates
+    cx, cy, cz = fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2]
+    ux, uy, uz = fa_cur[f, 3], fa_cur[f, 4], fa_cur[f, 5]
+    vx, vy, vz = fa_cur[f, 6], fa_cur[f, 7], fa_cur[f, 8]
+    rx, ry, rz = px - cx, py - cy, pz - cz
+    u = (rx * ux + ry * uy + rz * uz) / (ux * ux + uy * uy + uz * uz)
+    v = (rx * vx + ry * vy + rz * vz) / (vx * vx + vy * vy + vz * vz)
+    reg = 0
+    if u > 1.0:
+        u, reg = 1.0, 1
+    elif u < -1.0:
+        u, reg = -1.0, 1
+    if v > 1.0:
+        v, reg = 1.0, 1
+    elif v < -1.0:
+        v, reg = -1.0, 1
+    return cx + u * ux + v * vx, cy + u * uy + v * vy, cz + u * uz + v * vz, reg
+
+
+@njit(cache=True)
+def facet_radius(fa_type, fa_cur, f):
+    """(centre, bounding radius) of a facet, for the candidate search."""
+    if fa_type[f] == 0:
+        cx = (fa_cur[f, 0] + fa_cur[f, 3] + fa_cur[f, 6]) / 3.0
+        cy = (fa_cur[f, 1] + fa_cur[f, 4] + fa_cur[f, 7]) / 3.0
+        cz = (fa_cur[f, 2] + fa_cur[f, 5] + fa_cur[f, 8]) / 3.0
+        r = 0.0
+        for s in range(3):
+            dx = fa_cur[f, 3 * s] - cx
+            dy = fa_cur[f, 3 * s + 1] - cy
+            dz = fa_cur[f, 3 * s + 2] - cz
+            r = max(r, math.sqrt(dx * dx + dy * dy + dz * dz))
+        return cx, cy, cz, r
+    r = math.sqrt(fa_cur[f, 3] ** 2 + fa_cur[f, 4] ** 2 + fa_cur[f, 5] ** 2
+                  + fa_cur[f, 6] ** 2 + fa_cur[f, 7] ** 2 + fa_cur[f, 8] ** 2)
+    return fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], r
+
+
+# ---------------------------------------------------------------- neighbour lists
+@njit(cache=True)
+def max_displacement2(ns, s_pos, s_pos0):
+    m = 0.0
+    for i in range(ns):
+        dx = s_pos[i, 0] - s_pos0[i, 0]
+        dy = s_pos[i, 1] - s_pos0[i, 1]
+        dz = s_pos[i, 2] - s_pos0[i, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d > m:
+            m = d
+    return m
+
+
+@njit(cache=True)
+def max_facet_displacement(fa_type, fa_cur, fa_build):
+    m = 0.0
+    for f in range(fa_cur.shape[0]):
+        if fa_type[f] == 0:
+            for s in range(3):
+                d = math.sqrt((fa_cur[f, 3 * s] - fa_build[f, 3 * s]) ** 2 + (fa_cur[f, 3 * s + 1] - fa_build[f, 3 * s + 1]) ** 2
+                              + (fa_cur[f, 3 * s + 2] - fa_build[f, 3 * s + 2]) ** 2)
+                m = max(m, d)
+        else:
+            d = 0.0
+            for s in range(3):    # centre move + change of both half-edges bounds a corner's move
+                d += math.sqrt((fa_cur[f, 3 * s] - fa_build[f, 3 * s]) ** 2 + (fa_cur[f, 3 * s + 1] - fa_build[f, 3 * s + 1]) ** 2
+                               + (fa_cur[f, 3 * s + 2] - fa_build[f, 3 * s + 2]) ** 2)
+            m = max(m, d)
+    return m
+
+
+@njit(cache=True)
+def build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, nl_j, nl_h,
+                o_start, o_j, o_h):
+    """Half Verlet list (i < j, different bodies, gap < skin) from a cell list (O(N)); the
+    contact history of pairs already listed is carried over. Returns the pair count, or
+    -(needed) if nl_j is too small (nothing is changed then)."""
+    if ns == 0:
+        nl_start[0] = 0
+        return 0
+    lox, loy, loz = s_pos[0, 0], s_pos[0, 1], s_pos[0, 2]
+    hix, hiy, hiz = lox, loy, loz
+    rmax = 0.0
+    for i in range(ns):
+        lox = min(lox, s_pos[i, 0]); hix = max(hix, s_pos[i, 0])
+        loy = min(loy, s_pos[i, 1]); hiy = max(hiy, s_pos[i, 1])
+        loz = min(loz, s_pos[i, 2]); hiz = max(hiz, s_pos[i, 2])
+        rmax = max(rmax, s_rad[i])
+    cs = 2.0 * rmax + skin
+    ncap = cell_head.shape[0]
+    while True:
+        nx = int((hix - lox) / cs) + 1
+        ny = int((hiy - loy) / cs) + 1
+        nz = int((hiz - loz) / cs) + 1
+        if nx * ny * nz <= ncap:
+            break
+        cs *= 1.26
+    for c in range(nx * ny * nz):
+        cell_head[c] = -1
+    for i in range(ns - 1, -1, -1):
+        cx = int((s_pos[i, 0] - lox) / cs)
+        cy = int((s_pos[i, 1] - loy) / cs)
+        cz = int((s_pos[i, 2] - loz) / cs)
+        c = (cz * ny + cy) * nx + cx
+        cell_next[i] = cell_head[c]
+        cell_head[c] = i
+    cap = nl_j.shape[0]
+    # pass 1: count
+    total = 0
+    for sweep in range(2):
+        if sweep == 1:
+            if total > cap:
+                return -total
+            # keep the old list for the history transfer
+            for i in range(ns + 1):
+                o_start[i] = nl_start[i]
+            for k in range(nl_start[ns]):
+                o_j[k] = nl_j[k]
+                for h in range(nl_h.shape[1]):
+                    o_h[k, h] = nl_h[k, h]
+        n = 0
+        for i in range(ns):
+            if sweep == 1:
+                nl_start[i] = n
+            xi, yi, zi, ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
+            cx = int((xi - lox) / cs)
+            cy = int((yi - loy) / cs)
+            cz = int((zi - loz) / cs)
+            for ez in range(max(cz - 1, 0), min(cz + 2, nz)):
+                for ey in range(max(cy - 1, 0), min(cy + 2, ny)):
+                    for ex in range(max(cx - 1, 0), min(cx + 2, nx)):
+                        j = cell_head[(ez * ny + ey) * nx + ex]
+                        while j >= 0:
+                            if j > i and s_body[j] != bi:
+                                dx = s_pos[j, 0] - xi
+                                dy = s_pos[j, 1] - yi
+                                dz = s_pos[j, 2] - zi
+                                rc = ri + s_rad[j] + skin
+                                if dx * dx + dy * dy + dz * dz < rc * rc:
+                                    if sweep == 1:
+                                        nl_j[n] = j
+                                        for h in range(nl_h.shape[1]):
+                                            nl_h[n, h] = 0.0
+                                        for k in range(o_start[i], o_start[i + 1]):
+                                            if o_j[k] == j:
+                                                for h in range(nl_h.shape[1]):
+                                                    nl_h[n, h] = o_h[k, h]
+                                                break
+                                    n += 1
+                            j = cell_next[j]
+        total = n
+    nl_start[ns] = total
+    return total
+
+
+@njit(cache=True)
+def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h,
+                          ow_start, ow_f, ow_h):
+    """Sphere-facet candidates (distance < r + skin), history carried over; brute force over
+    facets with a bounding-sphere reject. Returns the count or -(needed)."""
+    nf = fa_cur.shape[0]
+    cap = wl_f.shape[0]
+    total = 0
+    for sweep in range(2):
+        if sweep == 1:
+            if total > cap:
+                return -total
+            for i in range(ns + 1):
+                ow_start[i] = wl_start[i]
+            for k in range(wl_start[ns]):
+                ow_f[k] = wl_f[k]
+                for h in range(wl_h.shape[1]):
+                    ow_h[k, h] = wl_h[k, h]
+        n = 0
+        for i in range(ns):
+            if sweep == 1:
+                wl_start[i] = n
+            px, py, pz, r = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i]
+            for f in range(nf):
+                fx, fy, fz, fr = facet_radius(fa_type, fa_cur, f)
+                lim = fr + r + skin
+                if (px - fx) ** 2 + (py - fy) ** 2 + (pz - fz) ** 2 > lim * lim:
+                    continue
+                qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, px, py, pz)
+                lim = r + skin
+                if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < lim * lim:
+                    if sweep == 1:
+                        wl_f[n] = f
+                        for h in range(wl_h.shape[1]):
+                            wl_h[n, h] = 0.0
+                        for k in range(ow_start[i], ow_start[i + 1]):
+                            if ow_f[k] == f:
+                                for h in range(wl_h.shape[1]):
+                                    wl_h[n, h] = ow_h[k, h]
+                                break
+                    n += 1
+        total = n
+    wl_start[ns] = total
+    return total
+
+
+# ---------------------------------------------------------------- health and energy
+@njit(cache=True)
+def check_bodies(nb, b_pos, b_vel, b_L, vmax, info, step):
+    for b in range(nb):
+        s = b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2] + b_L[b, 0] + b_L[b, 1] + b_L[b, 2]
+        if not math.isfinite(s):
+            info[0], info[1], info[2], info[3] = ERR_NAN, step, b, s
+            return 1
+        v2 = b_vel[b, 0] ** 2 + b_vel[b, 1] ** 2 + b_vel[b, 2] ** 2
+        if v2 > vmax * vmax:
+            info[0], info[1], info[2], info[3] = ERR_SPEED, step, b, math.sqrt(v2)
+            return 1
+    return 0
+
+
+@njit(cache=True)
+def kinetic_energy(nb, b_vel, b_L, b_omega, b_mass, b_flags):
+    ke = 0.0
+    for b in range(nb):
+        if b_flags[b] & 1:
+            continue
+        ke += 0.5 * b_mass[b] * (b_vel[b, 0] ** 2 + b_vel[b, 1] ** 2 + b_vel[b, 2] ** 2)
+        ke += 0.5 * (b_L[b, 0] * b_omega[b, 0] + b_L[b, 1] * b_omega[b, 1] + b_L[b, 2] * b_omega[b, 2])
+    return ke
+
+
+@njit(cache=True)
+def elastic_energy(ns, s_pos, s_rad, s_mat, nl_start, nl_j, pp, pl_cur, pl_wall, w_mat,
+                   fa_type, fa_cur, fa_wall, wl_start, wl_f):
+    """Hertz elastic energy sum (8/15) E* sqrt(R*) delta^2.5 (the integral of Fn) over contacts."""
+    e = 0.0
+    for i in range(ns):
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_j[k]
+            d = math.sqrt((s_pos[j, 0] - s_pos[i, 0]) ** 2 + (s_pos[j, 1] - s_pos[i, 1]) ** 2 + (s_pos[j, 2] - s_pos[i, 2]) ** 2)
+            delta = s_rad[i] + s_rad[j] - d
+            if delta > 0:
+                Rs = s_rad[i] * s_rad[j] / (s_rad[i] + s_rad[j])
+                e += 8.0 / 15.0 * pp[s_mat[i], s_mat[j], 0] * math.sqrt(Rs) * delta ** 2.5
+        for p in range(pl_cur.shape[0]):
+            d = ((s_pos[i, 0] - pl_cur[p, 0]) * pl_cur[p, 3] + (s_pos[i, 1] - pl_cur[p, 1]) * pl_cur[p, 4]
+                 + (s_pos[i, 2] - pl_cur[p, 2]) * pl_cur[p, 5])
+            delta = s_rad[i] - d
+            if delta > 0 and d > -s_rad[i]:
+                e += 8.0 / 15.0 * pp[s_mat[i], w_mat[pl_wall[p]], 0] * math.sqrt(s_rad[i]) * delta ** 2.5
+        for k in range(wl_start[i], wl_start[i + 1]):
+            f = wl_f[k]
+            qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, s_pos[i, 0], s_pos[i, 1], s_pos[i, 2])
+            d = math.sqrt((s_pos[i, 0] - qx) ** 2 + (s_pos[i, 1] - qy) ** 2 + (s_pos[i, 2] - qz) ** 2)
+            delta = s_rad[i] - d
+            if delta > 0:
+                e += 8.0 / 15.0 * pp[s_mat[i], w_mat[fa_wall[f]], 0] * math.sqrt(s_rad[i]) * delta ** 2.5
+    return e

@@ -1,0 +1,309 @@
+"""Source template of the step loop. kgsim.engine.codegen copies everything below the TEMPLATE
+marker into a generated module, after the hooks of the active effects, and compiles it there
+(njit, cache=True), so a switched-off effect is not in the compiled code at all.
+
+The lines above the marker make this file importable on its own (no effects: the hooks are
+no-ops); they are not copied.
+"""
+from numba import njit
+
+
+@njit(cache=True)
+def _load_ep(EP):
+    return (0.0,)
+
+
+@njit(cache=True)
+def _hook_beta(ep, beta, e, vn0, delta, Rs, ms, wall):
+    return beta
+
+
+@njit(cache=True)
+def _hook_normal(ep, delta, vn, Rs, Es, wall):
+    return 0.0
+
+
+@njit(cache=True)
+def _body_effects(ep, t, nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags):
+    return
+
+
+# ---- TEMPLATE ----
+import math  # noqa: E402
+
+from kgsim.contact.normal import effective_radius, effective_mass, hertz_normal  # noqa: E402
+from kgsim.contact.damping import damping_coefficient  # noqa: E402
+from kgsim.contact.tangential import mindlin_stiffness, tangential_force  # noqa: E402
+from kgsim.contact.rolling import cdt_torque, epsd_torque, epsd_stiffness, epsd_damping  # noqa: E402
+from kgsim.engine.kernels import (  # noqa: E402
+    IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
+    GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR,
+    ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
+    half_kick, drift_rotate, update_omega, update_spheres, update_walls, wall_point_velocity,
+    closest_on_facet, max_displacement2, max_facet_displacement, build_pairs,
+    build_wall_candidates, check_bodies)
+
+
+@njit(cache=True, error_model="numpy")
+def _contact(ep, hist, k, delta, nx, ny, nz, cx, cy, cz, bi, bj, Ri, Rj, mi, mj, Ii, Ij,
+             vjx, vjy, vjz, wjx, wjy, wjz, wall, pp, mi_, mj_, roll, eta_r, dt,
+             b_pos, b_vel, b_omega, b_force, b_torque):
+    """Hertz-Mindlin force of one contact; n points from i to j (or to the wall), c the contact
+    point; j is a body (bj >= 0) or a wall moving with velocity vj and spin wj at c."""
+    Es = pp[mi_, mj_, 0]
+    Gs = pp[mi_, mj_, 1]
+    e_in = pp[mi_, mj_, 5]
+    mu = pp[mi_, mj_, 3]
+    mur = pp[mi_, mj_, 4]
+    Rs = effective_radius(Ri, Rj)
+    ms = effective_mass(mi, mj)
+    rix = cx - b_pos[bi, 0]
+    riy = cy - b_pos[bi, 1]
+    riz = cz - b_pos[bi, 2]
+    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+    vix = b_vel[bi, 0] + wiy * riz - wiz * riy
+    viy = b_vel[bi, 1] + wiz * rix - wix * riz
+    viz = b_vel[bi, 2] + wix * riy - wiy * rix
+    rjx = 0.0
+    rjy = 0.0
+    rjz = 0.0
+    if bj >= 0:
+        rjx = cx - b_pos[bj, 0]
+        rjy = cy - b_pos[bj, 1]
+        rjz = cz - b_pos[bj, 2]
+        wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
+        vjx = b_vel[bj, 0] + wjy * rjz - wjz * rjy
+        vjy = b_vel[bj, 1] + wjz * rjx - wjx * rjz
+        vjz = b_vel[bj, 2] + wjx * rjy - wjy * rjx
+    vrx, vry, vrz = vix - vjx, viy - vjy, viz - vjz
+    vn = vrx * nx + vry * ny + vrz * nz           # > 0: approaching
+    if hist[k, 6] == 0.0:
+        hist[k, 6] = max(abs(vn), 1e-300)         # impact normal speed (for restitution effects)
+    Fn, Sn = hertz_normal(Es, Rs, delta)
+    beta = _hook_beta(ep, pp[mi_, mj_, 2], e_in, hist[k, 6], delta, Rs, ms, wall)
+    gn = damping_coefficient(beta, Sn, ms)
+    Ftot = Fn + gn * vn + _hook_normal(ep, delta, vn, Rs, Es, wall)
+    St = mindlin_stiffness(Gs, Rs, delta)
+    gt = damping_coefficient(beta, St, ms)
+    vtx, vty, vtz = vrx - vn * nx, vry - vn * ny, vrz - vn * nz
+    ftx, fty, ftz, x0, x1, x2, sl = tangential_force(nx, ny, nz, vtx, vty, vtz, hist[k, 0], hist[k, 1],
+                                                     hist[k, 2], St, gt, mu, Ftot, dt)
+    hist[k, 0], hist[k, 1], hist[k, 2] = x0, x1, x2
+    Fx = -Ftot * nx + ftx
+    Fy = -Ftot * ny + fty
+    Fz = -Ftot * nz + ftz
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    if roll == 1:
+        tx, ty, tz = cdt_torque(nx, ny, nz, wix - wjx, wiy - wjy, wiz - wjz, mur, Rs, Fn)
+    elif roll == 2:
+        kr = epsd_stiffness(Sn, mur, Rs)
+        # Ai et al. 2011: 1/I_r = 1/(I_i + m_i r_i^2) + 1/(I_j + m_j r_j^2); here I + m r^2 of a
+        # sphere of the contact radius with the body's mass (7/5 m r^2), a wall counts as infinite
+        Ir = 1.0 / (1.0 / (1.4 * mi * Ri * Ri) + (1.0 / (1.4 * mj * Rj * Rj) if bj >= 0 else 0.0))
+        tx, ty, tz, m0, m1, m2 = epsd_torque(nx, ny, nz, wix - wjx, wiy - wjy, wiz - wjz, hist[k, 3], hist[k, 4],
+                                             hist[k, 5], kr, epsd_damping(eta_r, kr, Ir), mur, Rs, Fn, dt)
+        hist[k, 3], hist[k, 4], hist[k, 5] = m0, m1, m2
+    b_force[bi, 0] += Fx
+    b_force[bi, 1] += Fy
+    b_force[bi, 2] += Fz
+    b_torque[bi, 0] += riy * Fz - riz * Fy + tx
+    b_torque[bi, 1] += riz * Fx - rix * Fz + ty
+    b_torque[bi, 2] += rix * Fy - riy * Fx + tz
+    if bj >= 0:
+        b_force[bj, 0] -= Fx
+        b_force[bj, 1] -= Fy
+        b_force[bj, 2] -= Fz
+        b_torque[bj, 0] -= rjy * Fz - rjz * Fy + tx
+        b_torque[bj, 1] -= rjz * Fx - rjx * Fz + ty
+        b_torque[bj, 2] -= rjx * Fy - rjy * Fx + tz
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+            s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
+            w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
+    ns = s_pos.shape[0]
+    t = gp[GP_TIME]
+    dt = gp[GP_DT]
+    roll = ip[IP_ROLL]
+    eta_r = gp[GP_ETAR]
+    ofrac = gp[GP_OVERLAP]
+    for i in range(ns):
+        xi, yi, zi, Ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
+        mi = b_mass[bi]
+        # sphere-sphere
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_j[k]
+            dx = s_pos[j, 0] - xi
+            dy = s_pos[j, 1] - yi
+            dz = s_pos[j, 2] - zi
+            Rj = s_rad[j]
+            rs = Ri + Rj
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 >= rs * rs:
+                for h in range(nl_h.shape[1]):
+                    nl_h[k, h] = 0.0
+                continue
+            d = math.sqrt(d2)
+            delta = rs - d
+            if delta > ofrac * min(Ri, Rj) and info[0] == 0:
+                info[0], info[1], info[2], info[3] = ERR_OVERLAP, ip[IP_STEP], bi, delta / min(Ri, Rj)
+            nx, ny, nz = dx / d, dy / d, dz / d
+            a = Ri - 0.5 * delta
+            bj = s_body[j]
+            _contact(ep, nl_h, k, delta, nx, ny, nz, xi + a * nx, yi + a * ny, zi + a * nz, bi, bj, Ri, Rj,
+                     mi, b_mass[bj], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, pp, s_mat[i], s_mat[j],
+                     roll, eta_r, dt, b_pos, b_vel, b_omega, b_force, b_torque)
+        # infinite planes (one-sided: the normal points into the particle side)
+        for p in range(pl_cur.shape[0]):
+            d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]
+            if d >= Ri or d <= -Ri:
+                for h in range(sp_h.shape[2]):
+                    sp_h[i, p, h] = 0.0
+                continue
+            delta = Ri - d
+            if delta > ofrac * Ri and info[0] == 0:
+                info[0], info[1], info[2], info[3] = ERR_OVERLAP, ip[IP_STEP], bi, delta / Ri
+            nx, ny, nz = -pl_cur[p, 3], -pl_cur[p, 4], -pl_cur[p, 5]
+            a = Ri - 0.5 * delta
+            cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
+            w = pl_wall[p]
+            vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
+            _contact(ep, sp_h[i], p, delta, nx, ny, nz, cx, cy, cz, bi, -1, Ri, 0.0, mi, 0.0, 0.0, 0.0,
+                     vx, vy, vz, wx, wy, wz, 1, pp, s_mat[i], w_mat[w], roll, eta_r, dt,
+                     b_pos, b_vel, b_omega, b_force, b_torque)
+        # facets (triangles, rectangles): two-sided; an edge/vertex contact that repeats the
+        # normal of another contact with the same wall (a mesh seam) is dropped
+        k0 = wl_start[i]
+        k1 = wl_start[i + 1]
+        for k in range(k0, k1):
+            f = wl_f[k]
+            qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, xi, yi, zi)
+            dx, dy, dz = qx - xi, qy - yi, qz - zi
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            r = k - k0
+            scr[r, 0] = 0.0
+            if d < Ri and d > 1e-12 * Ri:
+                scr[r, 0] = 1.0 + reg
+                scr[r, 1], scr[r, 2], scr[r, 3], scr[r, 4] = Ri - d, dx / d, dy / d, dz / d
+        for k in range(k0, k1):
+            r = k - k0
+            if scr[r, 0] == 2.0:
+                w = fa_wall[wl_f[k]]
+                for k2 in range(k0, k1):
+                    r2 = k2 - k0
+                    if k2 != k and scr[r2, 0] > 0.0 and fa_wall[wl_f[k2]] == w and (scr[r2, 0] == 1.0 or k2 < k):
+                        if scr[r, 2] * scr[r2, 2] + scr[r, 3] * scr[r2, 3] + scr[r, 4] * scr[r2, 4] > 1.0 - 1e-6:
+                            scr[r, 0] = 0.0
+                            break
+        for k in range(k0, k1):
+            r = k - k0
+            if scr[r, 0] == 0.0:
+                for h in range(wl_h.shape[1]):
+                    wl_h[k, h] = 0.0
+                continue
+            delta = scr[r, 1]
+            if delta > ofrac * Ri and info[0] == 0:
+                info[0], info[1], info[2], info[3] = ERR_OVERLAP, ip[IP_STEP], bi, delta / Ri
+            nx, ny, nz = scr[r, 2], scr[r, 3], scr[r, 4]
+            a = Ri - 0.5 * delta
+            cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
+            w = fa_wall[wl_f[k]]
+            vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
+            _contact(ep, wl_h, k, delta, nx, ny, nz, cx, cy, cz, bi, -1, Ri, 0.0, mi, 0.0, 0.0, 0.0,
+                     vx, vy, vz, wx, wy, wz, 1, pp, s_mat[i], w_mat[w], roll, eta_r, dt,
+                     b_pos, b_vel, b_omega, b_force, b_torque)
+
+
+@njit(cache=True, error_model="numpy")
+def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
+                       nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
+                       wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, force):
+    ns = s_pos.shape[0]
+    skin = gp[GP_SKIN]
+    ds = math.sqrt(max_displacement2(ns, s_pos, s_pos0))
+    df = max_facet_displacement(fa_type, fa_cur, fa_build)
+    # a contact cannot be missed while 2 max|dx_sphere| < skin and max|dx_s| + max|dx_facet| < skin
+    if not force and 2.0 * ds < skin and ds + df < skin:
+        return ST_DONE
+    n = build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, nl_j, nl_h, o_start, o_j, o_h)
+    if n < 0:
+        ip[IP_NPAIRS] = -n
+        return ST_GROW_PAIRS
+    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h)
+    if m < 0:
+        ip[IP_NWCAND] = -m
+        return ST_GROW_WALL
+    ip[IP_NPAIRS] = n
+    ip[IP_NWCAND] = m
+    ip[IP_NREBUILD] += 1
+    for i in range(ns):
+        s_pos0[i, 0], s_pos0[i, 1], s_pos0[i, 2] = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2]
+    for f in range(fa_cur.shape[0]):
+        for c in range(12):
+            fa_build[f, c] = fa_cur[f, c]
+    return ST_DONE
+
+
+@njit(cache=True, error_model="numpy")
+def run_steps(nsteps, EP, ip, gp, info,
+              b_pos, b_q, b_vel, b_L, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
+              s_body, s_off, s_rad, s_mat, s_pos, s_vel, s_pos0,
+              nl_start, nl_j, nl_h, o_start, o_j, o_h, cell_head, cell_next,
+              w_kin, w_mat, pl_ref, pl_cur, pl_wall, sp_h,
+              fa_type, fa_ref, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pp):
+    """Advance nsteps steps of velocity Verlet. Returns (status, steps done); status ST_GROW_*
+    asks the caller to enlarge a list and call again (the interrupted step resumes)."""
+    ep = _load_ep(EP)
+    nb = b_pos.shape[0]
+    ns = s_pos.shape[0]
+    dt = gp[GP_DT]
+    if ip[IP_INIT] == 0:
+        update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
+        update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
+        st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
+                                ow_start, ow_f, ow_h, True)
+        if st != ST_DONE:
+            return st, 0
+        b_force[:, :] = 0.0
+        b_torque[:, :] = 0.0
+        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+                s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
+                w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
+        _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
+        ip[IP_INIT] = 1
+    done = 0
+    while done < nsteps:
+        if ip[IP_PHASE] == 0:
+            half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
+            drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
+            # time index: state at step s is at time s*dt (no accumulated round-off)
+            gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
+            update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
+            update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
+            ip[IP_PHASE] = 1
+        st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
+                                ow_start, ow_f, ow_h, False)
+        if st != ST_DONE:
+            return st, done
+        b_force[:, :] = 0.0
+        b_torque[:, :] = 0.0
+        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+                s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
+                w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
+        _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
+        half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
+        # omega from the full-step L, consistent with the full-step velocities
+        update_omega(nb, b_q, b_L, b_omega, b_inertia, b_flags)
+        ip[IP_PHASE] = 0
+        ip[IP_STEP] += 1
+        done += 1
+        if info[0] != 0:
+            return ST_HEALTH, done
+        if check_bodies(nb, b_pos, b_vel, b_L, gp[GP_VMAX], info, ip[IP_STEP]):
+            return ST_HEALTH, done
+    return ST_DONE, done

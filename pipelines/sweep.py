@@ -172,9 +172,29 @@ def _roots_in_range(coef: np.ndarray, y: float, lo: float, hi: float, tol: float
     return np.sort(r[(r >= lo - tol) & (r <= hi + tol)])
 
 
+def _choose_branch(fit: SweepFit, roots: np.ndarray, branch) -> np.ndarray:
+    if isinstance(branch, (int, float)) and not isinstance(branch, bool):
+        return roots[[int(np.argmin(np.abs(roots - float(branch))))]]
+    if branch == "raise":
+        return roots
+    slopes = np.polyval(np.polyder(fit.coefficients), roots)
+    if branch == "trend":
+        lo, hi = fit.x_range
+        sign = np.sign(fit(hi) - fit(lo))
+    elif branch == "increasing":
+        sign = 1.0
+    elif branch == "decreasing":
+        sign = -1.0
+    else:
+        raise ValueError(f"branch must be 'trend', 'increasing', 'decreasing', 'raise' or a "
+                         f"number, got {branch!r}")
+    keep = roots[np.sign(slopes) == sign]
+    return keep if keep.size else roots
+
+
 def invert_sweep(fit: SweepFit, y_measured: float, u_y: float = 0.0, *,
                  method: str = "delta", n_mc: int = 4000, seed: int = 0,
-                 tolerance: float = 0.0) -> Inversion:
+                 tolerance: float = 0.0, branch: str | float = "trend") -> Inversion:
     """Solve ``fit(x) = y_measured`` for ``x`` inside the design range, with uncertainty.
 
     Parameters
@@ -193,6 +213,12 @@ def invert_sweep(fit: SweepFit, y_measured: float, u_y: float = 0.0, *,
         Monte Carlo draws and seed.
     tolerance : float
         How far outside ``x_range`` a root may lie (default 0: inside only).
+    branch : {"trend", "increasing", "decreasing", "raise"} or float
+        Which root to take when the curve reaches ``y_measured`` more than once inside the
+        range (a fitted parabola whose vertex falls inside a noisy sweep). "trend" (default)
+        takes the root whose slope has the sign of the sweep's overall trend
+        ``fit(hi) - fit(lo)``; "increasing"/"decreasing" take the root with that slope sign;
+        a number takes the root nearest to it; "raise" refuses.
 
     Returns
     -------
@@ -214,10 +240,12 @@ def invert_sweep(fit: SweepFit, y_measured: float, u_y: float = 0.0, *,
             f"{fit.x_name} in [{lo:g}, {hi:g}] (the fit gives {fit(lo):g} to {fit(hi):g}); "
             "extend the sweep")
     if roots.size > 1:
+        roots = _choose_branch(fit, roots, branch)
+    if roots.size > 1:
         raise InversionError(
             f"{fit.y_name} = {y_measured:g} is reached at several {fit.x_name} values "
             f"{roots.tolist()} inside [{lo:g}, {hi:g}]: the response is not monotonic there; "
-            "narrow the sweep range")
+            "narrow the sweep range or choose a branch")
     x0 = float(roots[0])
     d = fit.degree
     slope = float(np.polyval(np.polyder(fit.coefficients), x0))

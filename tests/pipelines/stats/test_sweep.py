@@ -74,7 +74,11 @@ def test_inversion_failures_name_the_range():
     with pytest.raises(InversionError, match=r"\[-1, 2\]"):
         invert_sweep(fit, 9.0)
     with pytest.raises(InversionError, match="several"):
-        invert_sweep(fit, 0.25)                                         # x = -0.5 and 0.5
+        invert_sweep(fit, 0.25, branch="raise")                         # x = -0.5 and 0.5
+    # the sweep rises overall (fit(2) > fit(-1)): the rising branch
+    assert invert_sweep(fit, 0.25).value == pytest.approx(0.5)
+    assert invert_sweep(fit, 0.25, branch="decreasing").value == pytest.approx(-0.5)
+    assert invert_sweep(fit, 0.25, branch=-0.4).value == pytest.approx(-0.5)
     # branch choice: only the root inside the range is taken
     right = SweepFit.from_coefficients([1.0, 0.0, 0.0], (0.1, 2.0))
     assert invert_sweep(right, 0.25).value == pytest.approx(0.5)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -431,8 +431,7 @@ def eliminate_terms(fit: RSMFit, alpha: float = 0.05, *, hierarchy: bool = True,
         current = fit_quadratic(current.data, current.factors, current.response,
                                 terms=[t for t in current.terms if t != worst],
                                 codings=current.codings)
-    current.eliminated = tuple(dropped)
-    return current
+    return replace(current, eliminated=tuple(dropped))
 
 
 # --------------------------------------------------------------------------- optimum

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from kgvision.errors import UserError
 from pipelines import doe, rsm, sweep
 from pipelines.campaign.lab import LabSummary, format_condition
 from pipelines.campaign.spec import RunSpec
@@ -155,6 +156,11 @@ def _rsm_step(ctx, step, idx, params, estimates):
     design["seed"] = [s.seed for s in specs]
     design[obs] = [_value(r, obs) for r in _run(ctx, specs, f"{idx} {step['name']} ccd")]
     resp = step.get("response", "rel_error_pct")
+    if resp == "observable":
+        resp = obs
+    elif resp != "rel_error_pct":
+        raise UserError(f"{ctx.campaign.source}: step {step['name']} response: expected "
+                        f"'rel_error_pct' (the paper's d) or 'observable', got {resp!r}")
     design["rel_error_pct"] = rel_err(design[obs])
     ctx.tables[f"{idx}_{step['name']}_ccd"] = design
     ok = design[np.isfinite(design[obs])]
@@ -171,8 +177,7 @@ def _rsm_step(ctx, step, idx, params, estimates):
     if resp == "rel_error_pct":
         opt = rsm.optimize_response(reduced, goal="minimize", bounds=box, seed=ctx.seed)
     else:
-        opt = rsm.optimize_response(reduced, goal="target", target=lab.mean, bounds=box,
-                                    seed=ctx.seed)
+        opt = _nearest_target(reduced, codings, lab, alpha, ctx.seed)
     ctx.tables[f"{idx}_{step['name']}_optimum"] = pd.DataFrame(
         [{"factor": f, "coded": opt.coded[f], "actual": opt.actual[f],
           "predicted_" + resp: opt.predicted} for f in factors])
@@ -204,6 +209,34 @@ def _rsm_step(ctx, step, idx, params, estimates):
             f"{', '.join(unpinned)}: the response surface is flat within the noise over more "
             "than half the design box; the value is one of many that reproduce the lab")
     _confirm(ctx, step, idx, params, [cond])
+
+
+def _nearest_target(fit, codings, lab, alpha, seed):
+    """Where the fitted observable equals the lab value, the point nearest the design centre.
+
+    One observable and several factors leave a surface of solutions; the design centre (the
+    path's best point) is where the quadratic is best supported, so a weak pull towards it
+    (``0.01 |z / alpha|^2`` against ``((y(z) - lab) / sigma)^2``, sigma^2 = u_lab^2 + MSE)
+    picks one solution, a minimum-norm choice as in Tikhonov regularisation.
+    """
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+    k = len(codings)
+    sig2 = lab.u ** 2 + float(fit.results.mse_resid)
+
+    def obj(z):
+        return float((fit.predict(z[None, :])[0] - lab.mean) ** 2 / sig2
+                     + 0.01 * np.sum((z / alpha) ** 2))
+    starts = np.vstack([np.zeros(k), qmc.scale(qmc.Sobol(k, seed=seed).random(8),
+                                               -alpha * np.ones(k), alpha * np.ones(k))])
+    best = min((minimize(obj, s0, method="L-BFGS-B", bounds=[(-alpha, alpha)] * k)
+                for s0 in starts), key=lambda r: r.fun)
+    z = np.clip(best.x, -alpha, alpha)
+    return rsm.Optimum(coded={c.name: float(v) for c, v in zip(codings, z)},
+                       actual={c.name: float(c.to_actual(v)) for c, v in zip(codings, z)},
+                       predicted=float(fit.predict(z[None, :])[0]), goal="target",
+                       target=float(lab.mean), bounds={c.name: (-alpha, alpha) for c in codings},
+                       success=bool(best.success), n_starts=len(starts))
 
 
 def _verify_step(ctx, step, idx, params, estimates):

@@ -148,6 +148,8 @@ def _apply_quick(raw: dict) -> dict:
         if s["kind"] == "rsm":
             if "ccd_centre_points" in q:
                 s["ccd"]["centre_points"] = int(q["ccd_centre_points"])
+            if "rsm_response" in q:
+                s["response"] = q["rsm_response"]
             if "steepest_ascent_points" in q:
                 s["steepest_ascent"]["points"] = int(q["steepest_ascent_points"])
     return out

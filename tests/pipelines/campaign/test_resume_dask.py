@@ -121,3 +121,18 @@ def test_dask_local_cluster_gives_the_local_pool_result(tmp_path, reference):
     assert res.provenance["n_simulated_this_session"] == len(ref_keys)
     with ResultStore(tmp_path / "runs.sqlite") as st:
         assert st.keys() == ref_keys
+
+
+def test_quick_campaign_meets_the_issue_tolerances(reference):
+    """--quick: both restitutions and stalk-steel static friction within 0.03 of the truth,
+    the pile angle reproduced within 0.5 deg by the calibrated set."""
+    from pipelines.paper import CALIBRATED
+    _, keys, res = reference
+    for n in ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr"):
+        assert abs(res.parameters[n].value - CALIBRATED[n]) < 0.03
+    pile = [c for c in res.confirmation if c["test"] == "pile"][0]
+    assert pile["n_sim"] == 2 and abs(pile["sim_mean"] - pile["lab_mean"]) < 0.5
+    exact = AnalyticBench(noise=0)(RunSpec("pile", {}, res.values()))["angle_deg"]
+    assert abs(exact - pile["lab_mean"]) < 0.5
+    # 57 calibration runs + 9 screening runs, every one stored
+    assert res.n_simulations == 57 and len(keys) == 57 + 9

@@ -184,9 +184,22 @@ def _render_pile(run: PileRun, out: Path, rng):
         height_mm=float(rng.uniform(68, 80)), top_radius_mm=float(rng.uniform(20, 40)),
         toe_mm=float(rng.uniform(8, 16)), x_apex_mm=float(rng.normal(0, 8)),
         seed=int(rng.integers(1 << 30)))
-    cam = run.camera or PileCamera(light_strength=float(rng.uniform(0.2, 0.4)),
-                                   n_protruding=int(rng.integers(4, 9)),
-                                   plate_row_px=float(rng.uniform(370, 390)))
+    cam = run.camera
+    if cam is None:
+        # frame the pile: its foot (height > 2 mm) spans 75-85 % of the plate, the plate
+        # 85-92 % of the photo width, as a photographer would
+        xs = np.linspace(-1000, 1000, 20001)
+        foot = xs[profile.height(xs) > 2.0]
+        half = max(abs(foot[0]), abs(foot[-1]))
+        plate_half = half / rng.uniform(0.75, 0.85)
+        width = 900
+        mpp = 2 * plate_half / (width * rng.uniform(0.85, 0.92))
+        cam = PileCamera(width_px=width, mm_per_px=float(mpp),
+                         plate_halfwidth_mm=float(plate_half),
+                         x_center_px=float(width / 2 + rng.normal(0, 5)),
+                         light_strength=float(rng.uniform(0.2, 0.4)),
+                         n_protruding=int(rng.integers(3, 7)),
+                         plate_row_px=float(rng.uniform(370, 390)))
     img = render_pile(profile, cam, rng)
     fn = out / "pile" / f"{run.run_id}.jpg"
     fn.parent.mkdir(parents=True, exist_ok=True)

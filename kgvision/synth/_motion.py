@@ -320,7 +320,8 @@ class PileProfile:
         ph = rng.uniform(0, 2 * np.pi, 3)
         bumps = self.rough_mm * (np.sin(x / 3.1 + ph[0]) * 0.5 + np.sin(x / 1.7 + ph[1]) * 0.3
                                  + np.sin(x / 7.3 + ph[2]) * 0.2)
-        return np.maximum(h + bumps * (h > toe_h), 0.0)
+        h = h + bumps * (h > toe_h)
+        return np.where(h > 0.02 * max(toe_h, 1e-9), h, 0.0)
 
     def straight_span_mm(self):
         """The x ranges (left, right) where each flank is the exact straight line."""

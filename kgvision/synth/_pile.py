@@ -56,7 +56,7 @@ def _stalk_texture(h, w, cam, rng, box):
             r = D / 2
             cv2.circle(tex, (int(cx), int(cy)), int(r), tuple(float(c) for c in col), -1,
                        cv2.LINE_AA)
-            cv2.circle(tex, (int(cx), int(cy)), int(r * 0.8), (0.55, 0.78, 0.80), -1,
+            cv2.circle(tex, (int(cx), int(cy)), int(r * 0.8), (0.42, 0.68, 0.72), -1,
                        cv2.LINE_AA)
         else:
             R.draw_stalk(tex, cx, cy, ang, max(L * foreshort, D * 0.8), D, col,
@@ -72,7 +72,7 @@ def render_pile(profile: PileProfile, cam: PileCamera, rng) -> np.ndarray:
     img = np.empty((h, w, 3), np.float32)
     # wall: plain light grey with a soft texture
     wall = cv2.GaussianBlur(rng.normal(0, 1, (h, w)).astype(np.float32), (0, 0), 6) * 0.04
-    img[:] = np.array([0.80, 0.80, 0.78], np.float32) * (1 + wall[..., None])
+    img[:] = np.array([0.88, 0.88, 0.86], np.float32) * (1 + wall[..., None])
     # steel plate: its top face seen nearly edge-on (a thin bright strip) and its front face
     x_l = cam.x_center_px - cam.plate_halfwidth_mm / cam.mm_per_px
     x_r = cam.x_center_px + cam.plate_halfwidth_mm / cam.mm_per_px
@@ -103,11 +103,11 @@ def render_pile(profile: PileProfile, cam: PileCamera, rng) -> np.ndarray:
         tl = math.radians(profile.angle_left_deg if k % 2 == 0 else -profile.angle_right_deg)
         # outward normal of the flank (image coordinates, y down)
         nx, ny = (-math.sin(tl), -math.cos(tl))
-        out = rng.uniform(3, 8) / cam.mm_per_px
-        D = rng.uniform(6, 12) / cam.mm_per_px
+        out = rng.uniform(2, 6) / cam.mm_per_px
+        D = rng.uniform(5, 10) / cam.mm_per_px
         col = R.STALK_BGR * rng.uniform(0.7, 1.05)
         R.draw_stalk(img, cx + nx * out, cy + ny * out, rng.uniform(0, 180),
-                     rng.uniform(12, 24) / cam.mm_per_px, D, col)
+                     rng.uniform(10, 20) / cam.mm_per_px, D, col)
     light = R.lighting_field(h, w, rng, cam.light_strength)
     out = R.finish(img, light, rng, cam.noise_sigma)
     return R.jpeg_roundtrip(out, cam.jpeg_quality)

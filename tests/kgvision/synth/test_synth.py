@@ -251,3 +251,31 @@ def test_cli_writes_a_lab(tmp_path):
     runs = pd.read_csv(tmp_path / "lab" / "runs.csv")
     assert list(runs.run_id) == ["pile_1", "pile_2"]
     assert (tmp_path / "lab" / "truth.csv").exists()
+
+
+def test_sample_media_is_what_kg_synth_small_renders(tmp_path):
+    """sample_media/ is regenerable by its documented command: the specs of
+    ``kg synth sample_media --seed 1 --small`` render the same truth and the same photos."""
+    from pathlib import Path
+
+    from kgvision.io import check_lab
+
+    sample = Path(__file__).resolve().parents[3] / "sample_media"
+    assert [str(p) for p in check_lab(sample)] == []
+    runs = synth.default_campaign(seed=1, small=True)
+    truth = pd.read_csv(sample / "truth.csv").set_index("run_id")
+    listed = pd.read_csv(sample / "runs.csv")
+    assert list(listed.run_id) == [r.run_id for r in runs]
+    assert set(listed.test) == {"bounce", "pile", "throw", "slope"}
+    for run in runs:
+        if run.test not in ("pile", "slope") or getattr(run, "video", False):
+            continue                                   # the stills are quick to re-render
+        row, tr = synth.render_run(run, tmp_path, seed=1)
+        for k, v in tr.items():
+            if k != "run_id":
+                assert truth.loc[run.run_id, k] == pytest.approx(v, abs=2e-6)
+        assert np.array_equal(cv2.imread(str(tmp_path / row["media"])),
+                              cv2.imread(str(sample / row["media"])))
+    # the bounce truth obeys the contract's e = sqrt(H1 / H0)
+    b = truth[truth.index.str.startswith("bounce")]
+    np.testing.assert_allclose(b.e, np.sqrt(b.H1_mm / b.H0_mm), atol=2e-6)

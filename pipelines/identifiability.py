@@ -328,7 +328,8 @@ def assess_identifiability(simulator: Callable[[dict], Mapping[str, float] | flo
     observables : sequence of str, optional
         Which of the simulator's outputs to use (default: all).
     n, method, seed
-        See :func:`screening_design`.
+        See :func:`screening_design`; with ``model="quadratic"`` the default ``n`` is twice
+        the number of the quadratic's coefficients.
     model, noise, thresholds
         See :func:`analyze_identifiability`.
 
@@ -336,6 +337,9 @@ def assess_identifiability(simulator: Callable[[dict], Mapping[str, float] | flo
     -------
     Identifiability
     """
+    if n is None and model == "quadratic":
+        k = len(bounds)
+        n = 2 * (1 + 2 * k + k * (k - 1) // 2)      # twice the quadratic's coefficients
     design = screening_design(bounds, n, method=method, seed=seed)
     rows = []
     for _, r in design.iterrows():

@@ -113,7 +113,12 @@ def lab_summary(ctx: Ctx) -> str:
     if m is not None:
         lab = _lab(m)
         flags = lab["flags"] if "flags" in lab.columns else pd.Series("", index=lab.index)
-        flagged = _flagged(flags)
+        flags = flags.fillna("").astype(str)
+        # kg measure keeps a run it could not measure as a row flagged "failed"
+        failed = flags.str.split(";").map(lambda f: "failed" in f)
+        if fails is not None:
+            failed |= lab["run_id"].astype(str).isin(fails["run_id"].astype(str))
+        flagged = _flagged(flags) & ~failed
         rows = []
         for test in _tests_in(lab["test"]):
             g = lab[lab["test"] == test]
@@ -121,18 +126,19 @@ def lab_summary(ctx: Ctx) -> str:
             keys = g.apply(lambda r: cond_label(r, cols), axis=1) if len(g) else pd.Series()
             for key in dict.fromkeys(keys):
                 sel = g[keys == key]
-                nf = 0
-                if fails is not None:
-                    nf = int(sel["run_id"].astype(str).isin(fails["run_id"].astype(str)).sum())
                 rows.append({"test": test, "condition": key, "runs": len(sel),
-                             "flagged": int(flagged[sel.index].sum()), "failed": nf})
+                             "flagged": int(flagged[sel.index].sum()),
+                             "failed": int(failed[sel.index].sum())})
         summ = pd.DataFrame(rows, columns=["test", "condition", "runs", "flagged", "failed"])
-        nflag = int(flagged.sum())
+        nflag, nfail = int(flagged.sum()), int(failed.sum())
+        if fails is not None:
+            nfail = max(nfail, len(fails))
         out.append(f"<p>{len(lab)} runs in {lab['test'].nunique()} bench test(s); "
-                   f"{nflag} flagged; "
-                   f"{0 if fails is None else len(fails)} could not be measured.</p>")
+                   f"{nflag} flagged; {nfail} could not be measured.</p>")
         out.append(ctx.doc.table(summ, "lab_runs_per_condition",
-                                 "Runs per test and condition (lab source).", flag_col="flagged"))
+                                 "Runs per test and condition (lab source); flagged: measured "
+                                 "with a quality flag; failed: not measured.",
+                                 flag_col="flagged"))
         if nflag:
             fr = lab[flagged]
             ft = pd.DataFrame({
@@ -143,6 +149,9 @@ def lab_summary(ctx: Ctx) -> str:
             out.append("<h4>Flagged runs</h4>")
             out.append(ctx.doc.table(ft, "lab_flagged_runs",
                                      "Runs whose measurement carries a quality flag."))
+        if fails is None and "failure" in lab.columns and failed.any():
+            fails = pd.DataFrame({"run_id": lab.loc[failed, "run_id"],
+                                  "message": lab.loc[failed, "failure"]})
     else:
         ctx.absent.append("measurements.csv")
     out.append(err2)
@@ -150,9 +159,7 @@ def lab_summary(ctx: Ctx) -> str:
         out.append("<h4>Runs that could not be measured</h4>")
         out.append(ctx.doc.table(fails[["run_id", "message"] + [
             c for c in fails.columns if c not in ("run_id", "message")]],
-            "lab_failures", "failures.csv: the run and why it could not be measured."))
-    elif fails is None and not err2:
-        ctx.absent.append("failures.csv")
+            "lab_failures", "The run and why it could not be measured."))
     return "".join(out)
 
 
@@ -191,15 +198,35 @@ def bench(ctx: Ctx) -> str:
         else:
             continue
         if len(t):
-            out.append(ctx.doc.table(t.reset_index(drop=True), f"bench_{test}_summary", cap))
+            out.append(ctx.doc.table(_wide(t), f"bench_{test}_summary", cap))
         else:
             out.append(note(f"No summary rows for test {test}.", "missing"))
     return "".join(out)
 
 
+def _wide(t: pd.DataFrame) -> pd.DataFrame:
+    """One row per condition, ``<quantity> mean/std/n`` columns in the records' order (as the
+    paper's Tables 3 and 4 put release height against bounce height)."""
+    idx = [c for c in ["condition"] + ALL_CONDITIONS if c in t.columns]
+    vals = [c for c in t.columns if c not in idx + ["test", "quantity"]]
+    if "quantity" not in t.columns or not vals:
+        return t.reset_index(drop=True)
+    t = t.assign(_k=0) if not idx else t
+    keys = idx or ["_k"]
+    w = t.set_index(keys + ["quantity"])[vals]
+    if w.index.duplicated().any():
+        return t.drop(columns="_k", errors="ignore").reset_index(drop=True)
+    w = w.unstack("quantity")
+    qs = list(dict.fromkeys(t["quantity"]))
+    w = w[[(v, q) for q in qs for v in vals if (v, q) in w.columns]]
+    w.columns = [f"{q} {v}" for v, q in w.columns]
+    w = w.reset_index()
+    return w.drop(columns="_k", errors="ignore")
+
+
 def _order(t: pd.DataFrame) -> pd.DataFrame:
     """test, conditions, quantity, mean, std, n, then the rest; rows by quantity."""
-    first = ["test"] + [c for c in ALL_CONDITIONS if c in t.columns] + ["quantity", "mean",
+    first = ["test", "condition"] + [c for c in ALL_CONDITIONS if c in t.columns] + ["quantity", "mean",
                                                                         "std", "n"]
     cols = [c for c in first if c in t.columns] + [c for c in t.columns if c not in first]
     t = t[cols]

@@ -179,9 +179,12 @@ def test_lab_summary_counts_runs_flags_and_failures(example):
     # the measured table per bench test is summary.csv's rows
     s = pd.read_csv(out / "summary.csv")
     b = pd.read_csv(out / "report_tables" / "bench-throw-summary.csv")
-    st = s[s["test"] == "throw"]
-    assert len(b) == len(st)
-    np.testing.assert_allclose(np.sort(b["mean"]), np.sort(st["mean"]))
+    st = s[(s["test"] == "throw") & (s["quantity"] == "distance_mm")].set_index("rpm")
+    b = b.set_index("rpm")
+    assert sorted(b.index) == [400, 500, 600, 700]
+    np.testing.assert_allclose(b["distance_mm mean"], st.loc[b.index, "mean"])
+    np.testing.assert_allclose(b["distance_mm std"], st.loc[b.index, "std"])
+    assert (b["distance_mm n"] == st.loc[b.index, "n"]).all()
 
 
 def test_missing_artifacts_are_named_and_the_rest_renders(tmp_path):
@@ -209,9 +212,12 @@ def test_missing_artifacts_are_named_and_the_rest_renders(tmp_path):
     t = rep.tables["bench-bounce-summary"]
     m = pd.read_csv(out / "measurements.csv")
     sel = m[(m["surface"] == "stalk") & (m["release_height_mm"] == 400)]["H1_mm"]
-    row = t[(t["surface"] == "stalk") & (t["release_height_mm"] == 400) & (t["quantity"] == "H1_mm")]
-    assert row["mean"].item() == pytest.approx(sel.mean())
-    assert row["std"].item() == pytest.approx(sel.std(ddof=1)) and row["n"].item() == 3
+    row = t[(t["surface"] == "stalk") & (t["release_height_mm"] == 400)]
+    assert row["H1_mm mean"].item() == pytest.approx(sel.mean())
+    assert row["H1_mm std"].item() == pytest.approx(sel.std(ddof=1))
+    assert row["H1_mm n"].item() == 3
+    # the flagged run is left out of the computed table
+    assert t[(t["surface"] == "steel") & (t["release_height_mm"] == 350)]["e n"].item() == 2
 
 
 def test_corrupt_files_give_a_message_naming_them(tmp_path):
@@ -245,9 +251,21 @@ def test_extra_columns_are_tolerated(tmp_path):
     m.to_csv(out / "measurements.csv", index=False)
     c = pd.read_csv(out / "compare.csv").assign(z=1.0, rpm=np.nan)
     c.to_csv(out / "compare.csv", index=False)
+    # summary.csv as kg measure writes it: one 'condition' column
+    s = pd.read_csv(out / "summary.csv")
+    s["condition"] = [", ".join(f"{k}={int(r[k]) if isinstance(r[k], float) else r[k]}"
+                                for k in ("surface", "release_height_mm") if pd.notna(r[k]))
+                      or "all" for _, r in s.iterrows()]
+    s.drop(columns=["surface", "release_height_mm", "orientation", "rpm"]).assign(
+        sem=0.1).to_csv(out / "summary.csv", index=False)
     rep = build_report(out)
     assert rep.problems == []
     assert {s.anchor: s.status for s in rep.sections}["comparison"] == "ok"
+    b = rep.tables["bench-bounce-summary"].set_index("condition")
+    ref = s[(s["test"] == "bounce") & (s["quantity"] == "H1_mm")].set_index("condition")
+    assert len(b) == 6
+    np.testing.assert_allclose(b["H1_mm mean"], ref.loc[b.index, "mean"])
+    assert "H1_mm sem" in b.columns
 
 
 def test_cli_report(tmp_path, capsys):

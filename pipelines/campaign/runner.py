@@ -163,9 +163,11 @@ class Runner:
     def _iter_dask(self, todo: dict[str, RunSpec]):
         from distributed import as_completed as dask_as_completed
         client = self._get_client()
+        # the simulator is sent to the workers once, not with every task
+        sim = client.scatter(self.sim, broadcast=True, hash=False)
         futs = {}
         for key, spec in todo.items():
-            fut = client.submit(_execute, self.sim, spec, key=f"kgrun-{key}", pure=False)
+            fut = client.submit(_execute, sim, spec, key=f"kgrun-{key}", pure=False)
             futs[fut.key] = (key, fut)
         try:
             for fut, res in dask_as_completed([f for _, f in futs.values()], with_results=True):

@@ -66,6 +66,12 @@ class Effect:
 # the registry: one line per effect module in this folder
 _MODULES = [
     "gravity",
+    "drag_quadratic",
+    "drag_linear",
+    "air_jet",
+    "restitution_viscoelastic",
+    "cohesion_sjkr",
+    "magnus_lift",
 ]
 
 EFFECTS: dict[str, Effect] = {}

@@ -1,0 +1,71 @@
+"""The candidate effects against closed-form physics."""
+import math
+
+import numpy as np
+import pytest
+
+from kgsim import Scene
+from kgsim.effects import EFFECTS
+from kgsim.effects.drag_quadratic import cd_haider_levenspiel
+from kgsim.effects.restitution_viscoelastic import restitution_viscoelastic
+from kgsim.effects.cohesion_sjkr import normal_cohesion_sjkr
+from kgsim.effects.air_jet import jet_velocity
+from kgsim.shapes import sphere_template
+
+
+def _fall(effect, t_end=2.0, **params):
+    sc = Scene(gravity=(0.0, 0.0, -9.81))
+    sc.set_effect(effect, **params)
+    sc.add_body(sphere_template(0.01), position=(0.0, 0.0, 30.0))
+    sc.run(t_end)
+    return sc.a["b_vel"][0].copy(), float(sc.a["b_mass"][0])
+
+
+def test_registry_lists_every_candidate_with_metadata():
+    for name in ("quadratic_drag", "linear_drag", "air_jet", "viscoelastic_restitution",
+                 "cohesion", "magnus_lift"):
+        e = EFFECTS[name]
+        assert e.description and e.tests and all(p.bounds[0] <= p.default <= p.bounds[1]
+                                                 for p in e.params)
+
+
+def test_quadratic_drag_fall_follows_tanh_law():
+    v, m = _fall("quadratic_drag", cd=1.0)
+    area = 1.395 * (m / 1090.0) ** (2 / 3)
+    vt = math.sqrt(2 * m * 9.81 / (1.205 * area))
+    # v(t) = -vt tanh(g t / vt) for a body dropped from rest with F = -k v|v|
+    assert v[2] == pytest.approx(-vt * math.tanh(9.81 * 2.0 / vt), rel=2e-3)
+
+
+def test_linear_drag_fall_follows_exponential_law():
+    v, _ = _fall("linear_drag", b=0.8)
+    assert v[2] == pytest.approx(-9.81 / 0.8 * (1 - math.exp(-0.8 * 2.0)), rel=2e-3)
+
+
+def test_haider_levenspiel_sphere_limit():
+    # phi = 1: the law reduces to the standard sphere drag curve (Cd ~ 0.47 at Re 1e4)
+    assert cd_haider_levenspiel(1e4, 1.0) == pytest.approx(0.41, abs=0.06)
+    assert cd_haider_levenspiel(0.1, 1.0) == pytest.approx(240.0, rel=0.05)  # Stokes 24/Re
+
+
+def test_viscoelastic_restitution_equals_input_at_reference_and_falls_with_speed():
+    e_ref = restitution_viscoelastic(0.05, 2.62, 0.0, 0.6, 2.62, 0.0, 0.0, 0.0, 1)
+    assert e_ref == pytest.approx(0.6, rel=1e-12)
+    slow = restitution_viscoelastic(0.05, 2.62, 0.0, 0.6, 1.0, 0.0, 0.0, 0.0, 1)
+    fast = restitution_viscoelastic(0.05, 2.62, 0.0, 0.6, 4.0, 0.0, 0.0, 0.0, 1)
+    assert slow > 0.6 > fast
+    # series: g(x) = 1 - 1.15344 x^0.2 + 0.79826 x^0.4
+    g = lambda x: 1 - 1.15344 * x ** 0.2 + 0.79826 * x ** 0.4
+    assert fast == pytest.approx(0.6 * g(0.05 * 4 / 2.62) / g(0.05), rel=1e-12)
+
+
+def test_cohesion_is_energy_density_times_intersection_area():
+    f = normal_cohesion_sjkr(2e4, 1.0, 1e-4, 0.0, 0.004, 1e7, 0)
+    assert f == pytest.approx(-2e4 * 2 * math.pi * 0.004 * 1e-4, rel=1e-12)
+    assert normal_cohesion_sjkr(2e4, 0.0, 1e-4, 0.0, 0.004, 1e7, 1) == 0.0
+
+
+def test_plane_jet_centreline_decay():
+    ux, uz = jet_velocity(10.0, 0.02, 0.0, 0.0, 0.0, 0.5, 0.0)
+    assert ux == pytest.approx(10.0 * 2.47 * math.sqrt(0.02 / 0.5), rel=1e-12) and uz == 0.0
+    assert jet_velocity(10.0, 0.02, 0.0, 0.0, 0.0, -0.5, 0.0) == (0.0, 0.0)

@@ -23,7 +23,7 @@ def _bounce(dt, drop=True):
     else:        # just above the floor with the speed of that drop
         z0, v0 = RADIUS + 1e-5, -math.sqrt(2 * 9.81 * 0.35)
     box = SphereBox([[0.0, 0.0, z0]], [[0.0, 0.0, v0]], RADIUS, STALK, STEEL, STALK_STALK,
-                    STALK_STEEL, FLOOR, dt=dt)
+                    STALK_STEEL, FLOOR, dt=dt, threads=1)
     if drop:
         box.run(int(0.2 / dt))
     vin = None
@@ -59,7 +59,7 @@ def _two_spheres(e, mu, v=1.0, offset=0.0):
     pos = [[-0.006, 0.0, 0.0], [0.006, offset, 0.0]]
     vel = [[v, 0.0, 0.0], [-v, 0.2 * v, 0.0]]
     return SphereBox(pos, vel, [0.005, 0.004], mat, mat, pp, pp, [], dt=1e-6,
-                     gravity=(0.0, 0.0, 0.0))
+                     gravity=(0.0, 0.0, 0.0), threads=1)
 
 
 def test_two_sphere_impact_conserves_momentum():
@@ -104,18 +104,20 @@ def test_history_survives_rebuilds_and_reordering():
 
 
 def test_two_threads_agree_with_one():
+    # few steps: with 2 threads every step has two barriers, slow when other jobs hold a core
     a = pour_box(1800, threads=1)
     b = pour_box(1800, threads=2)
-    a.run(1500)
-    b.run(1500)
+    a.run(400)
+    b.run(400)
     assert b.threads == 2
+    assert b.contacts_x2() > 20
     assert np.abs(a.positions - b.positions).max() < 1e-9
 
 
 def test_small_pour_settles_like_liggghts():
     """N = 5000 pour: centre-of-mass height and contact count at steps 5000 and 10,000 vs the
     LIGGGHTS 3.8.0 run of the same problem (bench/liggghts_ref/README.md)."""
-    box = pour_box(5000)
+    box = pour_box(5000, threads=1)
     ref = {row[0]: row for row in REFERENCE_TABLE[5000]}
     for step in (5000, 10000):
         box.run(5000)

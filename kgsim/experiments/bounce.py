@@ -47,6 +47,10 @@ class BounceConfig:
     after_contact_s: float = 0.40       # long enough for an apex up to 0.78 m (t = sqrt(2h/g))
     sample_hz: float = 5000.0
     camera_fps: float = 1000.0          # ideal camera for the lab analysis (Phantom v9.1 class)
+    # time step as a fraction of the Rayleigh time: at the engine's 0.15 a stalk-steel impact
+    # spans ~16 steps and the EDEM damping map achieves e = 0.647 for 0.656 (H1 2.7 % low);
+    # at 0.05 it achieves 0.6562 (docs/virtual_tests.md). One body: the small step is cheap.
+    dt_fraction: float = 0.05
 
     def __post_init__(self):
         if self.surface not in SURFACES:
@@ -113,7 +117,7 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
     q = orientation_quat(config.orientation, rng)
     body = quat_rotate(q, tpl.centers)
     lowest = float(np.min(body[:, 2] - tpl.radii))
-    bench = E.Bench(params, templates=[tpl])
+    bench = E.Bench(params, templates=[tpl], dt_fraction=config.dt_fraction)
     if config.surface == "steel":
         bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.15, 0.15))
         surface_top = 0.0

@@ -1,0 +1,202 @@
+"""The one place where the virtual bench tests touch the DEM engine (``kgsim.Scene``).
+
+``Bench`` is a thin wrapper: materials from ``Params``, walls from arrays, bodies, a run loop
+with a sampling callback that may stop the run, and the arrays the measurements read.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from kgsim.factory import Factory
+from kgsim.geometry import Mesh, Motion, Plate
+from kgsim.materials import paper_materials
+from kgsim.scene import Scene
+from kgsim.shapes import paper_templates
+
+from ._params import PARAMETER_NAMES, Params
+
+
+@lru_cache(maxsize=1)
+def _templates():
+    return paper_templates()
+
+
+def template(name: str):
+    """A paper stalk template by name (small, medium, large, semi)."""
+    from kgvision.errors import UserError
+    t = _templates()
+    if name not in t:
+        raise UserError(f"unknown stalk template '{name}'; known: {', '.join(t)}")
+    return t[name]
+
+
+def templates_signature(names) -> str:
+    """Hash of the templates' geometry (a changed filling invalidates cached scenes)."""
+    h = hashlib.sha256()
+    for n in names:
+        t = template(n)
+        h.update(np.ascontiguousarray(t.centers).tobytes())
+        h.update(np.ascontiguousarray(t.radii).tobytes())
+    return h.hexdigest()[:16]
+
+
+def engine_version() -> str:
+    import kgsim
+    return getattr(kgsim, "__version__", "0")
+
+
+def materials_for(params: Params):
+    return paper_materials(rolling=params.rolling_model,
+                           **{k: getattr(params, k) for k in PARAMETER_NAMES})
+
+
+def engine_info(bench: "Bench") -> dict:
+    sc = bench.scene
+    return {"dt_s": sc.dt, "steps": sc.step, "n_bodies": sc.n_bodies, "n_spheres": sc.n_spheres,
+            "rolling": sc.materials.rolling, "effects": sorted(sc.effects)}
+
+
+class Bench:
+    """A scene for one virtual test.
+
+    Parameters
+    ----------
+    params : Params
+    templates : list of Template (registered up front, so sphere radii are known for dt)
+    walls : bool, unused marker for a wall-free (flight) scene
+    dt_fraction : fraction of the Rayleigh time of the smallest sphere (engine default 0.15)
+    """
+
+    def __init__(self, params: Params, templates=(), walls: bool = True,
+                 dt_fraction: float = 0.15, **scene_kw):
+        self.params = params
+        self.scene = Scene(materials_for(params), dt_fraction=dt_fraction, **scene_kw)
+        for name in params.effects:
+            self.scene.set_effect(name)
+        for t in templates:
+            self.scene.add_template(t)
+        self.gate = None
+        self._tilt = {}
+
+    # ------------------------------------------------------------- building
+    def add_template(self, t):
+        return self.scene.add_template(t)
+
+    def plate(self, centre, normal, half_size, material="steel", motion=None) -> int:
+        """Finite plate (rectangle) centred at ``centre`` with the given normal (x/y aligned)."""
+        n = np.asarray(normal, float)
+        n = n / np.linalg.norm(n)
+        a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+        u = np.cross(n, np.cross(a, n))
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        hu, hv = half_size
+        return self.scene.add_wall(Plate(tuple(centre), tuple(u * hu), tuple(v * hv), material,
+                                         motion or Motion()))
+
+    def tilting_plate(self, hinge_point, hinge_axis, length, width, angle0, rate, t_start,
+                      material="steel") -> int:
+        """A plate hinged along ``hinge_axis`` (x) through ``hinge_point``, extending ``length``
+        along +y from the hinge at angle ``angle0`` (rad) and tilting up at ``rate`` rad/s from
+        ``t_start``."""
+        c = np.array([0.0, length / 2, 0.0])
+        ca, sa = math.cos(angle0), math.sin(angle0)
+        rot = lambda v: np.array([v[0], ca * v[1] - sa * v[2], sa * v[1] + ca * v[2]])
+        centre = np.asarray(hinge_point, float) + rot(c)
+        u = rot(np.array([width / 2, 0.0, 0.0]))
+        v = rot(np.array([0.0, length / 2, 0.0]))
+        mot = Motion(tuple(hinge_point), tuple(hinge_axis), rate, (0.0, 0.0, 0.0), t_start, math.inf)
+        w = self.scene.add_wall(Plate(tuple(centre), tuple(u), tuple(v), material, mot))
+        self._tilt[w] = (angle0, rate, t_start)
+        return w
+
+    def wall_angle(self, w) -> float:
+        a0, rate, t0 = self._tilt[w]
+        return a0 + rate * max(self.scene.time - t0, 0.0)
+
+    def mesh(self, V, T, material="steel", rotation=None) -> int:
+        """Triangle mesh; ``rotation=(point, axis, omega)`` spins it (rad/s) from t = 0."""
+        mot = Motion()
+        if rotation is not None:
+            p, ax, om = rotation
+            mot = Motion(tuple(p), tuple(ax), float(om), (0.0, 0.0, 0.0), 0.0, math.inf)
+        return self.scene.add_wall(Mesh(V, T, material, mot))
+
+    def add_clump(self, tpl, pos, quat=(1.0, 0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0),
+                  omega=(0.0, 0.0, 0.0), fixed=False) -> int:
+        return self.scene.add_body(tpl, tuple(np.asarray(pos, float)), tuple(np.asarray(quat, float)),
+                                   tuple(np.asarray(vel, float)), tuple(np.asarray(omega, float)),
+                                   fixed)
+
+    def add_clumps(self, names, pos, quat):
+        return self.scene.add_bodies([template(n) for n in names], pos, quat)
+
+    def fill(self, region, n, mix, seed):
+        """Insert ``n`` bodies of the ``mix`` ((name, ratio), ...) in ``region``:
+        ``("cylinder", (x, y, z_bottom), radius, height)`` (the inscribed square prism) or
+        ``("box", lo, hi)``; random orientations, no overlap, seeded (``kgsim.factory``)."""
+        if region[0] == "cylinder":
+            _, (x, y, z), r, h = region
+            s = r / math.sqrt(2)
+            lo, hi = (x - s, y - s, z), (x + s, y + s, z + h)
+        else:
+            _, lo, hi = region
+        f = Factory([template(m) for m, _ in mix], lo, hi, [w for _, w in mix], seed=seed)
+        return f.insert(self.scene, n)
+
+    # ------------------------------------------------------------- running
+    def run(self, duration, every_s=None, callback=None, stop=None, first=False):
+        """Advance ``duration`` seconds from now; ``callback(bench)`` every ``every_s`` (and at
+        the start if ``first``) may return True to stop early."""
+        sc = self.scene
+        t_end = sc.time + duration
+        if callback is None or every_s is None:
+            sc.run(t_end)
+            return
+        k = max(1, int(round(every_s / sc.dt)))
+        if first and callback(self):
+            return
+        while sc.time < t_end - 0.5 * sc.dt:
+            n = min(k, int(math.ceil(t_end / sc.dt - 1e-9)) - sc.step)
+            if n <= 0:
+                break
+            sc.run_steps(n)
+            if callback(self):
+                return
+
+    # ------------------------------------------------------------- reading
+    time = property(lambda self: self.scene.time)
+    n_clumps = property(lambda self: self.scene.n_bodies)
+    n_spheres = property(lambda self: self.scene.n_spheres)
+
+    def position(self, k) -> np.ndarray:
+        return self.scene.positions[k].copy()
+
+    def quaternion(self, k) -> np.ndarray:
+        return self.scene.orientations[k].copy()
+
+    def positions(self) -> np.ndarray:
+        return self.scene.positions
+
+    def quaternions(self) -> np.ndarray:
+        return self.scene.orientations
+
+    def sphere_positions(self, k) -> np.ndarray:
+        sc = self.scene
+        return sc.sphere_positions[sc.sphere_body == k]
+
+    def sphere_arrays(self):
+        return self.scene.sphere_positions.copy(), self.scene.sphere_radii.copy()
+
+    def kinetic_energy(self) -> float:
+        return self.scene.kinetic_energy()
+
+    def clump_state(self) -> dict:
+        sc = self.scene
+        return {"names": sc.body_templates(), "pos": sc.positions.copy(),
+                "quat": sc.orientations.copy()}

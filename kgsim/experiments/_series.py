@@ -89,9 +89,17 @@ def bounce_heights(t_s, z_m, gap_m) -> BounceHeights | MeasurementFailure:
                          t_contact_s=float(t_c), t_apex_s=t_apex, height_mm=h)
 
 
-def onset_of_sliding(t_s, angle_deg, slip_mm, threshold_mm: float = 0.5):
-    """Plate angle at the onset of sliding: where the slip along the plate first exceeds
-    ``threshold_mm`` (the lab stops lifting when the stalks visibly move), interpolated.
+def onset_of_sliding(t_s, angle_deg, slip_mm, threshold_mm: float = 0.5,
+                     fit_mm: tuple = (0.01, 2.0)):
+    """Plate angle at the onset of sliding.
+
+    On a plane tilting at a constant rate past the friction angle, Coulomb sliding starts from
+    rest with an acceleration growing linearly in time (a = g (sin a - mu cos a) ~ g rate
+    (t - t0)), so the slip grows as (t - t0)^3 and ``slip^(1/3)`` is a straight line in t that
+    crosses zero at the onset t0. The line is fitted to the samples with slip in ``fit_mm``
+    (after the slip first exceeds ``threshold_mm``, so creep of the tangential springs before
+    sliding is not mistaken for it); the angle is interpolated at t0. A threshold-only onset
+    (the lab's "they begin to slide") lags by the time the slip needs to reach the threshold.
 
     Returns ``(t_onset_s, angle_deg)`` or a ``MeasurementFailure``.
     """
@@ -105,6 +113,22 @@ def onset_of_sliding(t_s, angle_deg, slip_mm, threshold_mm: float = 0.5):
     i = int(k[0])
     if i == 0:
         return MeasurementFailure("the stalks slid from the start")
+    # the sliding episode: back from the threshold crossing while the slip keeps decreasing,
+    # forward while under fit_mm[1]
+    j0 = i
+    while j0 > 0 and s[j0 - 1] < s[j0] and s[j0 - 1] > fit_mm[0]:
+        j0 -= 1
+    j1 = i
+    while j1 + 1 < len(s) and s[j1 + 1] <= fit_mm[1]:
+        j1 += 1
+    sel = np.arange(j0, j1 + 1)
+    sel = sel[s[sel] > fit_mm[0]]
+    if len(sel) >= 3:
+        c = np.polyfit(t[sel], np.cbrt(s[sel]), 1)
+        if c[0] > 0:
+            t0 = -c[1] / c[0]
+            if t[0] <= t0 <= t[i]:
+                return float(t0), float(np.interp(t0, t, a))
     w = (threshold_mm - s[i - 1]) / (s[i] - s[i - 1])
     return float(t[i - 1] + w * (t[i] - t[i - 1])), float(a[i - 1] + w * (a[i] - a[i - 1]))
 

@@ -48,13 +48,15 @@ def test_bounce_heights_failures():
     assert not fail and "rise" in fail.message
 
 
-def test_onset_of_sliding_interpolates():
-    t = np.linspace(0, 15, 1501)
+def test_onset_of_sliding_cubic_law():
+    # constant tilt rate, Coulomb sliding from rest: slip = k (t - t0)^3 after the onset
+    t = np.linspace(0, 15, 3001)
     ang = 2.0 * t
-    slip = np.where(ang > 22.0, (ang - 22.0) * 3.0, 0.0)   # 3 mm per degree past 22 deg
-    t_on, a_on = onset_of_sliding(t, ang, slip, threshold_mm=0.6)
-    assert a_on == pytest.approx(22.2, abs=1e-6)
-    assert t_on == pytest.approx(11.1, abs=1e-6)
+    t0 = 11.0 + 1.0 / 3.0
+    slip = np.where(t > t0, 40.0 * (t - t0) ** 3, 0.0) + 1e-4 * np.sin(t)   # + spring creep
+    t_on, a_on = onset_of_sliding(t, ang, slip, threshold_mm=0.5)
+    assert t_on == pytest.approx(t0, abs=2e-3)
+    assert a_on == pytest.approx(2 * t0, abs=4e-3)
     assert not onset_of_sliding(t, ang, slip * 0, threshold_mm=0.5)
 
 

@@ -190,7 +190,7 @@ def calibrate_joint(lab, runner, campaign, options: dict | None = None) -> Calib
     for k, f in enumerate(fams):
         d = len(f.params) + len(f.cond_inputs)
         n0 = cfg.get("initial_points", "auto")
-        n0 = len(_terms(d)) + 2 if n0 == "auto" else int(n0)
+        n0 = len(_terms(d)) + int(cfg.get("initial_extra", 2)) if n0 == "auto" else int(n0)
         U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
                                seed=base_seed + k).random(n0)
         P = np.tile(start, (n0, 1))

@@ -137,6 +137,10 @@ def _check(raw: dict, src: str) -> None:
 def _apply_quick(raw: dict) -> dict:
     q = raw.get("quick", {})
     out = copy.deepcopy(raw)
+    joint = out.setdefault("joint", {})
+    for k, v in q.items():
+        if k.startswith("joint_"):
+            joint[k[len("joint_"):]] = v
     for s in out["steps"]:
         if "repeats" in q and "repeats" in s:
             s["repeats"] = int(q["repeats"])
@@ -159,8 +163,8 @@ def load_campaign(path=None, quick: bool = False) -> Campaign:
     """Read and check a campaign file (``None``: the paper's campaign); a dict is accepted."""
     if isinstance(path, Campaign):
         if quick and not path.quick:
-            return Campaign(path.raw, path.source, path.sha256, True,
-                            _apply_quick(path.raw)["steps"])
+            eff = _apply_quick(path.raw)
+            return Campaign(eff, path.source, path.sha256, True, eff["steps"])
         return path
     if isinstance(path, dict):
         raw, src = copy.deepcopy(path), "<campaign dict>"
@@ -178,5 +182,5 @@ def load_campaign(path=None, quick: bool = False) -> Campaign:
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise UserError(f"{src}: not a valid TOML campaign file: {exc}") from None
     _check(raw, src)
-    steps = (_apply_quick(raw) if quick else raw)["steps"]
-    return Campaign(raw, src, hashlib.sha256(data).hexdigest(), quick, steps)
+    eff = _apply_quick(raw) if quick else raw
+    return Campaign(eff, src, hashlib.sha256(data).hexdigest(), quick, eff["steps"])

@@ -322,7 +322,7 @@ def ledger_figure(ledger: pd.DataFrame, unit: str = "%"):
 
 def parameters_figure(names, values, lows, highs, truth: dict):
     """Calibrated parameters with their intervals, the truth beside them when known."""
-    fig, ax = plt.subplots(figsize=(7.0, 0.55 * len(names) + 1.2))
+    fig, ax = plt.subplots(figsize=(7.0, 0.36 * len(names) + 1.0))
     y = np.arange(len(names))[::-1]
     v = np.asarray(values, float)
     lo = np.asarray(lows, float)

@@ -51,6 +51,7 @@ table { border-collapse: collapse; margin: 6px 0 4px; font-size: 13px;
 th, td { border-bottom: 1px solid var(--rule); padding: 3px 9px; text-align: right;
          vertical-align: top; }
 th { background: var(--band); border-bottom: 2px solid #b9c0cc; font-weight: 600; }
+th.grp { text-align: center; border-bottom: 1px solid #b9c0cc; }
 td.t, th.t { text-align: left; }
 tbody tr:nth-child(even) td { background: #fafbfc; }
 tr.flag td { background: var(--warnbg) !important; }
@@ -61,6 +62,15 @@ figure img { max-width: 100%; height: auto; border: 1px solid var(--rule); }
 figcaption { font-size: 12.5px; color: var(--muted); margin-top: 3px; }
 .row { display: flex; flex-wrap: wrap; gap: 14px; align-items: flex-start; }
 .row figure { flex: 1 1 320px; margin-top: 4px; }
+.row { flex-wrap: nowrap; }
+.row:has(> figure + figure + figure) { flex-wrap: wrap; }
+.row .col { flex: 0 0 40%; max-width: 40%; }
+.row .col2 { flex: 1 1 auto; min-width: 0; }
+.row.wrap { flex-wrap: wrap; gap: 26px; }
+.row .colauto { flex: 0 0 auto; max-width: 100%; }
+.row .colauto.fit { max-width: 330px; }
+.row .colauto .caption, .row .col .caption { contain: inline-size; }
+.row .col + figure { flex: 1 1 58%; min-width: 0; margin-top: 14px; }
 ul.statements li { margin: 3px 0; }
 code { font-size: 13px; background: var(--band); padding: 0 3px; border-radius: 3px; }
 .status td.t:first-child { white-space: nowrap; }
@@ -128,7 +138,10 @@ class Doc:
     tables: dict = field(default_factory=dict)
 
     def table(self, df: pd.DataFrame, slug: str, caption: str = "", *,
-              flag_col: str | None = None, digits: int = 4, index: bool = False) -> str:
+              flag_col: str | None = None, digits: int = 4, index: bool = False,
+              group_sep: str | None = None) -> str:
+        """HTML of ``df`` (kept for ``report_tables/<slug>.csv``). With ``group_sep``, columns
+        named ``"<group><sep><name>"`` get a spanning group header above ``<name>``."""
         slug = slugify(slug)
         base, k = slug, 2
         while slug in self.tables:
@@ -136,9 +149,23 @@ class Doc:
         if index:
             df = df.reset_index()
         self.tables[slug] = df
-        head = "".join(
-            f'<th class="{"t" if not _numeric(df[c]) else ""}">{esc(c)}</th>' for c in df.columns)
         numeric = {c: _numeric(df[c]) for c in df.columns}
+        head = "".join(
+            f'<th class="{"" if numeric[c] else "t"}">{esc(c)}</th>' for c in df.columns)
+        if group_sep:
+            split = [str(c).split(group_sep, 1) if group_sep in str(c) else ["", str(c)]
+                     for c in df.columns]
+            top, k = [], 0
+            while k < len(split):
+                g = split[k][0]
+                span = 1
+                while k + span < len(split) and split[k + span][0] == g and g:
+                    span += 1
+                top.append(f'<th colspan="{span}" class="grp">{esc(g)}</th>')
+                k += span
+            head = "".join(top) + "</tr><tr>" + "".join(
+                f'<th class="{"" if numeric[c] else "t"}">{esc(sub)}</th>'
+                for c, (_, sub) in zip(df.columns, split))
         rows = []
         for _, r in df.iterrows():
             flagged = flag_col is not None and _truthy(r.get(flag_col))

@@ -198,7 +198,7 @@ def bench(ctx: Ctx) -> str:
         else:
             continue
         if len(t):
-            out.append(ctx.doc.table(_wide(t), f"bench_{test}_summary", cap))
+            out.append(ctx.doc.table(_wide(t), f"bench_{test}_summary", cap, group_sep=" "))
         else:
             out.append(note(f"No summary rows for test {test}.", "missing"))
     return "".join(out)
@@ -351,6 +351,7 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
              if v is not None]
     drew = False
     out.append(e1)
+    start = len(out)   # design and fit go beside the sweep figure
     if design is not None:
         out.append("<h4>Design</h4>")
         out.append(ctx.doc.table(design, f"step_{name}_design",
@@ -379,6 +380,7 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
     if isinstance(coefs, dict):
         coefs = {k: (_float(v.get("value")) if isinstance(v, dict) else _float(v))
                  for k, v in coefs.items()}
+    fit_start = len(out)
     if fit is not None or coefs is not None:
         out.append("<h4>Fit</h4>")
         eq = _pick(fitd, "equation", "formula", default="")
@@ -418,21 +420,26 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
                         "missing"))
     if len(factors) == 1 and design is not None and fit is not None:
         if y in design.columns and factors[0] in design.columns:
-            out.append(_png(ctx, F.fit_figure(design, factors[0], y, f, measured=meas,
-                                              inverted=inv, inverted_u=inv_u, equation=eq,
-                                              r2=r2, title=name),
-                            f"{name}: simulated {y} against {factors[0]}, the fit and the "
-                            "inversion at the bench value (as the paper's Figs. 6 to 8)."))
+            fig = _png(ctx, F.fit_figure(design, factors[0], y, f, measured=meas,
+                                         inverted=inv, inverted_u=inv_u, equation=eq,
+                                         r2=r2, title=name),
+                       f"{name}: simulated {y} against {factors[0]}, the fit and the "
+                       "inversion at the bench value (as the paper's Figs. 6 to 8).")
+            left = "".join(out[start:])
+            del out[start:]
+            out.append(f'<div class="row"><div class="col">{left}</div>{fig}</div>')
             drew = True
         else:
             out.append(note(f"{base}/design.csv has no column {factors[0]!r} or {y!r}; the fit "
                             "plot is not drawn.", "missing"))
     out.append(e3)
+    anova_start = len(out)
     if anova is not None:
         out.append("<h4>ANOVA</h4>")
         out.append(ctx.doc.table(anova, f"step_{name}_anova",
                                  f"{base}/anova.csv (as the paper's Table 8)."))
     out.append(e4)
+    opt_start = len(out)
     optimum = {}
     if opt is not None:
         optimum = _optimum_values(opt, factors)
@@ -444,6 +451,14 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
         out.append(ctx.doc.table(ot, f"step_{name}_optimum", f"{base}/optimum.json"
                                  + (f"; predicted response {fmt(_float(resp))}"
                                     if _float(resp) is not None else "") + "."))
+    if len(factors) >= 2 and len(out) > fit_start:
+        # a response surface: fit, ANOVA and optimum side by side under the design
+        blocks = ["".join(out[a:b]) for a, b in ((fit_start, anova_start),
+                                                 (anova_start, opt_start), (opt_start, None))]
+        del out[fit_start:]
+        out.append('<div class="row wrap">' + "".join(
+            f'<div class="colauto{" fit" if i == 0 else ""}">{b}</div>'
+            for i, b in enumerate(blocks) if b) + "</div>")
     if len(factors) >= 2 and f is not None:
         bounds = _bounds(fitd, optd, design, factors)
         if bounds is not None:

@@ -204,6 +204,16 @@ def make_template(spec: dict, source: str = "template") -> Template:
         solid = dict(spec["solid"])
     except (KeyError, TypeError):
         raise UserError(f"{source}: each template needs 'name' and 'solid'") from None
+    known = {"sphere": ("radius",), "cylinder": ("length", "diameter"), "half_cylinder": ("length", "diameter"),
+             "spheres": ()}
+    if solid.get("type") not in known:
+        raise UserError(f"{source}, template '{name}': unknown solid type '{solid.get('type')}'; "
+                        f"known: {sorted(known)}")
+    for k in known[solid["type"]]:
+        if not isinstance(solid.get(k), (int, float)) or solid[k] <= 0:
+            raise UserError(f"{source}, template '{name}': solid needs a positive number '{k}' (metres)")
+    if solid["type"] == "spheres" and "spheres" not in spec:
+        raise UserError(f"{source}, template '{name}': solid 'spheres' needs a 'spheres' list [[x, y, z, r], ...]")
     if "spheres" in spec:
         sph = np.asarray(spec["spheres"], float).reshape(-1, 4)
     elif solid["type"] == "sphere":

@@ -32,6 +32,8 @@ def ode_rebound(beta: float, rtol: float = 1e-11) -> tuple[float, float]:
     # start just inside the contact so the event at X = 0 is the exit, not the entry
     sol = solve_ivp(rhs, (1e-12, 50.0), [1e-12, 1.0], method="DOP853", rtol=rtol, atol=1e-14,
                     events=leave)
+    if len(sol.t_events[0]) == 0:      # over-damped: the surfaces never separate
+        return 0.0, math.inf
     return float(-sol.y_events[0][0][1]), float(sol.t_events[0][0])
 
 

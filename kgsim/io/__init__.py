@@ -1,0 +1,1 @@
+"""Output for ParaView (legacy VTK) and checkpoint/restart (npz)."""

@@ -1,0 +1,56 @@
+"""Moving walls enter the contact law; mesh seams give one contact; effect registry."""
+import numpy as np
+import pytest
+
+from kgvision.errors import UserError
+from kgsim import Scene, sphere_template
+from kgsim.effects import EFFECTS
+from kgsim.geometry import Mesh, Motion, Plane, box_mesh
+from kgsim.validation import one_pair_materials
+
+
+def test_moving_wall_velocity_enters_contact():
+    # a wall moving at u hits a sphere at rest: in the wall frame the sphere arrives at -u and
+    # leaves at +e u, so in the lab its speed is (1 + e) u
+    e, u = 0.6, 0.5
+    sc = Scene(one_pair_materials(e), dt=2e-6, gravity=(0, 0, 0))
+    sc.add_wall(Plane((0, 0, -0.0046), (0, 0, 1), "steel", Motion.translation((0, 0, u))))
+    b = sc.add_body(sphere_template(0.0045), (0, 0, 0))
+    sc.run(0.004)
+    assert sc.velocities[b, 2] == pytest.approx((1 + e) * u, rel=0.01)
+
+
+def test_rotating_plate_throws_tangentially():
+    # a frictional sphere lying on a spinning disc-like plate is dragged along the rotation
+    sc = Scene(one_pair_materials(0.5, 0.4, 0.0), gravity=(0, 0, -9.81))
+    sc.add_wall(Plane((0, 0, 0), (0, 0, 1), "steel", Motion.rotation((0, 0, 0), (0, 0, 1), 60.0)))
+    b = sc.add_body(sphere_template(0.0045), (0.05, 0.0, 0.0045))
+    sc.run(0.05)
+    assert sc.velocities[b, 1] > 0.02        # dragged in +y at x > 0 (counter-clockwise spin)
+
+
+def test_mesh_seam_gives_one_contact():
+    # a sphere resting on the diagonal seam of a box floor carries its weight once
+    sc = Scene(one_pair_materials(0.3, 0.3, 0.0))
+    sc.add_wall(box_mesh((-0.05, -0.05, 0.0), (0.05, 0.05, 0.05)))
+    tpl = sphere_template(0.0045)
+    b = sc.add_body(tpl, (0.0, 0.0, 0.0045))
+    sc.run(0.05)
+    m = sc.masses[b]
+    assert sc.forces[b, 2] == pytest.approx(0.0, abs=1e-3 * m * 9.81)     # balanced, not doubled
+    assert sc.positions[b, 2] == pytest.approx(0.0045, abs=2e-5)
+
+
+def test_effect_registry():
+    g = EFFECTS["gravity"]
+    assert g.kind == "body" and [p.name for p in g.params] == ["gx", "gy", "gz"] and g.tests
+    sc = Scene(one_pair_materials(0.5), gravity=None)
+    assert "gravity" not in sc.effects
+    with pytest.raises(UserError, match="outside"):
+        sc.set_effect("gravity", gz=-1000.0)
+    with pytest.raises(UserError, match="unknown effect"):
+        sc.set_effect("warp")
+    sc.set_effect("gravity", gz=-9.81)
+    b = sc.add_body(sphere_template(0.0045), (0, 0, 1.0))
+    sc.run(0.1)
+    assert sc.positions[b, 2] == pytest.approx(1.0 - 0.5 * 9.81 * sc.time ** 2, rel=1e-9)

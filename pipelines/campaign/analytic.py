@@ -41,8 +41,12 @@ class AnalyticBench:
     noise: float = 1.0
     log_path: str | None = None
     delay_s: float = 0.0
-    version: str = "analytic-1"
     effects: tuple = ()
+
+    @property
+    def version(self) -> str:
+        """Model version for the run keys: the noise level changes the results."""
+        return f"analytic-1:noise={self.noise:g}"
 
     def __call__(self, spec: RunSpec) -> dict:
         if self.delay_s:

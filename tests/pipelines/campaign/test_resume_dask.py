@@ -82,7 +82,7 @@ def test_killed_campaign_resumes_without_repeating(tmp_path, reference):
 
 class _InterruptAfter:
     """Raises KeyboardInterrupt (Ctrl-C) on its n-th call."""
-    version, effects = AnalyticBench.version, ()
+    version, effects = AnalyticBench().version, ()
 
     def __init__(self, n):
         self.n, self.calls, self.bench = n, 0, AnalyticBench()

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'step':>8} {'KE_J':>12} {'contacts_x2':>12} {'zcm_m':>10}")
     for row in res.rows:
         print(f"{row.step:>8d} {row.ke_J:>12.4g} {row.contacts_x2:>12d} {row.zcm_m:>10.5f}")
-    print(f"# N={res.n} steps={res.steps} wall_s={res.wall_s:.3f} "
+    print(f"# N={res.n} steps={res.steps} wall_s={res.wall_s:.6f} "
           f"us_per_sphere_step={res.us_per_sphere_step:.4f} rebuilds={res.rebuilds}")
     print(f"sphere_steps_per_s={res.sphere_steps_per_s:.6g}")
     return 0

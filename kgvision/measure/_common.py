@@ -51,6 +51,33 @@ def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
     return rel, noise
 
 
+def difference_mask(image: np.ndarray, k_noise: float = 6.0, otsu_frac: float = 0.5):
+    """Foreground mask of anything that differs from the (flat-fielded) background, in any
+    colour channel: pale or coloured parts of an object count as well as dark ones.
+
+    Each channel is flattened (``flatten_illumination``); the contrast is the largest absolute
+    relative deviation over the channels. The threshold is a fraction of Otsu's split of that
+    contrast (Otsu 1979), never below ``k_noise`` noise sigmas.
+    Returns (mask bool, contrast, threshold).
+    """
+    chans = [image] if image.ndim == 2 else [image[..., i] for i in range(image.shape[2])]
+    c = None
+    noise = 0.0
+    for ch in chans:
+        rel, nz = flatten_illumination(ch)
+        a = np.abs(rel)
+        c = a if c is None else np.maximum(c, a)
+        noise = max(noise, nz)
+    cmax = max(float(c.max()), 1e-6)
+    c8 = np.clip(c / cmax * 255, 0, 255).astype(np.uint8)
+    t, _ = cv2.threshold(c8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    thr = max(otsu_frac * t / 255 * cmax, k_noise * noise)
+    mask = c > thr
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN,
+                            np.ones((3, 3), np.uint8)).astype(bool)
+    return mask, c, thr
+
+
 def object_mask(gray: np.ndarray, polarity: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Foreground mask robust to uneven lighting: flatten, then Otsu on the signed contrast.
 
@@ -94,4 +121,51 @@ def robust_line(x: np.ndarray, y: np.ndarray, k: float = 2.5):
         inl = new
         res = stats.linregress(x[inl], y[inl])
         a, b, se = res.intercept, res.slope, res.stderr
+    return a, b, se, inl
+
+
+def envelope_line(x: np.ndarray, o: np.ndarray, tol: float = 2.0, inward_tol: float = 3.0,
+                  penalty: float = 4.0, n_trials: int = 600, k: float = 2.5, seed: int = 0):
+    """Straight line o = a + b x along the inner envelope of points with one-sided outliers.
+
+    Outliers such as stalk ends sticking out of a pile move edge points only outward (larger
+    ``o``), and may cover most of a flank. A RANSAC search (Fischler & Bolles 1981) scores each
+    candidate line by its points within ``tol`` minus ``penalty`` times the points more than
+    ``inward_tol`` inside it: the true surface has few points inside it, a line through
+    protrusions has the surface inside it. Least squares on the points within k robust sigmas
+    of the best candidate gives the line.
+
+    Returns (a, b, se_b, inlier mask).
+    """
+    x = np.asarray(x, float)
+    o = np.asarray(o, float)
+    n = len(x)
+    rng = np.random.default_rng(seed)
+    i = rng.integers(0, n, n_trials)
+    j = rng.integers(0, n, n_trials)
+    keep = np.abs(x[i] - x[j]) > 0.1 * max(np.ptp(x), 1e-9)
+    i, j = i[keep], j[keep]
+    bb = (o[j] - o[i]) / (x[j] - x[i])
+    aa = o[i] - bb * x[i]
+    r = o[None, :] - (aa[:, None] + bb[:, None] * x[None, :])
+    score = (np.abs(r) < tol).sum(axis=1) - penalty * (r < -inward_tol).sum(axis=1)
+    if len(score) == 0:
+        b, a, _, _ = stats.theilslopes(o, x)
+    else:
+        best = int(np.argmax(score))
+        a, b = float(aa[best]), float(bb[best])
+    inl = np.abs(o - (a + b * x)) < tol
+    se = math.nan
+    s = tol / 2
+    for _ in range(5):
+        if inl.sum() < 5:
+            break
+        res = stats.linregress(x[inl], o[inl])
+        a, b, se = res.intercept, res.slope, res.stderr
+        rr = o[inl] - (a + b * x[inl])
+        s = max(1.4826 * np.median(np.abs(rr - np.median(rr))), 0.3)
+        new = np.abs(o - (a + b * x)) < k * s
+        if (new == inl).all():
+            break
+        inl = new
     return a, b, se, inl

@@ -241,13 +241,21 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         return MeasurementFailure("stalk leaves the frame after the first contact", run_id)
     ya = y[after]
     j_ap = None
-    # second contact: the centroid falls back to within rebound_px of the contact row
-    back = np.flatnonzero((ya > y[i_c] - rebound_px) & (np.arange(len(ya)) > 2))
-    end = back[0] if len(back) else len(ya)
-    if end < len(ya):
-        gap = ~ok[i_c + 1:after[end - 1] + 1]
+    # second contact: after the apex (lowest row), the lowest point before the centroid rises
+    # again by rebound_px (the same test as the first contact; the contact row differs from
+    # the first one since it depends on the stalk's tilt)
+    j_top = int(np.argmin(ya[: max(int(np.argmax(ya[1:] - ya[:-1] > 0)) + 1, 1)])) \
+        if len(ya) > 1 else 0
+    dn = ya[j_top:]
+    rmax = np.maximum.accumulate(dn)
+    rise2 = np.flatnonzero(rmax - dn > rebound_px)
+    if len(rise2):
+        end = j_top + int(np.argmax(dn[: rise2[0] + 1]))
     else:
-        gap = ~ok[i_c + 1:after[-1] + 1]
+        # no second bounce seen: the flight ends where the centroid stops (rests or leaves)
+        still = np.flatnonzero((np.abs(np.diff(dn)) < 0.05) & (dn[1:] > ya[0]))
+        end = j_top + (int(still[0]) + 1 if len(still) else len(dn))
+    gap = ~ok[i_c + 1:after[min(end, len(ya)) - 1] + 1]
     seg = after[2:end - 1] if end - 1 > 2 else after[:0]
     if gap.sum() > 2 or (end == len(ya) and border[after[-1]:].any()):
         # apex not seen whole (stalk left the frame at the top or the sides)

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from kgvision.errors import MeasurementFailure
-from kgvision.measure._common import object_mask, robust_line
+from kgvision.measure._common import difference_mask, envelope_line, object_mask
 from kgvision.records import PileRecord
 
 
@@ -31,13 +31,123 @@ def _edge_subpixel(c: np.ndarray, rows: np.ndarray, cols: np.ndarray, thr: float
     return cols - step * np.clip(frac, 0.0, 1.0)
 
 
+def _angle_u(x, y, inl, b, se_b, rng_seed=0, n_boot=200):
+    """Uncertainty of a flank's slope: the larger of the regression standard error and a
+    moving-block bootstrap (Kuensch 1989), which keeps the along-flank correlation of the
+    surface's bumps that the plain standard error ignores."""
+    xi, yi = x[inl], y[inl]
+    n = len(xi)
+    se_boot = 0.0
+    if n >= 20:
+        rng = np.random.default_rng(rng_seed)
+        blk = max(n // 10, 2)
+        starts = np.arange(n - blk + 1)
+        bs = []
+        for _ in range(n_boot):
+            idx = np.concatenate([np.arange(s0, s0 + blk)
+                                  for s0 in rng.choice(starts, n // blk + 1)])[:n]
+            xx, yy = xi[idx], yi[idx]
+            if np.ptp(xx) <= 0:
+                continue
+            bs.append(np.polyfit(xx, yy, 1)[0])
+        if len(bs) > 10:
+            se_boot = float(np.std(bs, ddof=1))
+    return max(se_b if math.isfinite(se_b) else 0.0, se_boot)
+
+
+def _line_result(x, y, clean, outward_sign, swap):
+    """Envelope line through edge points (x the fit's abscissa); returns the flank tuple
+    (angle_deg, u_deg, segment, inliers, points, slopes_outward)."""
+    if clean.sum() < 10:
+        clean = np.ones_like(clean)
+    a, b, se_b, inl_c = envelope_line(x[clean], outward_sign * y[clean])
+    a, b = outward_sign * a, outward_sign * b
+    inl = np.zeros(len(x), bool)
+    inl[np.flatnonzero(clean)[inl_c]] = True
+    if not math.isfinite(b) or inl.sum() < 5:
+        return None
+    u_b = _angle_u(x, y, inl, b, se_b)
+    if swap:     # fitted col = a + b row: the angle to the horizontal is atan(1/|b|)
+        ang = math.degrees(math.atan2(1.0, abs(b)))
+    else:        # fitted row = a + b col
+        ang = math.degrees(math.atan(abs(b)))
+    u = math.degrees(u_b / (1 + b * b))
+    lo, hi = float(x[inl].min()), float(x[inl].max())
+    seg = ((a + b * lo, lo), (a + b * hi, hi)) if swap else ((lo, a + b * lo), (hi, a + b * hi))
+    pts = np.column_stack([y, x]) if swap else np.column_stack([x, y])
+    return ang, u, seg, inl, pts, b
+
+
+def _fit_flank_columns(c, thr, cols, top_raw, top_open, h_open, apex, side, band, height,
+                       clean_px):
+    hh = h_open[cols]
+    sel = (hh >= band[0] * height) & (hh <= band[1] * height)
+    sel &= (cols < apex) if side == "left" else (cols > apex)
+    cc = cols[sel]
+    if len(cc) < 10:
+        return None
+    tr = top_raw[cc]
+    # sub-pixel: where the contrast crosses thr between the pixel above and the edge pixel
+    above = np.clip(tr - 1, 0, c.shape[0] - 1)
+    ci, co = c[np.minimum(tr, c.shape[0] - 1), cc], c[above, cc]
+    fr = np.where(ci > co, (ci - thr) / np.maximum(ci - co, 1e-6), 0.0)
+    y = tr - np.clip(fr, 0, 1)
+    clean = np.abs(top_raw[cc] - top_open[cc]) <= clean_px
+    res = _line_result(cc.astype(float), y, clean, -1.0, swap=False)
+    if res is None:
+        return None
+    ang, u, seg, inl, pts, b = res
+    ok = (b < 0) if side == "left" else (b > 0)   # rows shrink toward the apex
+    return ang, u, seg, inl, pts, ok
+
+
+def _fit_flank_rows(c, thr, left0, right0, left, right, r0, r1, rows_any, side, clean_px):
+    rows = np.arange(r0, r1 + 1)
+    rows = rows[rows_any[rows]]
+    if len(rows) < 10:
+        return None
+    if side == "left":
+        xs = _edge_subpixel(c, rows, left0[rows], thr, 1)
+        clean = np.abs(left0[rows] - left[rows]) <= clean_px
+        sgn = -1.0
+    else:
+        xs = _edge_subpixel(c, rows, right0[rows], thr, -1)
+        clean = np.abs(right0[rows] - right[rows]) <= clean_px
+        sgn = 1.0
+    res = _line_result(rows.astype(float), xs, clean, sgn, swap=True)
+    if res is None:
+        return None
+    ang, u, seg, inl, pts, b = res
+    ok = (b < 0) if side == "left" else (b > 0)
+    return ang, u, seg, inl, pts, ok
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Fill holes (pale cut faces inside the pile) by flood-filling the outside."""
+    m = mask.astype(np.uint8)
+    pad = np.pad(m, 1)
+    ff = pad.copy()
+    cv2.floodFill(ff, None, (0, 0), 1)
+    holes = (ff == 0)[1:-1, 1:-1]
+    return mask | holes
+
+
 def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = None,
                  provenance: dict | None = None, band=(0.15, 0.85),
-                 polarity: int | None = None) -> PileRecord | MeasurementFailure:
-    """Angle of repose (left, right, mean with 95 % CI) from one photo (M, N) of the pile."""
-    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    h, w = gray.shape
-    mask, c, thr = object_mask(gray, polarity)
+                 polarity: int | None = None, open_px: int | None = None,
+                 open_frac: float = 0.15, clean_px: int = 10 ** 6) -> PileRecord | MeasurementFailure:
+    """Angle of repose (left, right, mean with 95 % CI) from one photo of the pile.
+
+    ``image`` (M, N) grey or (M, N, 3) BGR; colour helps (pale cut faces differ from a grey
+    wall in colour more than in brightness). ``polarity`` +1/-1 forces a bright/dark pile on a
+    grey image; None takes any difference from the background.
+    """
+    h, w = image.shape[:2]
+    if polarity is None:
+        mask, c, thr = difference_mask(image)
+    else:
+        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        mask, c, thr = object_mask(gray, polarity)
     # the plate: a band of rows across (nearly) the whole width at the bottom
     frac = mask.mean(axis=1)
     base = h
@@ -60,9 +170,22 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     pile = lab == k
     if base == h:  # no plate band: the pile's own lowest row is the base
         base = int(st[k, cv2.CC_STAT_TOP] + st[k, cv2.CC_STAT_HEIGHT])
-    rows_any = pile.any(axis=1)
-    left = np.where(rows_any, pile.argmax(axis=1), -1)
-    right = np.where(rows_any, w - 1 - pile[:, ::-1].argmax(axis=1), -1)
+    pile = _fill_holes(pile)
+    top0 = int(np.flatnonzero(pile.any(axis=1))[0])
+    # protruding stalk ends are thin bars stuck to the flanks: a morphological opening with a
+    # disc wider than a stalk removes them and keeps the flank lines (a half-plane is open;
+    # Serra, Image Analysis and Mathematical Morphology, 1982); rows where it changed the edge
+    # are left out of the fit
+    r_open = open_px if open_px is not None else max(3, int(round(open_frac * (base - top0))))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r_open + 1, 2 * r_open + 1))
+    padded = np.pad(pile.astype(np.uint8), ((0, r_open + 1), (0, 0)), mode="edge")
+    opened = cv2.morphologyEx(padded, cv2.MORPH_OPEN, disc)[:h].astype(bool)
+    rows_any = opened.any(axis=1)
+    left = np.where(rows_any, opened.argmax(axis=1), -1)
+    right = np.where(rows_any, w - 1 - opened[:, ::-1].argmax(axis=1), -1)
+    raw_any = pile.any(axis=1)
+    left0 = np.where(raw_any, pile.argmax(axis=1), -1)
+    right0 = np.where(raw_any, w - 1 - pile[:, ::-1].argmax(axis=1), -1)
     width = np.where(rows_any, right - left + 1, 0)
     wbase = float(np.median(width[max(base - 5, 0):base])) if base > 5 else float(width.max())
     tall = np.flatnonzero(width > 0.05 * max(wbase, 1))
@@ -74,28 +197,31 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
         return MeasurementFailure(f"pile only {height} px tall: too small to fit flanks", run_id)
     r0 = int(round(base - band[1] * height))
     r1 = int(round(base - band[0] * height))
-    rows = np.arange(r0, r1 + 1)
-    rows = rows[rows_any[rows]]
-    if len(rows) < 10:
-        return MeasurementFailure("too few flank rows to fit", run_id)
-    ys = rows.astype(float)
-    xl = _edge_subpixel(c, rows, left[rows], thr, 1)
-    xr = _edge_subpixel(c, rows, right[rows], thr, -1)
+    # edge points: per column (top edge) for flanks under 45 deg, where a column crosses the
+    # flank once and a protrusion spans few columns; per row for steeper flanks
+    cols = np.flatnonzero(opened.any(axis=0))
+    top_open = opened.argmax(axis=0)
+    top_raw = np.where(pile.any(axis=0), pile.argmax(axis=0), h)
+    h_open = np.where(opened.any(axis=0), base - top_open, 0)
+    apex = float(np.median(np.flatnonzero(h_open >= h_open.max() - 2)))
     out = {}
-    for side, xs in (("left", xl), ("right", xr)):
-        a, b, se_b, inl = robust_line(ys, xs)       # x = a + b y (image rows)
-        if not math.isfinite(b) or inl.sum() < 5:
-            return MeasurementFailure(f"{side} flank: no line fits its edge points", run_id)
-        ang = math.degrees(math.atan2(1.0, abs(b)))
-        # d(angle)/d(b) = 1/(1+b^2) rad: regression standard error propagated
-        u = math.degrees(se_b / (1 + b * b)) if math.isfinite(se_b) else math.nan
-        sign_ok = (b < 0) if side == "left" else (b > 0)
-        out[side] = (ang, u, a, b, inl, xs, sign_ok)
+    for side in ("left", "right"):
+        res = _fit_flank_columns(c, thr, cols, top_raw, top_open, h_open, apex, side,
+                                 band, height, clean_px)
+        if res is None or res[0] > 45.0:
+            rres = _fit_flank_rows(c, thr, left0, right0, left, right, r0, r1, rows_any,
+                                   side, clean_px)
+            if rres is not None and (res is None or rres[0] > 45.0):
+                res = rres
+        if res is None:
+            return MeasurementFailure(f"{side} flank: too few edge points to fit a line",
+                                      run_id)
+        out[side] = res
     flags = []
-    if not (out["left"][6] and out["right"][6]):
+    if not (out["left"][5] and out["right"][5]):
         return MeasurementFailure("flanks do not slope outward: not a pile silhouette", run_id)
     for side in ("left", "right"):
-        if out[side][4].mean() < 0.7:
+        if out[side][3].mean() < 0.5:
             flags.append(f"{side}_flank_outliers")
     aL, uL = out["left"][:2]
     aR, uR = out["right"][:2]
@@ -103,18 +229,20 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     u = 0.5 * math.hypot(uL, uR)
     if abs(aL - aR) > 5:
         flags.append("asymmetric_pile")
-    # per-column profile: pile height (px) above the plate
-    cols_any = pile.any(axis=0)
+    # per-column profile: pile height (px) above the plate (protrusions removed)
+    cols_any = opened.any(axis=0)
     px = np.flatnonzero(cols_any)
-    ptop = pile.argmax(axis=0)[px]
+    ptop = opened.argmax(axis=0)[px]
     prof_h = (base - ptop).astype(float)
     return PileRecord(
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
         provenance=dict(provenance or {}) | {
             "base_row": base, "top_row": top, "rows_fit": (r0, r1),
-            "left_line": (out["left"][2], out["left"][3]),
-            "right_line": (out["right"][2], out["right"][3]),
-            "inlier_frac": (float(out["left"][4].mean()), float(out["right"][4].mean()))},
+            "left_line": out["left"][2], "right_line": out["right"][2],
+            "inlier_frac": (float(out["left"][3].mean()), float(out["right"][3].mean())),
+            "open_px": r_open, "apex_col": apex,
+            "edge_left": out["left"][4], "edge_right": out["right"][4],
+            "inliers_left": out["left"][3], "inliers_right": out["right"][3]},
         angle_left_deg=aL, angle_left_deg_u=uL, angle_right_deg=aR, angle_right_deg_u=uR,
         angle_deg=ang, angle_deg_u=u, angle_ci95_deg=(ang - 1.96 * u, ang + 1.96 * u),
         profile_x=px.astype(float), profile_h=prof_h)

@@ -47,7 +47,20 @@ class PlateTracker:
         c = rel * self.polarity
         c8 = np.clip(c / max(float(c.max()), 1e-6) * 255, 0, 255).astype(np.uint8)
         t, _ = cv2.threshold(c8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-        self.thr = max(t / 255 * float(c.max()), 4 * noise)
+        # well below Otsu's split (plate vs wall): a stalk of lower contrast stays whole
+        self.thr = max(0.4 * t / 255 * float(c.max()), 5 * noise)
+        # a bench or floor under the plate spans the whole width: cut it off (the plate,
+        # shorter than the view, never does)
+        frac = (c > self.thr).mean(axis=1)
+        h = len(frac)
+        full = np.flatnonzero(frac > 0.97)
+        full = full[full > h // 3]
+        self.cut = h
+        if len(full):
+            r = int(full[-1])
+            while r - 1 > h // 3 and frac[r - 1] > 0.97:
+                r -= 1
+            self.cut = max(r - 1, 0)
 
     def contrast(self, frame):
         return (frame.astype(np.float32) / self.field - 1.0) * self.polarity
@@ -55,6 +68,7 @@ class PlateTracker:
     def measure(self, frame: np.ndarray):
         c = self.contrast(frame)
         mask = (c > self.thr).astype(np.uint8)
+        mask[self.cut:] = 0
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         n, lab, st, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n < 2:

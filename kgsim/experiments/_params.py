@@ -43,8 +43,11 @@ class Params:
     rolling_model: str = "cdt"
     # coefficients of dynamic friction follow the static ones (Hertz-Mindlin has one mu)
     effects: tuple = ()            # names of optional engine effects (e.g. "air_drag")
+    # (an entry may also be (name, {param: value}): an effect with its parameters; see
+    # effect_settings)
 
     def __post_init__(self):
+        object.__setattr__(self, "effects", _normalise_effects(self.effects))
         for k in PARAMETER_NAMES:
             v = getattr(self, k)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -59,8 +62,12 @@ class Params:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        d["effects"] = list(self.effects)
+        d["effects"] = [e if isinstance(e, str) else [e[0], dict(e[1])] for e in self.effects]
         return d
+
+    def effect_settings(self) -> list:
+        """``[(name, {param: value}), ...]`` of the effects to switch on (defaults: {})."""
+        return [(e, {}) if isinstance(e, str) else (e[0], dict(e[1])) for e in self.effects]
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
@@ -83,7 +90,7 @@ class Params:
                     raise UserError(f"{source}: parameter '{k}': expected a number, "
                                     f"got {v!r}") from None
             if k == "effects":
-                v = tuple(v)
+                v = _normalise_effects(v)
             kw[k] = v
         try:
             return cls(**kw)
@@ -112,6 +119,34 @@ class Params:
             d = {k: (v["value"] if isinstance(v, dict) and "value" in v else v)
                  for k, v in d.items()}
         return cls.from_dict(d, source=str(p))
+
+
+def _normalise_effects(effects) -> tuple:
+    """Effect entries as hashable ``name`` or ``(name, ((param, value), ...))``; a mapping
+    ``{name: {param: value}}`` or ``[name, {param: value}]`` pairs are accepted."""
+    if isinstance(effects, dict):
+        effects = list(effects.items())
+    out = []
+    for e in effects or ():
+        if isinstance(e, str):
+            out.append(e)
+            continue
+        try:
+            name, kv = e
+            kv = dict(kv)
+        except (TypeError, ValueError):
+            raise UserError(f"parameter 'effects': expected names or (name, {{param: value}}) "
+                            f"pairs, got {e!r}") from None
+        if not kv:
+            out.append(str(name))
+            continue
+        try:
+            kv = tuple(sorted((str(k), float(v)) for k, v in kv.items()))
+        except (TypeError, ValueError):
+            raise UserError(f"parameter 'effects': effect '{name}': parameter values must be "
+                            f"numbers, got {kv!r}") from None
+        out.append((str(name), kv))
+    return tuple(out)
 
 
 CALIBRATED = Params()

@@ -80,8 +80,11 @@ class AnalyticBench:
             base = 26.22 + 40 * x1 + 60 * x2 + 25 * x3 - 60 * x1 ** 2 - 100 * x1 * x2 \
                 + 4.0 * (_p(p, "stalk_steel_csf") - 0.372)
             left, right = base + 0.3 * z[0] + 0.2 * z[1], base + 0.3 * z[0] - 0.2 * z[1]
+            # the time the funnel takes to empty: beyond the paper's single angle, it weighs
+            # the three parameters differently (wall friction matters more than for the angle)
+            t_empty = 3.0 + 8.0 * x1 + 2.0 * x2 + 12.0 * x3 + 0.03 * z[2]
             out = {"angle_deg": 0.5 * (left + right), "angle_left_deg": left,
-                   "angle_right_deg": right}
+                   "angle_right_deg": right, "discharge_time_s": t_empty}
         elif spec.test == "throw":
             rpm = float(c["rpm"])
             mu, crf = _p(p, "stalk_steel_csf"), _p(p, "stalk_steel_crf")

@@ -45,13 +45,30 @@ def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict,
         res = runner.run(specs, desc=f"screen {step['name']}")
         keys.update(runner.sim.key(s) for s in specs)
         obs = step["observable"]
-        design[obs] = [r.get(obs, math.nan) if r.get("_status") == "ok" else math.nan
-                       for r in res]
-        design = design[design[obs].notna()]
+        # every observable the lab measured on this test (the step uses only ``obs``)
+        extra = sorted({v.observable for v in lab.values if v.test == step["test"]
+                        and v.observable != obs and v.observable in res[0]})
+        for o in [obs] + extra:
+            design[o] = [r.get(o, math.nan) if r.get("_status") == "ok" else math.nan
+                         for r in res]
+        design = design[design[[obs] + extra].notna().all(axis=1)]
         lab_v = lab.find(step["test"], obs, cond, required=False)
         noise = {obs: lab_v.u} if lab_v is not None and lab_v.u > 0 else None
         ident = idf.analyze_identifiability(design, factors, [obs],
                                             bounds={f: bounds[f] for f in factors}, noise=noise)
+        later = []
+        if extra:
+            noise_all = {o: lab.find(step["test"], o, cond).u for o in [obs] + extra}
+            if all(u > 0 for u in noise_all.values()):
+                both = idf.analyze_identifiability(design, factors, [obs] + extra,
+                                                   bounds={f: bounds[f] for f in factors},
+                                                   noise=noise_all)
+                tables[f"{i}_{step['name']}_sensitivity_all"] = both.jacobian.reset_index(
+                    names="observable")
+                msg = ("; ".join(both.warnings) if both.warnings else
+                       "they separate every parameter (the joint calibrator uses them all)")
+                later.append(f"identifiability ({step['name']}) with "
+                             f"{', '.join([obs] + extra)}: {msg}")
         tables[f"{i}_{step['name']}_screening"] = design
         tables[f"{i}_{step['name']}_sensitivity"] = ident.jacobian.reset_index(
             names="observable")
@@ -60,6 +77,7 @@ def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict,
             for f in factors:
                 if re.search(rf"\b{re.escape(f)}\b", w):
                     flags[f] = True
+        warnings.extend(later)
     return warnings, flags, keys
 
 

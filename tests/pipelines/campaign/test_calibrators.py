@@ -96,3 +96,20 @@ def test_joint_recovers_with_fewer_simulations(both):
         s, j = res.parameters[n], joint.parameters[n]
         print(f"{n:16s} true {CALIBRATED[n]:.3f}  seq {s.value:.4f}+-{s.uncertainty:.4f}"
               f"  joint {j.value:.4f}+-{j.uncertainty:.4f}")
+
+
+def test_beyond_the_paper_a_second_pile_observable_pins_the_stacking_set(tmp_path):
+    """With the funnel's emptying time next to the pile angle (and the throws for stalk-steel
+    rolling friction) the joint fit pins all six parameters; the screening says what the
+    two pile observables alone cannot separate."""
+    from pipelines.campaign.analytic import PAPER_TARGETS
+    lab = synthetic_lab(targets=PAPER_TARGETS + [("pile", "discharge_time_s", {})])
+    res = run_campaign(lab, AnalyticBench(), None, tmp_path, workers=0, progress=False,
+                       calibrators=["joint"])
+    for n, p in res.parameters.items():
+        assert p.pinned_by_data, n
+        assert abs(p.value - CALIBRATED[n]) < max(3 * p.uncertainty, 0.005), (n, p.value)
+    assert abs(res.parameters["stalk_stalk_csf"].value - 0.393) < 0.02
+    assert abs(res.parameters["stalk_stalk_crf"].value - 0.072) < 0.015
+    w = [x for x in res.warnings if "with angle_deg, discharge_time_s" in x]
+    assert len(w) == 1 and "stalk_stalk_csf and stalk_steel_crf" in w[0]

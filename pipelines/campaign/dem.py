@@ -1,0 +1,35 @@
+"""The DEM virtual bench tests as a campaign simulator (``kgsim.experiments.simulate``).
+
+``DEMBench(effects=..., rolling_model=...)`` is picklable, so it runs in worker processes and
+on Dask. Its ``version`` (kgsim version, rolling model) and ``effects`` enter every run key.
+A trial that the DEM cannot measure (``MeasurementFailure``) is raised as an error, which the
+runner stores as a failed run with its message. ``spec.options["quick"]`` selects the quick
+sizes (``run_campaign(quick=True)`` sets it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .spec import RunSpec
+
+
+@dataclass(frozen=True)
+class DEMBench:
+    effects: tuple = ()
+    rolling_model: str = "cdt"
+
+    @property
+    def version(self) -> str:
+        import kgsim
+        return f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
+
+    def __call__(self, spec: RunSpec):
+        from kgsim.experiments import Params, simulate
+        params = Params.from_dict({**spec.params, "rolling_model": self.rolling_model,
+                                   "effects": list(self.effects)}, source="run spec")
+        rec = simulate(spec.test, spec.conditions, params, seed=spec.seed,
+                       quick=bool(spec.options.get("quick", False)),
+                       run_id=f"sim-{spec.test}-{spec.seed}")
+        if not rec:
+            raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
+        return rec

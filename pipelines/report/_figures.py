@@ -154,7 +154,7 @@ def fit_figure(design: pd.DataFrame, x: str, y: str, f=None, *, measured=None, i
     if title:
         ax.set_title(title, fontsize=11)
     _style(ax)
-    ax.legend(fontsize=8, loc="best", frameon=False)
+    ax.legend(fontsize=7.5, loc="upper left", frameon=True, framealpha=0.92, edgecolor="#ddd")
     return fig
 
 
@@ -268,7 +268,7 @@ def residual_figure(cmp: pd.DataFrame, conditions: list[str], rel: pd.Series):
 
 def trajectory_figure(traj: pd.DataFrame, group: str | None, ycol: str):
     """Throw trajectories: lab points against simulated flights (the paper's Fig. 14)."""
-    fig, ax = plt.subplots(figsize=(7.6, 4.2))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
     colors = plt.get_cmap("tab10")
     groups = list(dict.fromkeys(traj[group].dropna())) if group else [None]
     for gi, g in enumerate(groups):

@@ -591,23 +591,24 @@ def _trajectories(ctx: Ctx, t: pd.DataFrame) -> str:
             throws = throws.merge(m[["run_id", "rpm"]].drop_duplicates("run_id"), on="run_id",
                                   how="left")
         group = "rpm" if "rpm" in throws.columns and throws["rpm"].notna().any() else None
-        out.append(ctx.h3("verification-throw-trajectories", "Throw trajectories"))
         out.append(_png(ctx, F.trajectory_figure(throws, group, ycol),
                         "Throw trajectories: lab points (open circles) against simulated "
                         "flights (lines) at each plate speed (as the paper's Fig. 14)."))
     if "test" in t.columns and "height_mm" in t.columns and "t_s" in t.columns:
         bo = t[t["test"].astype(str) == "bounce"]
         if len(bo):
-            out.append(ctx.h3("verification-bounce-series", "Bounce height-time series"))
             out.append(_png(ctx, _bounce_figure(bo), "Bounce: height of the stalk's centroid "
                             "against time, lab and simulation."))
-    return "".join(out)
+    if not out:
+        return ""
+    return (ctx.h3("verification-trajectories", "Trajectories") + '<div class="row">'
+            + "".join(out) + "</div>")
 
 
 def _bounce_figure(bo: pd.DataFrame):
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.2, 3.6))
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
     src = bo["source"].astype(str) if "source" in bo.columns else pd.Series("lab", bo.index)
     colors = {"lab": "#1f5fa8", "sim": "#c0392b"}
     for s in dict.fromkeys(src):

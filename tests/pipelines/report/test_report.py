@@ -80,7 +80,7 @@ def test_every_section_present_with_toc_and_print_css(example):
         assert f"#{a}" in page.hrefs
     # subsections (per bench test, per calibration step) are in the table of contents too
     for sub in ("bench-bounce", "bench-throw", "step-1_slope_csf", "step-5_pile_ccd",
-                "verification-throw-trajectories", "diagnosis-ledger"):
+                "verification-trajectories", "diagnosis-ledger"):
         assert sub in page.ids and f"#{sub}" in page.hrefs
     rep = build_report(out)
     assert [s.status for s in rep.sections] == ["ok"] * len(SECTIONS)

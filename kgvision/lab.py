@@ -134,7 +134,7 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
 
 
 def _pile(run, info, details):
-    img = kio.read_image(run.media)
+    img = kio.read_image(run.media, gray=False)
     details["image"] = img
     return M.measure_pile(img, run.run_id, run.conditions(), {"media": str(run.media)})
 
@@ -145,9 +145,9 @@ def _throw(run, info, details):
     floor = run.num("floor_y_px")
     prov = {"media": str(run.media)}
     if info.kind == "image":
-        img = kio.read_image(run.media)
+        img = kio.read_image(run.media, gray=False)
         details["image"] = img
-        pts = M.detect_in_photo(img, exclude_below_px=floor + 2)
+        pts = M.detect_in_photo(img)
         return M.measure_throw(pts, s, outlet, floor, None, run.run_id, run.conditions(), prov)
     fps = run.num("fps")
     if not math.isfinite(fps):
@@ -160,8 +160,6 @@ def _throw(run, info, details):
     details["image"] = bg.image
     dets = M.detect_in_frames(kio.iter_frames(run.media), bg.image, bg.threshold)
     tr = M.link(dets)
-    # the landing level ends the flight: points below it are not in free flight
-    tr = tr[tr[:, 2] < floor] if len(tr) else tr
     return M.measure_throw(tr[:, 1:], s, outlet, floor, tr[:, 0] / fps, run.run_id,
                            run.conditions(), prov | {"fps": fps})
 
@@ -177,7 +175,7 @@ def _slope(run, info, details):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate for the tilting-plate video "
                                   "(runs.csv column 'fps')", run.run_id)
-    details["image"] = kio.read_image(run.media)
+    details["image"] = kio.read_image(run.media, gray=False)
     return M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run.conditions(),
                                  {"media": str(run.media), "fps": fps})
 

@@ -9,7 +9,8 @@
 Points go to lab coordinates (mm, y up, origin at the outlet). The paper's trajectory model is a
 quadratic polynomial y(x); the distance is where it crosses the landing level. With frame times a
 ballistic least-squares fit x = x0 + vx t, y = y0 + vy t - g t^2 / 2 (scipy.optimize.least_squares)
-gives the launch speed and angle at the outlet (where the fitted path passes x = 0).
+checks g (scale and frame rate); the launch speed and angle at the outlet (where the path
+passes x = 0) come from polynomials in time, which also follow the slowing by air drag.
 """
 from __future__ import annotations
 
@@ -80,13 +81,19 @@ def link(detections, max_jump: float = 80.0):
     return np.array(pts, float).reshape(-1, 3)
 
 
-def detect_in_photo(image: np.ndarray, min_area: int = 10, exclude_below_px: float | None = None):
+def detect_in_photo(image: np.ndarray, min_area: int = 10,
+                    exclude_below_px: float | None = None):
     """Stalk images in one multi-exposure photo: (x, y) px ordered along the path."""
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     mask, c, _thr = object_mask(gray)
     blobs = _blobs(mask, np.clip(c, 0, None), min_area)
     if exclude_below_px is not None:
         blobs = [b for b in blobs if b[1] < exclude_below_px]
+    if not blobs:
+        return np.zeros((0, 2))
+    # thin straight structures (the landing level's rim, edges of the bench) are not stalks
+    blobs = [b for b in blobs if min(b[3][2], b[3][3]) > 3 and
+             max(b[3][2], b[3][3]) < 8 * min(b[3][2], b[3][3])]
     if not blobs:
         return np.zeros((0, 2))
     areas = np.array([b[2] for b in blobs])
@@ -109,6 +116,23 @@ def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[floa
     """Distance (mm) from the outlet to where the quadratic fit y(x) crosses the landing level;
     with frame times also launch speed (m/s) and angle (deg) from a ballistic fit."""
     pts = np.asarray(points_px, float)
+    if t_s is not None:
+        t_s = np.asarray(t_s, float)
+    # below the landing level only points that continue the flight (the stalk may land)
+    above = pts[:, 1] <= floor_y_px if len(pts) else np.zeros(0, bool)
+    if above.sum() >= 4 and (~above).any():
+        cf = np.polyfit(pts[above, 0], pts[above, 1], 2)
+        r = pts[:, 1] - np.polyval(cf, pts[:, 0])
+        sd = max(float(np.std(r[above])), 0.5)
+        keep = above | (np.abs(r) < 4 * sd + 1.0)
+        # only the first run below the level counts (after landing nothing is in flight)
+        below_idx = np.flatnonzero(~above)
+        first_bad = below_idx[~keep[below_idx]]
+        if len(first_bad):
+            keep[first_bad[0]:] &= above[first_bad[0]:]
+        pts = pts[keep]
+        if t_s is not None:
+            t_s = t_s[keep]
     if len(pts) < 4:
         return MeasurementFailure(f"only {len(pts)} stalk positions found (need 4 to fit the "
                                   "trajectory)", run_id)
@@ -173,21 +197,30 @@ def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[floa
         except np.linalg.LinAlgError:
             covb = np.full((5, 5), np.nan)
 
-        def launch(p):
-            x0, y0, vx, vy, g = p
-            t0 = -x0 / vx if vx != 0 else 0.0    # time the fitted path passes the outlet
-            vyt = vy - g * t0
-            return np.array([math.hypot(vx, vyt), math.degrees(math.atan2(vyt, abs(vx)))])
-
-        sv = launch(p)
-        Jb = np.zeros((2, 5))
-        for k in range(5):
-            dp = np.zeros(5)
-            dp[k] = 1e-6 * max(abs(p[k]), 1e-3)
-            Jb[:, k] = (launch(p + dp) - launch(p - dp)) / (2 * dp[k])
-        cl = Jb @ covb @ Jb.T
-        speed, angle = float(sv[0]), float(sv[1])
-        speed_u, angle_u = (math.sqrt(max(cl[0, 0], 0)), math.sqrt(max(cl[1, 1], 0)))
+        # launch velocity: air drag slows a light stalk along its path, so a drag-free fit
+        # gives the mean speed, not the launch speed. Low-order polynomials in time (cubic with
+        # enough points) differentiated where the path passes the outlet capture the slowing.
+        deg = 3 if len(t) >= 10 else 2
+        cx_, covx = np.polyfit(t, xm, deg, cov=True)
+        cy_, covy = np.polyfit(t, ym, deg, cov=True)
+        rx = np.roots(cx_)
+        rx = rx[np.isreal(rx)].real
+        t0 = float(rx[np.argmin(np.abs(rx - t[0]))]) if len(rx) else 0.0
+        if abs(t0 - t[0]) > 0.5 * (t[-1] - t[0]):
+            t0 = -p[0] / p[2] if p[2] != 0 else 0.0
+        dx, dy = np.polyder(cx_), np.polyder(cy_)
+        vx0, vy0 = np.polyval(dx, t0), np.polyval(dy, t0)
+        speed = float(math.hypot(vx0, vy0))
+        angle = float(math.degrees(math.atan2(vy0, abs(vx0))))
+        # delta method on the derivative's coefficients (t0 held fixed)
+        gx = np.array([(deg - k) * t0 ** (deg - k - 1) if k < deg else 0.0
+                       for k in range(deg + 1)])
+        var_vx = float(gx @ covx @ gx)
+        var_vy = float(gx @ covy @ gx)
+        sp2 = max(speed ** 2, 1e-12)
+        speed_u = math.sqrt(max((vx0 ** 2 * var_vx + vy0 ** 2 * var_vy) / sp2, 0.0))
+        angle_u = math.degrees(math.sqrt(max((vy0 ** 2 * var_vx + vx0 ** 2 * var_vy)
+                                             / sp2 ** 2, 0.0)))
         if abs(p[4] / G_MPS2 - 1) > 0.1:
             flags.append("gravity_mismatch")
         provenance = dict(provenance or {}) | {"g_fit_mps2": float(p[4])}

@@ -1,0 +1,174 @@
+"""Overlays: one PNG per run drawing what was detected on the media, to check a measurement
+by eye (bounce track and events, pile edges and flank lines, throw points and fitted curve,
+slope plate line and stalk path). Failed runs get the media with the reason written on it."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kgvision import io as kio
+
+RED, GREEN, BLUE, YELLOW, CYAN, MAGENTA, WHITE = ((0, 0, 255), (0, 180, 0), (255, 80, 0),
+                                                  (0, 220, 255), (255, 255, 0), (255, 0, 255),
+                                                  (255, 255, 255))
+
+
+def _bgr(img):
+    if img is None:
+        return np.full((240, 320, 3), 40, np.uint8)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+
+
+def _text(img, lines, org=(8, 18), color=WHITE):
+    scale = max(img.shape[1] / 900.0, 0.45)
+    y = org[1]
+    for s in lines:
+        for col, th in (((0, 0, 0), 3), (color, 1)):
+            cv2.putText(img, s, (org[0], y), cv2.FONT_HERSHEY_SIMPLEX, scale, col, th,
+                        cv2.LINE_AA)
+        y += int(22 * scale / 0.6)
+
+
+def _pt(x, y):
+    return int(round(x)), int(round(y))
+
+
+def draw_bounce(rec, details) -> np.ndarray:
+    img = _bgr(details.get("background"))
+    x, y, _ang, found, _border = details["track"]
+    pts = [(_pt(a, b)) for a, b, f in zip(x, y, found) if f]
+    for p0, p1 in zip(pts[:-1], pts[1:]):
+        cv2.line(img, p0, p1, YELLOW, 1, cv2.LINE_AA)
+    for p in pts[::max(len(pts) // 60, 1)]:
+        cv2.circle(img, p, 2, CYAN, -1, cv2.LINE_AA)
+    pv = rec.provenance
+    w = img.shape[1]
+    xc = float(np.nanmedian(x[found])) if found.any() else w / 2
+    for key, col, name in (("y_release_px", GREEN, "release"), ("y_contact_px", RED, "contact"),
+                           ("y_apex_px", BLUE, "apex")):
+        yy = pv.get(key)
+        if yy is None or not math.isfinite(yy):
+            continue
+        cv2.line(img, _pt(xc - 60, yy), _pt(xc + 60, yy), col, 2, cv2.LINE_AA)
+        _text(img, [name], org=(int(xc + 65), int(yy) + 5), color=col)
+    _text(img, [rec.run_id, f"H0 {rec.H0_mm:.1f} mm  H1 {rec.H1_mm:.1f} mm  e {rec.e:.3f}",
+                f"{rec.mm_per_px:.4f} mm/px  g_fit {pv.get('g_fit_mps2', math.nan):.2f}"]
+          + ([";".join(rec.flags)] if rec.flags else []))
+    return img
+
+
+def draw_pile(rec, details) -> np.ndarray:
+    img = _bgr(details.get("image"))
+    pv = rec.provenance
+    for side, col in (("left", RED), ("right", BLUE)):
+        e = pv.get("edge_" + side)
+        inl = pv.get("inliers_" + side)
+        if e is not None:
+            for (px, py), ok in zip(e, inl):
+                cv2.circle(img, _pt(px, py), 1, col if ok else YELLOW, -1)
+        (x0, y0), (x1, y1) = pv[side + "_line"]
+        # extend the fitted line from the plate to the apex
+        dx, dy = x1 - x0, y1 - y0
+        base, top = pv["base_row"], pv["top_row"]
+        if abs(dy) > 1e-9:
+            xa = x0 + (base - y0) * dx / dy
+            xb = x0 + (top - y0) * dx / dy
+            cv2.line(img, _pt(xa, base), _pt(xb, top), GREEN, 1, cv2.LINE_AA)
+    cv2.line(img, (0, int(pv["base_row"])), (img.shape[1] - 1, int(pv["base_row"])), MAGENTA, 1)
+    lo, hi = rec.angle_ci95_deg
+    _text(img, [rec.run_id, f"left {rec.angle_left_deg:.2f} deg  right "
+                f"{rec.angle_right_deg:.2f} deg",
+                f"mean {rec.angle_deg:.2f} deg (95% CI {lo:.2f}-{hi:.2f})"]
+          + ([";".join(rec.flags)] if rec.flags else []))
+    return img
+
+
+def draw_throw(rec, details) -> np.ndarray:
+    img = _bgr(details.get("image"))
+    c = rec.conditions
+    s = float(c["mm_per_px"])
+    ox, oy, fy = float(c["outlet_x_px"]), float(c["outlet_y_px"]), float(c["floor_y_px"])
+    cv2.line(img, (0, int(round(fy))), (img.shape[1] - 1, int(round(fy))), MAGENTA, 1)
+    cv2.drawMarker(img, _pt(ox, oy), GREEN, cv2.MARKER_CROSS, 16, 2)
+    if rec.poly_coef:
+        xl = rec.provenance.get("x_landing_mm", float(np.max(rec.x_mm)))
+        xs = np.linspace(0.0, xl, 200)
+        ys = np.polyval(rec.poly_coef, xs)
+        poly = np.stack([ox + xs / s, oy - ys / s], 1)
+        cv2.polylines(img, [np.round(poly).astype(np.int32)], False, GREEN, 1, cv2.LINE_AA)
+        cv2.drawMarker(img, _pt(ox + xl / s, fy), RED, cv2.MARKER_TILTED_CROSS, 14, 2)
+    for px, py in rec.provenance.get("points_px", []):
+        cv2.circle(img, _pt(px, py), 3, YELLOW, 1, cv2.LINE_AA)
+    extra = []
+    if math.isfinite(rec.launch_speed_mps):
+        extra = [f"launch {rec.launch_speed_mps:.3f} m/s at {rec.launch_angle_deg:.2f} deg"]
+    _text(img, [rec.run_id, f"distance {rec.distance_mm:.1f} mm "
+                f"(+- {rec.distance_mm_u:.1f})", *extra]
+          + ([";".join(rec.flags)] if rec.flags else []))
+    return img
+
+
+def draw_slope(rec, details) -> np.ndarray:
+    img = _bgr(details.get("image"))
+    pv = rec.provenance
+    if pv.get("method") == "video":
+        lines = pv.get("lines", [])
+        fps = float(pv.get("fps", 30.0))
+        k = int(round(rec.t_onset_s * fps)) if math.isfinite(rec.t_onset_s) else 0
+        k = min(max(k, 0), len(lines) - 1)
+        w = img.shape[1]
+        for idx, col in ((0, CYAN), (k, RED)):
+            if 0 <= idx < len(lines) and lines[idx] is not None:
+                a, b = lines[idx]
+                cv2.line(img, _pt(0, a), _pt(w - 1, a + b * (w - 1)), col, 1, cv2.LINE_AA)
+        st = [p for p in pv.get("stalk_px", []) if p is not None]
+        for p in st[::max(len(st) // 80, 1)]:
+            cv2.circle(img, _pt(*p), 1, YELLOW, -1)
+        hp = pv.get("hinge_px")
+        if hp is not None:
+            cv2.drawMarker(img, _pt(*hp), GREEN, cv2.MARKER_CROSS, 14, 2)
+        _text(img, [rec.run_id, f"onset {rec.t_onset_s:.2f} s at {rec.angle_deg:.2f} deg",
+                    f"mu {rec.mu:.4f}", "cyan: plate in frame 0, red: at onset"])
+    else:
+        _text(img, [rec.run_id, f"instrument: {rec.angle_deg:.2f} deg  mu {rec.mu:.4f}"])
+    return img
+
+
+def draw_failure(run, failure) -> np.ndarray:
+    try:
+        img = _bgr(kio.read_image(run.media, gray=False))
+    except Exception:   # noqa: BLE001 - unreadable media still gets a picture of the failure
+        img = _bgr(None)
+    cv2.rectangle(img, (0, 0), (img.shape[1] - 1, img.shape[0] - 1), RED, 4)
+    msg = failure.message
+    words, lines, cur = msg.split(), [], ""
+    for wd in words:
+        if len(cur) + len(wd) > 60:
+            lines.append(cur)
+            cur = ""
+        cur += wd + " "
+    lines.append(cur)
+    _text(img, [f"{run.run_id}: FAILED", *lines], color=(80, 80, 255))
+    return img
+
+
+_DRAW = {"bounce": draw_bounce, "pile": draw_pile, "throw": draw_throw, "slope": draw_slope}
+
+
+def draw_overlay(run, result, details) -> np.ndarray:
+    """The overlay image (BGR) of one run's record or failure."""
+    if not result:
+        return draw_failure(run, result)
+    if run.test == "slope" and "image" not in details:
+        details = dict(details, image=kio.read_image(run.media, gray=False))
+    return _DRAW[run.test](result, details)
+
+
+def write_overlay(path, run, result, details) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), draw_overlay(run, result, details))
+    return path

@@ -48,7 +48,7 @@ def reference(tmp_path_factory):
 def test_killed_campaign_resumes_without_repeating(tmp_path, reference):
     ref_params, ref_keys, _ = reference
     out, log1, log2 = tmp_path / "out", tmp_path / "calls1.log", tmp_path / "calls2.log"
-    proc = subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(log1), "0.05", "2"],
+    proc = subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(log1), "0.1", "2"],
                             start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     store_path = out / "runs.sqlite"

@@ -76,8 +76,8 @@ class Bench:
                  dt_fraction: float = 0.15, **scene_kw):
         self.params = params
         self.scene = Scene(materials_for(params), dt_fraction=dt_fraction, **scene_kw)
-        for name in params.effects:
-            self.scene.set_effect(name)
+        for name, values in params.effect_settings():
+            self.scene.set_effect(name, **values)
         for t in templates:
             self.scene.add_template(t)
         self.gate = None

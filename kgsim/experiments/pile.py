@@ -31,6 +31,7 @@ from ._params import Params
 from ._series import disc_mask
 
 PAPER_MIX = (("small", 6), ("medium", 15), ("large", 3), ("semi", 7))
+FILL_VERSION = 2          # bump when the filling procedure changes (invalidates the cache)
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ def funnel_mesh(c: PileConfig):
 
 
 def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
-    return {"what": "pile-fill", "n": c.n_stalks, "mix": [list(m) for m in c.mix],
+    return {"what": "pile-fill", "version": FILL_VERSION, "n": c.n_stalks, "mix": [list(m) for m in c.mix],
             "funnel": [c.funnel_top_diameter_mm, c.funnel_outlet_diameter_mm,
                        c.funnel_height_mm, c.outlet_above_plate_mm],
             "settle": c.fill_settle_s, "seed": seed, "params": fill_params.to_dict(),
@@ -104,10 +105,11 @@ def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cach
     r_top = c.funnel_top_diameter_mm / 2000.0
     z_top = c.outlet_z + c.funnel_height_mm / 1000.0
     # insertion: a column above the funnel's mouth, tall enough for the count at a loose
-    # packing of ~0.25 (spheres must not overlap on insertion; the factory checks it)
+    # packing of 0.09 (the factory keeps bounding spheres apart, so random insertion packs
+    # stalks to ~0.15 at best)
     vol = sum(E.template(n).volume * w for n, w in c.mix) / sum(w for _, w in c.mix)
     r_ins = 0.85 * r_top
-    height = max(0.1, c.n_stalks * vol / 0.25 / (math.pi * r_ins ** 2))
+    height = max(0.1, c.n_stalks * vol / 0.09 / (2 * r_ins * r_ins))
     bench.fill(region=("cylinder", (0.0, 0.0, z_top + 0.02), r_ins, height),
                n=c.n_stalks, mix=c.mix, seed=seed)
     # fall into the funnel and settle on the gate (time to fall the column, then settle)

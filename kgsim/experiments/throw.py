@@ -52,7 +52,7 @@ class ThrowConfig:
     funnel_height_mm: float = 100.0
     duct_width_mm: float = 60.0
     duct_length_mm: float = 120.0
-    drop_mm: float = 300.0              # landing level below the outlet's centre
+    drop_mm: float = 150.0              # landing level below the outlet centre (chosen, see docs)
     camera_fps: float = 240.0
     sample_hz: float = 2000.0
     max_s: float = 2.5
@@ -262,7 +262,7 @@ def _tracks(t, P, Q, out, z_land, fps, past_m: float = 0.04):
     return tracks, dense
 
 
-def fly(launches, params: Params = Params(), drop_mm: float = 300.0, fps: float = 240.0,
+def fly(launches, params: Params = Params(), drop_mm: float = 150.0, fps: float = 240.0,
         run_id: str = "sim-flight", max_s: float = 3.0,
         conditions: dict | None = None) -> ThrowRecord | MeasurementFailure:
     """Replay launch states (``LaunchState``) in free flight to the landing level.

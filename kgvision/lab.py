@@ -175,9 +175,12 @@ def _slope(run, info, details):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate for the tilting-plate video "
                                   "(runs.csv column 'fps')", run.run_id)
-    details["image"] = kio.read_image(run.media, gray=False)
-    return M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run.conditions(),
-                                 {"media": str(run.media), "fps": fps})
+    rec = M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run.conditions(),
+                                {"media": str(run.media), "fps": fps})
+    k = int(round(rec.t_onset_s * fps)) if rec else 0
+    frames = list(kio.iter_frames(run.media, gray=False, start=k, stop=k + 1))
+    details["image"] = frames[0] if frames else kio.read_image(run.media, gray=False)
+    return rec
 
 
 _MEASURE = {"bounce": _bounce, "pile": _pile, "throw": _throw, "slope": _slope}

@@ -23,13 +23,16 @@ def _bgr(img):
 
 
 def _text(img, lines, org=(8, 18), color=WHITE):
-    scale = max(img.shape[1] / 900.0, 0.45)
+    scale = max(img.shape[1] / 1100.0, 0.4)
     y = org[1]
+    font = cv2.FONT_HERSHEY_SIMPLEX
     for s in lines:
-        for col, th in (((0, 0, 0), 3), (color, 1)):
-            cv2.putText(img, s, (org[0], y), cv2.FONT_HERSHEY_SIMPLEX, scale, col, th,
-                        cv2.LINE_AA)
-        y += int(22 * scale / 0.6)
+        (tw, th), base = cv2.getTextSize(s, font, scale, 1)
+        x0, y0 = org[0] - 3, y - th - 3
+        roi = img[max(y0, 0):y + base + 2, max(x0, 0):org[0] + tw + 3]
+        roi[:] = (roi * 0.35).astype(img.dtype)        # darkened box behind the text
+        cv2.putText(img, s, (org[0], y), font, scale, color, 1, cv2.LINE_AA)
+        y += th + base + 6
 
 
 def _pt(x, y):
@@ -120,7 +123,7 @@ def draw_slope(rec, details) -> np.ndarray:
         k = int(round(rec.t_onset_s * fps)) if math.isfinite(rec.t_onset_s) else 0
         k = min(max(k, 0), len(lines) - 1)
         w = img.shape[1]
-        for idx, col in ((0, CYAN), (k, RED)):
+        for idx, col in ((k, RED),):
             if 0 <= idx < len(lines) and lines[idx] is not None:
                 a, b = lines[idx]
                 cv2.line(img, _pt(0, a), _pt(w - 1, a + b * (w - 1)), col, 1, cv2.LINE_AA)
@@ -131,7 +134,7 @@ def draw_slope(rec, details) -> np.ndarray:
         if hp is not None:
             cv2.drawMarker(img, _pt(*hp), GREEN, cv2.MARKER_CROSS, 14, 2)
         _text(img, [rec.run_id, f"onset {rec.t_onset_s:.2f} s at {rec.angle_deg:.2f} deg",
-                    f"mu {rec.mu:.4f}", "cyan: plate in frame 0, red: at onset"])
+                    f"mu {rec.mu:.4f}", "red: plate line at the onset (frame shown)"])
     else:
         _text(img, [rec.run_id, f"instrument: {rec.angle_deg:.2f} deg  mu {rec.mu:.4f}"])
     return img

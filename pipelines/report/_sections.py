@@ -7,7 +7,9 @@ plain message in place of the section.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -311,11 +313,46 @@ def _float(v):
         return None
 
 
+STEP_TABLES = ("anova_reduced", "steepest_ascent", "coefficients", "optimum", "confirm", "runs",
+               "fit", "ccd", "anova")
+_STEP_RE = re.compile(r"^(\d+_.+?)_(" + "|".join(STEP_TABLES) + r")$")
+
+
+def table_steps(a: Artifacts) -> tuple[dict, list]:
+    """``tables/<idx>_<step>_<kind>.csv`` as kg calibrate writes them: {step: {kind: rel}}
+    in step order, and the other tables of that folder."""
+    d = a.root / "tables"
+    steps: dict = {}
+    other = []
+    if not d.is_dir():
+        return steps, other
+    rest = []
+    for p in sorted(d.glob("*.csv"), key=lambda p: _natural(p.stem)):
+        m = _STEP_RE.match(p.stem)
+        if m:
+            steps.setdefault(m.group(1), {})[m.group(2)] = f"tables/{p.name}"
+        else:
+            rest.append(p)
+    for p in rest:   # other tables of a known step (screening, sensitivity, ...)
+        pre = next((k for k in sorted(steps, key=len, reverse=True)
+                    if p.stem.startswith(k + "_")), None)
+        if pre is not None:
+            steps[pre][p.stem[len(pre) + 1:]] = f"tables/{p.name}"
+        else:
+            other.append(f"tables/{p.name}")
+    return steps, other
+
+
+def _natural(s: str):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
+
+
 def calibration(ctx: Ctx) -> str:
     a = ctx.art
     steps = a.steps()
-    if not steps and not a.exists("calibration.json"):
-        raise Missing(["calibration.json", "steps/<step>/"], "kg calibrate")
+    tsteps, tother = table_steps(a)
+    if not steps and not tsteps and not tother and not a.exists("calibration.json"):
+        raise Missing(["calibration.json", "steps/<step>/", "tables/"], "kg calibrate")
     cal, err = ctx.soft(a.json, "calibration.json")
     out = [err]
     info = {}
@@ -323,39 +360,145 @@ def calibration(ctx: Ctx) -> str:
         for s in cal.get("steps", []) or []:
             if isinstance(s, dict) and isinstance(s.get("name"), str):
                 info[s["name"]] = s
-    if not steps:
-        return "".join(out) + note("calibration.json lists no steps and there is no steps/ "
-                                   "folder.", "missing")
-    for i, name in enumerate(steps, 1):
-        out.append(ctx.h3(f"step-{name}", f"Step {i}: {name}"))
-        out.append(_step(ctx, name, info.get(name, {})))
+        meta = [f"{k}: {fmt(cal[k])}" for k in ("method", "n_simulations")
+                if isinstance(cal.get(k), (str, int, float))]
+        if meta:
+            out.append(f'<p class="meta">calibration.json: {esc("; ".join(meta))}</p>')
+        warns = cal.get("warnings") or []
+        if isinstance(warns, list) and warns:
+            out.append(note("<b>Warnings of the calibration</b><ul>" + "".join(
+                f"<li>{esc(w)}</li>" for w in warns) + "</ul>", "missing"))
+    if not steps and not tsteps and not tother:
+        return "".join(out) + note("calibration.json lists no steps and there is neither a "
+                                   "steps/ nor a tables/ folder.", "missing")
+    k = 0
+    for name in steps:
+        k += 1
+        out.append(ctx.h3(f"step-{name}", f"Step {k}: {name}"))
+        out.append(_step(ctx, name, info.get(name, {}), _load_step_dir(ctx, name)))
+    for name, files in tsteps.items():
+        if name in steps:
+            continue
+        k += 1
+        out.append(ctx.h3(f"step-{name}", f"Step {k}: {name}"))
+        out.append(_step(ctx, name, info.get(name, {}), _load_step_tables(ctx, files)))
+    if tother:
+        out.append(ctx.h3("calibration-other-tables", "Other calibration tables"))
+        for rel in tother:
+            df, e = ctx.soft(a.csv, rel, ())
+            out.append(e)
+            if df is not None:
+                out.append(f"<h4>{esc(Path(rel).stem)}</h4>")
+                out.append(ctx.doc.table(df, f"calibration_{Path(rel).stem}", rel))
     return "".join(out)
 
 
-def _step(ctx: Ctx, name: str, info: dict) -> str:
+def _load_step_dir(ctx: Ctx, name: str) -> dict:
+    a, base = ctx.art, f"steps/{name}"
+    L = {"base": base, "errors": [], "extras": [],
+         "src": {"design": f"{base}/design.csv", "fit": f"{base}/fit.json",
+                 "coef": f"{base}/coefficients.csv", "anova": f"{base}/anova.csv",
+                 "opt": f"{base}/optimum.json"}}
+    for key, fn, args in (("design", a.csv, ((),)), ("fit", a.json, ()),
+                          ("coef", a.csv, (("term",),)), ("anova", a.csv, ()),
+                          ("opt", a.json, ())):
+        v, e = ctx.soft(fn, L["src"][key], *args)
+        L[key] = v
+        L["errors"].append(e)
+    d = a.root / base
+    L["pngs"] = [f"{base}/{p.name}" for p in sorted(d.glob("*.png"))] if d.is_dir() else []
+    return L
+
+
+def _load_step_tables(ctx: Ctx, files: dict) -> dict:
+    """A step of kg calibrate's tables/ folder in the shape of a steps/<step>/ folder."""
     a = ctx.art
-    base = f"steps/{name}"
+    L = {"base": "tables/", "errors": [], "extras": [], "pngs": [], "fit": None, "opt": None,
+         "coef": None, "anova": None, "design": None, "src": {}}
+    got = {}
+    for kind, rel in files.items():
+        v, e = ctx.soft(a.csv, rel, ())
+        L["errors"].append(e)
+        if v is not None:
+            got[kind] = (v, rel)
+    for kind in ("ccd", "runs", "steepest_ascent"):
+        if kind in got:
+            L["design"], L["src"]["design"] = got.pop(kind)
+            break
+    if "coefficients" in got:
+        df, rel = got.pop("coefficients")
+        if "term" in df.columns:
+            L["coef"], L["src"]["coef"] = df, rel
+        else:
+            got["coefficients"] = (df, rel)
+    if "anova" in got:
+        L["anova"], L["src"]["anova"] = got.pop("anova")
+    if "fit" in got:
+        df, rel = got.pop("fit")
+        L["src"]["fit"] = rel
+        if len(df):
+            r = df.iloc[0].to_dict()
+            cs = sorted((int(c[1:]), v) for c, v in r.items() if re.fullmatch(r"c\d+", str(c)))
+            fit = {"parameter": r.get("parameter"), "response": r.get("observable"),
+                   "r2": r.get("r2"), "measured": r.get("lab_mean"),
+                   "measured_u": r.get("lab_u"), "inverted": r.get("value"),
+                   "inverted_u": r.get("u")}
+            if cs:
+                fit["coefficients"] = [v for _, v in sorted(cs, reverse=True)]
+                fit["equation"] = f"{r.get('observable')} = " + " ".join(
+                    f"{v:+.5g}·x^{k}" if k > 1 else (f"{v:+.5g}·x" if k == 1 else f"{v:+.5g}")
+                    for k, v in sorted(cs, reverse=True)).lstrip("+")
+            L["fit"] = {k: v for k, v in fit.items() if v is not None}
+            extra = {k: v for k, v in r.items() if k not in fit and not re.fullmatch(
+                r"c\d+", str(k)) and k not in ("observable", "lab_mean", "lab_u", "value", "u")}
+            if extra:
+                L["fit"]["details"] = extra
+    if "optimum" in got:
+        df, rel = got.pop("optimum")
+        L["src"]["opt"] = rel
+        if {"factor", "actual"} <= set(df.columns):
+            pred = [c for c in df.columns if str(c).startswith("predicted_")]
+            L["opt"] = {"factors": list(df["factor"]),
+                        "response": pred[0][len("predicted_"):] if pred else None,
+                        "optimum": {"actual": dict(zip(df["factor"], df["actual"])),
+                                    "predicted": float(df[pred[0]].iloc[0]) if pred else None}}
+        else:
+            L["extras"].append(("Optimum", df, rel))
+    titles = {"steepest_ascent": "Steepest ascent", "runs": "Runs", "confirm":
+              "Confirmation at the calibrated value", "anova_reduced":
+              "ANOVA after elimination of non-significant terms", "coefficients": "Coefficients"}
+    for kind in ("steepest_ascent", "runs", "anova_reduced", "coefficients", "confirm"):
+        if kind in got:
+            df, rel = got.pop(kind)
+            L["extras"].append((titles[kind], df, rel))
+    for kind, (df, rel) in got.items():
+        L["extras"].append((kind.replace("_", " ").capitalize(), df, rel))
+    return L
+
+
+def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
+    a = ctx.art
+    base = L["base"]
+    src = L["src"]
     out = []
     desc = [f"{k}: {fmt(v)}" for k, v in info.items()
             if k not in ("name",) and isinstance(v, (str, int, float, list))]
     if desc:
         out.append(f'<p class="meta">{esc("; ".join(desc))}</p>')
-    design, e1 = ctx.soft(a.csv, f"{base}/design.csv", ())
-    fit, e2 = ctx.soft(a.json, f"{base}/fit.json")
-    coefcsv, e5 = ctx.soft(a.csv, f"{base}/coefficients.csv", ("term",))
-    anova, e3 = ctx.soft(a.csv, f"{base}/anova.csv")
-    opt, e4 = ctx.soft(a.json, f"{base}/optimum.json")
+    design, fit, coefcsv, anova, opt = (L["design"], L["fit"], L["coef"], L["anova"],
+                                        L["opt"])
+    e1 = "".join(L["errors"])
+    e2 = e3 = e4 = e5 = ""
     fitd, optd = fit or {}, opt or {}
-    found = [n for n, v in (("design.csv", design), ("fit.json", fit), ("anova.csv", anova),
-                            ("optimum.json", opt), ("coefficients.csv", coefcsv))
-             if v is not None]
+    found = [n for n, v in (("design", design), ("fit", fit), ("anova", anova),
+                            ("optimum", opt), ("coefficients", coefcsv)) if v is not None]
     drew = False
     out.append(e1)
     start = len(out)   # design and fit go beside the sweep figure
     if design is not None:
         out.append("<h4>Design</h4>")
         out.append(ctx.doc.table(design, f"step_{name}_design",
-                                 f"{base}/design.csv: the simulated runs of this step."))
+                                 f"{src['design']}: the simulated runs of this step."))
     # what the fit is over: fit.json, else optimum.json (kg rsm writes factors there)
     factors = list(fitd.get("factors") or optd.get("factors") or [])
     x = _pick(fitd, "parameter", "x", "factor", "x_name")
@@ -408,7 +551,7 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
         if isinstance(coefs, dict) and coefs:
             ct = pd.DataFrame({"term": list(coefs), "coefficient": list(coefs.values())})
             out.append(ctx.doc.table(ct, f"step_{name}_coefficients",
-                                     f"{base}/{'fit.json' if fitd.get('coefficients') is not None else 'coefficients.csv'}"
+                                     f"{src['fit'] if fitd.get('coefficients') is not None else src.get('coef')}"
                                      f": fitted coefficients ({units} units)."))
         elif isinstance(coefs, (list, tuple)):
             out.append(f'<p class="meta">coefficients, highest power first: '
@@ -430,14 +573,14 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
             out.append(f'<div class="row"><div class="col">{left}</div>{fig}</div>')
             drew = True
         else:
-            out.append(note(f"{base}/design.csv has no column {factors[0]!r} or {y!r}; the fit "
+            out.append(note(f"{src['design']} has no column {factors[0]!r} or {y!r}; the fit "
                             "plot is not drawn.", "missing"))
     out.append(e3)
     anova_start = len(out)
     if anova is not None:
         out.append("<h4>ANOVA</h4>")
         out.append(ctx.doc.table(anova, f"step_{name}_anova",
-                                 f"{base}/anova.csv (as the paper's Table 8)."))
+                                 f"{src['anova']} (as the paper's Table 8)."))
     out.append(e4)
     opt_start = len(out)
     optimum = {}
@@ -448,7 +591,7 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
             resp = opt["optimum"].get("predicted")
         ot = pd.DataFrame({"parameter": list(optimum), "optimum": list(optimum.values())})
         out.append("<h4>Optimum</h4>")
-        out.append(ctx.doc.table(ot, f"step_{name}_optimum", f"{base}/optimum.json"
+        out.append(ctx.doc.table(ot, f"step_{name}_optimum", f"{src['opt']}"
                                  + (f"; predicted response {fmt(_float(resp))}"
                                     if _float(resp) is not None else "") + "."))
     if len(factors) >= 2 and len(out) > fit_start:
@@ -470,18 +613,21 @@ def _step(ctx: Ctx, name: str, info: dict) -> str:
         else:
             out.append(note("No factor bounds (fit.json 'bounds', optimum.json 'bounds' or the "
                             "factor columns of design.csv): contours not drawn.", "missing"))
-    pngs = sorted(p for p in (a.root / base).glob("*.png")) if (a.root / base).is_dir() else []
+    for title, df, rel in L["extras"]:
+        out.append(f"<h4>{esc(title)}</h4>")
+        out.append(ctx.doc.table(df, f"step_{name}_{Path(rel).stem}", f"{rel}."))
+    pngs = L["pngs"]
     if pngs and not drew:
         figs = []
-        for p in pngs:
-            png, err = ctx.soft(a.png, f"{base}/{p.name}", 900)
-            figs.append(err if png is None else figure(png, f"{base}/{p.name}"))
-        out.append('<div class="row">' + "".join(figs) + "</div>")
+        for rel in pngs:
+            png, err = ctx.soft(a.png, rel, 900)
+            figs.append(err if png is None else figure(png, rel))
+        out.append('<div class="row wrap">' + "".join(figs) + "</div>")
     elif pngs:
         out.append('<p class="meta">Figures written by the step: ' + ", ".join(
-            f"<code>{esc(base)}/{esc(p.name)}</code>" for p in pngs) + "</p>")
-    if not found and not pngs:
-        out.append(note(f"{base}/ holds none of design.csv, fit.json, anova.csv, "
+            f"<code>{esc(r)}</code>" for r in pngs) + "</p>")
+    if not found and not pngs and not L["extras"]:
+        out.append(note(f"{base} holds none of design.csv, fit.json, anova.csv, "
                         "optimum.json.", "missing"))
     return "".join(out)
 
@@ -545,11 +691,17 @@ def _bounds(fit, opt, design, factors):
 # ================================================================ 4. verification
 def verification(ctx: Ctx) -> str:
     a = ctx.art
-    if not a.exists("verification.csv") and not a.exists("trajectories.csv"):
+    conf = _confirmation(ctx) if not a.exists("verification.csv") else None
+    if not a.exists("verification.csv") and not a.exists("trajectories.csv") and conf is None:
         raise Missing(["verification.csv", "trajectories.csv"], "kg calibrate")
     out = []
     v, err = ctx.soft(a.csv, "verification.csv")
     out.append(err)
+    if v is None and conf is not None:
+        v = conf
+        out.append('<p class="meta">No verification.csv: the table is calibration.json\'s '
+                   "confirmation runs (simulation at the calibrated parameters against the "
+                   "lab, per step and condition).</p>")
     if v is not None:
         v = v.copy()
         b = pd.to_numeric(v["bench"], errors="coerce")
@@ -571,6 +723,27 @@ def verification(ctx: Ctx) -> str:
     elif not err:
         ctx.absent.append("trajectories.csv")
     return "".join(out)
+
+
+def _confirmation(ctx: Ctx) -> pd.DataFrame | None:
+    """calibration.json's ``confirmation`` list as a verification table, or None."""
+    try:
+        cal = ctx.art.json("calibration.json") if ctx.art.exists("calibration.json") else None
+    except ArtifactError:
+        return None
+    rows = (cal or {}).get("confirmation")
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, dict) for r in rows):
+        return None
+    c = pd.DataFrame(rows)
+    if not {"lab_mean", "sim_mean"} <= set(c.columns):
+        return None
+    out = pd.DataFrame({"test": c.get("test"), "condition": c.get("condition"),
+                        "quantity": c.get("observable"), "bench": c["lab_mean"],
+                        "simulation": c["sim_mean"]})
+    for k in ("rel_error_pct", "lab_u", "sim_std", "n_sim", "step"):
+        if k in c.columns:
+            out[k] = c[k]
+    return out
 
 
 def _trajectories(ctx: Ctx, t: pd.DataFrame) -> str:
@@ -648,6 +821,8 @@ def parameters(ctx: Ctx) -> str:
                "uncertainty": _float(p.get("uncertainty")),
                "interval_low": _float(iv[0]), "interval_high": _float(iv[1]),
                "pinned_by_data": p.get("pinned_by_data")}
+        if p.get("source"):
+            row["source"] = p.get("source")
         if tv:
             t = tv.get(n)
             row["truth"] = t
@@ -674,6 +849,29 @@ def parameters(ctx: Ctx) -> str:
          for x, v, u in zip(df["interval_high"], df["value"], df["uncertainty"])], tv)
     out.append(_png(ctx, fig, "Calibrated parameters with their intervals"
                     + (" and the truth (crosses)." if tv else ".")))
+    others = cal.get("other_calibrators")
+    if isinstance(others, dict) and others:
+        rows = []
+        main = cal.get("method", "main")
+        for n, p in params.items():
+            r = {"parameter": n, f"{main}_value": _float((p or {}).get("value"))
+                 if isinstance(p, dict) else _float(p)}
+            for k, o in others.items():
+                op = (o.get("parameters") or {}).get(n) if isinstance(o, dict) else None
+                r[f"{k}_value"] = _float(op.get("value")) if isinstance(op, dict) else None
+                r[f"{k}_uncertainty"] = _float(op.get("uncertainty")) \
+                    if isinstance(op, dict) else None
+            if n in tv:
+                r["truth"] = tv[n]
+            rows.append(r)
+        nsim = {"parameter": "n_simulations", f"{main}_value": _float(cal.get("n_simulations"))}
+        for k, o in others.items():
+            nsim[f"{k}_value"] = _float(o.get("n_simulations")) if isinstance(o, dict) else None
+        rows.append(nsim)
+        out.append("<h4>Other calibrators</h4>")
+        out.append(ctx.doc.table(pd.DataFrame(rows), "parameters_other_calibrators",
+                                 "calibration.json other_calibrators: the same lab calibrated "
+                                 "another way, and the number of simulations each needed."))
     return "".join(out)
 
 
@@ -806,15 +1004,34 @@ def diagnosis(ctx: Ctx) -> str:
 # ================================================================ 8. provenance
 def provenance(ctx: Ctx) -> str:
     a = ctx.art
-    if not a.exists("provenance.json"):
+    calp = None
+    try:
+        if a.exists("calibration.json"):
+            calp = a.json("calibration.json").get("provenance")
+    except ArtifactError:
+        pass
+    if not isinstance(calp, dict) or not calp:
+        calp = None
+    if not a.exists("provenance.json") and calp is None:
         raise Missing(["provenance.json"], "kg measure / calibrate / compare / diagnose")
-    p = a.json("provenance.json")
+    out = []
+    if a.exists("provenance.json"):
+        out.append(_provenance_tables(ctx, a.json("provenance.json"), "provenance"))
+    else:
+        ctx.absent.append("provenance.json")
+    if calp is not None:
+        out.append(ctx.h3("provenance-calibration", "Calibration (calibration.json)"))
+        out.append(_provenance_tables(ctx, calp, "calibration_provenance"))
+    return "".join(out)
+
+
+def _provenance_tables(ctx: Ctx, p: dict, slug: str) -> str:
     out = []
     scal = {k: v for k, v in p.items() if not isinstance(v, (dict, list))}
     if scal:
         out.append(ctx.doc.table(pd.DataFrame({"item": list(scal),
                                                "value": [fmt(v) for v in scal.values()]}),
-                                 "provenance", "provenance.json"))
+                                 slug, slug.replace("_", " ")))
     for k, v in p.items():
         if isinstance(v, dict):
             out.append(f"<h4>{esc(k)}</h4>")
@@ -822,12 +1039,12 @@ def provenance(ctx: Ctx) -> str:
                 "key": list(v), "value": [fmt(x) if not isinstance(x, dict) else
                                           "; ".join(f"{a}={fmt(b)}" for a, b in x.items())
                                           for x in v.values()]}),
-                f"provenance_{k}", f"provenance.json: {k}"))
+                f"{slug}_{k}", f"{slug.replace('_', ' ')}: {k}"))
         elif isinstance(v, list):
             out.append(f"<h4>{esc(k)}</h4>")
             if v and all(isinstance(x, dict) for x in v):
-                out.append(ctx.doc.table(pd.DataFrame(v), f"provenance_{k}",
-                                         f"provenance.json: {k}"))
+                out.append(ctx.doc.table(pd.DataFrame(v), f"{slug}_{k}",
+                                         f"{slug.replace('_', ' ')}: {k}"))
             else:
                 out.append("<p>" + esc(", ".join(fmt(x) for x in v)) + "</p>")
     return "".join(out)

@@ -102,7 +102,18 @@ def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
         q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
         Lx, Ly, Lz = b_L[b, 0], b_L[b, 1], b_L[b, 2]
         I0, I1, I2 = b_inertia[b, 0], b_inertia[b, 1], b_inertia[b, 2]
-        if Lx != 0.0 or Ly != 0.0 or Lz != 0.0:
+        if I0 == I1 and I1 == I2:
+            # isotropic body (a sphere): omega = L/I is constant during the drift, one exact
+            # rotation q <- exp(omega dt / 2) q (world-frame angular velocity)
+            wx, wy, wz = Lx / I0, Ly / I0, Lz / I0
+            w = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if w > 0.0:
+                c = math.cos(0.5 * w * dt)
+                sn = math.sin(0.5 * w * dt) / w
+                q0, q1, q2, q3 = qmul(c, sn * wx, sn * wy, sn * wz, q0, q1, q2, q3)
+                nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+                b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = q0 * nq, q1 * nq, q2 * nq, q3 * nq
+        elif Lx != 0.0 or Ly != 0.0 or Lz != 0.0:
             # symmetric (Strang) splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt)

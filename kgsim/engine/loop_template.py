@@ -45,79 +45,62 @@ from kgsim.engine.kernels import (  # noqa: E402
 
 
 @njit(cache=True, error_model="numpy")
-def _contact(ep, hist, k, delta, nx, ny, nz, cx, cy, cz, bi, bj, Ri, Rj, mi, mj, Ii, Ij,
-             vjx, vjy, vjz, wjx, wjy, wjz, wall, pp, mi_, mj_, roll, eta_r, dt,
-             b_pos, b_vel, b_omega, b_force, b_torque):
-    """Hertz-Mindlin force of one contact; n points from i to j (or to the wall), c the contact
-    point; j is a body (bj >= 0) or a wall moving with velocity vj and spin wj at c."""
-    Es = pp[mi_, mj_, 0]
-    Gs = pp[mi_, mj_, 1]
-    e_in = pp[mi_, mj_, 5]
-    mu = pp[mi_, mj_, 3]
-    mur = pp[mi_, mj_, 4]
+def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj, wall,
+             Es, Gs, beta0, e_in, mu, mur, roll, eta_r, dt, h0, h1, h2, h3, h4, h5, h6):
+    """Hertz-Mindlin force of one contact, scalars only. n points from i to j (or the wall),
+    vr = velocity of i minus velocity of j at the contact point, wr = omega_i - omega_j;
+    Rj = 0 and mj = 0 for a wall. Returns the force on i, the rolling torque on i and the new
+    history (tangential overlap 3, EPSD torque 3, impact speed 1)."""
     Rs = effective_radius(Ri, Rj)
     ms = effective_mass(mi, mj)
-    rix = cx - b_pos[bi, 0]
-    riy = cy - b_pos[bi, 1]
-    riz = cz - b_pos[bi, 2]
-    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
-    vix = b_vel[bi, 0] + wiy * riz - wiz * riy
-    viy = b_vel[bi, 1] + wiz * rix - wix * riz
-    viz = b_vel[bi, 2] + wix * riy - wiy * rix
-    rjx = 0.0
-    rjy = 0.0
-    rjz = 0.0
-    if bj >= 0:
-        rjx = cx - b_pos[bj, 0]
-        rjy = cy - b_pos[bj, 1]
-        rjz = cz - b_pos[bj, 2]
-        wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
-        vjx = b_vel[bj, 0] + wjy * rjz - wjz * rjy
-        vjy = b_vel[bj, 1] + wjz * rjx - wjx * rjz
-        vjz = b_vel[bj, 2] + wjx * rjy - wjy * rjx
-    vrx, vry, vrz = vix - vjx, viy - vjy, viz - vjz
     vn = vrx * nx + vry * ny + vrz * nz           # > 0: approaching
-    if hist[k, 6] == 0.0:
-        hist[k, 6] = max(abs(vn), 1e-300)         # impact normal speed (for restitution effects)
+    if h6 == 0.0:
+        h6 = max(abs(vn), 1e-300)                 # impact normal speed (for restitution effects)
     Fn, Sn = hertz_normal(Es, Rs, delta)
-    beta = _hook_beta(ep, pp[mi_, mj_, 2], e_in, hist[k, 6], delta, Rs, ms, wall)
+    beta = _hook_beta(ep, beta0, e_in, h6, delta, Rs, ms, wall)
     gn = damping_coefficient(beta, Sn, ms)
     Ftot = Fn + gn * vn + _hook_normal(ep, delta, vn, Rs, Es, wall)
     St = mindlin_stiffness(Gs, Rs, delta)
     gt = damping_coefficient(beta, St, ms)
     vtx, vty, vtz = vrx - vn * nx, vry - vn * ny, vrz - vn * nz
-    ftx, fty, ftz, x0, x1, x2, sl = tangential_force(nx, ny, nz, vtx, vty, vtz, hist[k, 0], hist[k, 1],
-                                                     hist[k, 2], St, gt, mu, Ftot, dt)
-    hist[k, 0], hist[k, 1], hist[k, 2] = x0, x1, x2
-    Fx = -Ftot * nx + ftx
-    Fy = -Ftot * ny + fty
-    Fz = -Ftot * nz + ftz
+    ftx, fty, ftz, h0, h1, h2, sl = tangential_force(nx, ny, nz, vtx, vty, vtz, h0, h1, h2, St, gt, mu, Ftot, dt)
     tx = 0.0
     ty = 0.0
     tz = 0.0
     if roll == 1:
-        tx, ty, tz = cdt_torque(nx, ny, nz, wix - wjx, wiy - wjy, wiz - wjz, mur, Rs, Fn)
+        tx, ty, tz = cdt_torque(nx, ny, nz, wrx, wry, wrz, mur, Rs, Fn)
     elif roll == 2:
         kr = epsd_stiffness(Sn, mur, Rs)
         # Ai et al. 2011: 1/I_r = 1/(I_i + m_i r_i^2) + 1/(I_j + m_j r_j^2); here I + m r^2 of a
         # sphere of the contact radius with the body's mass (7/5 m r^2), a wall counts as infinite
-        Ir = 1.0 / (1.0 / (1.4 * mi * Ri * Ri) + (1.0 / (1.4 * mj * Rj * Rj) if bj >= 0 else 0.0))
-        tx, ty, tz, m0, m1, m2 = epsd_torque(nx, ny, nz, wix - wjx, wiy - wjy, wiz - wjz, hist[k, 3], hist[k, 4],
-                                             hist[k, 5], kr, epsd_damping(eta_r, kr, Ir), mur, Rs, Fn, dt)
-        hist[k, 3], hist[k, 4], hist[k, 5] = m0, m1, m2
+        Ir = 1.0 / (1.0 / (1.4 * mi * Ri * Ri) + (1.0 / (1.4 * mj * Rj * Rj) if mj > 0.0 else 0.0))
+        tx, ty, tz, h3, h4, h5 = epsd_torque(nx, ny, nz, wrx, wry, wrz, h3, h4, h5, kr,
+                                             epsd_damping(eta_r, kr, Ir), mur, Rs, Fn, dt)
+    return (-Ftot * nx + ftx, -Ftot * ny + fty, -Ftot * nz + ftz, tx, ty, tz, h0, h1, h2, h3, h4, h5, h6)
+
+
+@njit(cache=True, error_model="numpy")
+def _wall_contact(ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, ma, mb, pp,
+                  roll, eta_r, dt, b_pos, b_vel, b_omega, h0, h1, h2, h3, h4, h5, h6):
+    rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
+    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+    vrx = b_vel[bi, 0] + wiy * riz - wiz * riy - vx
+    vry = b_vel[bi, 1] + wiz * rix - wix * riz - vy
+    vrz = b_vel[bi, 2] + wix * riy - wiy * rix - vz
+    return _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,
+                    pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 5], pp[ma, mb, 3], pp[ma, mb, 4],
+                    roll, eta_r, dt, h0, h1, h2, h3, h4, h5, h6)
+
+
+@njit(cache=True)
+def _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque):
+    rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
     b_force[bi, 0] += Fx
     b_force[bi, 1] += Fy
     b_force[bi, 2] += Fz
     b_torque[bi, 0] += riy * Fz - riz * Fy + tx
     b_torque[bi, 1] += riz * Fx - rix * Fz + ty
     b_torque[bi, 2] += rix * Fy - riy * Fx + tz
-    if bj >= 0:
-        b_force[bj, 0] -= Fx
-        b_force[bj, 1] -= Fy
-        b_force[bj, 2] -= Fz
-        b_torque[bj, 0] -= rjy * Fz - rjz * Fy + tx
-        b_torque[bj, 1] -= rjz * Fx - rjx * Fz + ty
-        b_torque[bj, 2] -= rjx * Fy - rjy * Fx + tz
 
 
 @njit(cache=True, error_model="numpy")
@@ -152,10 +135,33 @@ def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force,
                 info[0], info[1], info[2], info[3] = ERR_OVERLAP, ip[IP_STEP], bi, delta / min(Ri, Rj)
             nx, ny, nz = dx / d, dy / d, dz / d
             a = Ri - 0.5 * delta
+            cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
             bj = s_body[j]
-            _contact(ep, nl_h, k, delta, nx, ny, nz, xi + a * nx, yi + a * ny, zi + a * nz, bi, bj, Ri, Rj,
-                     mi, b_mass[bj], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, pp, s_mat[i], s_mat[j],
-                     roll, eta_r, dt, b_pos, b_vel, b_omega, b_force, b_torque)
+            rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
+            rjx, rjy, rjz = cx - b_pos[bj, 0], cy - b_pos[bj, 1], cz - b_pos[bj, 2]
+            wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+            wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
+            vrx = (b_vel[bi, 0] + wiy * riz - wiz * riy) - (b_vel[bj, 0] + wjy * rjz - wjz * rjy)
+            vry = (b_vel[bi, 1] + wiz * rix - wix * riz) - (b_vel[bj, 1] + wjz * rjx - wjx * rjz)
+            vrz = (b_vel[bi, 2] + wix * riy - wiy * rix) - (b_vel[bj, 2] + wjx * rjy - wjy * rjx)
+            mi_, mj_ = s_mat[i], s_mat[j]
+            (Fx, Fy, Fz, tx, ty, tz, nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5],
+             nl_h[k, 6]) = _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
+                                    Ri, Rj, mi, b_mass[bj], 0, pp[mi_, mj_, 0], pp[mi_, mj_, 1], pp[mi_, mj_, 2],
+                                    pp[mi_, mj_, 5], pp[mi_, mj_, 3], pp[mi_, mj_, 4], roll, eta_r, dt,
+                                    nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5], nl_h[k, 6])
+            b_force[bi, 0] += Fx
+            b_force[bi, 1] += Fy
+            b_force[bi, 2] += Fz
+            b_torque[bi, 0] += riy * Fz - riz * Fy + tx
+            b_torque[bi, 1] += riz * Fx - rix * Fz + ty
+            b_torque[bi, 2] += rix * Fy - riy * Fx + tz
+            b_force[bj, 0] -= Fx
+            b_force[bj, 1] -= Fy
+            b_force[bj, 2] -= Fz
+            b_torque[bj, 0] -= rjy * Fz - rjz * Fy + tx
+            b_torque[bj, 1] -= rjz * Fx - rjx * Fz + ty
+            b_torque[bj, 2] -= rjx * Fy - rjy * Fx + tz
         # infinite planes (one-sided: the normal points into the particle side)
         for p in range(pl_cur.shape[0]):
             d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]
@@ -171,9 +177,12 @@ def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force,
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
             w = pl_wall[p]
             vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
-            _contact(ep, sp_h[i], p, delta, nx, ny, nz, cx, cy, cz, bi, -1, Ri, 0.0, mi, 0.0, 0.0, 0.0,
-                     vx, vy, vz, wx, wy, wz, 1, pp, s_mat[i], w_mat[w], roll, eta_r, dt,
-                     b_pos, b_vel, b_omega, b_force, b_torque)
+            (Fx, Fy, Fz, tx, ty, tz, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2], sp_h[i, p, 3], sp_h[i, p, 4],
+             sp_h[i, p, 5], sp_h[i, p, 6]) = _wall_contact(
+                ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, s_mat[i], w_mat[w], pp,
+                roll, eta_r, dt, b_pos, b_vel, b_omega, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2],
+                sp_h[i, p, 3], sp_h[i, p, 4], sp_h[i, p, 5], sp_h[i, p, 6])
+            _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque)
         # facets (triangles, rectangles): two-sided; an edge/vertex contact that repeats the
         # normal of another contact with the same wall (a mesh seam) is dropped
         k0 = wl_start[i]
@@ -212,9 +221,12 @@ def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force,
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
             w = fa_wall[wl_f[k]]
             vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
-            _contact(ep, wl_h, k, delta, nx, ny, nz, cx, cy, cz, bi, -1, Ri, 0.0, mi, 0.0, 0.0, 0.0,
-                     vx, vy, vz, wx, wy, wz, 1, pp, s_mat[i], w_mat[w], roll, eta_r, dt,
-                     b_pos, b_vel, b_omega, b_force, b_torque)
+            (Fx, Fy, Fz, tx, ty, tz, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2], wl_h[k, 3], wl_h[k, 4],
+             wl_h[k, 5], wl_h[k, 6]) = _wall_contact(
+                ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, s_mat[i], w_mat[w], pp,
+                roll, eta_r, dt, b_pos, b_vel, b_omega, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2],
+                wl_h[k, 3], wl_h[k, 4], wl_h[k, 5], wl_h[k, 6])
+            _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque)
 
 
 @njit(cache=True, error_model="numpy")

@@ -73,3 +73,21 @@ def test_cdt_rolling_deceleration():
     a = np.polyfit(t[sel], v[sel], 1)[0]
     expected = -5.0 / 7.0 * mur * g
     assert abs(a / expected - 1) < 0.02, (a, expected)
+
+
+def test_epsd_rolling_sphere_decelerates_like_cdt_when_mobilised_then_stops():
+    # type C (EPSD): while the sphere rolls the spring torque sits at its limit mu_r R F_n, so the
+    # deceleration is the CDT one, -(5/7) mu_r g; then the sphere stops instead of chattering
+    mur, mu, R, g = 0.144, 0.372, 0.0045, 9.81
+    sc = Scene(one_pair_materials(0.656, mu, mur, rolling="epsd"))
+    sc.add_wall(Plane((0.0, 0.0, 0.0), (0, 0, 1), "steel"))
+    tpl = sphere_template(R)
+    v0 = 0.3
+    b = sc.add_body(tpl, (0.0, 0.0, R - 1.27e-6), velocity=(v0, 0, 0), omega=(0, v0 / R, 0))
+    t, v = [], []
+    sc.run(0.45, lambda s: (t.append(s.time), v.append(s.velocities[b, 0])), 50)
+    t, v = np.array(t), np.array(v)
+    sel = (t > 0.03) & (t < 0.25)
+    a = np.polyfit(t[sel], v[sel], 1)[0]
+    assert abs(a / (-5.0 / 7.0 * mur * g) - 1) < 0.02, a
+    assert abs(v[-1]) < 1e-3 and np.abs(sc.angular_velocities[b]).max() < 0.5

@@ -173,16 +173,26 @@ def _tests_in(s: pd.Series) -> list[str]:
 # ================================================================ 2. bench tests
 def bench(ctx: Ctx) -> str:
     a = ctx.art
-    if not a.exists("measurements.csv") and not a.exists("summary.csv"):
+    if not any(a.exists(f) for f in ("measurements.csv", "summary.csv", "lab_summary.csv")):
         raise Missing(["measurements.csv", "summary.csv", "overlays/"], "kg measure")
     out = []
     m, err = ctx.soft(a.csv, "measurements.csv")
     s, err2 = ctx.soft(a.csv, "summary.csv")
     out += [err, err2]
+    sname = "summary.csv"
+    if s is None and not err2 and a.exists("lab_summary.csv"):
+        # kg calibrate's copy of the lab's observables (observable in place of quantity)
+        ls, err3 = ctx.soft(a.csv, "lab_summary.csv", ("test", "observable", "mean"))
+        out.append(err3)
+        if ls is not None:
+            s, sname = ls.rename(columns={"observable": "quantity"}), "lab_summary.csv"
+            s["condition"] = s["condition"].fillna("all") if "condition" in s else "all"
     tests = _tests_in(pd.concat([x["test"] for x in (m, s) if x is not None])) \
         if (m is not None or s is not None) else []
     if s is None and not err2:
         ctx.absent.append("summary.csv")
+    if m is None and not err:
+        ctx.absent.append("measurements.csv (overlays need it)")
         if m is not None:
             out.append(note("summary.csv is missing: the tables below are computed from "
                             "measurements.csv (mean, sample std, n over unflagged lab runs).",
@@ -193,7 +203,7 @@ def bench(ctx: Ctx) -> str:
             out.append(_overlays(ctx, _lab(m), test))
         if s is not None:
             t = _order(s[s["test"].astype(str) == test].dropna(axis=1, how="all"))
-            cap = f"summary.csv, test {test}: mean, standard deviation and number of runs."
+            cap = f"{sname}, test {test}: mean, standard deviation and number of runs."
         elif m is not None:
             t = _order(_summarise(_lab(m), test))
             cap = f"Computed from measurements.csv, test {test}."

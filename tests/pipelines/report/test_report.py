@@ -334,3 +334,100 @@ def test_axis_labels_carry_units():
     assert F.label("launch_speed_mps") == "launch speed (m/s)"
     assert F.label("rel_error_pct") == "rel error (%)"
     assert F.label("t_s", "time") == "time (s)"
+
+
+def _calibrate_layout(out):
+    """A folder as kg calibrate writes it: calibration.json and tables/<idx>_<step>_<kind>.csv,
+    here with the paper's Table 3 sweep and Table 7 CCD."""
+    t = tables()
+    b = t["bounce_stalk_steel"]
+    tab = out / "tables"
+    tab.mkdir(parents=True)
+    x, y = np.array(b["sim_cr_levels"]), np.array(b["sim_bounce_mm"])
+    pd.DataFrame({"std_order": range(1, 8), "stalk_steel_cr": x, "repeat": 0, "seed": 1,
+                  "H1_mm": y}).to_csv(tab / "2_bounce_steel_runs.csv", index=False)
+    c = np.polyfit(x, y, 2)
+    r = np.roots(c - [0, 0, 99.8])
+    inv = float(r[(r > 0.4) & (r < 0.7)][0])
+    pd.DataFrame([{"parameter": "stalk_steel_cr", "observable": "H1_mm", "c2": c[0],
+                   "c1": c[1], "c0": c[2], "r2": 0.9966, "residual_std": 2.1, "n": 7,
+                   "lab_mean": 99.8, "lab_u": 0.7, "value": inv, "u": 0.005}]).to_csv(
+        tab / "2_bounce_steel_fit.csv", index=False)
+    conf = [{"step": "bounce_steel", "test": "bounce", "observable": "H1_mm",
+             "condition": f"release_height_mm={h};surface=steel", "sim_mean": s, "sim_std": 0.5,
+             "n_sim": 3, "lab_mean": m, "lab_u": 0.7, "rel_error_pct": e}
+            for h, s, m, e in zip(b["bench_release_mm"], b["sim_bounce_at_calibrated_mm"],
+                                  b["bench_bounce_mm"], b["sim_rel_error_pct"])]
+    pd.DataFrame(conf).to_csv(tab / "2_bounce_steel_confirm.csv", index=False)
+    s = t["stacking_test"]
+    names = ["stalk_stalk_csf", "stalk_stalk_crf", "stalk_steel_crf"]
+    lv = s["ccd_levels"]
+    coded = np.array(s["ccd_runs_coded"])
+    ccd = pd.DataFrame({n: lv[k][2] + coded[:, j] * (lv[k][3] - lv[k][2])
+                        for j, (n, k) in enumerate(zip(names, ("X1", "X2", "X3")))})
+    ccd["rel_error_pct"] = s["ccd_rel_error_pct"]
+    ccd.to_csv(tab / "4_stacking_ccd.csv", index=False)
+    # rsm's labels (factor names joined by ':', '^2'), fitted here by least squares
+    a1, a2, a3 = (ccd[n].to_numpy() for n in names)
+    X = np.column_stack([np.ones_like(a1), a1, a2, a3, a1 * a2, a1 * a3, a2 * a3, a1 ** 2,
+                         a2 ** 2, a3 ** 2])
+    beta = np.linalg.lstsq(X, ccd["rel_error_pct"].to_numpy(), rcond=None)[0]
+    terms = ["Intercept", *names, f"{names[0]}:{names[1]}", f"{names[0]}:{names[2]}",
+             f"{names[1]}:{names[2]}", *[f"{n}^2" for n in names]]
+    pd.DataFrame({"term": terms, "coded": np.nan, "actual": beta}).to_csv(
+        tab / "4_stacking_coefficients.csv", index=False)
+    pd.DataFrame({"factor": names, "coded": [-0.23, 0.12, -0.14],
+                  "actual": [0.393, 0.072, 0.144], "predicted_rel_error_pct": 3.6}).to_csv(
+        tab / "4_stacking_optimum.csv", index=False)
+    pd.DataFrame({"run": [1], "x": [2.0]}).to_csv(tab / "identifiability.csv", index=False)
+    params = {n: {"value": v, "uncertainty": 0.01, "pinned_by_data": True,
+                  "interval": [v - 0.02, v + 0.02], "source": "sequential"}
+              for n, v in CALIBRATED.items()}
+    (out / "calibration.json").write_text(json.dumps({
+        "method": "sequential", "parameters": params, "n_simulations": 57,
+        "warnings": ["identifiability (stacking): one pile angle cannot separate three"],
+        "confirmation": conf,
+        "provenance": {"campaign": "paper", "base_seed": 1, "run_time_s": 5.9},
+        "other_calibrators": {"joint": {"parameters": {n: {"value": v + 0.001,
+                                                           "uncertainty": 0.02}
+                                                       for n, v in CALIBRATED.items()},
+                                        "n_simulations": 31}}}))
+    return inv
+
+
+def test_calibrate_tables_layout(tmp_path):
+    out = tmp_path / "cal"
+    inv = _calibrate_layout(out)
+    assert inv == pytest.approx(0.656, abs=1e-3)   # Table 3 and Eq. 4 invert 99.8 mm to 0.656
+    rep = build_report(out)
+    st = {s.anchor: s for s in rep.sections}
+    assert st["calibration"].status == "ok" and rep.problems == []
+    page = Page(rep.html)
+    assert "step-2_bounce_steel" in page.ids and "step-4_stacking" in page.ids
+    # sweep: the fit figure with the inversion, the equation from c2, c1, c0
+    assert "inversion at the bench value" in rep.html and "H1_mm = 338.81·x^2" in rep.html
+    fit = {r["term"]: r for r in page.rows("step-4-stacking-coefficients")}
+    assert float(fit["stalk_stalk_csf:stalk_stalk_crf"]["coefficient"]) == pytest.approx(
+        beta_check(out), rel=1e-3)
+    assert "response-surface contours" in rep.html
+    opt = {r["parameter"]: r["optimum"] for r in page.rows("step-4-stacking-optimum")}
+    assert opt == {"stalk_stalk_csf": "0.393", "stalk_stalk_crf": "0.072",
+                   "stalk_steel_crf": "0.144"}
+    # the confirmation runs stand in for verification.csv: Table 4's bounce heights
+    ver = rep.tables["verification"]
+    np.testing.assert_allclose(ver["bench"], [83.8, 99.8, 112.7])
+    np.testing.assert_allclose(ver["simulation"], [80.85, 97.88, 110.41])
+    assert st["verification"].status == "partial"          # no trajectories.csv
+    oc = rep.tables["parameters-other-calibrators"].set_index("parameter")
+    assert oc.loc["n_simulations", "joint_value"] == 31
+    assert oc.loc["stalk_stalk_crf", "joint_value"] == pytest.approx(0.073)
+    assert "one pile angle cannot separate three" in rep.html
+    assert rep.tables["calibration-provenance"].set_index("item").loc["base_seed",
+                                                                       "value"] == "1"
+    assert "calibration-identifiability" in rep.tables
+
+
+def beta_check(out):
+    """The X1X2 coefficient of the quadratic written to 4_stacking_coefficients.csv."""
+    c = pd.read_csv(out / "tables" / "4_stacking_coefficients.csv").set_index("term")
+    return c.loc["stalk_stalk_csf:stalk_stalk_crf", "actual"]

@@ -24,7 +24,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._law import cdt_torque, hm_normal, mindlin_tangential
+from kgsim.contact.damping import damping_coefficient
+from kgsim.contact.normal import effective_mass, effective_radius, hertz_normal
+from kgsim.contact.rolling import cdt_torque
+from kgsim.contact.tangential import mindlin_stiffness, tangential_force
 
 _FM = {"nsz", "arcp", "contract"}   # no NaN/inf assumptions: health checks must still see NaN
 _C43PI = 4.0 / 3.0 * math.pi
@@ -37,11 +40,15 @@ _C43PI = 4.0 / 3.0 * math.pi
 def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
     """Sphere-sphere and sphere-plane contact forces and torques into ``buf[t]``.
 
-    Contact law: EDEM Hertz-Mindlin no-slip + CDT rolling (see ``_law``), with LIGGGHTS'
-    contact-point arm r_i - d/2 (surface_model_default.h).  ``ncont[t]`` gets the number of
-    sphere-sphere contacts of chunk t.
+    The contact law is kgsim.contact's (EDEM Hertz-Mindlin no-slip, Mindlin history with
+    Coulomb cap, CDT rolling), the same scalar functions the general engine calls; n points
+    from i to j (or to the wall), the contact point sits r_i - d/2 from i's centre (LIGGGHTS
+    surface_model_default.h; kgsim.engine).  ``ncont[t]`` gets the sphere-sphere contacts of
+    chunk t.  ``upd`` False: the setup pass, where the history is not advanced.
     """
     dt = P[0]
+    if not upd:
+        dt = 0.0
     rho = P[4]
     ypp = P[5]
     gpp = P[6]
@@ -53,8 +60,8 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
     bpw = P[12]
     mupw = P[13]
     rmupw = P[14]
-    nw = planes.shape[0]
     nT = chunks.shape[0] - 1
+    nw = planes.shape[0]
     for t in prange(nT):
         b = buf[t]
         nc = 0
@@ -78,9 +85,9 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
             tz = 0.0
             for k in range(nstart[i], nstart[i + 1]):
                 j = nbr[k]
-                dx = xi - st[j, 0]
-                dy = yi - st[j, 1]
-                dz = zi - st[j, 2]
+                dx = st[j, 0] - xi
+                dy = st[j, 1] - yi
+                dz = st[j, 2] - zi
                 rj = st[j, 9]
                 radsum = ri + rj
                 rsq = dx * dx + dy * dy + dz * dz
@@ -92,93 +99,100 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 nc += 1
                 r = math.sqrt(rsq)
                 rinv = 1.0 / r
-                enx = dx * rinv
-                eny = dy * rinv
-                enz = dz * rinv
-                deltan = radsum - r
+                nx = dx * rinv
+                ny = dy * rinv
+                nz = dz * rinv
+                delta = radsum - r
                 vrx = vxi - st[j, 3]
                 vry = vyi - st[j, 4]
                 vrz = vzi - st[j, 5]
                 wxj = st[j, 6]
                 wyj = st[j, 7]
                 wzj = st[j, 8]
-                vn = vrx * enx + vry * eny + vrz * enz
-                # contact-point arms (LIGGGHTS surface_model_default.h)
-                cri = ri - 0.5 * deltan
-                crj = rj - 0.5 * deltan
-                wrx = cri * wxi + crj * wxj
-                wry = cri * wyi + crj * wyj
-                wrz = cri * wzi + crj * wzj
-                # tangential relative velocity of the contact points: vt + n x (cri wi + crj wj)
-                vtx = vrx - vn * enx + (eny * wrz - enz * wry)
-                vty = vry - vn * eny + (enz * wrx - enx * wrz)
-                vtz = vrz - vn * enz + (enx * wry - eny * wrx)
-                mj = rho * _C43PI * rj * rj * rj
-                reff = ri * rj / radsum
-                meff = mi * mj / (mi + mj)
-                fn, kn, kt, gammat = hm_normal(ypp, gpp, bpp, reff, meff, deltan, vn)
-                ftx, fty, ftz, sx, sy, sz = mindlin_tangential(
-                    sh[k, 0], sh[k, 1], sh[k, 2], vtx, vty, vtz, enx, eny, enz,
-                    kt, gammat, mupp, fn, dt, upd)
-                sh[k, 0] = sx
-                sh[k, 1] = sy
-                sh[k, 2] = sz
-                rtx, rty, rtz = cdt_torque(wxi - wxj, wyi - wyj, wzi - wzj, enx, eny, enz,
-                                           rmupp, kn * deltan, reff)
-                Fx = fn * enx + ftx
-                Fy = fn * eny + fty
-                Fz = fn * enz + ftz
-                # n x Ft, torque on i = -cri (n x Ft), on j = -crj (n x Ft)
-                cx = eny * ftz - enz * fty
-                cy = enz * ftx - enx * ftz
-                cz = enx * fty - eny * ftx
+                vn = vrx * nx + vry * ny + vrz * nz          # > 0: approaching
+                ai = ri - 0.5 * delta
+                aj = rj - 0.5 * delta
+                Wx = ai * wxi + aj * wxj
+                Wy = ai * wyi + aj * wyj
+                Wz = ai * wzi + aj * wzj
+                # tangential velocity of i's contact point relative to j's: vr_t + W x n
+                vtx = vrx - vn * nx + (Wy * nz - Wz * ny)
+                vty = vry - vn * ny + (Wz * nx - Wx * nz)
+                vtz = vrz - vn * nz + (Wx * ny - Wy * nx)
+                if rj == ri:        # monodisperse: R* = r/2, m* = m/2 without divisions
+                    rs = 0.5 * ri
+                    ms = 0.5 * mi
+                else:
+                    rs = effective_radius(ri, rj)
+                    ms = effective_mass(mi, rho * _C43PI * rj * rj * rj)
+                fel, sn = hertz_normal(ypp, rs, delta)
+                ftot = fel + damping_coefficient(bpp, sn, ms) * vn
+                st_ = mindlin_stiffness(gpp, rs, delta)
+                gt = damping_coefficient(bpp, st_, ms)
+                ftx, fty, ftz, s0, s1, s2, _sl = tangential_force(
+                    nx, ny, nz, vtx, vty, vtz, sh[k, 0], sh[k, 1], sh[k, 2], st_, gt, mupp, ftot,
+                    dt)
+                sh[k, 0] = s0
+                sh[k, 1] = s1
+                sh[k, 2] = s2
+                rtx, rty, rtz = cdt_torque(nx, ny, nz, wxi - wxj, wyi - wyj, wzi - wzj, rmupp, rs,
+                                           fel)
+                Fx = ftx - ftot * nx
+                Fy = fty - ftot * ny
+                Fz = ftz - ftot * nz
+                # torque of ft at the contact point: a_i n x ft on i, a_j n x ft on j
+                cx = ny * ftz - nz * fty
+                cy = nz * ftx - nx * ftz
+                cz = nx * fty - ny * ftx
                 fx += Fx
                 fy += Fy
                 fz += Fz
-                tx -= cri * cx + rtx
-                ty -= cri * cy + rty
-                tz -= cri * cz + rtz
+                tx += ai * cx + rtx
+                ty += ai * cy + rty
+                tz += ai * cz + rtz
                 b[j, 0] -= Fx
                 b[j, 1] -= Fy
                 b[j, 2] -= Fz
-                b[j, 3] += rtx - crj * cx
-                b[j, 4] += rty - crj * cy
-                b[j, 5] += rtz - crj * cz
-            # infinite static planes (LIGGGHTS fix wall/gran primitive): meff = m_i, R* = r_i
+                b[j, 3] += aj * cx - rtx
+                b[j, 4] += aj * cy - rty
+                b[j, 5] += aj * cz - rtz
+            # infinite static planes: R* = r_i, m* = m_i, arm = centre-plane distance (kgsim.engine)
             mask = wmask[i]
             for w in range(nw):
                 if (mask >> w) & 1 == 0:
                     continue
-                enx = planes[w, 3]
-                eny = planes[w, 4]
-                enz = planes[w, 5]
-                dist = (xi - planes[w, 0]) * enx + (yi - planes[w, 1]) * eny \
-                    + (zi - planes[w, 2]) * enz
+                nx = -planes[w, 3]
+                ny = -planes[w, 4]
+                nz = -planes[w, 5]
+                dist = (planes[w, 0] - xi) * nx + (planes[w, 1] - yi) * ny \
+                    + (planes[w, 2] - zi) * nz
                 if dist >= ri:
                     wsh[i, 3 * w] = 0.0
                     wsh[i, 3 * w + 1] = 0.0
                     wsh[i, 3 * w + 2] = 0.0
                     continue
-                deltan = ri - dist
-                vn = vxi * enx + vyi * eny + vzi * enz
-                cri = ri - 0.5 * deltan
-                vtx = vxi - vn * enx + cri * (eny * wzi - enz * wyi)
-                vty = vyi - vn * eny + cri * (enz * wxi - enx * wzi)
-                vtz = vzi - vn * enz + cri * (enx * wyi - eny * wxi)
-                fn, kn, kt, gammat = hm_normal(ypw, gpw, bpw, ri, mi, deltan, vn)
-                ftx, fty, ftz, sx, sy, sz = mindlin_tangential(
-                    wsh[i, 3 * w], wsh[i, 3 * w + 1], wsh[i, 3 * w + 2], vtx, vty, vtz,
-                    enx, eny, enz, kt, gammat, mupw, fn, dt, upd)
-                wsh[i, 3 * w] = sx
-                wsh[i, 3 * w + 1] = sy
-                wsh[i, 3 * w + 2] = sz
-                rtx, rty, rtz = cdt_torque(wxi, wyi, wzi, enx, eny, enz, rmupw, kn * deltan, cri)
-                fx += fn * enx + ftx
-                fy += fn * eny + fty
-                fz += fn * enz + ftz
-                tx -= cri * (eny * ftz - enz * fty) + rtx
-                ty -= cri * (enz * ftx - enx * ftz) + rty
-                tz -= cri * (enx * fty - eny * ftx) + rtz
+                delta = ri - dist
+                vn = vxi * nx + vyi * ny + vzi * nz
+                vtx = vxi - vn * nx + dist * (wyi * nz - wzi * ny)
+                vty = vyi - vn * ny + dist * (wzi * nx - wxi * nz)
+                vtz = vzi - vn * nz + dist * (wxi * ny - wyi * nx)
+                fel, sn = hertz_normal(ypw, ri, delta)
+                ftot = fel + damping_coefficient(bpw, sn, mi) * vn
+                st_ = mindlin_stiffness(gpw, ri, delta)
+                gt = damping_coefficient(bpw, st_, mi)
+                ftx, fty, ftz, s0, s1, s2, _sl = tangential_force(
+                    nx, ny, nz, vtx, vty, vtz, wsh[i, 3 * w], wsh[i, 3 * w + 1],
+                    wsh[i, 3 * w + 2], st_, gt, mupw, ftot, dt)
+                wsh[i, 3 * w] = s0
+                wsh[i, 3 * w + 1] = s1
+                wsh[i, 3 * w + 2] = s2
+                rtx, rty, rtz = cdt_torque(nx, ny, nz, wxi, wyi, wzi, rmupw, ri, fel)
+                fx += ftx - ftot * nx
+                fy += fty - ftot * ny
+                fz += ftz - ftot * nz
+                tx += dist * (ny * ftz - nz * fty) + rtx
+                ty += dist * (nz * ftx - nx * ftz) + rty
+                tz += dist * (nx * fty - ny * ftx) + rtz
             b[i, 0] += fx
             b[i, 1] += fy
             b[i, 2] += fz

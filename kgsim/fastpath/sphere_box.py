@@ -2,8 +2,9 @@
 
 ``SphereBox`` is the engine for scenes that hold only spheres (any radii, one material) and
 plane walls (one wall material), e.g. the LIGGGHTS pour benchmark.  Contact law: Hertz-Mindlin
-(no slip) in EDEM's form, tangential history with Coulomb cap, CDT rolling friction (see
-``kgsim.fastpath._law``); integration: velocity Verlet as LIGGGHTS ``fix nve/sphere``.
+(no slip) in EDEM's form, tangential history with Coulomb cap, CDT rolling friction, from the
+scalar functions of ``kgsim.contact`` that the general engine uses too; integration: velocity
+Verlet as LIGGGHTS ``fix nve/sphere``.
 """
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ import numpy as np
 from kgvision.errors import UserError
 
 from . import _kernels as K
-from ._law import damping_beta, effective_shear, effective_young
+from kgsim.contact.damping import beta_edem
+from kgsim.contact.normal import effective_moduli
 from ._threads import select_layer, set_threads
 
 
@@ -128,15 +130,16 @@ class SphereBox:
             pl[w, 0:3] = p.point
             pl[w, 3:6] = nrm / ln
         self.planes = pl
-        Ep, Ew = particle.young, wall.young
+        ep = (particle.young, particle.poisson, particle.shear_modulus)
+        ew = (wall.young, wall.poisson, wall.shear_modulus)
+        Ypp, Gpp = effective_moduli(*ep, *ep)
+        Ypw, Gpw = effective_moduli(*ep, *ew)
         self.P = (self.dt, float(gravity[0]), float(gravity[1]), float(gravity[2]),
                   float(particle.density),
-                  effective_young(Ep, particle.poisson, Ep, particle.poisson),
-                  effective_shear(Ep, particle.poisson, Ep, particle.poisson),
-                  damping_beta(pp.restitution), float(pp.friction), float(pp.rolling_friction),
-                  effective_young(Ep, particle.poisson, Ew, wall.poisson),
-                  effective_shear(Ep, particle.poisson, Ew, wall.poisson),
-                  damping_beta(pw.restitution), float(pw.friction), float(pw.rolling_friction))
+                  Ypp, Gpp, beta_edem(pp.restitution), float(pp.friction),
+                  float(pp.rolling_friction),
+                  Ypw, Gpw, beta_edem(pw.restitution), float(pw.friction),
+                  float(pw.rolling_friction))
         self.step = 0
         self.rebuilds = 0
         self._buf = np.zeros((self.threads, n, 6))

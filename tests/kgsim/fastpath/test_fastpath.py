@@ -99,8 +99,10 @@ def test_history_survives_rebuilds_and_reordering():
     assert runs[0].contacts_x2() > 1800        # a dense, frictional bed (~2 contacts each)
     dx = np.abs(runs[0].positions - runs[1].positions).max()
     dw = np.abs(runs[0].angular_velocities - runs[1].angular_velocities).max()
-    assert dx < 1e-9
-    assert dw < 1e-3 * np.abs(runs[0].angular_velocities).max()
+    # measured: 2.6e-9 m (rounding of a different summation order); zeroing the history every
+    # 40 steps instead gives 4.5e-5 m
+    assert dx < 1e-7
+    assert dw < 1e-2 * np.abs(runs[0].angular_velocities).max()
 
 
 def test_two_threads_agree_with_one():

@@ -213,8 +213,9 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     flags = tuple(rec.flags) + (() if at_rest else ("not_at_rest",))
     prov = dict(rec.provenance)
     prov["image"] = img
+    prov["profile_units"] = "mm"      # profile_x from the pile axis' frame origin, h above the plate
     return rec.replace(source="sim", flags=flags, provenance=prov,
-                       profile_x=rec.profile_x * config.mm_per_px + x0,
+                       profile_x=(rec.profile_x + 0.5) * config.mm_per_px + x0,
                        profile_h=rec.profile_h * config.mm_per_px)
 
 

@@ -43,6 +43,7 @@ class SlopeConfig:
     max_deg: float = 45.0
     settle_s: float = 0.15
     slip_threshold_mm: float = 0.5
+    stop_slide_mm: float = 2.5          # end the run once the pair has slid this far
     sample_hz: float = 200.0
 
     def __post_init__(self):
@@ -112,7 +113,7 @@ def run_slope(config: SlopeConfig = SlopeConfig(), params: Params = Params(), se
         ts.append(b.time)
         angs.append(math.degrees(ang))
         slips.append((ref["y"] - pos[1]) * 1000.0)       # downhill positive, mm
-        return slips[-1] > 5 * config.slip_threshold_mm   # stop once clearly sliding
+        return slips[-1] > max(config.stop_slide_mm, 2 * config.slip_threshold_mm)
 
     duration = config.settle_s + (config.max_deg - config.start_deg) / config.tilt_rate_deg_s
     bench.run(duration, every_s=1.0 / config.sample_hz, callback=sample)

@@ -15,13 +15,14 @@ and its launch speed and angle at the outlet.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pandas as pd
 
-from ._lab import RUNS_COLUMNS, TRUTH_COLUMNS, BounceRun, SlopeRun, ThrowRun, write_lab
+from ._lab import RUNS_COLUMNS, TRUTH_COLUMNS, BounceRun, PileRun, SlopeRun, ThrowRun, write_lab
 from ._motion import BounceMotion, Motion, SlopeMotion, StalkShape
 from ._throw import ThrowCamera
 
@@ -74,8 +75,11 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
         if "slope" in tests:
             for o in slope_c:
                 rid = f"dem_slope_{o}_{k + 1}"
-                rec = X.simulate("slope", {"orientation": o}, params, seed=s, quick=quick,
-                                 run_id=rid)
+                import dataclasses
+                # slide far enough for the video to show it (the lab's camera sees ~40 mm)
+                cfg = dataclasses.replace(X.config_for("slope", {"orientation": o}, quick, params),
+                                          stop_slide_mm=40.0)
+                rec = X.run_slope(cfg, params, seed=s, run_id=rid)
                 recs.append(rec)
                 if not rec:
                     continue
@@ -95,10 +99,11 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                              cache_dir=cache_dir)
             recs.append(rec)
             if rec:
-                piles[rid] = rec.provenance["image"]
-                truths[rid] = {"angle_left_deg": rec.angle_left_deg,
-                               "angle_right_deg": rec.angle_right_deg,
-                               "angle_deg": rec.angle_deg}
+                prof = DemPileProfile.from_record(rec)
+                runs.append(PileRun(run_id=rid, profile=prof))
+                truths[rid] = {"angle_left_deg": prof.angle_left_deg,
+                               "angle_right_deg": prof.angle_right_deg,
+                               "angle_deg": 0.5 * (prof.angle_left_deg + prof.angle_right_deg)}
         if "throw" in tests:
             for rpm in throw_c:
                 rec = X.simulate("throw", {"rpm": rpm}, params, seed=s, quick=quick,
@@ -119,6 +124,51 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                                          shape=StalkShape(24.0, 18.3), media="avi"))
                     truths[rid] = _throw_truth(t, x, y, pv["drop_mm"])
     return runs, truths, recs, piles
+
+
+@dataclass(frozen=True)
+class DemPileProfile:
+    """A DEM pile's front-view silhouette as a height profile (what ``render_pile`` draws):
+    the top of the projected spheres per column, mm above the plate, and the angles that the
+    kgvision pile code measures on exactly this silhouette (the truth of the photo)."""
+
+    x_mm: np.ndarray
+    h_mm: np.ndarray
+    angle_left_deg: float
+    angle_right_deg: float
+
+    def height(self, x_mm):
+        return np.interp(np.asarray(x_mm, float), self.x_mm, self.h_mm, left=0.0, right=0.0)
+
+    def straight_span_mm(self):
+        # the flanks' fitted band (15-85 % of the height), for protruding-stalk placement
+        top = float(self.h_mm.max())
+        i = int(np.argmax(self.h_mm))
+        xl, hl = self.x_mm[: i + 1], self.h_mm[: i + 1]
+        xr, hr = self.x_mm[i:][::-1], self.h_mm[i:][::-1]
+        f = lambda xs, hs, q: float(np.interp(q * top, np.maximum.accumulate(hs), xs))
+        return ((f(xl, hl, 0.15), f(xl, hl, 0.85)), (f(xr, hr, 0.85), f(xr, hr, 0.15)))
+
+    @classmethod
+    def from_record(cls, rec) -> "DemPileProfile":
+        """From a simulated ``PileRecord``: its silhouette profile (mm) re-measured as a binary
+        photo of the profile itself, so the truth is the angle of what is rendered."""
+        from kgvision.measure.pile import measure_pile
+        x = np.asarray(rec.profile_x, float)
+        h = np.asarray(rec.profile_h, float)
+        s = float(rec.provenance.get("mm_per_px", 0.5))
+        xs = np.arange(x.min() - 40, x.max() + 40, s)
+        hh = np.interp(xs, x, h, left=0.0, right=0.0)
+        H = int((hh.max() + 30) / s)
+        band = int(10 / s)
+        rows = np.arange(H)[:, None]
+        img = np.full((H + band, len(xs)), 205, np.uint8)
+        img[:H][(H - 0.5 - rows) * s < hh[None, :]] = 55
+        img[H:] = 70
+        m = measure_pile(img, polarity=-1)
+        if not m:
+            return cls(x, h, rec.angle_left_deg, rec.angle_right_deg)
+        return cls(x, h, float(m.angle_left_deg), float(m.angle_right_deg))
 
 
 def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:
@@ -178,11 +228,6 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
     if runs:
         write_lab(out, runs, seed=seed)
         rows = pd.read_csv(out / "runs.csv", dtype=str, keep_default_na=False).to_dict("records")
-    for rid, img in piles.items():
-        fn = out / "pile" / f"{rid}.png"
-        fn.parent.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(fn), img)
-        rows.append({"run_id": rid, "test": "pile", "media": f"pile/{rid}.png"})
     runs_df = pd.DataFrame(rows).fillna("")
     cols = [c for c in RUNS_COLUMNS if c in runs_df.columns] + \
         [c for c in runs_df.columns if c not in RUNS_COLUMNS]

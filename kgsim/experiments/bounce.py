@@ -30,8 +30,10 @@ SURFACES = ("steel", "stalk")
 class BounceConfig:
     """Geometry and run settings (SI inside, mm at the edges as named).
 
-    ``orientation``: ``"random"`` (uniform on the rotation group, seeded), ``"horizontal"``
-    (axis level, along x, the camera's plane), ``"vertical"``, or ``(tilt_deg, yaw_deg)``: the
+    ``orientation``: ``"random"`` (uniform on the rotation group, seeded), ``"level"`` (axis
+    horizontal within N(0, 5 deg), random direction and roll: a stalk let go from tweezers),
+    ``"horizontal"`` (axis level along x, the camera's plane, no roll), ``"vertical"``, or
+    ``(tilt_deg, yaw_deg)``: the
     axis tilted ``tilt_deg`` from the horizontal, turned ``yaw_deg`` about the vertical.
     Paper values: H0 = 350 mm for the sweeps, 300/350/400 mm on the bench; the template is not
     named, the medium stalk (18.3 mm, the commonest class) is the default. Plate and row sizes
@@ -72,10 +74,17 @@ def orientation_quat(orientation, rng) -> np.ndarray:
             return q / np.linalg.norm(q)
         if orientation == "horizontal":
             return np.array([1.0, 0.0, 0.0, 0.0])
+        if orientation == "level":
+            # held level in tweezers and let go: axis horizontal within the hand's few degrees
+            # (N(0, 5 deg) tilt), any direction, any roll about the axis
+            roll = quat_axis_angle((1, 0, 0), rng.uniform(0, 2 * math.pi))
+            tilt = quat_axis_angle((0, 1, 0), math.radians(rng.normal(0, 5.0)))
+            yaw = quat_axis_angle((0, 0, 1), rng.uniform(0, 2 * math.pi))
+            return quat_mul(yaw, quat_mul(tilt, roll))
         if orientation == "vertical":
             return quat_axis_angle((0, 1, 0), -math.pi / 2)
-        raise UserError(f"bounce orientation {orientation!r}: expected 'random', 'horizontal', "
-                        "'vertical' or (tilt_deg, yaw_deg)")
+        raise UserError(f"bounce orientation {orientation!r}: expected 'random', 'level', "
+                        "'horizontal', 'vertical' or (tilt_deg, yaw_deg)")
     tilt, yaw = (float(v) for v in orientation)
     return quat_mul(quat_axis_angle((0, 0, 1), math.radians(yaw)),
                     quat_axis_angle((0, 1, 0), -math.radians(tilt)))

@@ -34,7 +34,7 @@ T9_BENCH = (603.24, 664.70, 1324.21, 1381.75)
 T9_SIM = (624.10, 719.63, 1207.35, 1526.31)
 
 
-def bounce_table(repeats: int = 10, H0: float = 350.0) -> dict:
+def bounce_table(repeats: int = 10, H0: float = 350.0, orientation: str = "random") -> dict:
     """Stalk-steel CR sweep at H0 = 350 mm (paper: CSF, CRF and stalk-stalk CR set to 0; here
     friction 0 as well): mean H1 over random orientations, and the one-sphere value e^2 H0."""
     rows = []
@@ -44,7 +44,7 @@ def bounce_table(repeats: int = 10, H0: float = 350.0) -> dict:
                    stalk_stalk_csf=0.0, stalk_stalk_crf=0.0)
         h1 = []
         for s in range(repeats):
-            r = run_bounce(BounceConfig(H0_mm=H0), p, seed=s)
+            r = run_bounce(BounceConfig(H0_mm=H0, orientation=orientation), p, seed=s)
             if r:
                 h1.append(r.H1_mm)
         sph = run_bounce(BounceConfig(H0_mm=H0, orientation="horizontal"), p, seed=0,
@@ -166,6 +166,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", default="bounce,slope,pile,throw")
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--rolling", default="cdt")
+    ap.add_argument("--orientation", default="random")
     ap.add_argument("--n", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
@@ -175,7 +176,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if a.what == "bounce":
-        res = bounce_table(a.repeats)
+        res = bounce_table(a.repeats, orientation=a.orientation)
     elif a.what == "slope":
         res = slope_sweep()
     elif a.what == "pile":
@@ -188,7 +189,8 @@ def main(argv=None) -> int:
         res = throw_table(a.n, a.quick, a.seed)
     else:
         res = demlab(out / "lab", a.quick, a.seed, tuple(a.tests.split(",")))
-    tag = f"{a.what}" + (f"_{a.rolling}_{a.n}" if a.what == "pile" else "")
+    tag = f"{a.what}" + (f"_{a.rolling}_{a.n}" if a.what == "pile" else "") + \
+        (f"_{a.orientation}" if a.what == "bounce" else "")
     (out / f"{tag}.json").write_text(json.dumps(res, indent=1, default=str))
     print(f"{a.what}: done in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -127,7 +127,7 @@ def fit_figure(design: pd.DataFrame, x: str, y: str, f=None, *, measured=None, i
                inverted_u=None, equation: str = "", r2=None, title: str = ""):
     """Simulated response against one parameter, the fitted curve, and the inversion point
     (the paper's Figs. 6 to 8)."""
-    fig, ax = plt.subplots(figsize=(6.2, 4.0))
+    fig, ax = plt.subplots(layout="constrained", figsize=(6.2, 4.0))
     xs = pd.to_numeric(design[x], errors="coerce").to_numpy()
     ys = pd.to_numeric(design[y], errors="coerce").to_numpy()
     ax.plot(xs, ys, "o", color="#1f5fa8", ms=6, label="simulated runs", zorder=3)
@@ -163,7 +163,8 @@ def contour_figure(f, factors: list[str], bounds: dict, optimum: dict, response:
     (the paper's Fig. 13), with the optimum marked."""
     k = len(factors)
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)][:3]
-    fig, axes = plt.subplots(1, len(pairs), figsize=(4.6 * len(pairs), 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(pairs), figsize=(4.6 * len(pairs), 4.0), squeeze=False,
+                             layout="constrained")
     centre = [optimum.get(n, np.mean(bounds[n])) for n in factors]
     for ax, (i, j) in zip(axes[0], pairs):
         gi = np.linspace(*bounds[factors[i]], 80)
@@ -186,7 +187,6 @@ def contour_figure(f, factors: list[str], bounds: dict, optimum: dict, response:
         if others:
             ax.set_title(", ".join(f"{n} = {optimum.get(n, centre[factors.index(n)]):.3g}"
                                    for n in others), fontsize=9)
-    fig.tight_layout()
     return fig
 
 
@@ -195,9 +195,10 @@ def parity_figure(cmp: pd.DataFrame):
     key = (cmp["test"].astype(str) + " " if "test" in cmp else "") + cmp["quantity"].astype(str)
     panels = list(dict.fromkeys(key))
     n = len(panels)
-    cols = min(n, 3)
+    cols = min(n, 4)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.7 * cols, 3.6 * rows), squeeze=False,
+                             layout="constrained")
     for ax, pname in zip(axes.flat, panels):
         d = cmp[key == pname]
         q = str(d["quantity"].iloc[0])
@@ -225,16 +226,16 @@ def parity_figure(cmp: pd.DataFrame):
         ax.legend(fontsize=7, frameon=False)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    fig.tight_layout()
     return fig
 
 
 def residual_figure(cmp: pd.DataFrame, conditions: list[str], rel: pd.Series):
     """Relative error (%) against each condition, one panel per condition."""
     n = len(conditions)
-    cols = min(n, 3)
+    cols = min(n, 4)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.7 * cols, 3.3 * rows), squeeze=False,
+                             layout="constrained")
     qs = list(dict.fromkeys(cmp["quantity"]))
     colors = plt.get_cmap("tab10")
     for ax, c in zip(axes.flat, conditions):
@@ -262,13 +263,12 @@ def residual_figure(cmp: pd.DataFrame, conditions: list[str], rel: pd.Series):
         ax.legend(fontsize=7, frameon=False)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    fig.tight_layout()
     return fig
 
 
 def trajectory_figure(traj: pd.DataFrame, group: str | None, ycol: str):
     """Throw trajectories: lab points against simulated flights (the paper's Fig. 14)."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(layout="constrained", figsize=(6.4, 4.2))
     colors = plt.get_cmap("tab10")
     groups = list(dict.fromkeys(traj[group].dropna())) if group else [None]
     for gi, g in enumerate(groups):
@@ -298,7 +298,7 @@ def ledger_figure(ledger: pd.DataFrame, unit: str = "%"):
     xpos = {v: i for i, v in enumerate(versions)}
     err = pd.to_numeric(ledger["error"], errors="coerce")
     d = ledger.assign(_x=ledger["version"].astype(str).map(xpos), _e=err)
-    fig, ax = plt.subplots(figsize=(7.2, 3.8))
+    fig, ax = plt.subplots(layout="constrained", figsize=(7.2, 3.8))
     if "test" in d:
         for t, g in d.groupby("test"):
             m = g.groupby("_x")["_e"].mean()
@@ -322,7 +322,7 @@ def ledger_figure(ledger: pd.DataFrame, unit: str = "%"):
 
 def parameters_figure(names, values, lows, highs, truth: dict):
     """Calibrated parameters with their intervals, the truth beside them when known."""
-    fig, ax = plt.subplots(figsize=(7.0, 0.36 * len(names) + 1.0))
+    fig, ax = plt.subplots(layout="constrained", figsize=(7.0, 0.36 * len(names) + 1.0))
     y = np.arange(len(names))[::-1]
     v = np.asarray(values, float)
     lo = np.asarray(lows, float)
@@ -337,7 +337,6 @@ def parameters_figure(names, values, lows, highs, truth: dict):
     ax.set_xlabel("parameter value (–)")
     _style(ax)
     ax.legend(fontsize=8, frameon=False, loc="lower right")
-    fig.tight_layout()
     return fig
 
 

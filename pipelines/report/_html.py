@@ -120,7 +120,7 @@ def fmt(v, digits: int = 4) -> str:
 
 def fig_to_png(fig, dpi: int = 100) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi)
     import matplotlib.pyplot as plt
 
     plt.close(fig)

@@ -191,12 +191,12 @@ def bench(ctx: Ctx) -> str:
         if (m is not None or s is not None) else []
     if s is None and not err2:
         ctx.absent.append("summary.csv")
-    if m is None and not err:
-        ctx.absent.append("measurements.csv (overlays need it)")
         if m is not None:
             out.append(note("summary.csv is missing: the tables below are computed from "
                             "measurements.csv (mean, sample std, n over unflagged lab runs).",
                             "missing"))
+    if m is None and not err:
+        ctx.absent.append("measurements.csv (overlays need it)")
     for test in tests:
         out.append(ctx.h3(f"bench-{test}", TEST_TITLES.get(test, test)))
         if m is not None:
@@ -791,7 +791,7 @@ def _trajectories(ctx: Ctx, t: pd.DataFrame) -> str:
 def _bounce_figure(bo: pd.DataFrame):
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    fig, ax = plt.subplots(layout="constrained", figsize=(5.6, 3.8))
     src = bo["source"].astype(str) if "source" in bo.columns else pd.Series("lab", bo.index)
     colors = {"lab": "#1f5fa8", "sim": "#c0392b"}
     for s in dict.fromkeys(src):
@@ -983,7 +983,10 @@ def diagnosis(ctx: Ctx) -> str:
                          "error_after_pct": None if ea is None else 100 * ea,
                          "removed_pct": None if not eb or ea is None else 100 * (1 - ea / eb),
                          "delta_bic": _float(r.get("delta_bic")),
-                         "p_value": _float(r.get("p_value"))})
+                         "p_value": _float(r.get("p_value")),
+                         **{k: (_float(r[k]) if k.startswith(("delta", "p_", "gof")) else r[k])
+                            for k in ("delta_aic", "gof_p", "explains", "description")
+                            if k in r}})
         if rows:
             out.append(ctx.doc.table(pd.DataFrame(rows), "diagnosis_ranked",
                                      "diagnosis.json: candidate effects, best first; errors are "
@@ -991,6 +994,12 @@ def diagnosis(ctx: Ctx) -> str:
                                      "delta_bic < 0 favours the effect."))
         else:
             out.append(note("diagnosis.json ranks no candidate effect.", "missing"))
+        failing = d.get("failing")
+        if isinstance(failing, list) and failing and all(isinstance(f, dict) for f in failing):
+            out.append("<h4>Failing observables</h4>")
+            out.append(ctx.doc.table(pd.DataFrame(failing), "diagnosis_failing",
+                                     "diagnosis.json: the observables the baseline model fails, "
+                                     "on which the candidates were judged."))
     elif not err:
         ctx.absent.append("diagnosis.json")
     led, err = ctx.soft(a.csv, "ledger.csv")

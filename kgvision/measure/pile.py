@@ -154,10 +154,17 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     full = np.flatnonzero(frac > 0.8)
     full = full[full > h // 3]
     if len(full):
-        r = int(full[-1])                     # the lowest band's top row
-        while r - 1 > h // 3 and frac[r - 1] > 0.8:
-            r -= 1
-        base = r
+        r_bot = int(full[-1])
+        r_top = r_bot
+        while r_top - 1 > h // 3 and frac[r_top - 1] > 0.8:
+            r_top -= 1
+        # the plate is a band of constant width; the pile above it widens row by row: the
+        # base is where the width stops changing
+        base = r_top
+        for r in range(r_top, r_bot - 1):
+            if all(abs(frac[k + 1] - frac[k]) < 0.004 for k in range(r, min(r + 3, r_bot))):
+                base = r
+                break
     m = mask.copy()
     m[base:] = False
     n, lab, st, _ = cv2.connectedComponentsWithStats(m.astype(np.uint8), connectivity=8)

@@ -29,14 +29,19 @@ class GridScale:
 
 
 def _dtft_mag(img: np.ndarray, xs: np.ndarray, ys: np.ndarray, f: np.ndarray) -> float:
-    ph = np.exp(-2j * np.pi * f[0] * xs)          # separable: sum_y e^{-i fy y} sum_x ...
-    py = np.exp(-2j * np.pi * f[1] * ys)
-    return float(abs(py @ (img @ ph)))
+    # separable: sum_y e^{-i fy y} sum_x I e^{-i fx x}, with real matrix-vector products
+    ax = 2 * np.pi * f[0] * xs
+    ay = 2 * np.pi * f[1] * ys
+    rc, rs = img @ np.cos(ax), img @ np.sin(ax)
+    cy, sy = np.cos(ay), np.sin(ay)
+    re = cy @ rc - sy @ rs
+    im = -(sy @ rc + cy @ rs)
+    return float(math.hypot(re, im))
 
 
 def _refine(img, xs, ys, f0, step):
     res = optimize.minimize(lambda f: -_dtft_mag(img, xs, ys, f), f0, method="Nelder-Mead",
-                            options={"xatol": step * 1e-4, "fatol": 1e-9,
+                            options={"xatol": step * 1e-3, "fatol": 1e-9, "maxfev": 200,
                                      "initial_simplex": [f0, f0 + [step, 0], f0 + [0, step]]})
     return res.x, -res.fun
 

@@ -177,30 +177,38 @@ def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
     # start of the slide: the along-plate acceleration g (sin th - mu_k cos th) is, over a short
     # window, alpha + beta (t - t0) with alpha, beta >= 0 (alpha = 0 when mu_k = mu_s), so
     # d = alpha tau^2 / 2 + beta tau^3 / 6 with tau = max(t - t0, 0)
-    win = [i for i in range(max(i0, im - 20), min(n, im + 40))
-           if np.isfinite(disp[i]) and disp[i] < 20 * thr]
-    tw, dw = t[win], disp[win]
+    # the stalk's measured position creeps slowly with the plate angle (pixel sampling of its
+    # outline), so the displacement is taken from a local baseline c0 fitted with the slide
+    lo = max(i0, im - 20)
+    pre = [i for i in range(lo, max(im - 2, lo + 1)) if np.isfinite(pos[i])]
+    base_loc = float(np.median(pos[pre])) if pre else base
+    direction = 1.0 if pos[im] - base_loc >= 0 else -1.0
+    sdisp = (pos - base_loc) * direction
+    win = [i for i in range(lo, min(n, im + 40))
+           if np.isfinite(sdisp[i]) and sdisp[i] < 20 * thr]
+    tw, dw = t[win], sdisp[win]
 
     def model(q, tt):
-        al, be, t0_ = q
+        al, be, t0_, c0 = q
         tau = np.clip(tt - t0_, 0, None)
-        return 0.5 * al * tau ** 2 + be * tau ** 3 / 6.0
+        return c0 + 0.5 * al * tau ** 2 + be * tau ** 3 / 6.0
 
     t_guess = t[im] - 2.0 / fps
     a_guess = 2 * thr / (2.0 / fps) ** 2
     best = None
     for tg in (t_guess, t[im] - 5.0 / fps, t[im] - 0.5 / fps):
         tg = min(max(tg, t[i0]), t[im])
-        sol_ = optimize.least_squares(lambda q: model(q, tw) - dw, [a_guess, 0.0, tg],
-                                      bounds=([0, 0, t[i0]], [np.inf, np.inf, t[im]]),
-                                      x_scale=[a_guess, a_guess * fps, 1.0 / fps])
+        sol_ = optimize.least_squares(
+            lambda q: model(q, tw) - dw, [a_guess, 0.0, tg, 0.0],
+            bounds=([0, 0, t[i0], -thr], [np.inf, np.inf, t[im], thr]),
+            x_scale=[a_guess, a_guess * fps, 1.0 / fps, thr])
         if best is None or sol_.cost < best.cost:
             best = sol_
     sol = best
     t0 = float(sol.x[2])
     try:
         covq = np.linalg.inv(sol.jac.T @ sol.jac) * max(float(sol.fun @ sol.fun) /
-                                                         max(len(tw) - 3, 1), noise ** 2)
+                                                         max(len(tw) - 4, 1), noise ** 2)
         t0_u = math.sqrt(max(covq[2, 2], 0.0))
     except np.linalg.LinAlgError:
         t0_u = 1.0 / fps
@@ -227,7 +235,8 @@ def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
         provenance=dict(provenance or {}) | {
             "method": "video", "hinge_px": None if hinge is None else tuple(map(float, hinge)),
-            "onset_accel": (float(sol.x[0]), float(sol.x[1])), "frame_moved": im,
+            "onset_accel": (float(sol.x[0]), float(sol.x[1])), "slide_px": disp,
+            "fit_window": (int(win[0]), int(win[-1])), "frame_moved": im,
             "lines": [None if p is None else p["bottom"] for p in per],
             "stalk_px": [None if p is None or p["stalk"] is None else p["stalk"][:2]
                          for p in per]},

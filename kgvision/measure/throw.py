@@ -200,7 +200,16 @@ def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[floa
         # launch velocity: air drag slows a light stalk along its path, so a drag-free fit
         # gives the mean speed, not the launch speed. Low-order polynomials in time (cubic with
         # enough points) differentiated where the path passes the outlet capture the slowing.
-        deg = 3 if len(t) >= 10 else 2
+        deg = 2
+        if len(t) >= 10:
+            # cubic only where it fits significantly better (partial F test, alpha 1 %)
+            from scipy import stats as _st
+            rss = {d: sum(float(np.sum((v - np.polyval(np.polyfit(t, v, d), t)) ** 2))
+                          for v in (xm, ym)) for d in (2, 3)}
+            dof = 2 * (len(t) - 4)
+            F = (rss[2] - rss[3]) / 2 / max(rss[3] / dof, 1e-30)
+            if _st.f.sf(F, 2, dof) < 0.01:
+                deg = 3
         cx_, covx = np.polyfit(t, xm, deg, cov=True)
         cy_, covy = np.polyfit(t, ym, deg, cov=True)
         rx = np.roots(cx_)

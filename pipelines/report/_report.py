@@ -91,16 +91,19 @@ def write_report(out_dir) -> Path:
 def save_report(rep: Report) -> Path:
     """Write a built report and its tables into its folder; return the report's path."""
     tdir = rep.out_dir / "report_tables"
-    tdir.mkdir(exist_ok=True)
-    for old in tdir.glob("*.csv"):
-        if old.stem not in rep.tables:
-            old.unlink()
-    for slug, df in rep.tables.items():
-        df.to_csv(tdir / f"{slug}.csv", index=False)
     path = rep.out_dir / "report.html"
-    tmp = path.with_suffix(".html.tmp")
-    tmp.write_text(rep.html, encoding="utf-8")
-    tmp.replace(path)
+    try:
+        tdir.mkdir(exist_ok=True)
+        for old in tdir.glob("*.csv"):
+            if old.stem not in rep.tables:
+                old.unlink()
+        for slug, df in rep.tables.items():
+            df.to_csv(tdir / f"{slug}.csv", index=False)
+        tmp = path.with_suffix(".html.tmp")
+        tmp.write_text(rep.html, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write the report ({exc.strerror or exc})") from None
     return path
 
 

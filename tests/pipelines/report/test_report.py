@@ -248,7 +248,12 @@ def test_corrupt_files_give_a_message_naming_them(tmp_path):
 def test_extra_columns_are_tolerated(tmp_path):
     out = write_example_out(tmp_path / "extra", parts=("lab", "compare"))
     m = pd.read_csv(out / "measurements.csv").assign(operator="A", t_apex_s=0.1)
+    # kg measure keeps a run it could not measure as a row flagged 'failed' with its reason
+    m = pd.concat([m, pd.DataFrame([{"run_id": "bounce_x", "test": "bounce", "source": "lab",
+                                     "surface": "steel", "release_height_mm": 300,
+                                     "flags": "failed", "failure": "no frame rate"}])])
     m.to_csv(out / "measurements.csv", index=False)
+    (out / "failures.csv").unlink()
     c = pd.read_csv(out / "compare.csv").assign(z=1.0, rpm=np.nan)
     c.to_csv(out / "compare.csv", index=False)
     # summary.csv as kg measure writes it: one 'condition' column
@@ -261,6 +266,11 @@ def test_extra_columns_are_tolerated(tmp_path):
     rep = build_report(out)
     assert rep.problems == []
     assert {s.anchor: s.status for s in rep.sections}["comparison"] == "ok"
+    runs = rep.tables["lab-runs-per-condition"].set_index("condition")
+    assert runs.loc["surface=steel;release_height_mm=300", ["runs", "flagged", "failed"]] \
+        .tolist() == [4, 0, 1]
+    assert rep.tables["lab-failures"].to_dict("records") == [
+        {"run_id": "bounce_x", "message": "no frame rate"}]
     b = rep.tables["bench-bounce-summary"].set_index("condition")
     ref = s[(s["test"] == "bounce") & (s["quantity"] == "H1_mm")].set_index("condition")
     assert len(b) == 6

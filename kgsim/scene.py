@@ -39,7 +39,7 @@ FAR = 1e300   # "position at the last build" of a new sphere/facet: forces a reb
 ERR_TEXT = {K.ERR_NAN: "a non-finite position, velocity or angular momentum",
             K.ERR_OVERLAP: "overlap above the allowed fraction of the sphere radius (ratio {v:.3g})",
             K.ERR_SPEED: "speed {v:.4g} m/s above the limit (energy blow-up)",
-            K.ERR_ENERGY: "kinetic energy blow-up ({v:.4g} J)"}
+            K.ERR_ENERGY: "kinetic energy blow-up (total {v:.4g} J above ke_limit; this body has the most)"}
 
 
 class SimulationError(RuntimeError):
@@ -67,6 +67,7 @@ class Scene:
     skin : Verlet skin [m]; None = half the smallest sphere radius
     overlap_limit : health check, largest overlap / radius (default 0.5; soft stalk overlaps reach 0.3 at 2 m/s)
     vmax : health check, largest body speed [m/s] (default 100)
+    ke_limit : health check, largest total translational kinetic energy [J] (None: off)
     gravity : (gx, gy, gz) m/s^2 for the built-in gravity effect; None switches it off
     """
 
@@ -75,11 +76,13 @@ class Scene:
 
     def __init__(self, materials: MaterialSet | None = None, dt: float | None = None,
                  dt_fraction: float = 0.15, skin: float | None = None, overlap_limit: float = 0.5,
-                 vmax: float = 100.0, gravity=(0.0, 0.0, -9.81), allow_unsafe_dt: bool = False):
+                 vmax: float = 100.0, gravity=(0.0, 0.0, -9.81), allow_unsafe_dt: bool = False,
+                 ke_limit: float | None = None):
         self.materials = materials if materials is not None else paper_materials()
         self.materials.check()
         self.dt_user, self.dt_fraction, self.skin_user = dt, dt_fraction, skin
         self.overlap_limit, self.vmax, self.allow_unsafe_dt = overlap_limit, vmax, allow_unsafe_dt
+        self.ke_limit = ke_limit
         self.templates: list[Template] = []
         self.walls: list = []
         self.effects: dict[str, list[float]] = {}
@@ -276,6 +279,7 @@ class Scene:
         gp[K.GP_SKIN] = self.skin_user if self.skin_user is not None else 0.5 * a["s_rad"].min()
         gp[K.GP_OVERLAP] = self.overlap_limit
         gp[K.GP_VMAX] = self.vmax
+        gp[K.GP_KEMAX] = self.ke_limit or 0.0
         gp[K.GP_ETAR] = self.materials.rolling_damping
         a["ip"][K.IP_ROLL] = ROLLING_MODELS[self.materials.rolling]
         # pair table: E*, G*, beta, mu, mu_r, e
@@ -463,7 +467,7 @@ class Scene:
         return {"materials": self.materials.to_dict(), "effects": self.effects,
                 "settings": {"dt": self.dt_user, "dt_fraction": self.dt_fraction, "skin": self.skin_user,
                              "overlap_limit": self.overlap_limit, "vmax": self.vmax,
-                             "allow_unsafe_dt": self.allow_unsafe_dt},
+                             "allow_unsafe_dt": self.allow_unsafe_dt, "ke_limit": self.ke_limit},
                 "templates": [{"name": t.name, "centers": t.centers.tolist(), "radii": t.radii.tolist(),
                                "volume": t.mass_per_density, "inertia": t.inertia_per_density.tolist(),
                                "material": t.material, "ratio": t.ratio, "solid": t.solid} for t in self.templates],

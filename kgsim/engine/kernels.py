@@ -451,7 +451,10 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
 
 # ---------------------------------------------------------------- health and energy
 @njit(cache=True)
-def check_bodies(nb, b_pos, b_vel, b_L, vmax, info, step):
+def check_bodies(nb, b_pos, b_vel, b_L, b_mass, vmax, kemax, info, step):
+    ke = 0.0
+    bmax = 0
+    kmax = 0.0
     for b in range(nb):
         s = b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2] + b_L[b, 0] + b_L[b, 1] + b_L[b, 2]
         if not math.isfinite(s):
@@ -461,6 +464,14 @@ def check_bodies(nb, b_pos, b_vel, b_L, vmax, info, step):
         if v2 > vmax * vmax:
             info[0], info[1], info[2], info[3] = ERR_SPEED, step, b, math.sqrt(v2)
             return 1
+        k = 0.5 * b_mass[b] * v2
+        ke += k
+        if k > kmax:
+            kmax, bmax = k, b
+    if kemax > 0.0 and ke > kemax:
+        # name the body with the largest translational kinetic energy
+        info[0], info[1], info[2], info[3] = ERR_ENERGY, step, bmax, ke
+        return 1
     return 0
 
 

@@ -37,7 +37,7 @@ from kgsim.contact.tangential import mindlin_stiffness, tangential_force  # noqa
 from kgsim.contact.rolling import cdt_torque, epsd_torque, epsd_stiffness, epsd_damping  # noqa: E402
 from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
-    GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR,
+    GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
     half_kick, drift_rotate, update_omega, update_spheres, update_walls, wall_point_velocity,
     closest_on_facet, max_displacement2, max_facet_displacement, build_pairs,
@@ -52,7 +52,8 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
     Rj = 0 and mj = 0 for a wall. Returns the force on i, the rolling torque on i and the new
     history (tangential overlap 3, EPSD torque 3, impact speed 1)."""
     Rs = effective_radius(Ri, Rj)
-    ms = effective_mass(mi, mj)
+    # a fixed body has mass 0 here: it acts as a wall (infinite mass)
+    ms = effective_mass(mi, mj) if mi > 0.0 else mj
     vn = vrx * nx + vry * ny + vrz * nz           # > 0: approaching
     if h6 == 0.0:
         h6 = max(abs(vn), 1e-300)                 # impact normal speed (for restitution effects)
@@ -73,7 +74,7 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
         kr = epsd_stiffness(Sn, mur, Rs)
         # Ai et al. 2011: 1/I_r = 1/(I_i + m_i r_i^2) + 1/(I_j + m_j r_j^2); here I + m r^2 of a
         # sphere of the contact radius with the body's mass (7/5 m r^2), a wall counts as infinite
-        Ir = 1.0 / (1.0 / (1.4 * mi * Ri * Ri) + (1.0 / (1.4 * mj * Rj * Rj) if mj > 0.0 else 0.0))
+        Ir = 1.0 / ((1.0 / (1.4 * mi * Ri * Ri) if mi > 0.0 else 0.0) + (1.0 / (1.4 * mj * Rj * Rj) if mj > 0.0 else 0.0))
         tx, ty, tz, h3, h4, h5 = epsd_torque(nx, ny, nz, wrx, wry, wrz, h3, h4, h5, kr,
                                              epsd_damping(eta_r, kr, Ir), mur, Rs, Fn, dt)
     return (-Ftot * nx + ftx, -Ftot * ny + fty, -Ftot * nz + ftz, tx, ty, tz, h0, h1, h2, h3, h4, h5, h6)
@@ -104,7 +105,7 @@ def _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_to
 
 
 @njit(cache=True, error_model="numpy")
-def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
             s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
             w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
     ns = s_pos.shape[0]
@@ -145,9 +146,11 @@ def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force,
             vry = (b_vel[bi, 1] + wiz * rix - wix * riz) - (b_vel[bj, 1] + wjz * rjx - wjx * rjz)
             vrz = (b_vel[bi, 2] + wix * riy - wiy * rix) - (b_vel[bj, 2] + wjx * rjy - wjy * rjx)
             mi_, mj_ = s_mat[i], s_mat[j]
+            mbi = 0.0 if b_flags[bi] & 1 else mi
+            mbj = 0.0 if b_flags[bj] & 1 else b_mass[bj]
             (Fx, Fy, Fz, tx, ty, tz, nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5],
              nl_h[k, 6]) = _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
-                                    Ri, Rj, mi, b_mass[bj], 0, pp[mi_, mj_, 0], pp[mi_, mj_, 1], pp[mi_, mj_, 2],
+                                    Ri, Rj, mbi, mbj, 0, pp[mi_, mj_, 0], pp[mi_, mj_, 1], pp[mi_, mj_, 2],
                                     pp[mi_, mj_, 5], pp[mi_, mj_, 3], pp[mi_, mj_, 4], roll, eta_r, dt,
                                     nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5], nl_h[k, 6])
             b_force[bi, 0] += Fx
@@ -282,7 +285,7 @@ def run_steps(nsteps, EP, ip, gp, info,
             return st, 0
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
-        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                 s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
                 w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
@@ -304,7 +307,7 @@ def run_steps(nsteps, EP, ip, gp, info,
             return st, done
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
-        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                 s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
                 w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
@@ -316,6 +319,6 @@ def run_steps(nsteps, EP, ip, gp, info,
         done += 1
         if info[0] != 0:
             return ST_HEALTH, done
-        if check_bodies(nb, b_pos, b_vel, b_L, gp[GP_VMAX], info, ip[IP_STEP]):
+        if check_bodies(nb, b_pos, b_vel, b_L, b_mass, gp[GP_VMAX], gp[GP_KEMAX], info, ip[IP_STEP]):
             return ST_HEALTH, done
     return ST_DONE, done

@@ -37,3 +37,23 @@ def test_central_impact_conserves_momentum():
     assert np.abs(p1 - p0).max() <= 1e-9 * np.abs(p0).max()
     # and it did collide: the velocities reversed
     assert sc.velocities[a, 2] < 0 < sc.velocities[b, 2]
+
+
+def test_impact_on_fixed_sphere_acts_as_infinite_mass():
+    # a fixed body is a wall for the contact law: m* = m of the moving sphere, R* = R/2
+    from kgsim.validation import ode_reference, hertz_duration
+    from kgsim.contact.normal import effective_moduli
+    from kgsim.materials import STALK
+    e, R, v0 = 0.6, 0.0045, 1.0
+    tpl = sphere_template(R)
+    m = tpl.mass(STALK.density)
+    Es, _ = effective_moduli(STALK.youngs_modulus, STALK.poisson, STALK.shear_modulus,
+                             STALK.youngs_modulus, STALK.poisson, STALK.shear_modulus)
+    dt = hertz_duration(m, R / 2, Es, v0) / 300
+    sc = Scene(one_pair_materials(e), dt=dt, gravity=(0, 0, 0))
+    f = sc.add_body(tpl, (0, 0, 0), fixed=True)
+    b = sc.add_body(tpl, (0, 0, 2 * R + 0.5 * v0 * dt), velocity=(0, 0, -v0))
+    sc.run_steps(900)
+    ratio = sc.velocities[b, 2] / v0
+    assert abs(ratio / ode_reference(e, Es, R / 2, m, v0)[0] - 1) < 0.005
+    assert np.all(sc.positions[f] == 0.0) and np.all(sc.velocities[f] == 0.0)

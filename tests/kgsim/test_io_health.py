@@ -111,6 +111,14 @@ def test_health_check_names_step_and_body():
         sc.run_steps(5)
 
 
+def test_energy_limit_names_the_most_energetic_body():
+    sc = Scene(one_pair_materials(0.5), gravity=(0, 0, 0), ke_limit=1e-3)
+    sc.add_body(sphere_template(0.0045), (0, 0, 0), velocity=(0.1, 0, 0))
+    sc.add_body(sphere_template(0.0045), (0.1, 0, 0), velocity=(3.0, 0, 0))   # 0.5 m v^2 = 1.9e-3 J
+    with pytest.raises(SimulationError, match=r"step 1 .*body 1 .*kinetic energy"):
+        sc.run_steps(3)
+
+
 def test_time_step_guard():
     tpl = sphere_template(0.0045)
     sc = Scene(paper_materials())

@@ -1,0 +1,534 @@
+"""``kg calibrate LAB -o OUT``: lab folder -> measurements -> campaign -> calibration.json.
+
+The job, in order (each stage prints what it does):
+
+1. measure the lab folder as ``kg measure`` does (``kgvision.lab.measure_lab``), or reuse a
+   ``measurements.csv`` (``--measurements``, or the one a previous run left in ``OUT`` for the
+   same ``runs.csv``);
+2. summarise the trials per test and condition (``summarize_measurements``) and fit the
+   campaign to what the lab measured (a step whose condition the lab lacks uses the lab's
+   nearest release height; a step whose test the lab lacks is left out, its parameters keep
+   their start values and the output says so);
+3. run the campaign (``pipelines.campaign.run_campaign``) with the DEM virtual bench tests
+   (``LabDEMBench``), in local processes or on a Dask cluster (``--scheduler``); every run is
+   stored in ``OUT/runs.sqlite`` as it finishes, so an interrupted calibration resumes;
+4. write ``OUT/calibration.json``, ``OUT/tables/*.csv``, ``OUT/verification.csv``,
+   ``OUT/provenance.json``, the truth of a synthetic lab (``OUT/truth_params.json``) and the
+   report ``OUT/report.html``.
+
+The bounce protocol. A multi-sphere stalk dropped on a plate or on a stalk row rebounds to a
+height that depends strongly on its tilt at impact (in this DEM, at stalk-steel restitution
+0.656 from 350 mm: 23 mm at 10 deg, 79 mm level, 120 mm at 35 deg), far more than on the
+restitution in the usual range. A simulation compared with a lab mean must therefore drop its
+stalks as the lab did. The tilt of a falling stalk does not change before impact (released at
+rest), and the lab's video shows it, so the simulator replays the lab's measured release tilts
+(``--bounce-orientation lab``, the default; a repeat with seed ``s`` uses tilt ``s mod n`` of the
+lab's ``n`` trials at that condition), the common practice of simulating a trial from its
+measured initial state (e.g. Coetzee 2017, Powder Technol. 310:104, doi:
+10.1016/j.powtec.2017.01.015, on matching calibration experiments' boundary conditions).
+``inplane`` draws tilts uniformly within +/- 35 deg in the camera's plane (the protocol of
+``kg synth --from-dem``), ``random`` uses kgsim's uniform random rotations.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from kgvision.errors import UserError
+
+HELP = "calibrate the six contact parameters from a lab folder (measure, campaign, report)"
+EXAMPLE = """\
+kg calibrate sample_media -o out/cal --quick
+kg calibrate lab1 -o out/lab1 --scheduler tcp://10.0.0.5:8786      # on a Dask cluster
+kg calibrate lab1 -o out/lab1 --measurements out/lab1m/measurements.csv   # reuse kg measure
+# writes out/cal/calibration.json   six parameters: value, uncertainty, interval, pinned_by_data
+#        out/cal/tables/*.csv       every step's design, runs, fit, ANOVA, optimum, confirmation
+#        out/cal/runs.sqlite        every simulation (a rerun resumes from it)
+#        out/cal/report.html        the report"""
+
+PARAMETER_NAMES = ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr",
+                   "stalk_stalk_csf", "stalk_stalk_crf", "stalk_steel_crf")
+SIMULATORS = ("dem", "mixed", "analytic")
+BOUNCE_ORIENTATIONS = ("lab", "inplane", "random")
+TILT_RANGE_DEG = 35.0          # kgvision.synth.from_dem draws in-plane tilts in +/- 35 deg
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("lab", metavar="LAB", help="lab folder holding runs.csv and the media")
+    p.add_argument("-o", "--out", required=True, metavar="OUT",
+                   help="output folder (created; a rerun into the same folder resumes)")
+    p.add_argument("--quick", action="store_true",
+                   help="the campaign's [quick] overrides: fewer levels and repeats, quick DEM "
+                        "sizes")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the simulations on a Dask cluster (tcp://host:port); default: "
+                        "local processes")
+    p.add_argument("--campaign", metavar="FILE", default=None,
+                   help="campaign file (TOML; default: pipelines/data/campaign_dem.toml, the "
+                        "paper's sequence with sweep ranges that bracket this DEM's responses)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core; 0: in this process)")
+    p.add_argument("--measurements", metavar="CSV", default=None,
+                   help="reuse kg measure's measurements.csv (its folder's trajectories.csv, "
+                        "summary.csv and overlays/ are copied to OUT) instead of measuring")
+    p.add_argument("--simulator", choices=SIMULATORS, default="dem",
+                   help="dem: every test in kgsim (default); mixed: slope and bounces in kgsim, "
+                        "pile and throw by the analytic stand-in (fast); analytic: all analytic")
+    p.add_argument("--bounce-orientation", choices=BOUNCE_ORIENTATIONS, default="lab",
+                   help="how simulated bounces drop the stalk: the lab's measured release tilts "
+                        "(default), in-plane tilts within +/-35 deg, or random rotations")
+    p.add_argument("--calibrators", default=None, metavar="LIST",
+                   help="sequential, joint or sequential,joint (default: the campaign's)")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+# ------------------------------------------------------------------ the simulator
+@dataclass(frozen=True)
+class LabDEMBench:
+    """The virtual bench tests for a campaign against one lab: kgsim's ``simulate`` with the
+    lab's bounce protocol (see the module docstring), optionally with some tests given to the
+    analytic stand-in (``pipelines.campaign.analytic.AnalyticBench``). Picklable (workers, Dask).
+
+    ``bounce_tilts``: ``((surface, release_height_mm, (tilt_deg, ...)), ...)`` measured in
+    the lab; ``orientation``: ``"lab"``, ``"inplane"`` or ``"random"``.
+    """
+
+    bounce_tilts: tuple = ()
+    orientation: str = "lab"
+    analytic_tests: tuple = ()
+    rolling_model: str = "cdt"
+    effects: tuple = ()
+
+    @property
+    def version(self) -> str:
+        import kgsim
+        v = f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
+        if self.orientation == "lab" and self.bounce_tilts:
+            h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
+            v += f":bounce=lab-tilts-{h}"
+        else:
+            v += f":bounce={self.orientation if self.orientation != 'lab' else 'inplane'}"
+        if self.analytic_tests:
+            from pipelines.campaign.analytic import AnalyticBench
+            v += f":analytic[{','.join(self.analytic_tests)}]={AnalyticBench().version}"
+        return v
+
+    def tilt_for(self, conditions: dict, seed: int) -> float | None:
+        """The release tilt (deg) of a simulated bounce, or None for kgsim's random rotation."""
+        if self.orientation == "random":
+            return None
+        if self.orientation == "lab":
+            surf = conditions.get("surface", "steel")
+            h0 = float(conditions.get("release_height_mm", 350.0))
+            same = [t for s, h, t in self.bounce_tilts if s == surf and abs(h - h0) < 1e-6]
+            if not same:           # another release height: the tilt does not depend on it
+                same = [t for s, h, t in self.bounce_tilts if s == surf]
+            tilts = [x for t in same for x in t]
+            if tilts:
+                return float(tilts[int(seed) % len(tilts)])
+        import numpy as np
+        return float(np.random.default_rng([int(seed), 7]).uniform(-TILT_RANGE_DEG,
+                                                                    TILT_RANGE_DEG))
+
+    def __call__(self, spec):
+        if spec.test in self.analytic_tests:
+            from pipelines.campaign.analytic import AnalyticBench
+            return AnalyticBench()(spec)
+        from kgsim.experiments import Params, simulate
+        params = Params.from_dict({**spec.params, "rolling_model": self.rolling_model,
+                                   "effects": list(self.effects)}, source="run spec")
+        cond = dict(spec.conditions)
+        if spec.test == "bounce":
+            tilt = self.tilt_for(cond, spec.seed)
+            if tilt is not None:
+                cond["orientation"] = (tilt, 0.0)
+        rec = simulate(spec.test, cond, params, seed=spec.seed,
+                       quick=bool(spec.options.get("quick", False)),
+                       run_id=f"sim-{spec.test}-{spec.seed}")
+        if not rec:
+            raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
+        return rec
+
+
+def make_simulator(kind: str, bounce_tilts=(), orientation: str = "lab"):
+    if kind not in SIMULATORS:
+        raise UserError(f"--simulator: expected one of {', '.join(SIMULATORS)}, got {kind!r}")
+    if kind == "analytic":
+        from pipelines.campaign.analytic import AnalyticBench
+        return AnalyticBench()
+    return LabDEMBench(bounce_tilts=tuple(bounce_tilts), orientation=orientation,
+                       analytic_tests=("pile", "throw") if kind == "mixed" else ())
+
+
+# ------------------------------------------------------------------ the lab side
+def release_tilts(measurements, trajectories) -> tuple:
+    """Measured release tilt (deg, axis angle from the horizontal in (-90, 90]) of every
+    bounce trial, grouped as ``((surface, release_height_mm, (tilt, ...)), ...)``.
+
+    A stalk released at rest falls without turning, so its axis angle over the fall (frames
+    above half the release height, before the lowest point) is its tilt at impact; the median
+    resists a frame where the silhouette merged with the background."""
+    import numpy as np
+    import pandas as pd
+    if trajectories is None or "orientation_deg" not in trajectories.columns:
+        return ()
+    m = measurements[measurements["test"] == "bounce"]
+    groups: dict = {}
+    for _, row in m.iterrows():
+        tr = trajectories[trajectories["run_id"] == row["run_id"]]
+        if tr.empty or "height_mm" not in tr.columns:
+            continue
+        tr = tr.sort_values("t_s") if "t_s" in tr.columns else tr
+        h = pd.to_numeric(tr["height_mm"], errors="coerce").to_numpy()
+        a = pd.to_numeric(tr["orientation_deg"], errors="coerce").to_numpy()
+        if not np.isfinite(h).any():
+            continue
+        i_low = int(np.nanargmin(h))
+        sel = np.arange(len(h)) < i_low
+        sel &= np.isfinite(a) & (h > 0.5 * np.nanmax(h))
+        if sel.sum() < 3:
+            continue
+        ang = (a[sel] + 90.0) % 180.0 - 90.0          # an axis: angles mod 180
+        try:
+            surf = str(row["surface"])
+            h0 = float(row["release_height_mm"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if not math.isfinite(h0):
+            continue
+        groups.setdefault((surf, h0), []).append(round(float(np.median(ang)), 3))
+    return tuple((s, h, tuple(t)) for (s, h), t in sorted(groups.items()))
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
+                 overlays: bool = True) -> dict:
+    """``OUT/measurements.csv`` (+ trajectories, summary, failures, overlays): measured now,
+    copied from ``measurements``' folder, or reused from a previous run on the same lab.
+    Returns {"how": ..., "seconds": ...}."""
+    import pandas as pd
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    stamp = out / "measured_from.json"
+    runs_csv = lab / "runs.csv"
+    if measurements:
+        src = Path(measurements)
+        if not src.is_file():
+            raise UserError(f"--measurements {src}: file not found (give kg measure's "
+                            "measurements.csv)")
+        try:
+            cols = pd.read_csv(src, nrows=0).columns
+        except Exception as exc:                   # noqa: BLE001 - any unreadable file
+            raise UserError(f"--measurements {src}: not a CSV file ({exc})") from None
+        for c in ("run_id", "test"):
+            if c not in cols:
+                raise UserError(f"{src}: missing column '{c}'; expected kg measure's "
+                                "measurements.csv")
+        if src.resolve() != (out / "measurements.csv").resolve():
+            shutil.copyfile(src, out / "measurements.csv")
+            for name in ("trajectories.csv", "summary.csv", "failures.csv"):
+                if (src.parent / name).is_file():
+                    shutil.copyfile(src.parent / name, out / name)
+            if (src.parent / "overlays").is_dir():
+                shutil.copytree(src.parent / "overlays", out / "overlays", dirs_exist_ok=True)
+        print(f"[measure] reusing {src}")
+        return {"how": f"reused {src}", "seconds": time.perf_counter() - t0}
+    if not runs_csv.is_file():
+        raise UserError(f"{lab}: no runs.csv; a lab folder is runs.csv plus media "
+                        "(docs/lab_format.md)")
+    digest = _sha256(runs_csv)
+    if (out / "measurements.csv").is_file() and stamp.is_file():
+        try:
+            old = json.loads(stamp.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("runs_csv_sha256") == digest and old.get("lab") == str(lab.resolve()):
+            print(f"[measure] reusing {out / 'measurements.csv'} (same runs.csv as before)")
+            return {"how": "reused from a previous run", "seconds": time.perf_counter() - t0}
+    from kgvision import cli_measure
+    print(f"[measure] measuring {lab} ...", flush=True)
+    rc = cli_measure.run(argparse.Namespace(lab=str(lab), out=str(out),
+                                            no_overlays=not overlays,
+                                            no_progress=not progress))
+    stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_csv_sha256": digest}))
+    sec = time.perf_counter() - t0
+    print(f"[measure] done in {sec:.0f} s" + (" (some runs failed; see failures.csv)"
+                                              if rc else ""))
+    return {"how": "measured", "seconds": sec}
+
+
+def _nearest(cond: dict, have: list[dict]) -> dict | None:
+    """The lab condition matching ``cond`` except the release height, nearest in height."""
+    best, dist = None, math.inf
+    for h in have:
+        if set(h) != set(cond):
+            continue
+        if any(str(h[k]) != str(cond[k]) for k in cond if k != "release_height_mm"):
+            continue
+        d = abs(float(h.get("release_height_mm", 0)) - float(cond.get("release_height_mm", 0)))
+        if d < dist:
+            best, dist = h, d
+    return best
+
+
+def fit_campaign_to_lab(camp, lab) -> tuple[list[str], list[str]]:
+    """Adapt the loaded campaign's steps (in place) to the conditions the lab measured.
+
+    Returns (notes, skipped parameters). A sweep/rsm step whose test the lab lacks is dropped;
+    a step condition the lab lacks moves to the nearest release height of the same surface;
+    confirmation conditions the lab lacks are dropped (keeping the step's own)."""
+    from pipelines.campaign.lab import format_condition
+    notes, skipped = [], []
+    by_test: dict = {}
+    for v in lab.values:
+        by_test.setdefault(v.test, []).append(v)
+    kept = []
+    for step in camp.steps:
+        test, obs = step["test"], step["observable"]
+        vals = [v for v in by_test.get(test, []) if v.observable == obs]
+        if not vals:
+            ps = [step["parameter"]] if step["kind"] == "sweep" else list(step.get("factors", []))
+            skipped += ps
+            notes.append(f"step {step['name']}: the lab has no {test} {obs}; step left out"
+                         + (f", {', '.join(ps)} keep their start values" if ps else ""))
+            continue
+        have = [v.conditions for v in vals]
+        if step["kind"] in ("sweep", "rsm"):
+            cond = dict(step.get("conditions", {}))
+            if lab.find(test, obs, cond, required=False) is None:
+                alt = _nearest(cond, have)
+                if alt is None:
+                    raise UserError(
+                        f"{camp.source}: step {step['name']} needs {test} {obs} at "
+                        f"[{format_condition(cond)}]; the lab has "
+                        f"{'; '.join(format_condition(h) for h in have)}")
+                notes.append(f"step {step['name']}: the lab has no {test} at "
+                             f"[{format_condition(cond)}]; using [{format_condition(alt)}]")
+                step["conditions"] = dict(alt)
+        if step.get("confirm_conditions"):
+            cc = [c for c in step["confirm_conditions"]
+                  if lab.find(test, obs, c, required=False) is not None]
+            if len(cc) < len(step["confirm_conditions"]):
+                dropped = len(step["confirm_conditions"]) - len(cc)
+                notes.append(f"step {step['name']}: {dropped} confirmation condition(s) not "
+                             "in the lab left out")
+            if not cc:
+                cc = [dict(c) for c in have] if step["kind"] == "verify" else \
+                    [dict(step.get("conditions", {}))]
+            step["confirm_conditions"] = cc
+        kept.append(step)
+    if not kept:
+        raise UserError(f"{lab.source}: the lab measured nothing the campaign's steps use")
+    camp.steps[:] = kept
+    camp.raw["steps"] = camp.steps
+    return notes, skipped
+
+
+def truth_params(lab: Path) -> dict | None:
+    """The parameters a synthetic lab was made with: ``truth_params.json`` or the DEM lab's
+    ``dem_params.json`` (kgvision.synth.from_dem); None for a real lab."""
+    for name, key in (("truth_params.json", "parameters"), ("dem_params.json", "params")):
+        f = lab / name
+        if not f.is_file():
+            continue
+        try:
+            d = json.loads(f.read_text())
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{f}: not valid JSON (line {exc.lineno}): {exc.msg}") from None
+        d = d.get(key, d) if isinstance(d.get(key), dict) else d
+        t = {n: float(d[n]) for n in PARAMETER_NAMES if isinstance(d.get(n), (int, float))}
+        if t:
+            return {"parameters": t, "source": str(f)}
+    return None
+
+
+def write_verification(result, out: Path) -> None:
+    """``OUT/verification.csv`` (the report's Table 9) from the confirmation runs."""
+    import pandas as pd
+    rows = [{"step": c.get("step"), "test": c.get("test"), "condition": c.get("condition"),
+             "quantity": c.get("observable"), "bench": c.get("lab_mean"),
+             "bench_u": c.get("lab_u"), "simulation": c.get("sim_mean"),
+             "simulation_std": c.get("sim_std"), "n_sim": c.get("n_sim"),
+             "rel_error_pct": c.get("rel_error_pct")} for c in result.confirmation]
+    if rows:
+        pd.DataFrame(rows).to_csv(out / "verification.csv", index=False)
+
+
+def update_provenance(out: Path, **entries) -> None:
+    """Merge ``entries`` into ``OUT/provenance.json`` (dict values are merged one level)."""
+    f = out / "provenance.json"
+    try:
+        d = json.loads(f.read_text()) if f.is_file() else {}
+    except json.JSONDecodeError:
+        d = {}
+    for k, v in entries.items():
+        if isinstance(v, dict) and isinstance(d.get(k), dict):
+            d[k].update(v)
+        else:
+            d[k] = v
+    f.write_text(json.dumps(d, indent=1, default=str))
+
+
+def parameter_table(result, truth: dict | None = None, reference: dict | None = None,
+                    ref_name: str = "paper") -> str:
+    """The six parameters as a plain-text table (value, uncertainty, interval, pinned),
+    beside the truth or a reference set when given."""
+    lines = []
+    other = truth or reference
+    head = f"{'parameter':<17} {'value':>7} {'u':>7} {'interval (95 %)':>17}  pinned"
+    if other:
+        head += f" {'truth' if truth else ref_name:>7} {'diff':>7}"
+    lines.append(head)
+    for n in PARAMETER_NAMES:
+        p = result.parameters.get(n)
+        if p is None:
+            continue
+        lo, hi = p.interval
+        iv = f"[{lo:.3f}, {hi:.3f}]" if math.isfinite(lo) and math.isfinite(hi) else "-"
+        u = f"{p.uncertainty:.3f}" if math.isfinite(p.uncertainty) else "-"
+        line = (f"{n:<17} {p.value:>7.3f} {u:>7} {iv:>17}  "
+                f"{'yes' if p.pinned_by_data else 'no':>6}")
+        if other and n in other:
+            line += f" {other[n]:>7.3f} {p.value - other[n]:>+7.3f}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def default_campaign():
+    from importlib import resources
+    return resources.files("pipelines").joinpath("data/campaign_dem.toml")
+
+
+def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=None,
+                  workers: int | None = None, measurements: str | None = None,
+                  simulator: str = "dem", bounce_orientation: str = "lab",
+                  calibrators: list | None = None, progress: bool = True,
+                  report: bool = True, overlays: bool = True):
+    """The whole of ``kg calibrate``; returns ``(CalibrationResult, info)`` where ``info`` has
+    the notes, skipped parameters, truth, timings and the report path."""
+    import pandas as pd
+
+    from pipelines.campaign import load_campaign, run_campaign
+    from pipelines.campaign.lab import summarize_measurements
+
+    lab, out = Path(lab), Path(out)
+    if not lab.is_dir():
+        raise UserError(f"{lab}: not a folder; give a lab folder holding runs.csv and the media")
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: exists and is not a folder")
+    if bounce_orientation not in BOUNCE_ORIENTATIONS:
+        raise UserError(f"--bounce-orientation: expected one of "
+                        f"{', '.join(BOUNCE_ORIENTATIONS)}, got {bounce_orientation!r}")
+    t0 = time.perf_counter()
+    m_info = measure_into(lab, out, measurements, progress, overlays)
+    meas = pd.read_csv(out / "measurements.csv")
+    traj_f = out / "trajectories.csv"
+    traj = pd.read_csv(traj_f) if traj_f.is_file() else None
+    if "source" in meas.columns:
+        meas_lab = meas[meas["source"].fillna("lab") == "lab"]
+    else:
+        meas_lab = meas
+    if "flags" in meas_lab.columns:
+        failed = meas_lab["flags"].fillna("").astype(str).str.contains("failed")
+        meas_lab = meas_lab[~failed]
+    summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
+    camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
+    notes, skipped = fit_campaign_to_lab(camp, summary)
+    for n in notes:
+        print(f"[campaign] {n}")
+    tilts = release_tilts(meas_lab, traj) if bounce_orientation == "lab" else ()
+    if bounce_orientation == "lab":
+        if tilts:
+            desc = "; ".join(f"{s} {h:g} mm: " + ", ".join(f"{t:.1f}" for t in tt)
+                             for s, h, tt in tilts)
+            print(f"[campaign] bounce simulations replay the lab's release tilts (deg): {desc}")
+        elif any(v.test == "bounce" for v in summary.values):
+            print("[campaign] no release tilt could be read from trajectories.csv; bounce "
+                  f"simulations draw in-plane tilts within +/-{TILT_RANGE_DEG:g} deg")
+    sim = make_simulator(simulator, tilts, bounce_orientation)
+    if simulator == "mixed":
+        print("[campaign] pile and throw runs use the analytic stand-in (--simulator mixed); "
+              "slope and bounces run in the DEM")
+    print(f"[campaign] {camp.name} ({Path(str(camp.source)).name}"
+          f"{', quick' if quick else ''}): steps "
+          f"{', '.join(s['name'] for s in camp.steps)}; simulator {sim.version}", flush=True)
+    t1 = time.perf_counter()
+    result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler, quick=quick,
+                          workers=workers, progress=progress, calibrators=calibrators)
+    t_cal = time.perf_counter() - t1
+    if skipped:
+        result.warnings.append("not calibrated (no lab data for their step): "
+                               + ", ".join(skipped) + "; they keep the campaign's start values")
+        for n in skipped:
+            if n in result.parameters:
+                p = result.parameters[n]
+                p.pinned_by_data = False
+                p.source = "start value (no lab data)"
+    result.warnings[:0] = notes
+    from pipelines.calibrate.result import write_calibration_json
+    write_calibration_json(result, out / "calibration.json")
+    write_verification(result, out)
+    truth = truth_params(lab)
+    if truth:
+        (out / "truth_params.json").write_text(json.dumps(truth, indent=1))
+    inputs = {"runs.csv": _sha256(lab / "runs.csv")[:16] if (lab / "runs.csv").is_file()
+              else None, "measurements.csv": _sha256(out / "measurements.csv")[:16]}
+    from pipelines import __version__
+    update_provenance(out, suite_version=f"kgcal {__version__}", lab_folder=str(lab),
+                      input_hashes_sha256=inputs,
+                      seeds={"campaign_base_seed": camp.seed},
+                      run_times_s={"measure": round(m_info["seconds"], 1),
+                                   "calibrate": round(t_cal, 1)},
+                      calibration={"campaign": str(camp.source), "quick": quick,
+                                   "simulator": sim.version, "measurements": m_info["how"],
+                                   "n_simulations": result.provenance.get("n_simulations")})
+    rep = None
+    if report:
+        from pipelines.report import write_report
+        rep = write_report(out)
+    info = {"notes": notes, "skipped": skipped, "truth": truth, "report": rep,
+            "seconds": time.perf_counter() - t0, "measure_s": m_info["seconds"],
+            "calibrate_s": t_cal, "tilts": tilts, "simulator": sim.version}
+    return result, info
+
+
+def print_result(result, info, reference: dict | None = None) -> None:
+    truth = (info.get("truth") or {}).get("parameters")
+    print()
+    print(parameter_table(result, truth, None if truth else reference))
+    n = result.provenance.get("n_simulations", {})
+    print("simulations: " + ", ".join(f"{k} {v}" for k, v in n.items()))
+    for c, r in result.others.items():
+        print(f"\n{c} calibrator ({r.n_simulations} simulations):")
+        print(parameter_table(r, truth))
+    for w in result.warnings:
+        print(f"note: {w}")
+
+
+def run(args) -> int:
+    cals = None
+    if args.calibrators:
+        cals = [c.strip() for c in args.calibrators.split(",") if c.strip()]
+    result, info = calibrate_lab(
+        args.lab, args.out, quick=args.quick, scheduler=args.scheduler, campaign=args.campaign,
+        workers=args.workers, measurements=args.measurements, simulator=args.simulator,
+        bounce_orientation=args.bounce_orientation, calibrators=cals,
+        progress=not args.no_progress, report=not args.no_report)
+    print_result(result, info)
+    out = Path(args.out)
+    print(f"\nwrote {out / 'calibration.json'}, {out / 'tables'}/, {out / 'runs.sqlite'}"
+          + (f"; report {info['report']}" if info["report"] else ""))
+    print(f"total {info['seconds']:.0f} s (measure {info['measure_s']:.0f} s, campaign "
+          f"{info['calibrate_s']:.0f} s)", file=sys.stderr)
+    return 0

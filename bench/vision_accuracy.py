@@ -44,11 +44,14 @@ EXTRA = [
 
 
 def trial_runs(tests, n: int, seed: int) -> list:
-    """``n`` seeded trials per test, conditions drawn around the paper's values."""
-    rng = np.random.default_rng([seed, 11])
+    """``n`` seeded trials per test, conditions drawn around the paper's values; each test
+    draws from its own stream, so a subset of tests gives the same trials."""
+    streams = {t: np.random.default_rng([seed, 11, k])
+               for k, t in enumerate(("bounce", "pile", "throw", "slope"))}
     runs = []
     for i in range(n):
         if "bounce" in tests:
+            rng = streams["bounce"]
             surface = ("steel", "stalk")[i % 2]
             h = (300, 350, 400)[i % 3]
             runs.append(synth.BounceRun(
@@ -57,16 +60,19 @@ def trial_runs(tests, n: int, seed: int) -> list:
                 e=float(synth._lab.PAPER_BOUNCE_E[surface][h] + rng.normal(0, 0.02)),
                 shape=synth.random_shape(rng), media="avi"))
         if "pile" in tests:
+            rng = streams["pile"]
             runs.append(synth.PileRun(f"pile_{i:02d}",
                                       angle_left_deg=float(rng.uniform(22, 30)),
                                       angle_right_deg=float(rng.uniform(22, 30))))
         if "throw" in tests:
+            rng = streams["throw"]
             rpm = (400, 500, 600, 700)[i % 4]
             runs.append(synth.ThrowRun(
                 f"throw_{i:02d}", rpm=rpm, distance_mm=float(rng.uniform(600, 1400)),
                 launch_angle_deg=float(rng.uniform(6, 18)), shape=synth.random_shape(rng),
                 media="photo" if i % 4 == 3 else "avi"))
         if "slope" in tests:
+            rng = streams["slope"]
             o = ("transverse", "longitudinal", "oblique")[i % 3]
             ang = float(rng.normal(22.4, 1.0))
             runs.append(synth.SlopeRun(
@@ -91,6 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--tests", default="bounce,pile,throw,slope")
     ap.add_argument("--keep", default=None, help="write the lab here and keep it")
+    ap.add_argument("--save", default=None, help="write measured and true values to this CSV")
+    ap.add_argument("--reuse", action="store_true",
+                    help="with --keep: measure the lab already there instead of rendering")
     args = ap.parse_args(argv)
     tests = tuple(args.tests.split(","))
     from kgvision.lab import measure_lab
@@ -103,7 +112,10 @@ def main(argv=None) -> int:
         lab = Path(tmp.name)
     t0 = time.perf_counter()
     runs = trial_runs(tests, args.trials, args.seed)
-    truth = synth.write_lab(lab, runs, seed=args.seed)
+    if args.reuse and args.keep and (lab / "truth.csv").exists():
+        truth = pd.read_csv(lab / "truth.csv")
+    else:
+        truth = synth.write_lab(lab, runs, seed=args.seed)
     t1 = time.perf_counter()
     res = measure_lab(lab, progress=False)
     t2 = time.perf_counter()
@@ -144,6 +156,21 @@ def main(argv=None) -> int:
                                      "worst", "target med / worst", "verdict"])
     with pd.option_context("display.width", 140, "display.max_columns", 20):
         print(df.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    # the worst trials of each target, with the measurement's flags: where to look first
+    flags = meas.set_index("run_id")["flags"] if "flags" in meas.columns else None
+    for test, q, kind, tmed, tmax in TARGETS:
+        if test not in tests:
+            continue
+        err = errors(meas, truth, test, q, kind).fillna(np.inf).sort_values(ascending=False)
+        worst = [f"{rid} {v:.3g}" + (f" [{flags.get(rid, '')}]" if flags is not None and
+                                     isinstance(flags.get(rid, ""), str) and flags.get(rid, "")
+                                     else "")
+                 for rid, v in err.head(3).items() if v > tmed]
+        if worst:
+            print(f"# worst {test} {q}: " + "; ".join(worst))
+    if args.save:
+        j = meas.merge(truth, on="run_id", how="left", suffixes=("", "_true"))
+        j.to_csv(args.save, index=False)
     if tmp is not None:
         tmp.cleanup()
     print(f"vision_accuracy: {met}/{total} targets met over {args.trials} trials per test "

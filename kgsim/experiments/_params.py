@@ -42,7 +42,8 @@ class Params:
     stalk_steel_crf: float = 0.144
     rolling_model: str = "cdt"
     # coefficients of dynamic friction follow the static ones (Hertz-Mindlin has one mu)
-    effects: tuple = ()            # names of optional engine effects (e.g. "air_drag")
+    # optional engine effects (kgsim.effects.EFFECTS): names, or (name, {param: value}) pairs
+    effects: tuple = ()
     # (an entry may also be (name, {param: value}): an effect with its parameters; see
     # effect_settings)
 

@@ -24,6 +24,7 @@ from kgvision.records import SlopeRecord
 
 from . import _engine as E
 from ._params import Params
+from ._rot import quat_axis_angle, quat_mul, quat_rotate
 from ._series import onset_of_sliding
 
 ORIENTATIONS = {"transverse": 0.0, "longitudinal": 90.0, "oblique": 45.0}
@@ -86,7 +87,6 @@ def run_slope(config: SlopeConfig = SlopeConfig(), params: Params = Params(), se
     # lay the pair flat: body x = stalk axes; yaw turns the axes from across the slope (x)
     # toward along it (y); the seed adds a small random yaw and position (placement by hand)
     yaw = math.radians(ORIENTATIONS[config.orientation] + rng.normal(0, 2.0))
-    from .bounce import quat_axis_angle, quat_rotate
     q = quat_axis_angle((0, 0, 1), yaw)
     body = quat_rotate(q, pair.centers)
     z0 = -float(np.min(body[:, 2] - pair.radii)) - 1e-5      # resting with a tiny overlap
@@ -100,7 +100,7 @@ def run_slope(config: SlopeConfig = SlopeConfig(), params: Params = Params(), se
                                 t_start=config.settle_s)
     # place the pair on the plate at its initial angle (rotated about the hinge)
     qa = quat_axis_angle((1, 0, 0), a0)
-    k = bench.add_clump(pair, quat_rotate(qa, p0), quat_mul_(qa, q))
+    k = bench.add_clump(pair, quat_rotate(qa, p0), quat_mul(qa, q))
     ts, angs, slips = [], [], []
     ref = {}
 
@@ -137,8 +137,3 @@ def run_slope(config: SlopeConfig = SlopeConfig(), params: Params = Params(), se
                        angle_deg=a_on, angle_deg_u=u, mu=mu,
                        mu_u=u * math.pi / 180 / math.cos(math.radians(a_on)) ** 2,
                        t_onset_s=t_on, t_s=t, plate_angle_deg=ang)
-
-
-def quat_mul_(p, q):
-    from .bounce import quat_mul
-    return quat_mul(p, q)

@@ -31,6 +31,7 @@ from kgvision.records import ThrowRecord
 from . import _engine as E
 from . import _geometry as geo
 from ._params import Params
+from ._rot import quat_rotate
 from .pile import PAPER_MIX
 
 
@@ -225,7 +226,6 @@ def run_throw(config: ThrowConfig = ThrowConfig(), params: Params = Params(), se
 
 def _axis_angle_deg(Q):
     """Angle (deg, counter-clockwise from +x, y up) of the body x axis seen by the camera."""
-    from .bounce import quat_rotate
     return np.array([math.degrees(math.atan2(v[2], v[0]))
                      for v in (quat_rotate(q, [1.0, 0.0, 0.0]) for q in Q)])
 

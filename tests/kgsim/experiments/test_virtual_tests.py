@@ -144,3 +144,47 @@ def test_bad_conditions_are_user_errors():
         simulate("drop", {})
     with pytest.raises(UserError, match="orientation"):
         simulate("slope", {"orientation": "sideways"})
+
+
+def test_dem_lab_is_a_valid_lab_measured_back(tmp_path):
+    # the DEM's slope trial rendered as a tilting-plate video: kg check passes and kgvision's
+    # video measurement recovers the DEM's onset angle within its accuracy target (0.5 deg)
+    from kgvision.io import check_lab
+    from kgvision.lab import measure_lab
+    from kgvision.synth.from_dem import write_dem_lab
+    truth = write_dem_lab(tmp_path, tests=("slope",), quick=True, seed=3)
+    assert check_lab(tmp_path) == []
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert list(runs["test"]) == ["slope"] and (tmp_path / runs["media"][0]).exists()
+    assert set(truth.columns) == {"run_id", "angle_deg", "mu"}
+    assert truth["angle_deg"][0] == pytest.approx(math.degrees(math.atan(0.372)), abs=0.5)
+    meas = measure_lab(tmp_path).table().merge(truth, on="run_id", suffixes=("", "_true"))
+    assert meas["angle_deg"][0] == pytest.approx(meas["angle_deg_true"][0], abs=0.5)
+
+
+def test_flight_replay_uses_the_active_drag_effect():
+    # quadratic drag switched on through the effects registry: the flight follows the point-
+    # mass ODE x'' = -k |v| v, k = rho C_d A / (2 m), A = kappa V^(2/3) (the effect's own law)
+    from scipy.integrate import solve_ivp
+    from kgsim.experiments._engine import template
+    cd, rho, kappa, drop = 1.2, 1.205, 1.395, 150.0
+    p = Params(effects=(("quadratic_drag", {"cd": cd}),))
+    rec = fly([LaunchState(vel_mps=(6.0, 1.0, 0.0))], p, drop_mm=drop, fps=240.0)
+    m = template("medium").mass(1090.0)
+    k = rho * cd * kappa * (m / 1090.0) ** (2 / 3) / (2 * m)
+
+    def rhs(t, s):
+        v = math.hypot(s[2], s[3])
+        return [s[2], s[3], -k * v * s[2], -G - k * v * s[3]]
+
+    def land(t, s):
+        return s[1] + drop / 1000
+    land.terminal = True
+    sol = solve_ivp(rhs, (0, 2), [0, 0, 6.0, 1.0], events=land, rtol=1e-10, atol=1e-12)
+    x_true = sol.y_events[0][0][0] * 1000
+    free = fly([LaunchState(vel_mps=(6.0, 1.0, 0.0))], Params(), drop_mm=drop)
+    assert rec.distance_mm < free.distance_mm - 5
+    # the record's distance is the lab's quadratic fit to the points (paper Fig. 14), which
+    # under drag is not exact: within 0.5 % of the integrated path
+    assert rec.distance_mm == pytest.approx(x_true, rel=0.005)
+    assert rec.provenance["params"]["effects"] == [["quadratic_drag", {"cd": cd}]]

@@ -6,8 +6,8 @@ walls in kgsim.geometry, effects in kgsim.effects, insertion in kgsim.factory.
 """
 from kgsim.materials import Interaction, Material, MaterialSet, paper_materials, STALK, STEEL, PAPER
 from kgsim.shapes import Template, load_templates, make_template, paper_templates, sphere_template
-from kgsim.scene import Scene, SimulationError, rayleigh_time
+from kgsim.scene import Recorder, Scene, SimulationError, rayleigh_time
 
-__all__ = ["Scene", "SimulationError", "rayleigh_time", "Material", "Interaction", "MaterialSet",
+__all__ = ["Scene", "Recorder", "SimulationError", "rayleigh_time", "Material", "Interaction", "MaterialSet",
            "paper_materials", "STALK", "STEEL", "PAPER", "Template", "load_templates", "make_template",
            "paper_templates", "sphere_template"]

@@ -42,6 +42,27 @@ ERR_TEXT = {K.ERR_NAN: "a non-finite position, velocity or angular momentum",
             K.ERR_ENERGY: "kinetic energy blow-up (total {v:.4g} J above ke_limit; this body has the most)"}
 
 
+class Recorder:
+    """A callback that keeps copies of scene arrays: ``rec = Recorder("positions", "velocities")``,
+    ``scene.run(1.0, rec, every=100)``, then ``rec.times`` (n,) and ``rec["positions"]`` (n, nb, 3).
+    Any Scene attribute or zero-argument method name can be recorded (e.g. "kinetic_energy")."""
+
+    def __init__(self, *fields: str):
+        self.fields = fields or ("positions", "velocities", "orientations", "angular_velocities")
+        self.times: list[float] = []
+        self.data: dict[str, list] = {f: [] for f in self.fields}
+
+    def __call__(self, scene) -> None:
+        self.times.append(scene.time)
+        for f in self.fields:
+            v = getattr(scene, f)
+            v = v() if callable(v) else v
+            self.data[f].append(np.array(v, copy=True))
+
+    def __getitem__(self, field: str) -> np.ndarray:
+        return np.array(self.data[field])
+
+
 class SimulationError(RuntimeError):
     """A health check failed: ``step`` and ``body`` name where."""
 

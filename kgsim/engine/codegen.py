@@ -23,6 +23,14 @@ _LOADED: dict[str, object] = {}
 
 def cache_dir() -> Path:
     d = Path(os.environ.get("KGSIM_CACHE_DIR", Path.home() / ".cache" / "kgsim"))
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        if os.access(d, os.W_OK):
+            return d
+    except OSError:
+        pass
+    import tempfile
+    d = Path(tempfile.gettempdir()) / "kgsim-cache"
     d.mkdir(parents=True, exist_ok=True)
     return d
 

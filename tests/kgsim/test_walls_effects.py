@@ -54,3 +54,16 @@ def test_effect_registry():
     b = sc.add_body(sphere_template(0.0045), (0, 0, 1.0))
     sc.run(0.1)
     assert sc.positions[b, 2] == pytest.approx(1.0 - 0.5 * 9.81 * sc.time ** 2, rel=1e-9)
+
+
+def test_recorder_keeps_free_fall_history():
+    from kgsim import Recorder
+    sc = Scene(one_pair_materials(0.5))
+    sc.add_body(sphere_template(0.0045), (0, 0, 1.0), velocity=(0.2, 0, 0))
+    rec = Recorder("positions", "kinetic_energy")
+    sc.run(0.05, rec, every=100)
+    t = np.array(rec.times)
+    z = rec["positions"][:, 0, 2]
+    assert len(t) >= 5 and np.allclose(z, 1.0 - 0.5 * 9.81 * t ** 2, rtol=0, atol=1e-12)
+    assert np.allclose(rec["positions"][:, 0, 0], 0.2 * t, atol=1e-12)
+    assert rec["kinetic_energy"].shape == t.shape

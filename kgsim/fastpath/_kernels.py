@@ -156,7 +156,7 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 b[j, 3] += aj * cx - rtx
                 b[j, 4] += aj * cy - rty
                 b[j, 5] += aj * cz - rtz
-            # infinite static planes: R* = r_i, m* = m_i, arm = centre-plane distance (kgsim.engine)
+            # infinite static planes: R* = r_i, m* = m_i, contact point r_i - d/2 from the centre
             mask = wmask[i]
             for w in range(nw):
                 if (mask >> w) & 1 == 0:
@@ -172,10 +172,11 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                     wsh[i, 3 * w + 2] = 0.0
                     continue
                 delta = ri - dist
+                ai = ri - 0.5 * delta
                 vn = vxi * nx + vyi * ny + vzi * nz
-                vtx = vxi - vn * nx + dist * (wyi * nz - wzi * ny)
-                vty = vyi - vn * ny + dist * (wzi * nx - wxi * nz)
-                vtz = vzi - vn * nz + dist * (wxi * ny - wyi * nx)
+                vtx = vxi - vn * nx + ai * (wyi * nz - wzi * ny)
+                vty = vyi - vn * ny + ai * (wzi * nx - wxi * nz)
+                vtz = vzi - vn * nz + ai * (wxi * ny - wyi * nx)
                 fel, sn = hertz_normal(ypw, ri, delta)
                 ftot = fel + damping_coefficient(bpw, sn, mi) * vn
                 st_ = mindlin_stiffness(gpw, ri, delta)
@@ -190,9 +191,9 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 fx += ftx - ftot * nx
                 fy += fty - ftot * ny
                 fz += ftz - ftot * nz
-                tx += dist * (ny * ftz - nz * fty) + rtx
-                ty += dist * (nz * ftx - nx * ftz) + rty
-                tz += dist * (nx * fty - ny * ftx) + rtz
+                tx += ai * (ny * ftz - nz * fty) + rtx
+                ty += ai * (nz * ftx - nx * ftz) + rty
+                tz += ai * (nx * fty - ny * ftx) + rtz
             b[i, 0] += fx
             b[i, 1] += fy
             b[i, 2] += fz

@@ -774,9 +774,12 @@ def _trajectories(ctx: Ctx, t: pd.DataFrame) -> str:
             throws = throws.merge(m[["run_id", "rpm"]].drop_duplicates("run_id"), on="run_id",
                                   how="left")
         group = "rpm" if "rpm" in throws.columns and throws["rpm"].notna().any() else None
+        has_sim = "source" in throws.columns and (throws["source"].astype(str) == "sim").any()
         out.append(_png(ctx, F.trajectory_figure(throws, group, ycol),
                         "Throw trajectories: lab points (open circles) against simulated "
-                        "flights (lines) at each plate speed (as the paper's Fig. 14)."))
+                        "flights (lines) at each plate speed (as the paper's Fig. 14)."
+                        if has_sim else "Throw trajectories measured in the lab, per plate "
+                        "speed; trajectories.csv holds no simulated flight (source 'sim')."))
     if "test" in t.columns and "height_mm" in t.columns and "t_s" in t.columns:
         bo = t[t["test"].astype(str) == "bounce"]
         if len(bo):

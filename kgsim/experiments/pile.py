@@ -58,6 +58,10 @@ class PileConfig:
     max_s: float = 6.0
     mm_per_px: float = 0.5
     sample_s: float = 0.02
+    # photos from this many directions around the pile (0, 180/views, ... deg), each measured;
+    # the record holds their mean (the lab takes one front view per pile; a virtual pile can be
+    # photographed from all sides for free, which cuts the scatter of a lumpy pile's flanks)
+    views: int = 4
 
     def __post_init__(self):
         if self.n_stalks < 5:
@@ -136,11 +140,16 @@ def _bench(c: PileConfig, params: Params, gate: bool):
     return bench
 
 
-def pile_photo(centres, radii, c: PileConfig):
+def pile_photo(centres, radii, c: PileConfig, azimuth_deg: float = 0.0):
     """Front view of the pile as a grey photo at ``c.mm_per_px``: spheres projected onto the
     x-z plane below the funnel's outlet (the camera's frame ends there), dark on a light wall,
-    standing on a dark 10 mm plate band. Returns (image uint8 (M, N), mask bool, x0_mm)."""
+    standing on a dark 10 mm plate band. ``azimuth_deg`` turns the camera about the vertical
+    axis through the funnel. Returns (image uint8 (M, N), mask bool, x0_mm)."""
     s = c.mm_per_px
+    if azimuth_deg:
+        a = math.radians(azimuth_deg)
+        centres = centres.copy()
+        centres[:, 0] = centres[:, 0] * math.cos(a) + centres[:, 1] * math.sin(a)
     keep = centres[:, 2] < c.outlet_z
     band_mm = 10.0
     w = int(round(2 * c.plate_half_mm / s))
@@ -211,10 +220,34 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     if not rec:
         return MeasurementFailure(rec.message, run_id, prov | {"image": img})
     flags = tuple(rec.flags) + (() if at_rest else ("not_at_rest",))
+    per_view = [(0.0, rec.angle_left_deg, rec.angle_right_deg)]
+    for k in range(1, max(config.views, 1)):
+        az = 180.0 * k / config.views
+        im_k, _, _ = pile_photo(centres, radii, config, az)
+        r_k = measure_pile(im_k, polarity=-1)
+        if r_k:
+            per_view.append((az, r_k.angle_left_deg, r_k.angle_right_deg))
+    pv = np.array(per_view)
+    aL, aR = float(pv[:, 1].mean()), float(pv[:, 2].mean())
+    # scatter between views and flanks: the standard uncertainty of the mean angle
+    both = np.concatenate([pv[:, 1], pv[:, 2]])
+    u = float(both.std(ddof=1) / math.sqrt(len(both))) if len(both) > 2 else rec.angle_deg_u
     prov = dict(rec.provenance)
     prov["image"] = img
+    prov["final_state"] = {"centres": centres, "radii": radii}
     prov["profile_units"] = "mm"      # profile_x from the pile axis' frame origin, h above the plate
+    prov["views"] = [{"azimuth_deg": a, "angle_left_deg": l, "angle_right_deg": r}
+                     for a, l, r in per_view]
+    prov["front_view"] = {"angle_left_deg": rec.angle_left_deg,
+                          "angle_right_deg": rec.angle_right_deg, "angle_deg": rec.angle_deg}
+    ang = 0.5 * (aL + aR)
     return rec.replace(source="sim", flags=flags, provenance=prov,
+                       angle_left_deg=aL, angle_right_deg=aR, angle_deg=ang, angle_deg_u=u,
+                       angle_left_deg_u=float(pv[:, 1].std(ddof=1) / math.sqrt(len(pv)))
+                       if len(pv) > 1 else rec.angle_left_deg_u,
+                       angle_right_deg_u=float(pv[:, 2].std(ddof=1) / math.sqrt(len(pv)))
+                       if len(pv) > 1 else rec.angle_right_deg_u,
+                       angle_ci95_deg=(ang - 1.96 * u, ang + 1.96 * u),
                        profile_x=(rec.profile_x + 0.5) * config.mm_per_px + x0,
                        profile_h=rec.profile_h * config.mm_per_px)
 

@@ -95,8 +95,10 @@ def pile_run(rolling: str = "cdt", n: int | None = None, quick: bool = False, se
                                      "drift_after_rest_mm", "engine")}}
     if r:
         out.update(angle_left_deg=r.angle_left_deg, angle_right_deg=r.angle_right_deg,
-                   angle_deg=r.angle_deg, flags=list(r.flags))
+                   angle_deg=r.angle_deg, angle_deg_u=r.angle_deg_u, flags=list(r.flags),
+                   views=p["views"], front_view=p["front_view"])
         img = p["image"]
+        out["_final"] = p["final_state"]
     else:
         out["error"] = r.message
         img = p.get("image")
@@ -182,6 +184,9 @@ def main(argv=None) -> int:
     elif a.what == "pile":
         res = pile_run(a.rolling, a.n, a.quick, a.seed)
         img = res.pop("_image", None)
+        fin = res.pop("_final", None)
+        if fin is not None:
+            np.savez(out / f"pile_{a.rolling}_{res['n_stalks']}_s{a.seed}_final.npz", **fin)
         if img is not None:
             import cv2
             cv2.imwrite(str(out / f"pile_{a.rolling}_{res['n_stalks']}_s{a.seed}.png"), img)

@@ -29,6 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a few runs per test with compressed media (the sample_media set)")
     p.add_argument("--force", action="store_true",
                    help="write into OUT even if it already holds a runs.csv")
+    p.add_argument("--hidden", metavar="EFFECT[:k=v,...]", default=None,
+                   help="a lab made by the DEM with this kgsim effect switched on (throws at "
+                        "several rpm, bounces from 100-600 mm); nothing in the folder names it; "
+                        "'none' for the baseline model (see kgvision.synth.hidden)")
 
 
 def parse_tests(text: str) -> tuple:
@@ -61,6 +65,9 @@ def run(args) -> int:
         raise UserError(f"{out}: exists and is not a folder; give a folder to write the lab into")
     if (out / "runs.csv").exists() and not args.force:
         raise UserError(f"{out / 'runs.csv'}: already exists; pass --force to overwrite the lab")
+    if getattr(args, "hidden", None) is not None:
+        from kgvision.synth.hidden import run_cli
+        return run_cli(args, out)
     runs = build_runs(args)
     truth = write_lab(out, runs, seed=args.seed, progress=True)
     print(f"wrote {len(runs)} runs to {out} (runs.csv, media, truth.csv with "

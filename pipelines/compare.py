@@ -140,6 +140,8 @@ def compare(measured: pd.DataFrame, predicted: pd.DataFrame, *, alpha: float = 0
         p["predicted_u"] = 0.0
     m = measured.rename(columns={"mean": "measured_mean", "u": "measured_u"})
     t = m.merge(p[KEY + ["predicted", "predicted_u"]], on=KEY, how="inner")
+    for c in ("measured_mean", "measured_u", "predicted", "predicted_u"):
+        t[c] = pd.to_numeric(t[c], errors="coerce").astype(float)
     t["error"] = t["predicted"] - t["measured_mean"]
     t["rel_error"] = t["error"] / t["measured_mean"].where(t["measured_mean"] != 0, np.nan)
     u = np.sqrt(t["measured_u"] ** 2 + t["predicted_u"].fillna(0.0) ** 2)
@@ -151,6 +153,17 @@ def compare(measured: pd.DataFrame, predicted: pd.DataFrame, *, alpha: float = 0
         ["predicted", "predicted_u", "error", "rel_error", "z", "flag"]
     t = t[cols].reset_index(drop=True)
     return CompareResult(table=t, trends=residual_trends(t, alpha=alpha))
+
+
+def quantity_unit(q: str) -> str:
+    """The unit of a quantity from its name (``distance_mm``, ``t_at_400mm``, ``angle_deg``)."""
+    if q.startswith("t_at_"):
+        return "s"
+    if q.endswith("mm"):
+        return "mm"
+    if q.endswith("_deg"):
+        return "deg"
+    return ""
 
 
 def residual_trends(table: pd.DataFrame, *, alpha: float = 0.05) -> pd.DataFrame:
@@ -174,7 +187,7 @@ def residual_trends(table: pd.DataFrame, *, alpha: float = 0.05) -> pd.DataFrame
             X = sm.add_constant(x[ok].to_numpy(float))
             res = sm.WLS(g["error"][ok].to_numpy(float), X, weights=w).fit()
             slope, se, pv = float(res.params[1]), float(res.bse[1]), float(res.pvalues[1])
-            unit = q.rsplit("_", 1)[-1] if "_" in q else ""
+            unit = quantity_unit(q)
             if pv < alpha:
                 way = "grows" if slope > 0 else "falls"
                 stmt = (f"the {test} {q} error (model - lab) {way} with {var}: "

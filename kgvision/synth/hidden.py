@@ -1,0 +1,238 @@
+"""Lab folders made by the DEM with an effect the baseline model lacks (``kg synth --hidden``).
+
+The folder is an ordinary lab folder (runs.csv, media, truth.csv): nothing in it names the
+effect. Run ids, media names and columns are those of any lab; the effect and its parameters
+are returned to the caller (and printed by ``kg synth``) but never written into the folder.
+
+What is simulated, with the hidden effect switched on in ``kgsim``:
+
+* throws: stalks leave the outlet with launch states drawn around the bench's launch law
+  (speed ``eta * omega * R`` of the throwing plate's rim, angle and spin scattered run to run)
+  and fly through the DEM (``kgsim.experiments.fly``: gravity plus the body-force effects) to
+  the landing level; the frames are rendered at several rpm so the launch state and the
+  trajectory can be measured.
+* bounces: a stalk dropped nearly level (the lab's protocol: axis horizontal, a few degrees of
+  hand tilt) from several release heights (100-700 mm by default), so a velocity dependence
+  of the restitution shows, through the DEM bounce test (``kgsim.experiments.run_bounce``).
+
+The media are kept small (narrow bounce frames at 1.2 mm/px, mp4) so a fixed folder fits in
+about a megabyte.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from kgvision.errors import UserError
+
+from ._bounce import BounceCamera
+from ._lab import BounceRun, ThrowRun, write_lab
+from ._motion import BounceMotion, Motion, StalkShape
+from ._throw import ThrowCamera
+
+# the bench's launch law: the stalk leaves the rim of a 100 mm throwing plate at a fraction
+# eta of the rim speed (chosen so the paper's 400-700 rpm give 2-3.7 m/s, the speeds
+# kg measure reads from the paper-like sample_media throws)
+PLATE_RADIUS_M = 0.100
+ETA = 0.5
+LAUNCH_ANGLE_DEG = 14.0
+DROP_MM = 300.0
+SPIN_RAD_S = 50.0
+BOUNCE_FPS = 250.0
+BOUNCE_TILT_SD_DEG = 0.3      # a drop jig holds the stalk level; what is left of hand tilt
+
+
+@dataclass(frozen=True)
+class HiddenSpec:
+    effect: str | None
+    values: dict
+
+    def label(self) -> str:
+        if self.effect is None:
+            return "none"
+        kv = ",".join(f"{k}={v:g}" for k, v in self.values.items())
+        return self.effect + (f":{kv}" if kv else "")
+
+
+def parse_hidden(text: str | None) -> HiddenSpec:
+    """``EFFECT[:param=value,...]`` (``none`` for a folder without a hidden effect)."""
+    if text is None or text.strip().lower() in ("", "none"):
+        return HiddenSpec(None, {})
+    from kgsim.effects import get
+
+    name, _, rest = text.strip().partition(":")
+    eff = get(name.strip())                       # UserError naming the known effects
+    values = {}
+    for item in filter(None, (s.strip() for s in rest.split(","))):
+        k, eq, v = item.partition("=")
+        if not eq:
+            raise UserError(f"--hidden {text!r}: expected param=value after ':', got {item!r}")
+        try:
+            values[k.strip()] = float(v)
+        except ValueError:
+            raise UserError(f"--hidden {text!r}: parameter {k.strip()!r}: expected a number, "
+                            f"got {v!r}") from None
+    eff.check_values(values)                      # unknown names, bounds
+    return HiddenSpec(eff.name, values)
+
+
+def _params_with(spec: HiddenSpec, params=None):
+    from kgsim.experiments import Params
+
+    p = params if params is not None else Params()
+    if isinstance(p, dict):
+        p = Params.from_dict(p)
+    if spec.effect is None:
+        return p
+    return p.replace(effects=tuple(p.effects) + ((spec.effect, spec.values),))
+
+
+def throw_launches(rpms, per_rpm: int, rng, spin_z: float | None = None):
+    """Launch states (``kgsim.experiments.LaunchState``) drawn around the bench's launch law.
+
+    ``spin_z`` fixes the spin about the camera axis (rad/s, lab z); else it is scattered
+    15 % around ``SPIN_RAD_S`` (the stalk rolls off the vane's tip: the same sense of spin
+    every throw, a backspin seen from the camera)."""
+    from kgsim.experiments import LaunchState
+
+    out = []
+    for rpm in rpms:
+        for j in range(per_rpm):
+            v = ETA * 2 * math.pi * rpm / 60 * PLATE_RADIUS_M * (1 + 0.03 * rng.standard_normal())
+            a = math.radians(LAUNCH_ANGLE_DEG + 2.0 * rng.standard_normal())
+            wz = spin_z if spin_z is not None else SPIN_RAD_S * (1 + 0.15 * rng.standard_normal())
+            out.append((rpm, j, LaunchState(pos_mm=(0.0, 0.0, 0.0),
+                                            vel_mps=(v * math.cos(a), v * math.sin(a), 0.0),
+                                            spin_rad_s=(0.0, 0.0, wz))))
+    return out
+
+
+def hidden_runs(spec: HiddenSpec, tests=("throw", "bounce"), seed: int = 0, params=None,
+                rpms=(400, 500, 600, 700), throws_per_rpm: int = 3,
+                heights=(100, 225, 350, 475, 600), bounces_per_height: int = 1,
+                surfaces=("steel",), spin_z: float | None = None):
+    """Simulate the trials; returns ``(runs, truths)`` (kgvision.synth run specs, truth rows)."""
+    from kgsim import experiments as X
+    from kgsim.experiments.bounce import BounceConfig
+
+    p = _params_with(spec, params)
+    rng = np.random.default_rng([seed, 5])
+    runs, truths = [], {}
+    if "throw" in tests:
+        cam = ThrowCamera(drop_mm=DROP_MM)
+        for rpm, j, ls in throw_launches(rpms, throws_per_rpm, rng, spin_z):
+            rid = f"throw_{rpm:g}_{j + 1}"
+            rec = X.fly([ls], p, drop_mm=DROP_MM + 40.0, fps=2000.0, run_id=rid)
+            if not rec:
+                continue
+            t, x, y = (np.asarray(v, float) for v in (rec.t_s, rec.x_mm, rec.y_mm))
+            if x.max() > (cam.width_px - cam.outlet_x_px - 20) * cam.mm_per_px:
+                continue                                   # leaves the camera's view
+            ang = math.degrees(rng.uniform(0, 2 * math.pi)) + np.degrees(ls.spin_rad_s[2] * t)
+            runs.append(ThrowRun(run_id=rid, rpm=float(rpm), motion=Motion(t, x, y, ang),
+                                 camera=cam, shape=StalkShape(24.0, 18.3), media="mp4"))
+            truths[rid] = _crossing(t, x, y, DROP_MM) | {
+                "launch_speed_mps": float(math.hypot(*ls.vel_mps[:2])),
+                "launch_angle_deg": float(math.degrees(math.atan2(ls.vel_mps[1],
+                                                                  ls.vel_mps[0])))}
+    if "bounce" in tests:
+        for surf in surfaces:
+            for h in heights:
+                for k in range(bounces_per_height):
+                    rid = f"bounce_{surf}_{h:g}_{k + 1}"
+                    tilt = float(rng.normal(0.0, BOUNCE_TILT_SD_DEG))
+                    cfg = BounceConfig(H0_mm=float(h), surface=surf, orientation=(tilt, 0.0),
+                                       after_contact_s=_after_contact_s(h))
+                    rec = X.run_bounce(cfg, p, seed=seed * 1000 + k, run_id=rid)
+                    if not rec:
+                        continue
+                    pv = rec.provenance
+                    m = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
+                                     np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
+                                     t_release_s=0.0, t_contact_s=rec.t_contact_s,
+                                     t_apex_s=rec.t_apex_s)
+                    m = _pad_before(m, 0.03)
+                    cam = _bounce_camera(h, rng)
+                    runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=float(h),
+                                          shape=StalkShape(24.0, pv["diameter_mm"]), motion=m,
+                                          camera=cam, media="mp4"))
+                    truths[rid] = {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e}
+    return runs, truths
+
+
+def _after_contact_s(h_mm: float) -> float:
+    # up to the apex of a rebound with e <= 0.8, plus a margin (t = sqrt(2 h / g))
+    return math.sqrt(2 * 0.64 * h_mm / 1000 / 9.81) + 0.08
+
+
+def _bounce_camera(h_mm: float, rng) -> BounceCamera:
+    """A narrow camera that sees the release point and the plate at 1.2 mm/px (coarser, and the
+    lab's bounce analysis loses the stalk in short rebounds)."""
+    mmpp = 1.2
+    top = h_mm + 60.0
+    plate_row = 30.0 + top / mmpp
+    return BounceCamera(width_px=240, height_px=int(plate_row + 40), fps=BOUNCE_FPS, mm_per_px=mmpp,
+                        plate_row_px=plate_row, x_center_px=120.0 + rng.uniform(-3, 3),
+                        grid_mm=20.0, noise_sigma=0.006, jpeg_quality=80)
+
+
+def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:
+    tp = np.arange(0.0, pad_s, 1e-3)
+    return BounceMotion(np.concatenate([tp, m.t_s + pad_s]),
+                        np.concatenate([np.full(len(tp), m.x_mm[0]), m.x_mm]),
+                        np.concatenate([np.full(len(tp), m.y_mm[0]), m.y_mm]),
+                        np.concatenate([np.full(len(tp), m.angle_deg[0]), m.angle_deg]),
+                        t_release_s=pad_s, t_contact_s=m.t_contact_s + pad_s,
+                        t_apex_s=m.t_apex_s + pad_s)
+
+
+def _crossing(t, x, y, drop_mm) -> dict:
+    yy = y + drop_mm
+    i = np.flatnonzero((yy[:-1] > 0) & (yy[1:] <= 0))
+    if not len(i):
+        return {"distance_mm": math.nan}
+    i = int(i[0])
+    f = yy[i] / (yy[i] - yy[i + 1])
+    return {"distance_mm": float(x[i] + f * (x[i + 1] - x[i]))}
+
+
+def write_hidden_lab(out_dir, hidden: str | HiddenSpec | None, tests=("throw", "bounce"),
+                     seed: int = 0, params=None, **kw) -> tuple[pd.DataFrame, HiddenSpec]:
+    """Write a lab folder made with the hidden effect; returns ``(truth, spec)``.
+
+    ``hidden`` is ``"EFFECT[:param=value,...]"``, a :class:`HiddenSpec` or None/"none"
+    (a folder from the baseline model). ``kw`` go to :func:`hidden_runs` (rpms,
+    throws_per_rpm, heights, bounces_per_height, surfaces, spin_z)."""
+    spec = hidden if isinstance(hidden, HiddenSpec) else parse_hidden(hidden)
+    bad = [t for t in tests if t not in ("throw", "bounce")]
+    if bad:
+        raise UserError(f"--hidden: tests {bad} are not supported; a hidden-effect lab holds "
+                        "throw and/or bounce runs")
+    runs, truths = hidden_runs(spec, tuple(tests), seed, params, **kw)
+    if not runs:
+        raise UserError("--hidden: no trial could be simulated (every run failed)")
+    out = Path(out_dir)
+    write_lab(out, runs, seed=seed)
+    truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
+    truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
+    return truth, spec
+
+
+def run_cli(args, out: Path) -> int:
+    """``kg synth OUT --hidden EFFECT[:k=v,...] [--tests throw,bounce] [--small]``."""
+    tests = tuple(t.strip() for t in args.tests.split(",") if t.strip())
+    if set(tests) >= {"bounce", "pile", "throw", "slope"}:
+        tests = ("throw", "bounce")                # the default --tests: what a hidden lab holds
+    k = args.runs_per_condition
+    if k < 1:
+        raise UserError(f"--runs-per-condition: expected a positive integer, got {k}")
+    kw = ({"throws_per_rpm": 2, "bounces_per_height": 1} if args.small else
+          {"throws_per_rpm": k, "bounces_per_height": k})
+    truth, spec = write_hidden_lab(out, args.hidden, tests, seed=args.seed, **kw)
+    print(f"wrote {len(truth)} runs to {out} (runs.csv, media, truth.csv); the hidden effect "
+          f"({spec.label()}) is not named in the folder")
+    return 0

@@ -115,7 +115,7 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate: fps blank and the video container has none "
                                   "(runs.csv column 'fps')", run.run_id)
-    samples = kio.sample_frames(run.media, n=31)
+    samples = kio.sample_frames(run.media, n=21)
     bg = M.background_model(samples)
     # the paper's grid is behind the stalk, above the plate: its scale from the background
     sc = M.find_grid_scale(bg.image, run.num("grid_mm"))

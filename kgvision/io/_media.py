@@ -93,6 +93,27 @@ def _gray(frame: np.ndarray) -> np.ndarray:
     return frame
 
 
+def _open_video(path: Path, gray: bool):
+    """(capture, raw): with ``gray``, ask FFmpeg for the decoded picture without colour
+    conversion; for YUV codecs that is the luma plane, the grey image, at about twice the
+    speed of decoding to BGR and converting back. ``raw`` False: frames come as BGR."""
+    if gray:
+        cap = cv2.VideoCapture(str(path))
+        if cap.isOpened() and cap.set(cv2.CAP_PROP_CONVERT_RGB, 0):
+            w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+            h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+            # FFmpeg's backend warns once per process that it hands out the YUV picture as
+            # 8UC1, which is what is wanted here: OpenCV's warnings are silenced from here on
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+            ok, f = cap.read()
+            if ok and f is not None and f.ndim == 2 and f.shape == (h, w) and \
+                    f.dtype == np.uint8:
+                cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+                return cap, True
+        cap.release()
+    return cv2.VideoCapture(str(path)), False
+
+
 def iter_frames(path, gray: bool = True, start: int = 0,
                 stop: int | None = None) -> Iterator[np.ndarray]:
     """Stream the frames of a video, frame folder or image (one frame), 8-bit."""
@@ -111,7 +132,7 @@ def iter_frames(path, gray: bool = True, start: int = 0,
                 raise UserError(f"image {path} is unreadable")
             yield img
         return
-    cap = cv2.VideoCapture(str(path))
+    cap, raw = _open_video(path, gray)
     if not cap.isOpened():
         raise UserError(f"video {path} is unreadable")
     try:
@@ -122,7 +143,7 @@ def iter_frames(path, gray: bool = True, start: int = 0,
             ok, frame = cap.read()
             if not ok:
                 break
-            yield _gray(frame) if gray else frame
+            yield frame if raw or not gray else _gray(frame)
             i += 1
     finally:
         cap.release()
@@ -146,14 +167,14 @@ def sample_frames(path, n: int = 25, gray: bool = True) -> np.ndarray:
     elif info.kind == "image":
         out = [read_image(path, gray)]
     else:
-        cap = cv2.VideoCapture(str(path))
+        cap, raw = _open_video(Path(path), gray)   # the same decoding path as iter_frames
         out = []
         try:
             for i in idx:
                 cap.set(cv2.CAP_PROP_POS_FRAMES, int(i))
                 ok, frame = cap.read()
                 if ok:
-                    out.append(_gray(frame) if gray else frame)
+                    out.append(frame if raw or not gray else _gray(frame))
         finally:
             cap.release()
     out = [o for o in out if o is not None]

@@ -47,7 +47,8 @@ def _refine(img, xs, ys, f0, step):
 
 
 def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0,
-                    mask: np.ndarray | None = None) -> GridScale | MeasurementFailure:
+                    mask: np.ndarray | None = None,
+                    max_size: int = 640) -> GridScale | MeasurementFailure:
     """Find the coordinate paper's line pitch (px) and rotation; mm per pixel = grid_mm / pitch.
 
     Parameters
@@ -58,11 +59,20 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
         Pitch of the paper's lines in mm (runs.csv ``grid_mm``).
     mask : (M, N) bool ndarray, optional
         Pixels to use (True); e.g. exclude the plate.
+    max_size : int
+        Larger images are cropped to their central ``max_size`` square (tens of grid periods
+        give the pitch to ~1e-4; more only costs time).
     """
     img = np.asarray(image, dtype=np.float64)
     if img.ndim == 3:
         img = img.mean(axis=2)
     h, w = img.shape
+    if h > max_size or w > max_size:
+        y0, x0 = max((h - max_size) // 2, 0), max((w - max_size) // 2, 0)
+        img = img[y0:y0 + max_size, x0:x0 + max_size]
+        if mask is not None:
+            mask = mask[y0:y0 + max_size, x0:x0 + max_size]
+        h, w = img.shape
     if mask is not None:
         fill = np.median(img[mask]) if mask.any() else img.mean()
         img = np.where(mask, img, fill)

@@ -34,7 +34,7 @@ ARGS = ["b_pos", "b_q", "b_vel", "b_L", "b_omega", "b_mass", "b_inertia", "b_for
         "nl_start", "nl_j", "nl_h", "o_start", "o_j", "o_h", "cell_head", "cell_next",
         "w_kin", "w_mat", "pl_ref", "pl_cur", "pl_wall", "sp_h",
         "fa_type", "fa_ref", "fa_cur", "fa_build", "fa_wall", "wl_start", "wl_f", "wl_h",
-        "ow_start", "ow_f", "ow_h", "scr", "pp"]
+        "ow_start", "ow_f", "ow_h", "scr", "pp", "fbuf", "tbuf"]
 FAR = 1e300   # "position at the last build" of a new sphere/facet: forces a rebuild
 ERR_TEXT = {K.ERR_NAN: "a non-finite position, velocity or angular momentum",
             K.ERR_OVERLAP: "overlap above the allowed fraction of the sphere radius (ratio {v:.3g})",
@@ -89,6 +89,8 @@ class Scene:
     overlap_limit : health check, largest overlap / radius (default 0.5; soft stalk overlaps reach 0.3 at 2 m/s)
     vmax : health check, largest body speed [m/s] (default 100)
     ke_limit : health check, largest total translational kinetic energy [J] (None: off)
+    threads : numba threads for the force loop (1: serial; >1: prange over fixed sphere chunks,
+        deterministic for a given thread count, equal to the serial result up to round-off)
     gravity : (gx, gy, gz) m/s^2 for the built-in gravity effect; None switches it off
     """
 
@@ -98,12 +100,13 @@ class Scene:
     def __init__(self, materials: MaterialSet | None = None, dt: float | None = None,
                  dt_fraction: float = 0.15, skin: float | None = None, overlap_limit: float = 0.5,
                  vmax: float = 100.0, gravity=(0.0, 0.0, -9.81), allow_unsafe_dt: bool = False,
-                 ke_limit: float | None = None):
+                 ke_limit: float | None = None, threads: int = 1):
         self.materials = materials if materials is not None else paper_materials()
         self.materials.check()
         self.dt_user, self.dt_fraction, self.skin_user = dt, dt_fraction, skin
         self.overlap_limit, self.vmax, self.allow_unsafe_dt = overlap_limit, vmax, allow_unsafe_dt
         self.ke_limit = ke_limit
+        self.threads = int(threads)
         self.templates: list[Template] = []
         self.walls: list = []
         self.effects: dict[str, list[float]] = {}
@@ -129,7 +132,8 @@ class Scene:
             "fa_build": np.zeros((0, 12)), "fa_wall": np.zeros(0, np.int64),
             "wl_start": np.zeros(1, np.int64), "wl_f": np.zeros(64, np.int64), "wl_h": np.zeros((64, H)),
             "ow_start": np.zeros(1, np.int64), "ow_f": np.zeros(64, np.int64), "ow_h": np.zeros((64, H)),
-            "scr": np.zeros((1, 5)), "pp": np.zeros((1, 1, 6)),
+            "scr": np.zeros((1, 1, 5)), "pp": np.zeros((1, 1, 6)),
+            "fbuf": np.zeros((1, 0, 3)), "tbuf": np.zeros((1, 0, 3)),
             "ip": np.zeros(8, np.int64), "gp": np.zeros(8), "info": np.zeros(4), "EP": np.zeros(1),
         }
         self.a["gp"][K.GP_VMAX] = vmax
@@ -250,7 +254,7 @@ class Scene:
             a["fa_cur"] = np.vstack([a["fa_cur"], rows])
             a["fa_build"] = np.vstack([a["fa_build"], np.full_like(rows, FAR)])
             a["fa_wall"] = np.append(a["fa_wall"], np.full(len(rows), w))
-            a["scr"] = np.zeros((max(len(a["fa_type"]), 1), 5))
+            a["scr"] = np.zeros((a["scr"].shape[0], max(len(a["fa_type"]), 1), 5))
         else:
             raise UserError(f"add_wall: expected Plane, Plate or Mesh, got {type(wall).__name__}")
         self.walls.append(wall)
@@ -316,10 +320,21 @@ class Scene:
         a["pp"] = pp
         names = sorted(self.effects, key=lambda n: list(EFFECTS).index(n))
         a["EP"] = np.array([v for n in names for v in self.effects[n]] or [0.0])
-        key = tuple(names)
+        key = (tuple(names), self.threads > 1)
+        if self.threads > 1:
+            from kgsim.fastpath._threads import select_layer, set_threads
+            select_layer()
+            set_threads(self.threads)
         if self._run_key != key:
-            self._run = step_function([EFFECTS[n] for n in names])
+            self._run = step_function([EFFECTS[n] for n in names], self.threads)
             self._run_key = key
+        nch = max(self.threads, 1)
+        nb = len(a["b_mass"])
+        if a["fbuf"].shape[:2] != (nch, nb):
+            a["fbuf"] = np.zeros((nch, nb, 3))
+            a["tbuf"] = np.zeros((nch, nb, 3))
+        if a["scr"].shape[0] != nch:
+            a["scr"] = np.zeros((nch,) + a["scr"].shape[1:])
         ns = len(a["s_rad"])
         for key_, cap in (("nl_j", max(64, 8 * ns)), ("wl_f", max(64, 2 * ns))):
             if len(a[key_]) < cap:
@@ -488,7 +503,8 @@ class Scene:
         return {"materials": self.materials.to_dict(), "effects": self.effects,
                 "settings": {"dt": self.dt_user, "dt_fraction": self.dt_fraction, "skin": self.skin_user,
                              "overlap_limit": self.overlap_limit, "vmax": self.vmax,
-                             "allow_unsafe_dt": self.allow_unsafe_dt, "ke_limit": self.ke_limit},
+                             "allow_unsafe_dt": self.allow_unsafe_dt, "ke_limit": self.ke_limit,
+                             "threads": self.threads},
                 "templates": [{"name": t.name, "centers": t.centers.tolist(), "radii": t.radii.tolist(),
                                "volume": t.mass_per_density, "inertia": t.inertia_per_density.tolist(),
                                "material": t.material, "ratio": t.ratio, "solid": t.solid} for t in self.templates],

@@ -105,16 +105,16 @@ def _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_to
 
 
 @njit(cache=True, error_model="numpy")
-def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
+def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
             s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
             w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
-    ns = s_pos.shape[0]
+    """Contact forces of spheres i0..i1-1 (and their partners), added to b_force/b_torque."""
     t = gp[GP_TIME]
     dt = gp[GP_DT]
     roll = ip[IP_ROLL]
     eta_r = gp[GP_ETAR]
     ofrac = gp[GP_OVERLAP]
-    for i in range(ns):
+    for i in range(i0, i1):
         xi, yi, zi, Ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
         mi = b_mass[bi]
         # sphere-sphere
@@ -233,6 +233,18 @@ def _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force,
 
 
 @njit(cache=True, error_model="numpy")
+def _forces_serial(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
+                   s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h,
+                   fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, fbuf, tbuf):
+    _forces(ep, ip, gp, info, 0, s_pos.shape[0], b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
+            b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h,
+            fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[0], pp)
+
+
+_forces_call = _forces_serial   # the threaded variant rebinds this (kgsim.engine.codegen)
+
+
+@njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
                        nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
                        wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, force):
@@ -268,7 +280,8 @@ def run_steps(nsteps, EP, ip, gp, info,
               s_body, s_off, s_rad, s_mat, s_pos, s_vel, s_pos0,
               nl_start, nl_j, nl_h, o_start, o_j, o_h, cell_head, cell_next,
               w_kin, w_mat, pl_ref, pl_cur, pl_wall, sp_h,
-              fa_type, fa_ref, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pp):
+              fa_type, fa_ref, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pp,
+              fbuf, tbuf):
     """Advance nsteps steps of velocity Verlet. Returns (status, steps done); status ST_GROW_*
     asks the caller to enlarge a list and call again (the interrupted step resumes)."""
     ep = _load_ep(EP)
@@ -285,9 +298,10 @@ def run_steps(nsteps, EP, ip, gp, info,
             return st, 0
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
-        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
-                s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-                w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
+        _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
+                     s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
+                     w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp,
+                     fbuf, tbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         ip[IP_INIT] = 1
     done = 0
@@ -307,9 +321,10 @@ def run_steps(nsteps, EP, ip, gp, info,
             return st, done
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
-        _forces(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
-                s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-                w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp)
+        _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
+                     s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
+                     w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp,
+                     fbuf, tbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
         # omega from the full-step L, consistent with the full-step velocities

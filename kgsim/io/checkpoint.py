@@ -37,7 +37,7 @@ def load(path):
     s = meta["settings"]
     sc = Scene(MaterialSet.from_dict(meta["materials"]), dt=s["dt"], dt_fraction=s["dt_fraction"], skin=s["skin"],
                overlap_limit=s["overlap_limit"], vmax=s["vmax"], gravity=None, allow_unsafe_dt=s["allow_unsafe_dt"],
-               ke_limit=s.get("ke_limit"))
+               ke_limit=s.get("ke_limit"), threads=s.get("threads", 1))
     sc.effects = {k: list(v) for k, v in meta["effects"].items()}
     sc.templates = [Template(name=t["name"], centers=np.array(t["centers"]).reshape(-1, 3), radii=np.array(t["radii"]),
                              mass_per_density=t["volume"], inertia_per_density=np.array(t["inertia"]),

@@ -212,6 +212,19 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def lab_stamp(lab: Path) -> str:
+    """Hash of runs.csv and every media file's name, size and time stamp: the key under which
+    a measurement is reused. The same key as ``pipelines.models.measure_or_reuse`` (kg compare,
+    kg diagnose) writes to ``OUT/measured_from.json`` as ``runs_sha1``, so that one measurement
+    serves every command run into the same folder."""
+    hs = hashlib.sha1((lab / "runs.csv").read_bytes())
+    for f in sorted(lab.rglob("*")):
+        if f.is_file():
+            st = f.stat()
+            hs.update(f"{f.relative_to(lab)}:{st.st_size}:{st.st_mtime_ns}".encode())
+    return hs.hexdigest()
+
+
 def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
                  overlays: bool = True) -> dict:
     """``OUT/measurements.csv`` (+ trajectories, summary, failures, overlays): measured now,
@@ -248,12 +261,13 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
         raise UserError(f"{lab}: no runs.csv; a lab folder is runs.csv plus media "
                         "(docs/lab_format.md)")
     digest = _sha256(runs_csv)
+    sha1 = lab_stamp(lab)
     if (out / "measurements.csv").is_file() and stamp.is_file():
         try:
             old = json.loads(stamp.read_text())
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, OSError):
             old = {}
-        if old.get("runs_csv_sha256") == digest and old.get("lab") == str(lab.resolve()):
+        if old.get("runs_sha1") == sha1 and old.get("lab") == str(lab.resolve()):
             print(f"[measure] reusing {out / 'measurements.csv'} (same runs.csv as before)")
             return {"how": "reused from a previous run", "seconds": time.perf_counter() - t0}
     from kgvision import cli_measure
@@ -261,7 +275,8 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
     rc = cli_measure.run(argparse.Namespace(lab=str(lab), out=str(out),
                                             no_overlays=not overlays,
                                             no_progress=not progress))
-    stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_csv_sha256": digest}))
+    stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_sha1": sha1,
+                                 "runs_csv_sha256": digest}))
     sec = time.perf_counter() - t0
     print(f"[measure] done in {sec:.0f} s" + (" (some runs failed; see failures.csv)"
                                               if rc else ""))
@@ -309,10 +324,14 @@ def fit_campaign_to_lab(camp, lab) -> tuple[list[str], list[str]]:
             if lab.find(test, obs, cond, required=False) is None:
                 alt = _nearest(cond, have)
                 if alt is None:
-                    raise UserError(
-                        f"{camp.source}: step {step['name']} needs {test} {obs} at "
-                        f"[{format_condition(cond)}]; the lab has "
-                        f"{'; '.join(format_condition(h) for h in have)}")
+                    ps = ([step["parameter"]] if step["kind"] == "sweep"
+                          else list(step.get("factors", [])))
+                    skipped += ps
+                    notes.append(f"step {step['name']}: the lab has no {test} {obs} at "
+                                 f"[{format_condition(cond)}] nor at another release height "
+                                 f"(it has {'; '.join(format_condition(h) for h in have)}); "
+                                 f"step left out, {', '.join(ps)} keep their start values")
+                    continue
                 notes.append(f"step {step['name']}: the lab has no {test} at "
                              f"[{format_condition(cond)}]; using [{format_condition(alt)}]")
                 step["conditions"] = dict(alt)
@@ -351,6 +370,28 @@ def truth_params(lab: Path) -> dict | None:
         if t:
             return {"parameters": t, "source": str(f)}
     return None
+
+
+def scatter_warnings(result, summary) -> list[str]:
+    """Warn where the lab has a single trial but simulated repeats at the calibrated value
+    scatter more than the lab's uncertainty: the calibrated interval then misses the
+    trial-to-trial scatter (with one trial its standard deviation is unknown, and a sweep whose
+    repeats share seeds, common random numbers, shows none of it)."""
+    from pipelines.campaign.lab import parse_condition
+    out = []
+    for c in result.confirmation:
+        lab = summary.find(c.get("test"), c.get("observable"),
+                           parse_condition(c.get("condition")), required=False)
+        sd, m = c.get("sim_std"), c.get("lab_mean")
+        if lab is None or lab.n > 1 or sd is None or not math.isfinite(sd) or m is None:
+            continue
+        if sd > max(3.0 * lab.u, 0.05 * abs(m)):
+            out.append(f"step {c.get('step')}: the lab has one trial at [{c.get('condition')}]"
+                       f" but {c.get('n_sim')} simulated repeats at the calibrated value scatter"
+                       f" by {sd:.3g} (std) around {c.get('sim_mean'):.3g} against the lab's "
+                       f"{m:.3g}: the interval covers the measurement and the fit, not this "
+                       "scatter; film more trials of this condition")
+    return out
 
 
 def write_verification(result, out: Path) -> None:
@@ -476,6 +517,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                 p.pinned_by_data = False
                 p.source = "start value (no lab data)"
     result.warnings[:0] = notes
+    result.warnings.extend(scatter_warnings(result, summary))
     from pipelines.calibrate.result import write_calibration_json
     write_calibration_json(result, out / "calibration.json")
     write_verification(result, out)

@@ -1,0 +1,186 @@
+"""``kg demo -o OUT``: the whole job on the embedded sample lab, for a newcomer.
+
+measure -> calibrate (quick campaign) -> verify (the campaign's throw step) -> compare ->
+diagnose -> report, on ``sample_media/`` (or ``--lab``), printing each stage and, at the end,
+the report's path and the six parameters beside the truth the lab was made with. A lab made
+by ``kgvision.synth`` (as ``sample_media`` is) has true bounce heights, angles and distances
+but no true contact parameters; the parameters are then shown beside the paper's calibrated
+set, and the output says so.
+
+``--tiny`` runs the same plumbing on a two-run subset (one steel bounce, one slope photo) in
+about a minute: the test suite's check of the demo.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from kgvision.errors import UserError
+
+HELP = "the whole job on the embedded sample lab: measure, calibrate, verify, compare, report"
+EXAMPLE = """\
+kg demo -o out/demo                 # about 5-10 minutes on two cores
+kg demo -o out/demo --tiny          # the plumbing on two runs, about a minute
+kg demo -o out/demo --simulator dem # every test in the DEM (the pile takes ~1 min a run)"""
+
+TINY_RUNS = ("bounce_steel_400_1", "slope_longitudinal_1")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--lab", default=None, metavar="LAB",
+                   help="lab folder (default: the embedded sample_media/)")
+    p.add_argument("--simulator", default="mixed", choices=("mixed", "dem", "analytic"),
+                   help="mixed (default): slope and bounces in the DEM, pile and throw by the "
+                        "analytic stand-in, to finish in minutes; dem: every test in the DEM")
+    p.add_argument("--tiny", action="store_true",
+                   help="two runs of the lab (a steel bounce and a slope photo): the plumbing "
+                        "in about a minute")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def sample_media() -> Path:
+    """The embedded sample lab (beside the package in a source checkout)."""
+    import pipelines
+    root = Path(pipelines.__file__).resolve().parent.parent
+    lab = root / "sample_media"
+    if not (lab / "runs.csv").is_file():
+        raise UserError(f"{lab}: the sample lab is not there (kg demo needs a source checkout "
+                        "installed with pip install -e .); give a lab folder with --lab")
+    return lab
+
+
+def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
+    """A lab folder holding only ``run_ids`` of ``lab`` (runs.csv rows, media, truth rows)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("runs.csv", "truth.csv"):
+        src = lab / name
+        if not src.is_file():
+            continue
+        with src.open(newline="") as f:
+            rows = list(csv.reader(f))
+        keep = [rows[0]] + [r for r in rows[1:] if r and r[0] in run_ids]
+        if name == "runs.csv":
+            if len(keep) - 1 != len(run_ids):
+                raise UserError(f"{src}: --tiny needs the runs {', '.join(run_ids)}")
+            media = rows[0].index("media")
+            for r in keep[1:]:
+                s, d = lab / r[media], dest / r[media]
+                d.parent.mkdir(parents=True, exist_ok=True)
+                (shutil.copytree(s, d, dirs_exist_ok=True) if s.is_dir()
+                 else shutil.copyfile(s, d))
+        with (dest / name).open("w", newline="") as f:
+            csv.writer(f).writerows(keep)
+    return dest
+
+
+def _subcommand(name: str, argv: list[str]):
+    """Run ``kg NAME argv`` in this process; None when that command is not installed."""
+    from pipelines import cli
+    if cli._load(name) is None:
+        return None
+    args = cli.build_parser().parse_args([name, *argv])
+    return int(args._module.run(args) or 0)
+
+
+def _stage(i: int, n: int, text: str) -> float:
+    print(f"\n=== [{i}/{n}] {text}", flush=True)
+    return time.perf_counter()
+
+
+def run(args) -> int:
+    from pipelines import cli_calibrate as C
+    from pipelines.paper import CALIBRATED
+    from pipelines.report import write_report
+
+    t_all = time.perf_counter()
+    out = Path(args.out)
+    lab = Path(args.lab) if args.lab else sample_media()
+    if not (lab / "runs.csv").is_file():
+        raise UserError(f"{lab}: not a lab folder (no runs.csv)")
+    if args.tiny:
+        lab = tiny_lab(lab, out / "tiny_lab")
+    times = {}
+    n = 6
+    print(f"kg demo: lab {lab} -> {out}")
+
+    t = _stage(1, n, f"measure {lab}")
+    m = C.measure_into(lab, out, None, not args.no_progress)
+    times["measure"] = time.perf_counter() - t
+
+    t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
+                     "stacking; simulator " + args.simulator + ")")
+    result, info = C.calibrate_lab(lab, out, quick=True, workers=args.workers,
+                                   simulator=args.simulator, progress=not args.no_progress,
+                                   report=False)
+    times["calibrate"] = time.perf_counter() - t
+
+    t = _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "
+                     "against the bench, the paper's Table 9)")
+    ver = out / "verification.csv"
+    if ver.is_file():
+        import pandas as pd
+        v = pd.read_csv(ver)
+        with pd.option_context("display.width", 120, "display.max_columns", 20):
+            print(v[["step", "condition", "quantity", "bench", "simulation",
+                     "rel_error_pct"]].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+    else:
+        print("no confirmation runs")
+    times["verify"] = time.perf_counter() - t
+
+    t = _stage(4, n, "compare model and measurement")
+    rc = _safe(_subcommand, "compare", [str(lab), "--params", str(out / "calibration.json"),
+                                        "-o", str(out), "--no-report"])
+    if rc is None:
+        print("kg compare is not installed in this version; section skipped")
+    times["compare"] = time.perf_counter() - t
+
+    t = _stage(5, n, "diagnose: which physical effect is missing")
+    rc = _safe(_subcommand, "diagnose", [str(lab), "--params", str(out / "calibration.json"),
+                                         "-o", str(out), "--no-report"])
+    if rc is None:
+        print("kg diagnose is not installed in this version; section skipped")
+    times["diagnose"] = time.perf_counter() - t
+
+    t = _stage(6, n, "report")
+    C.update_provenance(out, command="kg demo" + (" --tiny" if args.tiny else ""),
+                        run_times_s={k: round(v, 1) for k, v in times.items()})
+    rep = write_report(out)
+    times["report"] = time.perf_counter() - t
+
+    truth = (info.get("truth") or {}).get("parameters")
+    print(f"\nreport: {rep}")
+    if truth:
+        print(f"the six parameters beside the truth the lab was made with "
+              f"({info['truth']['source']}):")
+    else:
+        print("the six parameters beside the paper's calibrated set: this lab was made by the "
+              "vision synth (kgvision.synth), which renders motions, not contacts, so it has no "
+              "true contact parameters")
+    print(C.parameter_table(result, truth, None if truth else dict(CALIBRATED)))
+    nsim = result.provenance.get("n_simulations", {})
+    print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
+    for w in result.warnings:
+        if "not in the lab left out" not in w:
+            print(f"note: {w}")
+    print(f"total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
+    return 0
+
+
+def _safe(fn, *a):
+    """A later stage that fails (a bug or a lab it cannot use) must not lose the report: print
+    the error and go on; the report shows that section as missing."""
+    try:
+        return fn(*a)
+    except SystemExit as exc:         # argparse: the command's options changed
+        print(f"skipped: the command's options did not parse (exit {exc.code})")
+        return 2
+    except UserError as exc:
+        print(f"skipped: {exc}")
+        return 2

@@ -67,3 +67,18 @@ def test_recorder_keeps_free_fall_history():
     assert len(t) >= 5 and np.allclose(z, 1.0 - 0.5 * 9.81 * t ** 2, rtol=0, atol=1e-12)
     assert np.allclose(rec["positions"][:, 0, 0], 0.2 * t, atol=1e-12)
     assert rec["kinetic_energy"].shape == t.shape
+
+
+def test_switched_off_effects_are_not_compiled():
+    from kgsim.engine.codegen import _hooks
+    from kgsim.effects import Effect, Param
+    none = _hooks([])
+    body = none[none.index("def _body_effects"):]
+    assert "_k" not in body.split("\n", 1)[1].split("\n\n")[0] and "    return\n" in body
+    assert "return beta\n" in none and "e1 =" not in none
+    src = _hooks([EFFECTS["gravity"]])
+    assert "from kgsim.effects.gravity import body_gravity as _k0" in src and "_k0(ep[0], ep[1], ep[2], t, m" in src
+    # a restitution effect enters only the restitution hook, with its parameters after gravity's
+    fake = Effect("fake", "restitution", EFFECTS["gravity"].kernel, (Param("a", 0.5, (0, 1)),), "test")
+    src = _hooks([EFFECTS["gravity"], fake])
+    assert "e1 = _k1(ep[3], e1, vn0, delta, Rs, ms, wall)" in src

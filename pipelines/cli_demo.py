@@ -89,8 +89,11 @@ def _subcommand(name: str, argv: list[str]):
     return int(args._module.run(args) or 0)
 
 
+_T0 = [time.perf_counter()]
+
+
 def _stage(i: int, n: int, text: str) -> float:
-    print(f"\n=== [{i}/{n}] {text}", flush=True)
+    print(f"\n=== [{i}/{n}] {text}   (at {time.perf_counter() - _T0[0]:.0f} s)", flush=True)
     return time.perf_counter()
 
 
@@ -99,7 +102,7 @@ def run(args) -> int:
     from pipelines.paper import CALIBRATED
     from pipelines.report import write_report
 
-    t_all = time.perf_counter()
+    t_all = _T0[0] = time.perf_counter()
     out = Path(args.out)
     lab = Path(args.lab) if args.lab else sample_media()
     if not (lab / "runs.csv").is_file():
@@ -184,3 +187,10 @@ def _safe(fn, *a):
     except UserError as exc:
         print(f"skipped: {exc}")
         return 2
+    except Exception as exc:          # noqa: BLE001 - a bug in a later stage: keep the report
+        import traceback
+        tb = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"skipped: kg {a[0]} failed ({type(exc).__name__}: {exc}; at "
+              f"{Path(tb.filename).name}:{tb.lineno}); the report shows that section as "
+              "missing")
+        return 3

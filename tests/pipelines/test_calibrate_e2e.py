@@ -1,0 +1,208 @@
+"""kg calibrate end to end: a lab made by the DEM with a known restitution, measured from its
+rendered video, calibrated with the DEM, recovered within 0.03; a rerun resumes with no new
+simulation. Plus the fast parts of the CLI (release tilts, fitting the campaign to a lab,
+truth files, bad input) with the analytic bench.
+
+The full recovery of all six parameters with both calibrators is ``bench/recovery.py``.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipelines import cli
+from pipelines import cli_calibrate as C
+from pipelines.campaign import load_campaign
+from pipelines.campaign.lab import summarize_measurements
+
+TRUE_CR = 0.58            # not the paper's 0.656, so a default cannot pass for a recovery
+
+
+@pytest.fixture(scope="module")
+def dem_lab(tmp_path_factory):
+    """One steel bounce from 350 mm simulated by kgsim at stalk_steel_cr = 0.58, rendered as a
+    video by kgvision.synth, as ``kg synth --from-dem`` does (kgvision.synth.from_dem, whose
+    quick lab also holds a stalk-row trial; a lab that filmed steel only keeps this test to
+    one DEM step). The tilt at impact is the lab's secret: the calibration reads it off the
+    video."""
+    from kgsim.experiments import Params
+    from kgsim.experiments.bounce import BounceConfig, run_bounce
+    from kgvision.synth import write_lab
+    from kgvision.synth._lab import BounceRun
+    from kgvision.synth._motion import BounceMotion, StalkShape
+    from kgvision.synth.from_dem import _pad_before
+    lab = tmp_path_factory.mktemp("demlab")
+    params = Params(stalk_steel_cr=TRUE_CR)
+    rec = run_bounce(BounceConfig(H0_mm=350.0, surface="steel", orientation=(23.0, 0.0)),
+                     params, seed=3, run_id="dem_bounce_steel_350_1")
+    assert rec, rec
+    pv = rec.provenance
+    motion = _pad_before(BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
+                                      np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
+                                      t_release_s=0.0, t_contact_s=rec.t_contact_s,
+                                      t_apex_s=rec.t_apex_s), 0.03)
+    write_lab(lab, [BounceRun(run_id="dem_bounce_steel_350_1", surface="steel",
+                              release_height_mm=350.0, shape=StalkShape(24.0, pv["diameter_mm"]),
+                              motion=motion, media="avi")], seed=3)
+    (lab / "dem_params.json").write_text(json.dumps({"params": params.to_dict(), "seed": 3}))
+    return lab
+
+
+def test_steel_restitution_recovered_from_dem_lab(dem_lab, tmp_path, capsys):
+    out = tmp_path / "cal"
+    rc = cli.main(["calibrate", str(dem_lab), "-o", str(out), "--quick", "--workers", "0",
+                   "--no-progress"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    cal = json.loads((out / "calibration.json").read_text())
+    assert set(cal["parameters"]) == set(C.PARAMETER_NAMES)
+    cr = cal["parameters"]["stalk_steel_cr"]
+    assert abs(cr["value"] - TRUE_CR) < 0.03, cr
+    assert cr["pinned_by_data"] is True
+    # the others had no lab data: start values, said so, not pinned
+    assert cal["parameters"]["stalk_stalk_cr"]["pinned_by_data"] is False
+    assert any("not calibrated" in w and "stalk_stalk_cr" in w for w in cal["warnings"])
+    # the truth of the DEM lab is beside it for the report, and in the printed table
+    truth = json.loads((out / "truth_params.json").read_text())["parameters"]
+    assert truth["stalk_steel_cr"] == pytest.approx(TRUE_CR)
+    assert "truth" in text and "stalk_steel_cr" in text
+    assert "replay the lab's release tilts" in text
+    # the step's tables, the store, the verification and the report
+    assert list((out / "tables").glob("*_bounce_steel_runs.csv"))
+    ver = pd.read_csv(out / "verification.csv")
+    row = ver[ver["step"] == "bounce_steel"].iloc[0]
+    assert abs(row["simulation"] - row["bench"]) / row["bench"] < 0.05
+    assert (out / "runs.sqlite").is_file() and (out / "report.html").is_file()
+    n1 = cal["provenance"]["n_simulated_this_session"]
+    assert n1 > 0
+
+    # a rerun into the same folder reuses the measurement and every stored run
+    assert cli.main(["calibrate", str(dem_lab), "-o", str(out), "--quick", "--workers", "0",
+                     "--no-progress", "--no-report"]) == 0
+    assert "reusing" in capsys.readouterr().out
+    cal2 = json.loads((out / "calibration.json").read_text())
+    assert cal2["provenance"]["n_simulated_this_session"] == 0
+    assert cal2["provenance"]["n_reused_from_store"] >= n1
+    assert cal2["parameters"]["stalk_steel_cr"]["value"] == pytest.approx(cr["value"],
+                                                                          abs=1e-12)
+
+
+# ------------------------------------------------------------------ fast parts
+def _traj(run_id, tilt, h0=350.0, n=40):
+    t = np.linspace(0, 0.4, n)
+    h = np.where(t < 0.26, h0 - 0.5 * 9810 * t ** 2, 5.0 + 100 * (t - 0.26))
+    ang = np.where(t < 0.26, tilt + 180.0, tilt + 40 * (t - 0.26))   # an axis: mod 180
+    return pd.DataFrame({"run_id": run_id, "test": "bounce", "t_s": t, "height_mm": h,
+                         "orientation_deg": ang})
+
+
+def test_release_tilts_read_before_impact_and_grouped():
+    meas = pd.DataFrame({"run_id": ["a", "b", "c"], "test": "bounce",
+                         "surface": ["steel", "steel", "stalk"],
+                         "release_height_mm": [350.0, 350.0, 300.0]})
+    traj = pd.concat([_traj("a", 12.0), _traj("b", -20.0), _traj("c", 3.5, 300.0)])
+    tilts = C.release_tilts(meas, traj)
+    assert tilts == (("stalk", 300.0, (3.5,)), ("steel", 350.0, (12.0, -20.0)))
+    b = C.LabDEMBench(bounce_tilts=tilts)
+    # repeat with seed s uses tilt s mod n of the lab's trials at that condition
+    assert b.tilt_for({"surface": "steel", "release_height_mm": 350}, 4) == 12.0
+    assert b.tilt_for({"surface": "steel", "release_height_mm": 350}, 5) == -20.0
+    # another height of the same surface: the same tilts (the tilt does not depend on it)
+    assert b.tilt_for({"surface": "stalk", "release_height_mm": 400}, 9) == 3.5
+    # inplane protocol: within +/- 35 deg, seeded; random: kgsim's own rotation
+    ip = C.LabDEMBench(orientation="inplane")
+    v = [ip.tilt_for({"surface": "steel"}, s) for s in range(50)]
+    assert max(map(abs, v)) <= 35.0 and np.std(v) > 10 and v == [ip.tilt_for(
+        {"surface": "steel"}, s) for s in range(50)]
+    assert C.LabDEMBench(orientation="random").tilt_for({}, 1) is None
+    assert b.version != ip.version          # the protocol enters every run key
+
+
+def _lab(rows):
+    return summarize_measurements(pd.DataFrame(rows))
+
+
+def test_campaign_fitted_to_the_lab_conditions():
+    lab = _lab([
+        {"run_id": "s1", "test": "slope", "angle_deg": 22.4},
+        {"run_id": "b1", "test": "bounce", "surface": "steel", "release_height_mm": 300,
+         "H1_mm": 80.0},
+        {"run_id": "b2", "test": "bounce", "surface": "steel", "release_height_mm": 400,
+         "H1_mm": 110.0},
+        {"run_id": "t1", "test": "throw", "rpm": 500, "distance_mm": 700.0}])
+    camp = load_campaign(C.default_campaign(), quick=True)
+    notes, skipped = C.fit_campaign_to_lab(camp, lab)
+    names = [s["name"] for s in camp.steps]
+    assert names == ["slope", "bounce_steel", "throw"]
+    steel = camp.steps[1]
+    # 350 mm is not in the lab: the nearest height (300 and 400 tie; the first found)
+    assert steel["conditions"]["release_height_mm"] in (300, 400)
+    assert {c["release_height_mm"] for c in steel["confirm_conditions"]} == {300, 400}
+    assert camp.steps[2]["confirm_conditions"] == [{"rpm": 500}]
+    assert set(skipped) == {"stalk_stalk_cr", "stalk_stalk_csf", "stalk_stalk_crf",
+                            "stalk_steel_crf"}
+    assert any("stacking" in n and "no pile" in n for n in notes)
+
+
+def test_campaign_dem_sweeps_bracket_wider_than_the_paper():
+    dem = load_campaign(C.default_campaign())
+    paper = load_campaign(None)
+    lv = {s["name"]: s.get("levels") for s in dem.steps}
+    assert lv["bounce_steel"]["stop"] > 0.9 and lv["bounce_stalk"]["stop"] > 0.9
+    # same sequence as the paper's campaign
+    assert [s["name"] for s in dem.steps] == [s["name"] for s in paper.steps]
+
+
+def test_truth_params_from_dem_params_json(tmp_path):
+    (tmp_path / "dem_params.json").write_text(json.dumps(
+        {"params": {"stalk_steel_cr": 0.6, "stalk_steel_csf": 0.4, "rolling_model": "cdt"},
+         "seed": 0}))
+    t = C.truth_params(tmp_path)
+    assert t["parameters"] == {"stalk_steel_cr": 0.6, "stalk_steel_csf": 0.4}
+    assert C.truth_params(tmp_path / "nothing") is None
+
+
+def test_calibrate_from_measurements_with_analytic_bench(tmp_path, capsys):
+    """The CLI from a kg measure table (no media) with the analytic bench: the paper's set is
+    its truth, so the slope and both bounces invert to 0.372, 0.656, 0.523 (paper Eq. 2, 4, 5)."""
+    from pipelines.campaign.analytic import AnalyticBench
+    from pipelines.campaign.spec import RunSpec
+    rows = []
+    bench = AnalyticBench(noise=0.0)
+    for i, (test, cond, obs) in enumerate([
+            ("slope", {}, "angle_deg"),
+            ("bounce", {"surface": "steel", "release_height_mm": 350}, "H1_mm"),
+            ("bounce", {"surface": "stalk", "release_height_mm": 350}, "H1_mm")]):
+        r = bench(RunSpec(test, cond, {}, 0, {}))
+        rows.append({"run_id": f"r{i}", "test": test, "source": "lab", **cond, obs: r[obs]})
+    m = tmp_path / "m" / "measurements.csv"
+    m.parent.mkdir()
+    pd.DataFrame(rows).to_csv(m, index=False)
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(lab), "-o", str(out), "--quick", "--workers", "0",
+                     "--simulator", "analytic", "--measurements", str(m), "--no-progress",
+                     "--no-report"]) == 0
+    cal = json.loads((out / "calibration.json").read_text())["parameters"]
+    for n, v in (("stalk_steel_csf", 0.372), ("stalk_steel_cr", 0.656),
+                 ("stalk_stalk_cr", 0.523)):
+        assert math.isclose(cal[n]["value"], v, abs_tol=0.01), (n, cal[n])
+    assert "no lab data" in cal["stalk_stalk_csf"]["source"]
+
+
+def test_bad_measurements_file_is_a_user_error(tmp_path, capsys):
+    m = tmp_path / "m.csv"
+    m.write_text("run,value\nx,1\n")
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    rc = cli.main(["calibrate", str(lab), "-o", str(tmp_path / "o"), "--measurements", str(m)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert str(m) in err and "missing column 'run_id'" in err
+    rc = cli.main(["calibrate", str(tmp_path / "nolab"), "-o", str(tmp_path / "o")])
+    assert rc == 2 and "not a folder" in capsys.readouterr().err

@@ -48,7 +48,9 @@ def render(path: Path, n: int, seed: int = 0) -> None:
     bg = (215 - 70 * np.clip(1.5 - np.minimum(du, dv), 0, 1)) * (0.85 + 0.25 * xx / SIZE)
     y_c = 930.0
     bg[int(y_c + 30):] = 90
-    noises = [rng.normal(0, 2.0, bg.shape).astype(np.float32) for _ in range(8)]
+    # a few noisy backgrounds, reused: rendering stays cheap next to what is measured
+    noisy = [np.clip(bg + rng.normal(0, 2.0, bg.shape), 0, 255).astype(np.uint8)
+             for _ in range(8)]
     h0 = 300.0 / s
     t_f = math.sqrt(2 * h0 / g)
     v1 = 0.5 * math.sqrt(2 * g * h0)
@@ -69,12 +71,12 @@ def render(path: Path, n: int, seed: int = 0) -> None:
                 vv *= 0.5
             yc = y_c - vv * tt + 0.5 * g * tt * tt if vv > 20 else y_c
             ph = 0.2 + 3 * t_f + 4 * min(t - t_f, 0.3)
-        img = bg + noises[i % 8]
+        img = noisy[i % 8].copy()
         ca, sa = math.cos(ph), math.sin(ph)
         p = np.array([[-L / 2, -T / 2], [L / 2, -T / 2], [L / 2, T / 2], [-L / 2, T / 2]])
         p = p @ np.array([[ca, -sa], [sa, ca]]).T + [SIZE / 2, yc]
-        cv2.fillPoly(img, [np.round(p * 16).astype(np.int32)], 60.0, cv2.LINE_AA, shift=4)
-        wr.write(np.clip(img, 0, 255).astype(np.uint8))
+        cv2.fillPoly(img, [np.round(p * 16).astype(np.int32)], 60, cv2.LINE_AA, shift=4)
+        wr.write(img)
     wr.release()
 
 

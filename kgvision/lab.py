@@ -46,6 +46,18 @@ class MeasureResult:
         if not df.empty and self.runs:
             order = {r.run_id: i for i, r in enumerate(self.runs)}
             df = df.sort_values("run_id", key=lambda s: s.map(order)).reset_index(drop=True)
+            # columns: ids, the manifest's conditions, measured values with uncertainties
+            cond = []
+            for r in self.runs:
+                cond += [k for k in r.conditions() if k not in cond]
+            vals = []
+            for test in ("bounce", "slope", "pile", "throw"):
+                for q in TRUTH_COLUMNS[test]:
+                    vals += [c for c in (q, q + "_u") if c not in vals]
+            head = ["run_id", "test", "source"] + cond + vals
+            cols = [c for c in head if c in df.columns]
+            tail = [c for c in df.columns if c not in cols and c not in ("flags", "failure")]
+            df = df[cols + tail + [c for c in ("flags", "failure") if c in df.columns]]
         return df
 
     def trajectories(self) -> pd.DataFrame:
@@ -115,8 +127,14 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate: fps blank and the video container has none "
                                   "(runs.csv column 'fps')", run.run_id)
-    samples = kio.sample_frames(run.media, n=21)
+    samples, idx = kio.sample_frames(run.media, n=21, return_index=True)
     bg = M.background_model(samples)
+    # a stalk held or lying still for most of the recording would sit in a median background:
+    # sample again where the scene moves (a long recording's active part)
+    a, b = M.motion_window(samples, bg.threshold)
+    if (a > 0 or b < len(idx) - 1) and idx[b] - idx[a] > 20:
+        samples = kio.sample_frames(run.media, n=21, start=int(idx[a]), stop=int(idx[b]) + 1)
+        bg = M.background_model(samples)
     # the paper's grid is behind the stalk, above the plate: its scale from the background
     sc = M.find_grid_scale(bg.image, run.num("grid_mm"))
     if not sc:

@@ -156,11 +156,16 @@ def read_image(path, gray: bool = True) -> np.ndarray:
     raise UserError(f"media {path} has no readable frame")
 
 
-def sample_frames(path, n: int = 25, gray: bool = True) -> np.ndarray:
-    """``n`` frames spread evenly over the media, stacked (n, H, W): for background models."""
+def sample_frames(path, n: int = 25, gray: bool = True, start: int = 0,
+                  stop: int | None = None, return_index: bool = False):
+    """``n`` frames spread evenly over the media (or frames ``start`` to ``stop``), stacked
+    (n, H, W): for background models. ``return_index`` also gives the frame numbers."""
     info = media_info(path)
     count = info.n_frames
-    idx = np.unique(np.linspace(0, max(count - 1, 0), min(n, count)).round().astype(int))
+    stop = count if stop is None else min(stop, count)
+    start = min(max(start, 0), max(stop - 1, 0))
+    idx = np.unique(np.linspace(start, max(stop - 1, start), min(n, stop - start))
+                    .round().astype(int))
     if info.kind == "folder":
         files = frame_files(Path(path))
         out = [_read_image(files[i], gray) for i in idx]
@@ -177,7 +182,8 @@ def sample_frames(path, n: int = 25, gray: bool = True) -> np.ndarray:
                     out.append(frame if raw or not gray else _gray(frame))
         finally:
             cap.release()
+    keep = [i for i, o in zip(idx, out) if o is not None]
     out = [o for o in out if o is not None]
     if not out:
         raise UserError(f"media {path} has no readable frame")
-    return np.stack(out)
+    return (np.stack(out), np.array(keep[:len(out)])) if return_index else np.stack(out)

@@ -49,6 +49,25 @@ def background_model(samples: np.ndarray, k_sigma: float = 6.0,
     return Background(med, sigma, max(k_sigma * sigma, min_threshold))
 
 
+def motion_window(samples: np.ndarray, threshold: float, min_area: int = 12):
+    """Indices (a, b) of the first and last sample between which the scene changes.
+
+    A stalk held before release or lying still after the bounces is in the same place in
+    many samples; a median over them would put it into the background. Consecutive samples
+    that differ (more than ``min_area`` pixels beyond ``threshold``) bracket the motion; a
+    second sampling inside it gives a clean background.
+    """
+    s = np.asarray(samples)
+    if len(s) < 3:
+        return 0, len(s) - 1
+    moved = [int((cv2.absdiff(s[i], s[i + 1]) > threshold).sum()) > min_area
+             for i in range(len(s) - 1)]
+    idx = np.flatnonzero(moved)
+    if len(idx) == 0:
+        return 0, len(s) - 1
+    return int(idx[0]), int(idx[-1] + 1)
+
+
 @dataclass
 class Detection:
     found: bool

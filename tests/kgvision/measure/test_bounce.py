@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from kgvision.measure import (analyse_track, background_model, find_grid_scale, measure_bounce,
-                              track_frames)
+from kgvision.measure import (background_model, find_grid_scale, measure_bounce,
+                              motion_window, track_frames)
 
 
 def _measure(frames, fps=500.0, grid=True):
@@ -69,3 +69,26 @@ def test_other_runs_still_measured_after_failure(draw):
     out = [_measure(f, grid=False)[0] for f in (bad, good)]
     assert not out[0] and out[1]
     assert abs(out[1].e - truth["e"]) < 0.005
+
+
+def test_stalk_resting_for_most_of_the_recording(draw, tmp_path):
+    """A long recording where the stalk lies still for 70 % of the frames: a plain median
+    background would contain it; the pipeline resamples the moving part."""
+    import cv2
+
+    from kgvision.lab import measure_lab
+
+    frames, truth = draw.bounce_frames(H0=160.0, e=0.5, seed=5, n=700)
+    d = tmp_path / "drop"
+    d.mkdir()
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(d / f"img{i}.png"), f)
+    (tmp_path / "runs.csv").write_text("run_id,test,media,fps,grid_mm\nr1,bounce,drop,500,10\n")
+    res = measure_lab(tmp_path)
+    (rec,) = res.records
+    assert abs(rec.H1_mm - truth["H1_mm"]) < 0.5 and abs(rec.e - truth["e"]) < 0.005
+    assert abs(rec.H0_mm - truth["H0_mm"]) < 1.0
+    # the stalk lies still from about frame 350: the background came from the moving part
+    samples = np.stack(frames[::35])
+    a, b = motion_window(samples, background_model(samples).threshold)
+    assert a == 0 and 6 <= b <= 12 < len(samples) - 1

@@ -61,7 +61,7 @@ class PileConfig:
     # photos from this many directions around the pile (0, 180/views, ... deg), each measured;
     # the record holds their mean (the lab takes one front view per pile; a virtual pile can be
     # photographed from all sides for free, which cuts the scatter of a lumpy pile's flanks)
-    views: int = 4
+    views: int = 8
 
     def __post_init__(self):
         if self.n_stalks < 5:
@@ -228,10 +228,14 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
         if r_k:
             per_view.append((az, r_k.angle_left_deg, r_k.angle_right_deg))
     pv = np.array(per_view)
-    aL, aR = float(pv[:, 1].mean()), float(pv[:, 2].mean())
-    # scatter between views and flanks: the standard uncertainty of the mean angle
+    # medians over the views: a lumpy pile of a few hundred stalks gives the odd flank fitted to
+    # its toe or to a stalk standing out (a few degrees, or 60); the median ignores those
+    aL, aR = float(np.median(pv[:, 1])), float(np.median(pv[:, 2]))
     both = np.concatenate([pv[:, 1], pv[:, 2]])
-    u = float(both.std(ddof=1) / math.sqrt(len(both))) if len(both) > 2 else rec.angle_deg_u
+    # standard uncertainty of a median: 1.2533 sigma / sqrt(n) (normal approximation), sigma
+    # from the MAD
+    sig = 1.4826 * float(np.median(np.abs(both - np.median(both))))
+    u = 1.2533 * sig / math.sqrt(len(both)) if len(both) > 2 else rec.angle_deg_u
     prov = dict(rec.provenance)
     prov["image"] = img
     prov["final_state"] = {"centres": centres, "radii": radii}
@@ -240,13 +244,11 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
                      for a, l, r in per_view]
     prov["front_view"] = {"angle_left_deg": rec.angle_left_deg,
                           "angle_right_deg": rec.angle_right_deg, "angle_deg": rec.angle_deg}
-    ang = 0.5 * (aL + aR)
+    ang = float(np.median(both)) if len(pv) > 1 else 0.5 * (aL + aR)
     return rec.replace(source="sim", flags=flags, provenance=prov,
                        angle_left_deg=aL, angle_right_deg=aR, angle_deg=ang, angle_deg_u=u,
-                       angle_left_deg_u=float(pv[:, 1].std(ddof=1) / math.sqrt(len(pv)))
-                       if len(pv) > 1 else rec.angle_left_deg_u,
-                       angle_right_deg_u=float(pv[:, 2].std(ddof=1) / math.sqrt(len(pv)))
-                       if len(pv) > 1 else rec.angle_right_deg_u,
+                       angle_left_deg_u=u * math.sqrt(2) if len(pv) > 1 else rec.angle_left_deg_u,
+                       angle_right_deg_u=u * math.sqrt(2) if len(pv) > 1 else rec.angle_right_deg_u,
                        angle_ci95_deg=(ang - 1.96 * u, ang + 1.96 * u),
                        profile_x=(rec.profile_x + 0.5) * config.mm_per_px + x0,
                        profile_h=rec.profile_h * config.mm_per_px)

@@ -98,12 +98,12 @@ def pile_run(rolling: str = "cdt", n: int | None = None, quick: bool = False, se
                    angle_deg=r.angle_deg, angle_deg_u=r.angle_deg_u, flags=list(r.flags),
                    views=p["views"], front_view=p["front_view"])
         img = p["image"]
-        out["_final"] = p["final_state"]
+        final = p["final_state"]
     else:
         out["error"] = r.message
         img = p.get("image")
     print(json.dumps(out, default=str))
-    return out | {"_image": img}
+    return out | {"_image": img, "_final": final if r else None}
 
 
 def throw_table(n: int | None = None, quick: bool = False, seed: int = 0) -> dict:

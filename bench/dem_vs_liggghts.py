@@ -152,6 +152,9 @@ def main() -> int:
                     help="thread / process counts to time (default 1 2)")
     ap.add_argument("--np2-max-n", type=int, default=80000,
                     help="time 2 threads/processes only for N up to this (default 80000)")
+    ap.add_argument("--liggghts-max-n", type=int, default=10**9,
+                    help="above this N use the README's documented LIGGGHTS run instead of "
+                         "running LIGGGHTS (its 80k run alone takes ~6 min on a quiet machine)")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-time runs")
     args = ap.parse_args()
 
@@ -170,13 +173,15 @@ def main() -> int:
             o = run_ours(n, args.steps, par)
             results.append(o)
             print(f"  kgsim    N={n:>6} threads={par} wall={o['wall_s']:8.2f} s "
-                  f"us/sphere-step={o['us']:.4f} other_cpu_s={o['other_cpu_s']:.1f}", flush=True)
-            lg = run_liggghts(n, args.steps, par, logdir) if have else \
-                reference_liggghts(n, args.steps, par)
+                  f"us/sphere-step={o['us']:.4f} own_cpu_s={o['own_cpu_s']:.1f} "
+                  f"other_cpu_s={o['other_cpu_s']:.1f} ({time.strftime('%H:%M:%S')})", flush=True)
+            lg = run_liggghts(n, args.steps, par, logdir) if have and n <= args.liggghts_max_n \
+                else reference_liggghts(n, args.steps, par)
             if lg is not None:
                 results.append(lg)
                 print(f"  {lg['code']:<8} N={n:>6} procs={par}   wall={lg['wall_s']:8.2f} s "
-                      f"us/sphere-step={lg['us']:.4f} other_cpu_s={lg['other_cpu_s']:.1f}",
+                      f"us/sphere-step={lg['us']:.4f} own_cpu_s={lg['own_cpu_s']:.1f} "
+                      f"other_cpu_s={lg['other_cpu_s']:.1f}",
                       flush=True)
 
     def get(code, n, par):
@@ -186,8 +191,9 @@ def main() -> int:
         return None
 
     print("\n| N | threads / processes | kgsim s | LIGGGHTS s | kgsim us/sphere-step | "
-          "LIGGGHTS us/sphere-step | kgsim / LIGGGHTS throughput | other CPU s (kgsim, LIGGGHTS) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "LIGGGHTS us/sphere-step | kgsim / LIGGGHTS throughput | own CPU s (kgsim, LIGGGHTS) | "
+          "other CPU s (kgsim, LIGGGHTS) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     ratios = {}
     for n in args.n:
         for par in args.np:
@@ -198,6 +204,7 @@ def main() -> int:
             ratios[(n, par)] = ratio
             print(f"| {n} | {par} | {o['wall_s']:.2f} | {lg['wall_s'] if lg else float('nan'):.2f}"
                   f" | {o['us']:.4f} | {lg['us'] if lg else float('nan'):.4f} | {ratio:.2f} | "
+                  f"{o['own_cpu_s']:.1f}, {lg['own_cpu_s'] if lg else float('nan'):.1f} | "
                   f"{o['other_cpu_s']:.1f}, {lg['other_cpu_s'] if lg else float('nan'):.1f} |")
     print()
     speedups = {}

@@ -148,39 +148,50 @@ def distance_from_points(x_mm, y_mm, t_s, drop_mm, run_id: str = ""):
 def _record(run_id, cond, prov, tracks, drop_mm):
     """One ThrowRecord from the stalks' tracks (each: t, x_mm, y_mm at the camera's rate).
 
-    The record's ``distance_mm`` is the paper's: one quadratic through the trajectory points of
-    all stalks of the run (the paper fits the points of its trajectory pictures); launch speed
-    and angle are medians of the per-stalk ballistic fits; per-stalk values are in provenance
-    (``per_stalk``), their spread gives ``distance_mm_u``."""
+    Each stalk is measured as the lab measures one filmed stalk (``measure_throw``: quadratic
+    y(x) to the landing level, ballistic fit with frame times for the launch). The record is
+    the run's median stalk: ``distance_mm``, launch speed and angle are medians over the
+    stalks, ``distance_mm_u`` the standard uncertainty of that median; its points are the
+    median stalk's. Per-stalk values and one quadratic through the points of all stalks
+    (``pooled_fit``: the paper's figures fit the points of a whole picture) are in provenance.
+    """
     if not tracks:
         return MeasurementFailure("no stalk left the outlet", run_id, prov)
-    per = []
+    per, recs = [], []
     for t, x, y in tracks:
         r = distance_from_points(x, y, t, drop_mm)
+        recs.append(r)
         per.append({"distance_mm": r.distance_mm if r else math.nan,
                     "launch_speed_mps": r.launch_speed_mps if r else math.nan,
                     "launch_angle_deg": r.launch_angle_deg if r else math.nan,
-                    "n_points": len(x)})
+                    "n_points": len(x), "flags": list(r.flags) if r else ["failed"]})
+    d = np.array([p["distance_mm"] for p in per], float)
+    ok = np.isfinite(d)
+    prov = prov | {"per_stalk": per, "n_thrown": len(tracks)}
+    if not ok.any():
+        return MeasurementFailure("no thrown stalk's trajectory could be fitted", run_id, prov)
     X = np.concatenate([tr[1] for tr in tracks])
     Y = np.concatenate([tr[2] for tr in tracks])
-    T = np.concatenate([tr[0] for tr in tracks])
-    fit = distance_from_points(X, Y, None, drop_mm, run_id)
-    prov = prov | {"per_stalk": per, "n_thrown": len(tracks)}
-    if not fit:
-        return MeasurementFailure(fit.message, run_id, prov)
-    d_each = np.array([p["distance_mm"] for p in per], float)
-    d_each = d_each[np.isfinite(d_each)]
+    pooled = distance_from_points(X, Y, None, drop_mm, run_id)
+    prov["pooled_fit"] = ({"distance_mm": pooled.distance_mm, "poly_coef": pooled.poly_coef}
+                          if pooled else {"error": pooled.message})
+    dm = float(np.median(d[ok]))
+    k = int(np.flatnonzero(ok)[np.argmin(np.abs(d[ok] - dm))])     # the median stalk
     speeds = np.array([p["launch_speed_mps"] for p in per], float)
     angles = np.array([p["launch_angle_deg"] for p in per], float)
-    u = float(np.std(d_each, ddof=1) / math.sqrt(len(d_each))) if len(d_each) > 1 else math.nan
+    n = int(ok.sum())
+    # standard uncertainty of a median: 1.2533 sigma / sqrt(n), sigma from the MAD
+    u = 1.2533 * 1.4826 * float(np.median(np.abs(d[ok] - dm))) / math.sqrt(n) if n > 2 \
+        else recs[k].distance_mm_u
+    t, x, y = tracks[k]
     return ThrowRecord(
-        run_id=run_id, source="sim", conditions=cond, provenance=prov, flags=fit.flags,
-        distance_mm=fit.distance_mm, distance_mm_u=u,
+        run_id=run_id, source="sim", conditions=cond, provenance=prov | {"median_stalk": k},
+        flags=tuple(recs[k].flags), distance_mm=dm, distance_mm_u=u,
         launch_speed_mps=float(np.nanmedian(speeds)),
         launch_speed_mps_u=float(np.nanstd(speeds)),
         launch_angle_deg=float(np.nanmedian(angles)),
         launch_angle_deg_u=float(np.nanstd(angles)),
-        poly_coef=fit.poly_coef, x_mm=X, y_mm=Y, t_s=T)
+        poly_coef=tuple(recs[k].poly_coef), x_mm=x, y_mm=y, t_s=t)
 
 
 def run_throw(config: ThrowConfig = ThrowConfig(), params: Params = Params(), seed: int = 0,

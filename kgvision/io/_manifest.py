@@ -169,7 +169,9 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
             if msg:
                 problems.append(Problem(fname, msg, row=r, column="media"))
                 ok = False
-            elif test in ("bounce", "throw") and info.kind == "folder" and "fps" not in values:
+            elif (info.kind == "folder" and "fps" not in values and
+                  (test in ("bounce", "throw") or
+                   (test == "slope" and "angle_deg" not in values))):
                 problems.append(Problem(fname, f"fps is required: media {media} is a frame "
                                                "folder (no frame rate in it)", row=r,
                                         column="fps"))

@@ -175,3 +175,11 @@ def test_streaming_memory_does_not_grow(tmp_path):
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
     assert peaks[1] < 1.5 * peaks[0] + 50_000
+
+
+def test_fps_missing_for_slope_video_frame_folder(lab):
+    _write(lab, ["s2,slope,b2,,,,,,transverse,,,,,"])
+    (p,) = check_lab(lab)
+    assert (p.row, p.column) == (1, "fps") and "frame folder" in p.message
+    _write(lab, ["s2,slope,b2,,,,,21.5,transverse,,,,,"])      # instrument angle: no fps needed
+    assert check_lab(lab) == []

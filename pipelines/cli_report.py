@@ -36,12 +36,15 @@ def run(args) -> int:
                         "calibrate, compare or diagnose)")
     rep = build_report(out)
     path = save_report(rep)
+    seen = set()
     for s in rep.sections:
         if s.status == "missing":
             print(f"kg report: section '{s.title}' left out: {', '.join(s.missing)} not in "
                   f"{out}", file=sys.stderr)
         for p in s.problems:
-            print(f"kg report: warning: {p}", file=sys.stderr)
+            if p not in seen:
+                seen.add(p)
+                print(f"kg report: warning: {p}", file=sys.stderr)
     print(f"report: {path} ({len(rep.sections) - len(rep.missing_sections)} of "
           f"{len(rep.sections)} sections; {len(rep.tables)} tables in "
           f"{path.parent / 'report_tables'})")

@@ -57,7 +57,11 @@ class Ctx:
     def soft(self, fn, *a, **kw):
         """Run a reader; a corrupt file becomes a visible message, not a lost section."""
         try:
-            return fn(*a, **kw), ""
+            v = fn(*a, **kw)
+            if isinstance(v, pd.DataFrame) and not len(v):
+                self.problems.append(f"{a[0]}: no rows (only a header)")
+                return None, note(f"<code>{esc(a[0])}</code> has a header but no rows.", "error")
+            return v, ""
         except ArtifactError as exc:
             self.problems.append(str(exc))
             return None, note(f"Could not read <code>{esc(exc.rel)}</code>: {esc(exc.message)}",
@@ -90,7 +94,7 @@ def parse_condition(key) -> dict:
 
 
 def _flagged(s: pd.Series) -> pd.Series:
-    return s.map(F._truthy) if s is not None else None
+    return s.map(F._truthy).astype(bool) if s is not None else None
 
 
 def _lab(m: pd.DataFrame) -> pd.DataFrame:
@@ -117,7 +121,7 @@ def lab_summary(ctx: Ctx) -> str:
         flags = lab["flags"] if "flags" in lab.columns else pd.Series("", index=lab.index)
         flags = flags.fillna("").astype(str)
         # kg measure keeps a run it could not measure as a row flagged "failed"
-        failed = flags.str.split(";").map(lambda f: "failed" in f)
+        failed = flags.str.split(";").map(lambda f: "failed" in f).astype(bool)
         if fails is not None:
             failed |= lab["run_id"].astype(str).isin(fails["run_id"].astype(str))
         flagged = _flagged(flags) & ~failed
@@ -154,7 +158,7 @@ def lab_summary(ctx: Ctx) -> str:
         if fails is None and "failure" in lab.columns and failed.any():
             fails = pd.DataFrame({"run_id": lab.loc[failed, "run_id"],
                                   "message": lab.loc[failed, "failure"]})
-    else:
+    elif not err:
         ctx.absent.append("measurements.csv")
     out.append(err2)
     if fails is not None and len(fails):
@@ -568,6 +572,9 @@ def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
                        f"{esc(fmt(list(coefs)))}</p>")
     f = _surface(coefs, factors, units, fitd, optd) if coefs is not None and factors else None
     if coefs is not None and factors and f is None:
+        ctx.problems.append(f"{src.get('coef') if fitd.get('coefficients') is None else src['fit']}"
+                            f": coefficient names not readable as polynomial terms of "
+                            f"{', '.join(factors)}")
         out.append(note(f"{base}: the coefficient names could not be read as polynomial terms "
                         f"of {', '.join(factors)}, so the curve or surface is not drawn.",
                         "missing"))
@@ -830,6 +837,9 @@ def parameters(ctx: Ctx) -> str:
         if not isinstance(iv, (list, tuple)) or len(iv) != 2:
             raise ArtifactError("calibration.json", f"parameter {n!r}: 'interval' must be "
                                 f"[low, high], found {iv!r}")
+        if p.get("value") is not None and _float(p.get("value")) is None:
+            raise ArtifactError("calibration.json", f"parameter {n!r}: 'value' must be a "
+                                f"number, found {p.get('value')!r}")
         row = {"parameter": n, "value": _float(p.get("value")),
                "uncertainty": _float(p.get("uncertainty")),
                "interval_low": _float(iv[0]), "interval_high": _float(iv[1]),
@@ -907,7 +917,10 @@ def comparison(ctx: Ctx) -> str:
     out = []
     c, err = ctx.soft(a.csv, "compare.csv")
     out.append(err)
-    if c is not None:
+    if c is not None and not len(c):
+        out.append(note("compare.csv has no rows.", "missing"))
+        ctx.problems.append("compare.csv: no rows")
+    elif c is not None:
         flag = "flag" if "flag" in c.columns else None
         nflag = int(c["flag"].map(F._truthy).sum()) if flag else 0
         out.append(f"<p>{len(c)} measured quantities beside the model's predictions; "
@@ -1007,7 +1020,10 @@ def diagnosis(ctx: Ctx) -> str:
         ctx.absent.append("diagnosis.json")
     led, err = ctx.soft(a.csv, "ledger.csv")
     out.append(err)
-    if led is not None:
+    if led is not None and not pd.to_numeric(led["error"], errors="coerce").notna().any():
+        out.append(note("ledger.csv has no numeric error.", "missing"))
+        ctx.problems.append("ledger.csv: no rows with a numeric error")
+    elif led is not None:
         out.append(ctx.h3("diagnosis-ledger", "Ledger of model versions"))
         err_pct = 100 * pd.to_numeric(led["error"], errors="coerce")
         out.append(_png(ctx, F.ledger_figure(led.assign(error=err_pct), "RMS relative, %"),

@@ -441,3 +441,41 @@ def beta_check(out):
     """The X1X2 coefficient of the quadratic written to 4_stacking_coefficients.csv."""
     c = pd.read_csv(out / "tables" / "4_stacking_coefficients.csv").set_index("term")
     return c.loc["stalk_stalk_csf:stalk_stalk_crf", "actual"]
+
+
+@pytest.mark.parametrize("variant", ["garbage", "wrong_shape", "header_only"])
+def test_no_section_crashes_on_malformed_artifacts(tmp_path, variant):
+    """Every artifact of the folder malformed at once: each section says which file is wrong
+    (or that it holds nothing), none fails with a traceback."""
+    out = write_example_out(tmp_path / variant)
+    files = [p for p in out.rglob("*") if p.suffix in (".csv", ".json")]
+    for p in files:
+        if variant == "garbage":
+            p.write_bytes(b"\x00\x01garbage,,\n\"unclosed")
+        elif variant == "wrong_shape":
+            p.write_text('{"parameters": {"a": {"value": "zz"}}, "ranked": 3, "steps": [1]}'
+                         if p.suffix == ".json" else "a,b\n1,2\n")
+        else:
+            p.write_text("{}" if p.suffix == ".json" else
+                         "run_id,test,quantity,mean,std,n,x_mm,message,bench,simulation,"
+                         "measured_mean,predicted,statement,version,error,source,term\n")
+    rep = build_report(out)
+    assert "kgcal bug" not in rep.html, [p for p in rep.problems if "drawn" in p]
+    probs = "\n".join(rep.problems)
+    if variant == "garbage":
+        for p in files:
+            if p.name != "truth_params.json":       # read only beside calibration.json
+                assert str(p.relative_to(out)) in probs, p
+        assert "measurements.csv: not a readable CSV" in probs
+        assert "calibration.json: not valid JSON" in probs
+    elif variant == "wrong_shape":
+        assert "measurements.csv: missing column(s) 'run_id', 'test'" in probs
+        assert "calibration.json: parameter 'a': 'value' must be a number" in probs
+        assert "diagnosis.json: 'ranked' must be a list" in probs
+    else:
+        assert "calibration.json: no 'parameters' object" in probs
+        for p in files:
+            if p.suffix == ".csv":
+                assert f"{p.relative_to(out)}: no rows" in probs, p
+    status = {s.anchor: s.status for s in rep.sections}
+    assert all(v != "ok" for k, v in status.items() if k != "provenance"), status

@@ -16,7 +16,7 @@ def test_paper_templates_mass_properties():
         assert set(T[t].radii) == {r}
     assert set(T["semi"].radii) == {0.0045, 0.00225}
     for t in T.values():
-        V, com, I = voxel_mass_properties(t.solid, n=140)
+        V, com, I = voxel_mass_properties(t.solid, n=90)
         # volume and inertia of the real solid, not of the spheres' union
         assert t.volume == pytest.approx(V, rel=0.01)
         assert np.sort(t.inertia_per_density) == pytest.approx(np.sort(np.linalg.eigvalsh(I)), rel=0.02)

@@ -77,7 +77,6 @@ code { font-size: 13px; background: var(--band); padding: 0 3px; border-radius: 
 @page { size: A4; margin: 14mm 12mm; }
 @media print {
   body { max-width: none; padding: 0; font-size: 10.5pt; }
-  nav.toc { break-after: page; }
   nav.toc ol { columns: 1; }
   section.part { break-before: page; }
   h2, h3, h4 { break-after: avoid; }

@@ -22,11 +22,12 @@ def _scene(threads):
 
 def test_two_threads_match_serial_and_repeat_exactly():
     a, b, c = _scene(1), _scene(2), _scene(2)
-    used = []
-    a.run_steps(200, lambda s: used.append(s.n_contacts()), 20)
+    used, walls = [], []
+    a.run_steps(200, lambda s: (used.append(s.n_contacts()),
+                                walls.append(np.count_nonzero(s.a["wl_h"][:, :3]) + np.count_nonzero(s.a["sp_h"][:, :, :3]))), 20)
     for s in (b, c):
         s.run_steps(200)
-    assert max(used) > 3 and np.count_nonzero(a.a["wl_h"][:, :3]) + np.count_nonzero(a.a["sp_h"]) > 0
+    assert max(used) > 3 and max(walls) > 0      # pair and wall contacts were exercised
     for k in ("b_pos", "b_vel", "b_q", "b_L"):
         assert np.array_equal(b.a[k], c.a[k]), k        # deterministic with 2 threads
     # same physics as one thread, up to round-off growth over 200 steps

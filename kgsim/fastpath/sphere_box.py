@@ -130,8 +130,11 @@ class SphereBox:
             pl[w, 0:3] = p.point
             pl[w, 3:6] = nrm / ln
         self.planes = pl
-        ep = (particle.young, particle.poisson, particle.shear_modulus)
-        ew = (wall.young, wall.poisson, wall.shear_modulus)
+        # duck-typed: kgsim.materials.Material works as well (shear_modulus, poisson, density);
+        # E = 2 G (1 + nu)
+        ep = (2.0 * particle.shear_modulus * (1.0 + particle.poisson), particle.poisson,
+              particle.shear_modulus)
+        ew = (2.0 * wall.shear_modulus * (1.0 + wall.poisson), wall.poisson, wall.shear_modulus)
         Ypp, Gpp = effective_moduli(*ep, *ep)
         Ypw, Gpw = effective_moduli(*ep, *ew)
         self.P = (self.dt, float(gravity[0]), float(gravity[1]), float(gravity[2]),

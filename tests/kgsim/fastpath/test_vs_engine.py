@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kgsim import Scene, paper_materials, sphere_template
+from kgsim import Scene, paper_materials, paper_templates, sphere_template
 from kgsim.geometry import box_planes as engine_box
-from kgsim.fastpath import SphereBox, box_planes, pour_box, pour_initial_state
+from kgsim.fastpath import (SphereBox, box_planes, fastpath_reason, pour_box, pour_initial_state,
+                            sphere_box_from_scene)
 from kgsim.fastpath.pour import RADIUS, STALK, STALK_STALK, STALK_STEEL, STEEL
 
 
@@ -61,3 +62,21 @@ def test_small_pour_matches_engine():
     # both beds stay in the box and above the floor
     for P in (sc.positions, fp.positions):
         assert P[:, 2].min() > 0.9 * RADIUS and np.abs(P[:, :2]).max() < 0.15
+
+
+def test_scene_hands_over_to_fast_path():
+    pos, vel = pour_initial_state(900)
+    sc = Scene(paper_materials(), dt=2e-5, skin=0.5 * RADIUS)
+    for p in engine_box((-0.15, -0.15, 0.0), (0.15, 0.15, 1.0)):
+        sc.add_wall(p)
+    sc.add_bodies(sphere_template(RADIUS), pos, velocities=vel)
+    assert fastpath_reason(sc) is None
+    fp = sphere_box_from_scene(sc, threads=1)
+    ref = pour_box(900, threads=1)
+    fp.run(300)
+    ref.run(300)
+    assert fp.dt == 2e-5 and fp.skin == pytest.approx(0.5 * RADIUS)
+    assert np.abs(fp.positions - ref.positions).max() < 1e-12
+    sc2 = Scene(paper_materials())
+    sc2.add_bodies(paper_templates()["medium"], [[0.0, 0.0, 0.1]])
+    assert "not a single centred sphere" in fastpath_reason(sc2)

@@ -450,8 +450,13 @@ class Scene:
             a["b_omega"][body] = omega
         self._place_spheres()
 
-    def kinetic_energy(self) -> float:
+    def kinetic_energy(self, rotation: bool = True) -> float:
+        """Kinetic energy [J] of the free bodies; ``rotation=False`` gives the translational part
+        only (what LIGGGHTS/LAMMPS thermo ``ke`` reports)."""
         a = self.a
+        if not rotation:
+            free = (a["b_flags"] & 1) == 0
+            return float(0.5 * np.sum(a["b_mass"][free] * np.sum(a["b_vel"][free] ** 2, axis=1)))
         return float(K.kinetic_energy(len(a["b_mass"]), a["b_vel"], a["b_L"], a["b_omega"], a["b_mass"], a["b_flags"]))
 
     def potential_energy(self) -> float:

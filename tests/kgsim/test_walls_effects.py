@@ -82,3 +82,13 @@ def test_switched_off_effects_are_not_compiled():
     fake = Effect("fake", "restitution", EFFECTS["gravity"].kernel, (Param("a", 0.5, (0, 1)),), "test")
     src = _hooks([EFFECTS["gravity"], fake])
     assert "e1 = _k1(ep[3], e1, vn0, delta, Rs, ms, wall)" in src
+
+
+def test_kinetic_energy_parts():
+    sc = Scene(one_pair_materials(0.5), gravity=(0, 0, 0))
+    tpl = sphere_template(0.005)
+    b = sc.add_body(tpl, (0, 0, 0), velocity=(1.0, 2.0, 0.0), omega=(0.0, 0.0, 30.0))
+    m = sc.masses[b]
+    I = 0.4 * m * 0.005 ** 2
+    assert sc.kinetic_energy(rotation=False) == pytest.approx(0.5 * m * 5.0)
+    assert sc.kinetic_energy() == pytest.approx(0.5 * m * 5.0 + 0.5 * I * 900.0)

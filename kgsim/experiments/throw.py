@@ -47,6 +47,9 @@ class ThrowConfig:
     plate_gap_mm: float = 3.0           # between the throwing plate's rim and the wall
     n_vanes: int = 4
     vane_inner_mm: float = 25.0
+    # vane tips stop this far from the wall: more than the largest sphere's diameter (10 mm),
+    # so no sphere can be wedged between a tip and the wall or the duct's edge
+    vane_clearance_mm: float = 12.0
     vane_height_mm: float = 40.0
     inlet_radius_mm: float = 45.0
     funnel_top_diameter_mm: float = 200.0
@@ -98,7 +101,7 @@ def chamber_meshes(c: ThrowConfig):
     static = geo.merge(wall, cover, duct, floor_ring, funnel)
     disc = geo.annulus(0.0, R - c.plate_gap_mm / 1000, 0.0, n=40)
     vanes = []
-    r0, r1 = c.vane_inner_mm / 1000, R - c.plate_gap_mm / 1000 - 0.002
+    r0, r1 = c.vane_inner_mm / 1000, R - c.vane_clearance_mm / 1000
     for k in range(c.n_vanes):
         a = 2 * math.pi * k / c.n_vanes
         u = np.array([math.cos(a), math.sin(a), 0.0])
@@ -199,7 +202,10 @@ def run_throw(config: ThrowConfig = ThrowConfig(), params: Params = Params(), se
     """Feed ``n_stalks`` through the spinning bench and record their flights."""
     t_wall = time.perf_counter()
     tpls = [E.template(n) for n, _ in config.mix]
-    bench = E.Bench(params, templates=tpls)
+    # the paper's soft stalk (G = 10.45 MPa) hitting steel at 8 m/s overlaps by ~0.45 of a
+    # 4.5 mm sphere (Hertz: delta = (15 m* v^2 / (16 E* R*^0.5))^0.4, Johnson, Contact
+    # Mechanics, 1985, sec. 11.1): allow up to 0.8 before the health check stops the run
+    bench = E.Bench(params, templates=tpls, overlap_limit=0.8)
     static, rotor = chamber_meshes(config)
     bench.mesh(*static)
     omega = 2 * math.pi * config.rpm / 60.0

@@ -14,7 +14,7 @@ import pytest
 
 from pipelines.cli import main
 from pipelines.paper import CALIBRATED, tables
-from pipelines.report import SECTIONS, build_report, write_report
+from pipelines.report import SECTIONS, build_report, save_report, write_report
 from pipelines.report import _figures as F
 from pipelines.report.example import write_example_out
 
@@ -66,14 +66,34 @@ class Page(HTMLParser):
 
 
 @pytest.fixture(scope="module")
-def example(tmp_path_factory):
+def built(tmp_path_factory):
     out = write_example_out(tmp_path_factory.mktemp("ex") / "out", seed=3)
-    path = write_report(out)
-    return out, path, Page(path.read_text(encoding="utf-8"))
+    rep = build_report(out)
+    path = save_report(rep)
+    return out, path, Page(path.read_text(encoding="utf-8")), rep
 
 
-def test_every_section_present_with_toc_and_print_css(example):
-    out, path, page = example
+@pytest.fixture
+def example(built):
+    return built[:3]
+
+
+@pytest.fixture
+def no_figures(monkeypatch):
+    """Tests of messages and tables need not render figures: a 1x1 PNG stands in."""
+    import matplotlib.pyplot as plt
+    from pipelines.report import _sections
+
+    ok, png = cv2.imencode(".png", np.zeros((1, 1, 3), np.uint8))
+
+    def fake(fig, dpi=100):
+        plt.close(fig)
+        return png.tobytes()
+    monkeypatch.setattr(_sections, "fig_to_png", fake)
+
+
+def test_every_section_present_with_toc_and_print_css(built):
+    out, path, page, rep = built
     assert path == out / "report.html"
     for a in ANCHORS:
         assert a in page.ids
@@ -82,7 +102,6 @@ def test_every_section_present_with_toc_and_print_css(example):
     for sub in ("bench-bounce", "bench-throw", "step-1_slope_csf", "step-5_pile_ccd",
                 "verification-trajectories", "diagnosis-ledger"):
         assert sub in page.ids and f"#{sub}" in page.hrefs
-    rep = build_report(out)
     assert [s.status for s in rep.sections] == ["ok"] * len(SECTIONS)
     assert rep.problems == []
     text = path.read_text()
@@ -187,7 +206,7 @@ def test_lab_summary_counts_runs_flags_and_failures(example):
     assert (b["distance_mm n"] == st.loc[b.index, "n"]).all()
 
 
-def test_missing_artifacts_are_named_and_the_rest_renders(tmp_path):
+def test_missing_artifacts_are_named_and_the_rest_renders(tmp_path, no_figures):
     out = write_example_out(tmp_path / "lab_only", parts=("lab",))
     rep = build_report(out)
     status = {s.anchor: s.status for s in rep.sections}
@@ -220,7 +239,7 @@ def test_missing_artifacts_are_named_and_the_rest_renders(tmp_path):
     assert t[(t["surface"] == "steel") & (t["release_height_mm"] == 350)]["e n"].item() == 2
 
 
-def test_corrupt_files_give_a_message_naming_them(tmp_path):
+def test_corrupt_files_give_a_message_naming_them(tmp_path, no_figures):
     out = write_example_out(tmp_path / "bad")
     (out / "steps/2_bounce_steel_cr/fit.json").write_text('{"parameter": "stalk_steel_cr", ')
     (out / "overlays/pile_r1.png").write_bytes(b"not a png at all")
@@ -245,7 +264,7 @@ def test_corrupt_files_give_a_message_naming_them(tmp_path):
     assert "kgcal bug" not in rep.html
 
 
-def test_extra_columns_are_tolerated(tmp_path):
+def test_extra_columns_are_tolerated(tmp_path, no_figures):
     out = write_example_out(tmp_path / "extra", parts=("lab", "compare"))
     m = pd.read_csv(out / "measurements.csv").assign(operator="A", t_apex_s=0.1)
     # kg measure keeps a run it could not measure as a row flagged 'failed' with its reason
@@ -278,7 +297,7 @@ def test_extra_columns_are_tolerated(tmp_path):
     assert "H1_mm sem" in b.columns
 
 
-def test_cli_report(tmp_path, capsys):
+def test_cli_report(tmp_path, no_figures, capsys):
     out = write_example_out(tmp_path / "cli", parts=("lab", "diagnose"))
     assert main(["report", str(out)]) == 0
     o = capsys.readouterr()
@@ -444,7 +463,7 @@ def beta_check(out):
 
 
 @pytest.mark.parametrize("variant", ["garbage", "wrong_shape", "header_only"])
-def test_no_section_crashes_on_malformed_artifacts(tmp_path, variant):
+def test_no_section_crashes_on_malformed_artifacts(tmp_path, no_figures, variant):
     """Every artifact of the folder malformed at once: each section says which file is wrong
     (or that it holds nothing), none fails with a traceback."""
     out = write_example_out(tmp_path / variant)
@@ -479,3 +498,29 @@ def test_no_section_crashes_on_malformed_artifacts(tmp_path, variant):
                 assert f"{p.relative_to(out)}: no rows" in probs, p
     status = {s.anchor: s.status for s in rep.sections}
     assert all(v != "ok" for k, v in status.items() if k != "provenance"), status
+
+
+def test_renders_what_pipelines_compare_writes(tmp_path, no_figures):
+    """compare.csv and trends.csv straight from pipelines.compare (the throw error made to grow
+    with rpm, as a missing drag would): the report states the trend the WLS found."""
+    from pipelines.compare import compare, observables_from_measurements
+
+    out = write_example_out(tmp_path / "cmp", parts=("lab",))
+    obs = observables_from_measurements(pd.read_csv(out / "measurements.csv"))
+    pred = obs[["test", "condition", "quantity"]].copy()
+    rpm = obs["condition"].str.extract(r"rpm=(\d+)")[0].astype(float)
+    pred["predicted"] = obs["mean"] * (1 + np.where(obs["test"] == "throw",
+                                                    0.0004 * (rpm - 300), 0.0))
+    pred["predicted_u"] = 0.002 * obs["mean"]
+    res = compare(obs, pred)
+    res.table.to_csv(out / "compare.csv", index=False)
+    res.trends.to_csv(out / "trends.csv", index=False)
+    rep = build_report(out)
+    assert {s.anchor: s.status for s in rep.sections}["comparison"] == "ok", rep.problems
+    shown = rep.tables["compare"]
+    assert len(shown) == len(res.table)
+    assert int(shown["flag"].sum()) == int(res.table["flag"].sum()) > 0
+    sig = res.trends[res.trends["significant"]]
+    assert len(sig) and all(st in rep.html for st in sig["statement"].map(
+        lambda x: x.replace("&", "&amp;")))
+    assert "Parity plot" in rep.html and "against each condition" in rep.html

@@ -119,9 +119,16 @@ def run(args) -> int:
 
     t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
                      "stacking; simulator " + args.simulator + ")")
+    campaign = None
+    if args.tiny:
+        # the plumbing, not the accuracy: three sweep levels (a quadratic's minimum) and one
+        # confirmation run per condition
+        import tomllib
+        campaign = tomllib.loads(C.default_campaign().read_text())
+        campaign["quick"].update(sweep_levels=3, confirm_repeats=1)
     result, info = C.calibrate_lab(lab, out, quick=True, workers=args.workers,
                                    simulator=args.simulator, progress=not args.no_progress,
-                                   report=False)
+                                   report=False, campaign=campaign)
     times["calibrate"] = time.perf_counter() - t
 
     t = _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "

@@ -288,6 +288,10 @@ class Scene:
         a = self.a
         tr = self.rayleigh_time()
         dt = self.dt_user if self.dt_user is not None else self.dt_fraction * tr
+        if a["ip"][K.IP_STEP] > 0 and a["gp"][K.GP_DT] != 0.0:
+            # mid-run (e.g. smaller bodies inserted): keep the step so time = step * dt holds,
+            # but check it against the new smallest sphere
+            dt = float(a["gp"][K.GP_DT])
         frac = dt / tr
         if frac > self.MAX_FRACTION and not self.allow_unsafe_dt:
             raise UserError(f"time step {dt:.3g} s is {100 * frac:.0f} % of the Rayleigh time {tr:.3g} s of the "
@@ -297,9 +301,6 @@ class Scene:
             warnings.warn(f"kgsim: time step {dt:.3g} s is {100 * frac:.0f} % of the Rayleigh time {tr:.3g} s",
                           stacklevel=3)
         gp = a["gp"]
-        if gp[K.GP_DT] != 0.0 and gp[K.GP_DT] != dt and a["ip"][K.IP_STEP] > 0:
-            # keep time = step * dt consistent when the step changes mid-run
-            raise UserError("the time step cannot change in the middle of a run")
         gp[K.GP_DT] = dt
         gp[K.GP_SKIN] = self.skin_user if self.skin_user is not None else 0.5 * a["s_rad"].min()
         gp[K.GP_OVERLAP] = self.overlap_limit

@@ -136,3 +136,16 @@ def test_time_step_guard():
     sc.add_body(tpl, (0, 0, 0.1))
     with pytest.warns(UserWarning, match="Rayleigh"):
         sc.run_steps(1)
+
+
+def test_mid_run_insertion_keeps_dt_and_checks_it():
+    sc = Scene(paper_materials())
+    sc.add_body(sphere_template(0.0045), (0, 0, 0.05))
+    sc.run(0.01)
+    dt = sc.dt
+    sc.add_body(sphere_template(0.004), (0.02, 0, 0.05))     # 0.17 T_R of the new sphere: fine
+    sc.run(0.02)
+    assert sc.dt == dt and sc.step == round(0.02 / dt + 0.4999)
+    sc.add_body(sphere_template(0.001), (0.05, 0, 0.05))     # 0.67 T_R: refused
+    with pytest.raises(UserError, match="Rayleigh time"):
+        sc.run(0.03)

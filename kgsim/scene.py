@@ -482,14 +482,14 @@ class Scene:
     def n_contacts(self) -> int:
         """Sphere-sphere contacts (overlapping pairs of different bodies) now."""
         a = self.a
-        n = 0
-        s = a["s_pos"]
-        for i in range(len(a["s_rad"])):
-            js = a["nl_j"][a["nl_start"][i]:a["nl_start"][i + 1]]
-            if len(js):
-                d = np.linalg.norm(s[js] - s[i], axis=1)
-                n += int(np.sum(d < a["s_rad"][js] + a["s_rad"][i]))
-        return n
+        st = a["nl_start"]
+        n = int(st[-1])
+        if n == 0:
+            return 0
+        i = np.repeat(np.arange(len(st) - 1), np.diff(st))
+        j = a["nl_j"][:n]
+        d = np.linalg.norm(a["s_pos"][j] - a["s_pos"][i], axis=1)
+        return int(np.sum(d < a["s_rad"][i] + a["s_rad"][j]))
 
     # ------------------------------------------------------------------ output
     def write_vtk(self, path, walls_path=None) -> None:

@@ -93,10 +93,20 @@ def polynomial(coefficients, factors: list[str]):
     ``a, b, c, ...`` (the paper's ``a*x^2 + b*x + c``: highest power first), or, for one factor,
     a list, highest power first (``numpy.polyfit``).
     """
+    def num(v):
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            return None
+        return f if math.isfinite(f) else None
+
     if isinstance(coefficients, (list, tuple)) and len(factors) == 1:
-        c = [float(v) for v in coefficients]
+        c = [num(v) for v in coefficients]
+        if not c or None in c:
+            return None
         return lambda x: np.polyval(c, np.asarray(x, float))
-    if not isinstance(coefficients, dict) or not coefficients:
+    if not isinstance(coefficients, dict) or not coefficients \
+            or any(num(v) is None for v in coefficients.values()):
         return None
     keys = list(coefficients)
     if len(factors) == 1 and all(re.fullmatch(r"[a-h]", k) for k in keys):

@@ -216,7 +216,7 @@ def bench(ctx: Ctx) -> str:
         if len(t):
             out.append(ctx.doc.table(_wide(t), f"bench_{test}_summary", cap, group_sep=" "))
         else:
-            out.append(note(f"No summary rows for test {test}.", "missing"))
+            out.append(note(f"No summary rows for test {esc(test)}.", "missing"))
     return "".join(out)
 
 
@@ -295,7 +295,7 @@ def _overlays(ctx: Ctx, m: pd.DataFrame, test: str, k: int = 2) -> str:
                 seen.add(key)
     if not picked:
         ctx.absent.append(f"overlays/ for {test}")
-        return note(f"No overlay image for the {test} runs (overlays/&lt;run_id&gt;.png).",
+        return note(f"No overlay image for the {esc(test)} runs (overlays/&lt;run_id&gt;.png).",
                     "missing")
     figs = []
     for i in picked:
@@ -514,13 +514,16 @@ def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
         out.append(ctx.doc.table(design, f"step_{name}_design",
                                  f"{src['design']}: the simulated runs of this step."))
     # what the fit is over: fit.json, else optimum.json (kg rsm writes factors there)
-    factors = list(fitd.get("factors") or optd.get("factors") or [])
+    factors = fitd.get("factors") or optd.get("factors") or []
+    factors = [str(f) for f in factors] if isinstance(factors, list) else []
     x = _pick(fitd, "parameter", "x", "factor", "x_name")
+    x = x if isinstance(x, str) else None
     if not factors and isinstance(x, str):
         factors = [x]
     if not factors and fit is not None and design is not None:
         factors = [design.columns[0]]
     y = _pick(fitd, "response", "y", "y_name") or optd.get("response")
+    y = y if isinstance(y, str) else None
     if y is None and design is not None:
         num = [c for c in design.columns if c not in factors
                and pd.api.types.is_numeric_dtype(design[c])]
@@ -573,10 +576,11 @@ def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
     f = _surface(coefs, factors, units, fitd, optd) if coefs is not None and factors else None
     if coefs is not None and factors and f is None:
         ctx.problems.append(f"{src.get('coef') if fitd.get('coefficients') is None else src['fit']}"
-                            f": coefficient names not readable as polynomial terms of "
-                            f"{', '.join(factors)}")
-        out.append(note(f"{base}: the coefficient names could not be read as polynomial terms "
-                        f"of {', '.join(factors)}, so the curve or surface is not drawn.",
+                            ": coefficients not readable as a polynomial (term names or "
+                            f"values) in {', '.join(factors)}")
+        out.append(note(f"{esc(base)}: the coefficients could not be read as a polynomial "
+                        f"in {esc(', '.join(factors))} (term names or values), so the curve or "
+                        "surface is not drawn.",
                         "missing"))
     if len(factors) == 1 and design is not None and fit is not None:
         if y in design.columns and factors[0] in design.columns:
@@ -590,7 +594,7 @@ def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
             out.append(f'<div class="row"><div class="col">{left}</div>{fig}</div>')
             drew = True
         else:
-            out.append(note(f"{src['design']} has no column {factors[0]!r} or {y!r}; the fit "
+            out.append(note(f"{esc(src['design'])} has no column {esc(repr(factors[0]))} or {esc(repr(y))}; the fit "
                             "plot is not drawn.", "missing"))
     out.append(e3)
     anova_start = len(out)
@@ -644,7 +648,7 @@ def _step(ctx: Ctx, name: str, info: dict, L: dict) -> str:
         out.append('<p class="meta">Figures written by the step: ' + ", ".join(
             f"<code>{esc(r)}</code>" for r in pngs) + "</p>")
     if not found and not pngs and not L["extras"]:
-        out.append(note(f"{base} holds none of design.csv, fit.json, anova.csv, "
+        out.append(note(f"{esc(base)} holds none of design.csv, fit.json, anova.csv, "
                         "optimum.json.", "missing"))
     return "".join(out)
 
@@ -834,7 +838,8 @@ def parameters(ctx: Ctx) -> str:
     for n, p in params.items():
         p = p if isinstance(p, dict) else {"value": p}
         iv = p.get("interval") or [None, None]
-        if not isinstance(iv, (list, tuple)) or len(iv) != 2:
+        if not isinstance(iv, (list, tuple)) or len(iv) != 2 or any(
+                v is not None and _float(v) is None for v in iv):
             raise ArtifactError("calibration.json", f"parameter {n!r}: 'interval' must be "
                                 f"[low, high], found {iv!r}")
         if p.get("value") is not None and _float(p.get("value")) is None:

@@ -93,6 +93,8 @@ def run(args) -> int:
     base, effects, values = load_calibration(args.params)
     if not 0 < args.alpha < 1:
         raise UserError(f"--alpha: expected a level in (0, 1), got {args.alpha}")
+    from pipelines.effects_library import candidates
+    candidates(names, None, extra)                # unknown names: fail before measuring
     table, traj = measure_or_reuse(args.lab, out)
     d, observed, model, free = run_diagnosis(table, traj, base, candidate_names=names,
                                              extra=extra, alpha=args.alpha,

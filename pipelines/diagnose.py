@@ -147,18 +147,26 @@ class Diagnosis:
         return asdict(self)
 
 
-def describe_pattern(table: pd.DataFrame) -> str:
-    """Words for a residual pattern: significant trends, else the sign and size of the error."""
+def describe_pattern(table: pd.DataFrame, max_statements: int = 3) -> str:
+    """Words for a residual pattern: significant trends (the strongest ``max_statements``),
+    else the sign and size of the error."""
     tr = residual_trends(table)
-    sig = tr[tr["significant"]] if not tr.empty else tr
+    sig = tr[tr["significant"]].sort_values("p_value") if not tr.empty else tr
     if not sig.empty:
-        return "; ".join(sig["statement"].tolist())
+        st = sig["statement"].tolist()
+        more = len(st) - max_statements
+        return "; ".join(st[:max_statements]) + (
+            f" (and {more} more significant trend{'s' if more > 1 else ''})" if more > 0 else "")
     parts = []
     for (test, q), g in table[table["flag"]].groupby(["test", "quantity"]):
         mean_rel = float(np.nanmean(g["rel_error"])) * 100
         parts.append(f"the model's {test} {q} is off by {mean_rel:+.1f} % on average over "
                      f"{len(g)} condition(s) without a trend")
     return "; ".join(parts) if parts else "residuals are small and patternless"
+
+
+def _p(p: float) -> str:
+    return "< 1e-16" if p < 1e-16 else f"= {p:.2g}"
 
 
 def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
@@ -223,7 +231,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                    f"{100 * best['error_removed_frac']:.0f} % of the failing observables' error "
                    f"(RMS relative error {100 * best['error_before']:.2f} % -> "
                    f"{100 * best['error_after']:.2f} %), delta BIC {best['delta_bic']:.1f}, "
-                   f"likelihood-ratio p = {best['p_value']:.2g}. Residual before: {pattern}.")
+                   f"likelihood-ratio p {_p(best['p_value'])}. Residual before: {pattern}.")
         missing = best["effect"]
     else:
         if best is None:

@@ -105,8 +105,8 @@ def load_effects_file(path) -> list[str]:
     """Load a user's Python file defining ``EFFECT = Effect(...)`` (or ``EFFECTS = [...]``)
     with its njit kernel(s), and register the effect(s); returns their names.
 
-    The file is imported as the module ``kgsim_user_<hash>`` (hash of its absolute path and
-    text) and kept in ``sys.modules``, so the step module that ``kgsim.engine.codegen``
+    The file is imported as the module ``kgsim_user_<hash>`` (hash of its text, so the
+    compiled step modules cached on disk stay valid across runs) and kept in ``sys.modules``, so the step module that ``kgsim.engine.codegen``
     generates can import the kernel by that name. The path is appended to the environment
     variable ``KGCAL_EFFECTS_FILES``, which this package reads on import: worker processes
     started from here (process pools, Dask workers on this machine) load the same files.
@@ -122,7 +122,7 @@ def load_effects_file(path) -> list[str]:
     if not p.is_file():
         raise UserError(f"{path}: effects file not found")
     text = p.read_text()
-    name = "kgsim_user_" + hashlib.sha1((str(p) + "\n" + text).encode()).hexdigest()[:12]
+    name = "kgsim_user_" + hashlib.sha1(text.encode()).hexdigest()[:12]
     mod = sys.modules.get(name)
     if mod is None:
         spec = importlib.util.spec_from_file_location(name, p)

@@ -1,0 +1,120 @@
+"""kg diagnose on lab folders made by the DEM with a hidden effect (sample_media/hidden_*).
+
+The folders' media are measured by kgvision (once per folder for the whole module), the
+diagnosis sees only the measurements and the paper's calibrated parameters, never the truth
+below (which is how the folders were made, see docs/worked_example.md):
+
+  hidden_1: kg synth --hidden quadratic_drag:cd=2 --tests throw --small --seed 3
+  hidden_2: kg synth --hidden viscoelastic_restitution:x_ref=0.02 --tests bounce --small --seed 3
+  hidden_3: kg synth --hidden air_jet:U0=8 --tests throw --small --seed 3
+  hidden_4: kg synth --hidden none --tests throw,bounce --small --seed 4
+  hidden_5: kg synth --hidden magnus_lift:c_m=4 --tests throw --small --seed 5 (not a candidate)
+"""
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from kgsim.effects import EFFECTS
+from kgsim.experiments import Params
+from pipelines.cli_diagnose import run_diagnosis
+from pipelines.effects_library import LIBRARY
+from pipelines.models import measure_or_reuse
+
+SAMPLES = Path(__file__).resolve().parents[3] / "sample_media"
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            out = tmp_path_factory.mktemp(name)
+            cache[name] = measure_or_reuse(SAMPLES / name, out, progress=False)
+        return cache[name]
+    return get
+
+
+@pytest.fixture(scope="module")
+def diagnosed(measured):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            table, traj = measured(name)
+            cache[name] = run_diagnosis(table, traj, Params())[0]
+        return cache[name]
+    return get
+
+
+@pytest.mark.parametrize("folder, effect, param, truth, rel", [
+    ("hidden_1", "quadratic_drag", "cd", 2.0, 0.15),
+    ("hidden_3", "air_jet", "U0", 8.0, 0.15),
+])
+def test_hidden_throw_effect_is_ranked_first(diagnosed, folder, effect, param, truth, rel):
+    d = diagnosed(folder)
+    names = [r["effect"] for r in d.ranked]
+    # every candidate that can change a throw was tried, the truth came first
+    assert set(names) == {"quadratic_drag", "linear_drag", "air_jet"}
+    best = d.ranked[0]
+    assert best["effect"] == effect and d.missing_effect == effect
+    assert best["error_removed_frac"] >= 0.7
+    assert best["error_after"] < 0.3 * best["error_before"]
+    assert best["delta_bic"] < -6 and best["p_value"] < 0.01
+    assert best["parameters"][param] == pytest.approx(truth, rel=rel)
+    # the runner-up explains clearly less
+    assert d.ranked[1]["delta_bic"] > best["delta_bic"] + 10
+    assert d.verdict.startswith(f"Missing effect: {effect}.")
+
+
+def test_hidden_bounce_effect_is_ranked_first(diagnosed):
+    d = diagnosed("hidden_2")
+    assert [r["effect"] for r in d.ranked][0] == "viscoelastic_restitution"
+    assert {r["effect"] for r in d.ranked} == {"viscoelastic_restitution", "cohesion"}
+    best = d.ranked[0]
+    assert d.missing_effect == "viscoelastic_restitution"
+    assert best["error_removed_frac"] >= 0.7
+    assert best["delta_bic"] < -6 and best["p_value"] < 0.01
+    # the fitted law's slope: made with x_ref = 0.02; the lab's e is read by the vision from
+    # 1.2 mm/px frames, so the fit is looser than on the throws
+    assert 0.005 < best["parameters"]["x_ref"] < 0.04
+    # the baseline restitution was re-fitted first (the calibrated 0.656 is where the lab
+    # was made: the re-fit must not wander off)
+    assert d.baseline["params"]["stalk_steel_cr"] == pytest.approx(0.656, abs=0.05)
+    assert "grows with release_height_mm" in d.verdict
+
+
+def test_no_hidden_effect_reports_nothing(diagnosed, measured):
+    table, _ = measured("hidden_4")
+    assert set(table["test"]) == {"throw", "bounce"}      # both tests, one diagnosis
+    d = diagnosed("hidden_4")
+    assert d.missing_effect is None and d.ranked == []
+    assert "no missing effect" in d.verdict
+    assert d.baseline["n_failing"] == 0
+
+
+def test_effect_outside_library_is_not_forced(diagnosed):
+    assert "magnus_lift" not in LIBRARY and "magnus_lift" in EFFECTS
+    d = diagnosed("hidden_5")
+    assert d.missing_effect is None
+    assert d.verdict.startswith("No candidate in the library explains the residual")
+    assert "The residual's pattern:" in d.verdict
+    # something is wrong and the diagnosis says so: failing observables, candidates tried
+    assert d.baseline["n_failing"] > 5 and len(d.ranked) == 3
+    assert not any(r["explains"] for r in d.ranked)
+
+
+def test_folders_do_not_name_their_effect():
+    names = [e.lower() for e in EFFECTS if e != "gravity"]
+    words = names + ["drag", "jet", "magnus", "viscoelastic", "cohesion", "hidden_effect"]
+    for k in range(1, 6):
+        folder = SAMPLES / f"hidden_{k}"
+        texts = [p.name.lower() for p in folder.rglob("*")]
+        for f in ("runs.csv", "truth.csv"):
+            texts.append((folder / f).read_text().lower())
+            texts += [c.lower() for c in pd.read_csv(folder / f).columns]
+        for w in words:
+            assert not any(w in t for t in texts), (folder, w)
+        assert {p.name for p in folder.iterdir()} <= {"runs.csv", "truth.csv", "throw",
+                                                       "bounce"}

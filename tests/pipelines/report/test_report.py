@@ -270,7 +270,9 @@ def test_extra_columns_are_tolerated(tmp_path, no_figures):
     # kg measure keeps a run it could not measure as a row flagged 'failed' with its reason
     m = pd.concat([m, pd.DataFrame([{"run_id": "bounce_x", "test": "bounce", "source": "lab",
                                      "surface": "steel", "release_height_mm": 300,
-                                     "flags": "failed", "failure": "no frame rate"}])])
+                                     "flags": "failed", "failure": "no frame rate"},
+                                    {"run_id": "<img src=http://x/a.png>", "test": "pile",
+                                     "source": "lab", "angle_deg": 26.0, "flags": "odd"}])])
     m.to_csv(out / "measurements.csv", index=False)
     (out / "failures.csv").unlink()
     c = pd.read_csv(out / "compare.csv").assign(z=1.0, rpm=np.nan)
@@ -288,6 +290,8 @@ def test_extra_columns_are_tolerated(tmp_path, no_figures):
     runs = rep.tables["lab-runs-per-condition"].set_index("condition")
     assert runs.loc["surface=steel;release_height_mm=300", ["runs", "flagged", "failed"]] \
         .tolist() == [4, 0, 1]
+    # text from the files is escaped: no markup of theirs reaches the page
+    assert "<img src=http" not in rep.html and "&lt;img src=http://x/a.png&gt;" in rep.html
     assert rep.tables["lab-failures"].to_dict("records") == [
         {"run_id": "bounce_x", "message": "no frame rate"}]
     b = rep.tables["bench-bounce-summary"].set_index("condition")

@@ -92,3 +92,19 @@ def test_kinetic_energy_parts():
     I = 0.4 * m * 0.005 ** 2
     assert sc.kinetic_energy(rotation=False) == pytest.approx(0.5 * m * 5.0)
     assert sc.kinetic_energy() == pytest.approx(0.5 * m * 5.0 + 0.5 * I * 900.0)
+
+
+def test_plane_plate_and_mesh_floor_give_the_same_impact():
+    # a face contact with a triangle or a rectangle is the plane contact: same rebound
+    out = []
+    for wall in (Plane((0, 0, 0), (0, 0, 1), "steel"),
+                 Mesh([[-0.1, -0.1, 0], [0.1, -0.1, 0], [0.1, 0.1, 0], [-0.1, 0.1, 0]], [[0, 1, 2], [0, 2, 3]], "steel"),
+                 box_mesh((-0.1, -0.1, 0.0), (0.1, 0.1, 0.1))):
+        sc = Scene(one_pair_materials(0.656, 0.372, 0.144), dt=1e-6, gravity=(0, 0, 0))
+        sc.add_wall(wall)
+        b = sc.add_body(sphere_template(0.0045), (0.01, 0.02, 0.0046), velocity=(0.3, 0, -1.0), omega=(0, 20.0, 0))
+        sc.run_steps(1500)
+        out.append(np.concatenate([sc.velocities[b], sc.angular_velocities[b]]))
+    assert abs(out[0][2] / 1.0 - 0.656) < 0.01          # it bounced
+    for o in out[1:]:
+        assert np.allclose(o, out[0], rtol=1e-9, atol=1e-12)

@@ -47,13 +47,17 @@ class BounceConfig:
     orientation: object = "random"
     row_count: int = 9
     row_template: str = "medium"
+    # drop point over the row, in row-stalk diameters from the middle stalk's crest; None draws
+    # it uniformly in [-0.5, 0.5] (the operator cannot aim at a crest)
+    drop_offset: float | None = None
     after_contact_s: float = 0.40       # long enough for an apex up to 0.78 m (t = sqrt(2h/g))
     sample_hz: float = 5000.0
     camera_fps: float = 1000.0          # ideal camera for the lab analysis (Phantom v9.1 class)
-    # time step as a fraction of the Rayleigh time: at the engine's 0.15 a stalk-steel impact
-    # spans ~16 steps and the EDEM damping map achieves e = 0.647 for 0.656 (H1 2.7 % low);
-    # at 0.05 it achieves 0.6562 (docs/virtual_tests.md). One body: the small step is cheap.
-    dt_fraction: float = 0.05
+    # time step as a fraction of the Rayleigh time. The velocity-Verlet step loses restitution
+    # when an impact spans few steps: a 4.5 mm sphere on steel at 2.6 m/s achieves e = 0.647
+    # for 0.656 at the engine's 0.15, 0.6562 at 0.05; for e = 0.523, H1 is 1.6 % low at 0.05
+    # and 0.5 % at 0.02 (docs/virtual_tests.md). One body: the small step is cheap.
+    dt_fraction: float = 0.02
 
     def __post_init__(self):
         if self.surface not in SURFACES:
@@ -130,7 +134,11 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         surface_top = float(np.max(surf_c[:, 2] + surf_r))
         # drop point: above the middle of a stalk of the row, offset a random fraction of D
         # (the operator cannot aim at the crest)
-    x0 = 0.0 if config.surface == "steel" else float(rng.uniform(-0.5, 0.5)) * D
+    if config.surface == "steel":
+        x0 = 0.0
+    else:
+        off = config.drop_offset if config.drop_offset is not None else rng.uniform(-0.5, 0.5)
+        x0 = float(off) * D
     z0 = surface_top + config.H0_mm / 1000.0 - lowest
     k = bench.add_clump(tpl, (x0, 0.0, z0), q)
     T_fall = math.sqrt(2 * config.H0_mm / 1000.0 / 9.81)

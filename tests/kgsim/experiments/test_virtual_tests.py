@@ -31,6 +31,17 @@ def test_sphere_bounce_reaches_e2_H0(cr):
     assert rec.provenance["seed"] == 1 and rec.provenance["params"]["stalk_steel_cr"] == cr
 
 
+def test_sphere_on_stalk_row_restitutes_stalk_stalk_cr():
+    # head-on onto the crest of the middle stalk of the fixed row: the stalk-stalk pair's e
+    rec = run_bounce(BounceConfig(H0_mm=300.0, surface="stalk", orientation="horizontal",
+                                  drop_offset=0.0),
+                     Params(stalk_stalk_cr=0.523, stalk_steel_cr=0.9), seed=0,
+                     template=sphere_template(0.0045))
+    assert rec.conditions["surface"] == "stalk"
+    assert rec.H0_mm == pytest.approx(300.0, abs=0.05)
+    assert rec.H1_mm == pytest.approx(0.523 ** 2 * 300.0, rel=0.01)
+
+
 def _e_with_mass_ratio(e, ratio):
     """Restitution of a Hertz contact whose damping was set for a mass ``ratio`` times the
     mass it actually carries: the damping ratio grows by sqrt(ratio) (EDEM's Hertz-Mindlin

@@ -33,6 +33,10 @@ TEST_TITLES = {"bounce": "Bounce (restitution)", "slope": "Slope (static frictio
                "pile": "Stacking (pile angle)", "throw": "Throwing"}
 
 
+# CSVs whose having no rows is a result, not a defect (kg measure writes failures.csv always)
+EMPTY_OK = ("failures.csv", "trends.csv")
+
+
 class Missing(Exception):
     """None of a section's artifacts is in the folder; ``files`` says which were looked for."""
 
@@ -55,10 +59,11 @@ class Ctx:
         return f'<h3 id="{esc(anchor)}">{esc(title)}</h3>'
 
     def soft(self, fn, *a, **kw):
-        """Run a reader; a corrupt file becomes a visible message, not a lost section."""
+        """Run a reader; a corrupt file becomes a visible message, not a lost section. A CSV
+        with no rows is one too, except where none is a finding (no failures, no trends)."""
         try:
             v = fn(*a, **kw)
-            if isinstance(v, pd.DataFrame) and not len(v):
+            if isinstance(v, pd.DataFrame) and not len(v) and a[0] not in EMPTY_OK:
                 self.problems.append(f"{a[0]}: no rows (only a header)")
                 return None, note(f"<code>{esc(a[0])}</code> has a header but no rows.", "error")
             return v, ""
@@ -958,7 +963,11 @@ def comparison(ctx: Ctx) -> str:
         ctx.absent.append("compare.csv")
     tr, err = ctx.soft(a.csv, "trends.csv")
     out.append(err)
-    if tr is not None:
+    if tr is not None and not len(tr):
+        out.append(ctx.h3("comparison-trends", "Residual trends"))
+        out.append('<p class="meta">trends.csv is empty: no quantity had enough conditions '
+                   "to test the residual against them.</p>")
+    elif tr is not None:
         out.append(ctx.h3("comparison-trends", "Residual trends"))
         sig = tr["significant"].map(F._truthy) if "significant" in tr.columns else None
         items = []

@@ -498,7 +498,7 @@ def test_no_section_crashes_on_malformed_artifacts(tmp_path, no_figures, variant
     else:
         assert "calibration.json: no 'parameters' object" in probs
         for p in files:
-            if p.suffix == ".csv":
+            if p.suffix == ".csv" and p.name not in ("failures.csv", "trends.csv"):
                 assert f"{p.relative_to(out)}: no rows" in probs, p
     status = {s.anchor: s.status for s in rep.sections}
     assert all(v != "ok" for k, v in status.items() if k != "provenance"), status

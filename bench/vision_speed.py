@@ -90,6 +90,7 @@ def _child(mode: str, lab: str) -> None:
 
     runs = read_manifest(lab)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     out = {}
     if mode == "decode":
         n = sum(1 for _ in iter_frames(runs[0].media))
@@ -103,6 +104,7 @@ def _child(mode: str, lab: str) -> None:
         if rec:
             out.update(H0_mm=rec.H0_mm, H1_mm=rec.H1_mm, e=rec.e)
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.process_time() - c0   # one thread: the time of one core
     out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(out))
 
@@ -144,12 +146,16 @@ def main() -> None:
         big = _run_child("pipeline", long_)
     if not (pipe["ok"] and big["ok"]):
         raise SystemExit(f"pipeline failed: {pipe.get('message')} / {big.get('message')}")
-    fps_dec = dec["frames"] / dec["seconds"]
-    fps = pipe["frames"] / pipe["seconds"]
-    fps_big = big["frames"] / big["seconds"]
+    # frames per CPU second of the single thread: what one dedicated core delivers, even on
+    # a shared machine where the wall clock also counts other processes' time
+    fps_dec = dec["frames"] / dec["cpu_seconds"]
+    fps = pipe["frames"] / pipe["cpu_seconds"]
+    fps_big = big["frames"] / big["cpu_seconds"]
+    print(f"wall clock: decode {dec['frames'] / dec['seconds']:.0f} frames/s, pipeline "
+          f"{pipe['frames'] / pipe['seconds']:.0f} frames/s (shared machine)")
     print(f"truth H0 300.00 H1 75.00 e 0.5000; measured H0 {pipe['H0_mm']:.2f} "
           f"H1 {pipe['H1_mm']:.2f} e {pipe['e']:.4f}")
-    print(f"decode only (reference): {fps_dec:.0f} frames/s")
+    print(f"decode only (reference): {fps_dec:.0f} frames per CPU second")
     print(f"bounce pipeline, {pipe['frames']} frames: {fps:.0f} frames/s "
           f"({fps / fps_dec:.2f} x decode); {big['frames']} frames: {fps_big:.0f} frames/s")
     growth = big["maxrss_mb"] / pipe["maxrss_mb"] - 1

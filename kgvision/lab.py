@@ -132,8 +132,15 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
     # a stalk held or lying still for most of the recording would sit in a median background:
     # sample again where the scene moves (a long recording's active part)
     a, b = M.motion_window(samples, bg.threshold)
-    if (a > 0 or b < len(idx) - 1) and idx[b] - idx[a] > 20:
-        samples = kio.sample_frames(run.media, n=21, start=int(idx[a]), stop=int(idx[b]) + 1)
+    # only the fall and the first rebound: afterwards the stalk stays near the plate (small
+    # bounces, then at rest) and would dominate a median there. Their duration is physics:
+    # sqrt(2 H / g) down, at most 2 e sqrt(2 H / g) up and down again (e < 0.8).
+    h_nom = run.num("release_height_mm")
+    h_nom = h_nom if math.isfinite(h_nom) and h_nom > 0 else 500.0
+    span = int(math.ceil(2.6 * math.sqrt(2 * h_nom / 9810.0) * fps)) + 10
+    stop = min(int(idx[b]) + 1, int(idx[a]) + span)
+    if (a > 0 or stop < int(idx[-1]) + 1) and stop - idx[a] > 20:
+        samples = kio.sample_frames(run.media, n=21, start=int(idx[a]), stop=stop)
         bg = M.background_model(samples)
     # the paper's grid is behind the stalk, above the plate: its scale from the background
     sc = M.find_grid_scale(bg.image, run.num("grid_mm"))

@@ -263,8 +263,9 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     # second contact: after the apex (lowest row), the lowest point before the centroid rises
     # again by rebound_px (the same test as the first contact; the contact row differs from
     # the first one since it depends on the stalk's tilt)
-    j_top = int(np.argmin(ya[: max(int(np.argmax(ya[1:] - ya[:-1] > 0)) + 1, 1)])) \
-        if len(ya) > 1 else 0
+    # apex: the lowest row before the centroid has come down again by rebound_px
+    back_dn = np.flatnonzero(ya - np.minimum.accumulate(ya) > rebound_px)
+    j_top = int(np.argmin(ya[: back_dn[0]] if len(back_dn) else ya))
     dn = ya[j_top:]
     rmax = np.maximum.accumulate(dn)
     rise2 = np.flatnonzero(rmax - dn > rebound_px)

@@ -240,3 +240,20 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
     import json
     (out / "dem_params.json").write_text(json.dumps(meta, indent=2))
     return truth
+
+
+def run_cli(args, out) -> int:
+    """``kg synth OUT --from-dem [--tests ...] [--quick] [--params FILE] [--seed N]``."""
+    from kgvision.errors import UserError
+    tests = tuple(t.strip() for t in str(args.tests).split(",") if t.strip())
+    bad = [t for t in tests if t not in ALL_TESTS]
+    if bad or not tests:
+        raise UserError(f"--tests: unknown test(s) {', '.join(bad) or '(none given)'}; "
+                        f"expected a comma-separated subset of {', '.join(ALL_TESTS)}")
+    quick = bool(getattr(args, "quick", False))
+    repeats = 1 if quick else int(getattr(args, "runs_per_condition", 1) or 1)
+    truth = write_dem_lab(out, tests, quick=quick, params=getattr(args, "params", None),
+                          seed=args.seed, repeats=repeats)
+    print(f"wrote {len(truth)} DEM runs to {out} (runs.csv, media, truth.csv with the DEM's "
+          f"values, dem_params.json with the parameters)")
+    return 0

@@ -85,6 +85,7 @@ def run(args) -> int:
     led = L.append(Path(args.ledger) if args.ledger else out / "ledger.csv", rows)
     if args.ledger:                    # the report reads OUT/ledger.csv
         led.to_csv(out / "ledger.csv", index=False)
+    ledger_plot(led, figs / "ledger.png")
     t = res.table
     print(f"{len(t)} observables, {int(t['flag'].sum())} flagged "
           f"(|z| > critical value at alpha = {args.alpha}); version {rows['version'].iloc[0]}")
@@ -111,6 +112,33 @@ def write_figures(folder: Path, res, model, traj) -> list[Path]:
     if model.bounce:
         out.append(bounce_series(model, traj, folder / "bounce_series.png"))
     return out
+
+
+def ledger_plot(led, path):
+    """RMS relative error per model version, in the order the versions were compared: the
+    mean over conditions per test and over all tests, with the version's label."""
+    import matplotlib.pyplot as plt
+
+    from pipelines.ledger import summary
+
+    sm = summary(led)
+    fig, ax = plt.subplots(figsize=(5.5, 3.2))
+    x = range(len(sm))
+    for test, g in led.groupby("test"):
+        m = g.groupby("version", sort=False)["error"].mean().reindex(sm["version"])
+        ax.plot(x, 100 * m.to_numpy(float), "o-", lw=1, ms=4, label=f"{test}")
+    ax.plot(x, 100 * sm["error"].to_numpy(float), "s-", color="k", lw=2, label="all tests")
+    ax.set_xticks(list(x))
+    ax.set_xticklabels([f"{v}\n{lab}" for v, lab in zip(sm["version"], sm["label"])],
+                       fontsize=7)
+    ax.set_ylabel("RMS relative error, %")
+    ax.set_ylim(bottom=0)
+    ax.set_title("ledger: error per model version", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 def parity_plot(t, path, title="Model against measurement"):

@@ -112,7 +112,8 @@ def run(args) -> int:
     for i, r in enumerate(d.ranked, 1):
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["parameters"].items())
         print(f"  {i}. {r['effect']:<26} {ps:<22} error {100 * r['error_before']:.2f} % -> "
-              f"{100 * r['error_after']:.2f} %  dBIC {r['delta_bic']:+.1f}  p {r['p_value']:.2g}")
+              f"{100 * r['error_after']:.2f} %  dBIC {r['delta_bic']:+.1f}  "
+              f"p {'< 1e-16' if r['p_value'] < 1e-16 else format(r['p_value'], '.2g')}")
     if not args.no_report:
         from pipelines.report import write_report
         print(f"report: {write_report(out)}")

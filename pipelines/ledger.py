@@ -54,11 +54,16 @@ def append(path, rows: pd.DataFrame) -> pd.DataFrame:
     returns the whole ledger."""
     path = Path(path)
     old = read(path) if path.exists() else pd.DataFrame(columns=COLUMNS)
+    order = list(dict.fromkeys(list(old["version"].astype(str)) +
+                               list(rows["version"].astype(str))))
     if not old.empty and not rows.empty:
         same = old["version"].isin(rows["version"].unique()) & \
             old["lab"].astype(str).isin(rows["lab"].astype(str).unique())
         old = old[~same]
     led = pd.concat([old, rows], ignore_index=True) if not old.empty else rows
+    # a version keeps the place where it was first compared (the report plots in that order)
+    rank = {v: i for i, v in enumerate(order)}
+    led = led.iloc[np.argsort([rank[str(v)] for v in led["version"]], kind="stable")]
     path.parent.mkdir(parents=True, exist_ok=True)
     led.to_csv(path, index=False)
     return led

@@ -82,6 +82,9 @@ def trial_runs(tests, n: int, seed: int) -> list:
 
 
 def errors(meas: pd.DataFrame, truth: pd.DataFrame, test: str, q: str, kind: str):
+    # a runs.csv condition may share a measured value's name (slope angle_deg): the measured
+    # value is the later column
+    meas = meas.loc[:, ~meas.columns.duplicated(keep="last")]
     t = truth[truth.run_id.str.startswith(test + "_")].set_index("run_id")[q].dropna()
     m = meas.set_index("run_id")[q] if q in meas.columns else pd.Series(dtype=float)
     m = pd.to_numeric(m.reindex(t.index), errors="coerce")

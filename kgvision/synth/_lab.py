@@ -52,6 +52,8 @@ class BounceRun:
     media: str = "avi"                        # avi | mp4 | png | jpg (frame folder)
     fps_in_runs: bool | None = None           # None: only for frame folders (the contract)
     extra: dict = field(default_factory=dict)
+    fps: float | None = None                  # override the random camera's frame rate
+    width_px: int | None = None               # and its frame width (centred as before)
 
     test = "bounce"
 
@@ -158,6 +160,11 @@ def _random_bounce_camera(rng, small: bool = False) -> BounceCamera:
 def _render_bounce(run: BounceRun, out: Path, rng):
     shape = run.shape
     cam = run.camera or _random_bounce_camera(rng)
+    if run.fps is not None:
+        cam = replace(cam, fps=float(run.fps))
+    if run.width_px is not None:
+        cam = replace(cam, width_px=int(run.width_px),
+                      x_center_px=cam.x_center_px - (cam.width_px - run.width_px) / 2)
     if run.motion is not None:
         motion = run.motion
     else:
@@ -350,7 +357,8 @@ def default_campaign(tests=("bounce", "pile", "throw", "slope"), runs_per_condit
                     run_id=f"bounce_{s}_{h}_{k + 1}", surface=s, release_height_mm=h,
                     H0_mm=float(h + rng.normal(0, 3)),
                     e=float(PAPER_BOUNCE_E[s][h] + rng.normal(0, 0.012)),
-                    shape=random_shape(rng), media="mp4" if small else "avi"))
+                    shape=random_shape(rng), media="mp4" if small else "avi",
+                    fps=300.0 if small else None, width_px=320 if small else None))
     if "slope" in tests:
         for o, a in PAPER_SLOPE_DEG.items():
             for k in range(1 if small else K):

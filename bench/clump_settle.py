@@ -39,7 +39,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bodies", type=int, default=2000)
     ap.add_argument("--sim-time", type=float, default=0.02, help="simulated seconds to time")
-    ap.add_argument("--height", type=float, default=0.9, help="top of the insertion region [m]")
+    ap.add_argument("--height", type=float, default=0.75, help="top of the insertion region [m]")
+    ap.add_argument("--pre-time", type=float, default=0.1,
+                    help="simulated seconds run before the timed window (not timed), so that the "
+                         "window is in the settling, contact-rich phase")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-reference", action="store_true", help="skip the fast-path reference")
     args = ap.parse_args()
@@ -65,6 +68,12 @@ def main() -> int:
     sc.run_steps(2)                    # compile / load the generated step loop
     t_comp = time.perf_counter() - t0
     dt = sc.dt
+    pre = int(round(args.pre_time / dt))
+    t0 = time.perf_counter()
+    if pre > 0:
+        sc.run_steps(pre)
+    t_pre = time.perf_counter() - t0
+    c_start = sc.n_contacts()
     steps = max(1, int(round(args.sim_time / dt)))
     b0, c0, w0 = busy_s(), time.process_time(), time.perf_counter()
     sc.run_steps(steps)
@@ -82,7 +91,8 @@ def main() -> int:
     print(f"# general engine: {steps} steps = {sim:.4g} s simulated in {wall:.1f} s wall "
           f"(own CPU {own:.1f} s, other processes {other:.1f} s, numba threads "
           f"{numba.get_num_threads()}); {us_ss:.3f} us per sphere-step; "
-          f"contacts at end {sc.n_contacts()}")
+          f"contacts {c_start} at the start of the window (after {pre} untimed steps, "
+          f"{t_pre:.0f} s), {sc.n_contacts()} at its end")
     ratio = float("nan")
     if not args.no_reference:
         from kgsim.fastpath import run_pour

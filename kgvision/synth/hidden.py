@@ -232,6 +232,8 @@ def run_cli(args, out: Path) -> int:
         raise UserError(f"--runs-per-condition: expected a positive integer, got {k}")
     kw = ({"throws_per_rpm": 2, "bounces_per_height": 1} if args.small else
           {"throws_per_rpm": k, "bounces_per_height": k})
+    if args.small and {"throw", "bounce"} <= set(tests):
+        kw["heights"] = (100, 350, 600)             # both tests in about a megabyte
     truth, spec = write_hidden_lab(out, args.hidden, tests, seed=args.seed, **kw)
     print(f"wrote {len(truth)} runs to {out} (runs.csv, media, truth.csv); the hidden effect "
           f"({spec.label()}) is not named in the folder")

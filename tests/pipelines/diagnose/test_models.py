@@ -1,0 +1,126 @@
+"""The diagnosis' model pieces against closed forms and the full DEM.
+
+* the point-mass flight replay vs the analytic parabola (no effect) and vs the DEM's free flight
+  (``kgsim.experiments.fly``) with quadratic drag and with the air jet;
+* the launch state and station observables recovered from an exact parabola;
+* the bounce impact replay vs the full DEM bounce test (a level stalk dropped 350 mm);
+* the ledger's versions; the hidden-effect spec parser's errors.
+"""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from kgsim.experiments import LaunchState, Params, fly
+from kgvision.errors import UserError
+from pipelines import ledger as L
+from pipelines.models import (BounceCond, bounce_e, flight, throw_observations,
+                              _throw_predict)
+
+
+def test_flight_without_effects_is_the_parabola():
+    tr = flight([], 0.0, 0.0, 3.0, 1.0, z_end_mm=-300.0)
+    t, x, y = tr[:, 0], tr[:, 1], tr[:, 2]
+    assert np.allclose(x, 3000.0 * t, atol=1e-6)
+    assert np.allclose(y, 1000.0 * t - 0.5 * 9.81e3 * t ** 2, atol=1e-6)
+
+
+@pytest.mark.parametrize("effect", [("quadratic_drag", {"cd": 2.0}),
+                                    ("air_jet", {"U0": 8.0, "b0": 0.03})])
+def test_point_mass_replay_matches_the_dem_free_flight(effect):
+    # the centroid of a rigid body under orientation-independent forces moves as a point mass
+    ls = LaunchState(vel_mps=(3.2, 0.9, 0.0), spin_rad_s=(0.0, 0.0, 40.0))
+    rec = fly([ls], Params(effects=(effect,)), drop_mm=300.0, fps=1000.0)
+    tr = flight([effect], 0.0, 0.0, 3.2, 0.9, z_end_mm=-300.0)
+    for i in (100, 200, 300):
+        assert rec.x_mm[i] == pytest.approx(np.interp(rec.t_s[i], tr[:, 0], tr[:, 1]), abs=0.2)
+        assert rec.y_mm[i] == pytest.approx(np.interp(rec.t_s[i], tr[:, 0], tr[:, 2]), abs=0.2)
+    free = flight([], 0.0, 0.0, 3.2, 0.9, z_end_mm=-300.0)
+    # and the effect matters at that precision (drag: -22 mm at 0.3 s; jet then drag: +4.6 mm)
+    assert abs(np.interp(0.3, free[:, 0], free[:, 1]) - np.interp(0.3, tr[:, 0], tr[:, 1])) > 2
+
+
+def _parabola_tables(vx=3.0, vy=0.8, fps=120.0, drop=300.0):
+    t = np.arange(0, 0.5, 1 / fps)
+    x = 20.0 + vx * 1000 * t
+    y = 5.0 + vy * 1000 * t - 0.5 * 9810 * t ** 2
+    keep = y > -drop - 30
+    traj = pd.DataFrame({"run_id": "r1", "test": "throw", "t_s": t[keep], "x_mm": x[keep],
+                         "y_mm": y[keep]})
+    table = pd.DataFrame([{"run_id": "r1", "test": "throw", "rpm": 500.0, "mm_per_px": 1.6,
+                           "outlet_y_px": 170.0, "floor_y_px": 170.0 + drop / 1.6,
+                           "distance_mm": np.nan, "distance_mm_u": np.nan}])
+    return table, traj
+
+
+def test_launch_state_and_stations_from_an_exact_parabola():
+    table, traj = _parabola_tables()
+    (o,) = throw_observations(traj, table)
+    assert (o.x0, o.y0, o.vx, o.vy) == pytest.approx((20.0, 5.0, 3.0, 0.8), abs=1e-6)
+    assert o.drop_mm == pytest.approx(300.0)
+    # station heights above the landing level: y(x) of the parabola + drop
+    for X in (200.0, 400.0, 600.0):
+        tt = (X - 20.0) / 3000.0
+        h = 5.0 + 800 * tt - 0.5 * 9810 * tt ** 2 + 300.0
+        if h < 20:
+            continue
+        assert o.measured[f"h_at_{X:g}mm"][0] == pytest.approx(h, abs=1e-6)
+        assert o.measured[f"t_at_{X:g}mm"][0] == pytest.approx(tt, abs=1e-9)
+        # the half-pixel floor
+        assert o.measured[f"h_at_{X:g}mm"][1] >= 0.8
+    pred = _throw_predict(o, [], 0.007)
+    for q, (v, u) in o.measured.items():
+        assert pred[q] == pytest.approx(v, abs=1e-3 if q[0] == "h" else 1e-6)
+
+
+def test_bounce_replay_matches_the_full_dem_bounce():
+    from kgsim.experiments import run_bounce
+    from kgsim.experiments.bounce import BounceConfig
+    p = Params()
+    full = run_bounce(BounceConfig(H0_mm=350.0, surface="steel", orientation=(0.0, 0.0),
+                                   after_contact_s=0.25), p, seed=1)
+    e, H1 = bounce_e(BounceCond("steel", 350.0), p, [])
+    assert e == pytest.approx(full.e, abs=0.004)
+    assert H1 == pytest.approx(full.H1_mm, rel=0.02)
+    # the viscoelastic law lowers e in a fast impact and raises it in a slow one
+    pv = p.replace(effects=(("viscoelastic_restitution", {"x_ref": 0.02}),))
+    e_slow = bounce_e(BounceCond("steel", 100.0), pv, [])[0]
+    e_fast = bounce_e(BounceCond("steel", 600.0), pv, [])[0]
+    assert e_slow > e + 0.02 and e_fast < e - 0.005
+
+
+def test_ledger_versions(tmp_path):
+    t = pd.DataFrame({"test": "throw", "condition": ["a", "a", "b"], "quantity": ["x", "y", "x"],
+                      "rel_error": [0.03, -0.04, 0.1], "flag": [True, False, True]})
+    v1 = L.version_id({"cr": 0.656}, {})
+    assert v1 == L.version_id({"cr": 0.656}, {}) != L.version_id({"cr": 0.657}, {})
+    assert L.version_id({"cr": 0.6}, {"quadratic_drag": {"cd": 2}}) != L.version_id({"cr": 0.6}, {})
+    r = L.rows_for(t, {"cr": 0.656}, {}, lab="lab")
+    assert list(r["error"]) == pytest.approx([math.sqrt((0.03 ** 2 + 0.04 ** 2) / 2), 0.1])
+    assert list(r["n_flagged"]) == [1, 1]
+    f = tmp_path / "ledger.csv"
+    L.append(f, r)
+    L.append(f, L.rows_for(t.assign(rel_error=t["rel_error"] / 10), {"cr": 0.656},
+                           {"quadratic_drag": {"cd": 2.0}}, lab="lab"))
+    L.append(f, r)                     # the first version again: replaced, keeps its place
+    s = L.summary(L.read(f))
+    assert list(s["label"]) == ["baseline", "quadratic_drag"]
+    assert s["error"].iloc[1] == pytest.approx(s["error"].iloc[0] / 10)
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(UserError, match="lacks column"):
+        L.read(tmp_path / "bad.csv")
+
+
+def test_hidden_spec_errors():
+    from kgvision.synth.hidden import parse_hidden
+    assert parse_hidden("none").effect is None
+    s = parse_hidden("quadratic_drag:cd=2")
+    assert (s.effect, s.values) == ("quadratic_drag", {"cd": 2.0})
+    for text, msg in [("warp", "unknown effect 'warp'"),
+                      ("quadratic_drag:cd", "expected param=value"),
+                      ("quadratic_drag:cd=x", "expected a number"),
+                      ("quadratic_drag:foo=1", "unknown parameter 'foo'"),
+                      ("quadratic_drag:cd=99", "outside")]:
+        with pytest.raises(UserError, match=msg):
+            parse_hidden(text)

@@ -481,7 +481,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     else:
         meas_lab = meas
     if "flags" in meas_lab.columns:
-        failed = meas_lab["flags"].fillna("").astype(str).str.contains("failed")
+        failed = meas_lab["flags"].astype(object).fillna("").astype(str).str.contains("failed")
         meas_lab = meas_lab[~failed]
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
@@ -517,6 +517,15 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                 p.pinned_by_data = False
                 p.source = "start value (no lab data)"
     result.warnings[:0] = notes
+    if simulator == "mixed":
+        result.warnings.insert(0, "simulator 'mixed': the pile and throw runs are the analytic "
+                               "stand-in (pipelines.campaign.analytic: a smooth pile-angle "
+                               "function and a ballistic throw), not the DEM; the stacking "
+                               "parameters and the throw verification show the pipeline, not "
+                               "this DEM's calibration (kg calibrate --simulator dem)")
+    elif simulator == "analytic":
+        result.warnings.insert(0, "simulator 'analytic': every run is the analytic stand-in "
+                               "(the paper's fitted equations), not the DEM")
     result.warnings.extend(scatter_warnings(result, summary))
     from pipelines.calibrate.result import write_calibration_json
     write_calibration_json(result, out / "calibration.json")

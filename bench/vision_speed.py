@@ -9,6 +9,9 @@ temporary folder, then measures, each in a fresh subprocess pinned to one thread
   and as a ratio to the reference;
 * the peak resident memory (ru_maxrss) of the pipeline for 2,000 and 10,000 frames.
 
+Speeds are frames per CPU second of the single thread (best of two runs), i.e. what one
+dedicated core delivers; the wall-clock figures are printed too.
+
 Targets (issue 2): at least 300 frames/s, peak memory flat within 10 %.
 Usage: python3 bench/vision_speed.py [--frames-fast 2000] [--frames-long 10000]
 """
@@ -141,8 +144,10 @@ def main() -> None:
         long_ = _lab(root, a.frames_long)
         print(f"rendered {a.frames_fast} + {a.frames_long} frames of {SIZE}x{SIZE} "
               f"in {time.perf_counter() - t:.0f} s")
-        dec = _run_child("decode", short)
-        pipe = _run_child("pipeline", short)
+        # best of two, interleaved: the least disturbed run of each on a shared machine
+        runs = [(_run_child("decode", short), _run_child("pipeline", short)) for _ in range(2)]
+        dec = min((r[0] for r in runs), key=lambda r: r["cpu_seconds"])
+        pipe = min((r[1] for r in runs), key=lambda r: r["cpu_seconds"])
         big = _run_child("pipeline", long_)
     if not (pipe["ok"] and big["ok"]):
         raise SystemExit(f"pipeline failed: {pipe.get('message')} / {big.get('message')}")

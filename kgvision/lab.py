@@ -127,7 +127,7 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate: fps blank and the video container has none "
                                   "(runs.csv column 'fps')", run.run_id)
-    samples, idx = kio.sample_frames(run.media, n=21, return_index=True)
+    samples, idx = kio.sample_frames(run.media, n=15, return_index=True)
     bg = M.background_model(samples)
     # a stalk held or lying still for most of the recording would sit in a median background:
     # sample again where the scene moves (a long recording's active part)

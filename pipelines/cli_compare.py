@@ -257,13 +257,16 @@ def bounce_series(model, traj, path):
             t = g["t_s"].to_numpy(float)
             ax.plot(t, h, ".", ms=2, color=col, label=f"lab {c.surface} {c.H0_mm:g} mm")
             e, H1 = bounce_e(c, p, effects)
-            # model: fall from the release to the touch, rise to H1 (free flight, g only)
-            i0 = int(np.nanargmax(h)) if len(h) else 0
-            tc = t[i0] + np.sqrt(2 * c.H0_mm / 1000 / 9.81)
-            tf = np.linspace(t[i0], tc, 50)
+            # model: fall from the release to the touch, rise to H1 (free flight, g only),
+            # the touch placed where the lab's height first reaches the surface
+            near = np.flatnonzero(h < 0.02 * c.H0_mm + 1.0)
+            if not len(near):
+                continue
+            tc = t[int(near[0])]
+            tf = np.linspace(tc - np.sqrt(2 * c.H0_mm / 1000 / 9.81), tc, 50)
             v1 = np.sqrt(2 * 9.81 * H1 / 1000)
             tr = np.linspace(tc, tc + 2 * v1 / 9.81, 50)
-            ax.plot(np.r_[tf, tr], np.r_[c.H0_mm - 0.5 * 9.81 * (tf - t[i0]) ** 2 * 1000,
+            ax.plot(np.r_[tf, tr], np.r_[c.H0_mm - 0.5 * 9.81 * (tf - tf[0]) ** 2 * 1000,
                                          (v1 * (tr - tc) - 0.5 * 9.81 * (tr - tc) ** 2) * 1000],
                     "-", color=col, lw=1)
     ax.set_xlabel("t, s")

@@ -118,3 +118,21 @@ def test_folders_do_not_name_their_effect():
             assert not any(w in t for t in texts), (folder, w)
         assert {p.name for p in folder.iterdir()} <= {"runs.csv", "truth.csv", "throw",
                                                        "bounce"}
+
+
+def test_compare_on_bounces_finds_the_trend_and_draws_the_series(measured, tmp_path):
+    from pipelines.cli_compare import compare_lab, write_figures
+    table, traj = measured("hidden_2")
+    res, observed, model, pred = compare_lab(table, traj, Params())
+    t = res.table
+    assert set(t["quantity"]) == {"e"} and len(t) == 5
+    # the calibrated model's e barely changes with height; the lab's falls (it was made with
+    # a restitution falling with impact speed): the error grows with the release height
+    tr = res.trends.set_index("condition").loc["release_height_mm"]
+    assert tr["significant"] and tr["slope"] > 0
+    e = t.assign(h=[float(c.split("=")[-1]) for c in t["condition"]]).sort_values("h")
+    assert e["measured_mean"].iloc[0] - e["measured_mean"].iloc[-1] > 0.03
+    assert abs(e["predicted"].iloc[0] - e["predicted"].iloc[-1]) < 0.01
+    paths = write_figures(tmp_path / "fig", res, model, traj)
+    assert {p.name for p in paths} >= {"parity.png", "bounce_series.png",
+                                       "residual_vs_release_height_mm.png"}

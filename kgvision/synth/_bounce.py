@@ -31,6 +31,8 @@ class BounceCamera:
     jpeg_quality: int = 88
     blur_samples: int = 7
     frame_phase_s: float = 0.0        # time of frame 0 in the motion's clock
+    flicker: float = 0.0              # relative amplitude of lamp flicker at flicker_hz
+    flicker_hz: float = 100.0         # twice the mains frequency (AC lamps, 50 Hz grid)
 
     def to_px(self, x_mm, y_mm):
         return (self.x_center_px + np.asarray(x_mm) / self.mm_per_px,
@@ -74,7 +76,8 @@ def render_bounce(motion: Motion, shape: StalkShape, cam: BounceCamera, surface:
         cx, cy = cam.to_px(x, y)
         img = bg.copy()
         R.draw_stalk_blurred(img, list(zip(cx, cy, a)), L, D, bgr, shade_phase=phase)
-        out = R.finish(img, light, rng, cam.noise_sigma)
+        gain = 1.0 + cam.flicker * math.sin(2 * math.pi * cam.flicker_hz * t)
+        out = R.finish(img, light, rng, cam.noise_sigma, gain=gain)
         if jpeg:
             out = R.jpeg_roundtrip(out, cam.jpeg_quality)
         yield out

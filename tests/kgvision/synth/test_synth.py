@@ -279,3 +279,15 @@ def test_sample_media_is_what_kg_synth_small_renders(tmp_path):
     # the bounce truth obeys the contract's e = sqrt(H1 / H0)
     b = truth[truth.index.str.startswith("bounce")]
     np.testing.assert_allclose(b.e, np.sqrt(b.H1_mm / b.H0_mm), atol=2e-6)
+
+
+def test_lamp_flicker_modulates_whole_frames():
+    """flicker: the frame's brightness follows 1 + a sin(2 pi f t) (AC lamps at 100 Hz)."""
+    shape = synth.StalkShape()
+    m = synth.bounce_motion(300.0, 0.5, shape, pre_s=0.05)        # at rest for 20 frames
+    cam = _quiet_bounce_camera(fps=400.0, flicker=0.05, frame_phase_s=0.0)
+    it = synth.render_bounce(m, shape, cam, "steel", np.random.default_rng(0))
+    means = np.array([next(it)[:400].astype(float).mean() for _ in range(8)])
+    t = np.arange(8) / 400.0
+    expect = 1 + 0.05 * np.sin(2 * np.pi * 100 * t)
+    np.testing.assert_allclose(means / means[0], expect / expect[0], rtol=2e-3)

@@ -6,7 +6,6 @@ with a sampling callback that may stop the run, and the arrays the measurements 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from functools import lru_cache
 
@@ -150,7 +149,7 @@ class Bench:
         return f.insert(self.scene, n)
 
     # ------------------------------------------------------------- running
-    def run(self, duration, every_s=None, callback=None, stop=None, first=False):
+    def run(self, duration, every_s=None, callback=None, first=False):
         """Advance ``duration`` seconds from now; ``callback(bench)`` every ``every_s`` (and at
         the start if ``first``) may return True to stop early."""
         sc = self.scene

@@ -161,7 +161,7 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         gaps.append(gap)
         angs.append(math.degrees(math.atan2(ax[2], ax[0])))
 
-    bench.run(duration, every_s=dt_s, callback=sample, stop=None)
+    bench.run(duration, every_s=dt_s, callback=sample)
     t = np.asarray(ts)
     z = np.asarray(zs)
     h = bounce_heights(t, z, np.asarray(gaps))

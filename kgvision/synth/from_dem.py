@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 
@@ -39,15 +38,15 @@ def _conditions(quick: bool):
 
 def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
              repeats: int = 1, cache_dir=None):
-    """Simulate the trials; returns ``(runs, truths, records, pile_images)`` where ``runs`` are
-    ``kgvision.synth`` run specs carrying the DEM motions, ``truths`` the DEM's values per
-    run_id, ``records`` the simulation records and ``pile_images`` {run_id: photo}."""
+    """Simulate the trials; returns ``(runs, truths, records)``: ``kgvision.synth`` run specs
+    carrying the DEM motions and silhouettes, the DEM's values per run_id, and the simulation
+    records (failures included)."""
     from kgsim import experiments as X
     from kgsim.experiments.bounce import BounceConfig
 
     params = params or X.Params()
     bounce_c, slope_c, throw_c = _conditions(quick)
-    runs, truths, recs, piles = [], {}, [], {}
+    runs, truths, recs = [], {}, []
     rng = np.random.default_rng([seed, 99])
     for k in range(repeats):
         s = seed * 1000 + k
@@ -123,7 +122,7 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                     runs.append(ThrowRun(run_id=rid, rpm=rpm, motion=motion, camera=cam,
                                          shape=StalkShape(24.0, 18.3), media="avi"))
                     truths[rid] = _throw_truth(t, x, y, pv["drop_mm"])
-    return runs, truths, recs, piles
+    return runs, truths, recs
 
 
 @dataclass(frozen=True)
@@ -223,7 +222,7 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
         params = Params.from_dict(params)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs, truths, recs, piles = dem_runs(tuple(tests), quick, params, seed, repeats, cache_dir)
+    runs, truths, recs = dem_runs(tuple(tests), quick, params, seed, repeats, cache_dir)
     rows = []
     if runs:
         write_lab(out, runs, seed=seed)

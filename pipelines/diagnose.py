@@ -83,7 +83,7 @@ def _residuals(table: pd.DataFrame) -> np.ndarray:
 
 def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
               effect: str | None = None, effect_free: dict | None = None,
-              *, max_nfev: int = 60) -> Fit:
+              *, max_nfev: int = 60, flag_alpha: float = 0.05) -> Fit:
     """Least-squares fit of ``free`` baseline and ``effect_free`` effect parameters.
 
     ``free`` and ``effect_free`` map a parameter name to ``(x0, lo, hi)``. The misfit is the
@@ -111,7 +111,7 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
     def table_at(s):
         bp, ep = unpack(s)
         calls["n"] += 1
-        return compare(observed, model(bp, effect, ep)).table
+        return compare(observed, model(bp, effect, ep), alpha=flag_alpha).table
 
     if names:
         res = optimize.least_squares(lambda s: _residuals(table_at(s)), np.clip(x0, 0, 1),
@@ -171,7 +171,7 @@ def _p(p: float) -> str:
 
 def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
              candidates: list[Candidate], *, alpha: float = 0.01, gof_alpha: float = 1e-3,
-             bic_strong: float = -6.0, max_nfev: int = 60,
+             bic_strong: float = -6.0, max_nfev: int = 60, flag_alpha: float = 0.05,
              progress: Callable[[str], None] | None = None) -> Diagnosis:
     """Rank candidate effects by how much of the re-fitted baseline's residual they remove.
 
@@ -182,24 +182,35 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     """
     say = progress or (lambda s: None)
     say("re-fitting the baseline's own parameters on the tests present")
-    base = fit_model(observed, model, base_params, free, None, None, max_nfev=max_nfev)
+    base = fit_model(observed, model, base_params, free, None, None, max_nfev=max_nfev,
+                     flag_alpha=flag_alpha)
     failing = base.table[base.table["flag"]]
     baseline = {"params": base.params, "chi2": base.chi2, "n": base.n, "k": base.k,
                 "bic": base.bic, "gof_p": base.gof_p, "n_failing": int(len(failing))}
     trends = residual_trends(base.table).to_dict("records")
-    if failing.empty and not (base.gof_p < gof_alpha):
+    # flags expected by chance: each observable is flagged at level flag_alpha under the
+    # baseline, so the count is binomial(n, flag_alpha); a count that chance explains (upper
+    # tail p >= alpha) with an acceptable chi-square is no evidence of a missing effect
+    p_flags = float(stats.binom.sf(len(failing) - 1, base.n, flag_alpha)) if len(failing) \
+        else 1.0
+    baseline["p_flags_by_chance"] = p_flags
+    if p_flags >= alpha and not (base.gof_p < gof_alpha):
+        within = ("every observable within its uncertainty" if failing.empty else
+                  f"the observables within their uncertainties but {len(failing)} of "
+                  f"{base.n}, as many as chance flags (binomial p = {p_flags:.2g})")
         return Diagnosis([], None,
-                         "The re-fitted baseline model reproduces every observable within its "
-                         f"uncertainty (chi2 = {base.chi2:.1f} for {base.n} observables, "
+                         f"The re-fitted baseline model reproduces {within} "
+                         f"(chi2 = {base.chi2:.1f} for {base.n} observables, "
                          f"goodness-of-fit p = {base.gof_p:.2g}): no missing effect.",
-                         baseline, [], trends)
+                         baseline, failing[KEY].to_dict("records"), trends)
     keys = failing if not failing.empty else base.table
     err_before = rms_rel_error(base.table, keys)
     ranked = []
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
         ef = dict(cand.parameters)
-        f = fit_model(observed, model, base_params, free, cand.name, ef, max_nfev=max_nfev)
+        f = fit_model(observed, model, base_params, free, cand.name, ef, max_nfev=max_nfev,
+                      flag_alpha=flag_alpha)
         dk = f.k - base.k
         dchi = base.chi2 - f.chi2
         p_lr = float(stats.chi2.sf(max(dchi, 0.0), dk)) if dk > 0 else float("nan")

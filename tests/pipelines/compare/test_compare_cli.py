@@ -108,14 +108,23 @@ EFFECT = Effect(name="my_drag", kind="body", kernel=user_drag,
 '''
 
 
-def test_user_effect_file_is_a_candidate_and_runs_in_the_dem(measured_out, tmp_path):
-    from kgsim.effects import load_effects_file
+def test_user_effect_file_is_a_candidate_and_runs_in_the_dem(measured_out, tmp_path,
+                                                             monkeypatch):
+    import subprocess
+    import sys
+
+    from kgsim.effects import USER_EFFECTS_ENV, load_effects_file
     from kgsim.experiments import LaunchState, Params, fly
     from pipelines.models import flight
 
+    monkeypatch.setenv(USER_EFFECTS_ENV, "")          # restored after the test
     f = tmp_path / "my_effect.py"
     f.write_text(USER_EFFECT)
     assert load_effects_file(f) == ["my_drag"]
+    # a worker process started from here loads the same file (through the environment)
+    r = subprocess.run([sys.executable, "-c", "import kgsim.effects as e; "
+                        "print(e.get('my_drag').description)"], capture_output=True, text=True)
+    assert r.stdout.strip() == "my own drag law", r.stderr
     # the DEM's generated step module imports the user's kernel; its free flight agrees with
     # the point-mass replay the diagnosis uses
     p = Params(effects=(("my_drag", {"k": 0.08}),))

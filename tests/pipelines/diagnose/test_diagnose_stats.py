@@ -85,3 +85,23 @@ def test_effect_outside_library_is_not_forced():
     d = diagnose(_lab("wobble", {}), _model, {"eta": 0.8}, FREE, CANDIDATES)
     assert d.missing_effect is None
     assert d.verdict.startswith("No candidate in the library explains the residual")
+
+
+def _exact_lab(offsets_sigma, u=5.0):
+    """The model's own distances at eta = 0.8, some shifted by a number of uncertainties."""
+    p = _model({"eta": 0.8}, None, {})
+    return pd.DataFrame({"test": "throw", "condition": p["condition"], "quantity": p["quantity"],
+                         "mean": p["predicted"] + u * np.asarray(offsets_sigma, float),
+                         "std": 0.0, "n": 1, "u": u})
+
+
+def test_chance_flags_are_not_a_missing_effect():
+    # one observable of seven off by 3 sigma: a binomial(7, 0.05) count of 1 is chance
+    d = diagnose(_exact_lab([0, 0, 0, 3, 0, 0, 0]), _model, {"eta": 0.8}, FREE, CANDIDATES)
+    assert d.baseline["n_failing"] == 1
+    assert d.baseline["p_flags_by_chance"] == pytest.approx(1 - 0.95 ** 7, rel=1e-9)
+    assert d.missing_effect is None and d.ranked == []
+    assert "as many as chance flags" in d.verdict
+    # four of seven: not chance (p = 2e-4), the candidates are tried
+    d = diagnose(_exact_lab([0, 4, 0, -4, 0, 4, -4]), _model, {"eta": 0.8}, FREE, CANDIDATES)
+    assert d.baseline["p_flags_by_chance"] < 1e-3 and len(d.ranked) == 2

@@ -21,11 +21,12 @@ from pathlib import Path
 
 from kgvision.errors import UserError
 
-HELP = "the whole job on the embedded sample lab: measure, calibrate, verify, compare, report"
+HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, compare, "
+        "diagnose, report")
 EXAMPLE = """\
-kg demo -o out/demo                 # about 5-10 minutes on two cores
+kg demo -o out/demo                 # about 4 minutes on two cores
 kg demo -o out/demo --tiny          # the plumbing on two runs, about a minute
-kg demo -o out/demo --simulator dem # every test in the DEM (the pile takes ~1 min a run)"""
+kg demo -o out/demo --simulator dem # every test in the DEM (30-60 s per pile or throw run)"""
 
 TINY_RUNS = ("bounce_steel_400_1", "slope_longitudinal_1")
 

@@ -372,6 +372,25 @@ def truth_params(lab: Path) -> dict | None:
     return None
 
 
+def failed_runs_summary(out: Path) -> str:
+    """One sentence per test with failed simulations in ``OUT/runs.sqlite`` ('' if none)."""
+    from pipelines.campaign import ResultStore
+    f = out / "runs.sqlite"
+    if not f.is_file():
+        return ""
+    with ResultStore(f) as st:
+        t = st.table()
+    if t.empty or "status" not in t.columns:
+        return ""
+    parts = []
+    for test, g in t.groupby("test"):
+        bad = g[g["status"] != "ok"]
+        if len(bad):
+            parts.append(f"{len(bad)} of {len(g)} simulated {test} runs failed (first: "
+                         f"{str(bad['error'].iloc[0]).strip().splitlines()[-1][:200]}).")
+    return " ".join(parts)
+
+
 def scatter_warnings(result, summary) -> list[str]:
     """Warn where the lab has a single trial but simulated repeats at the calibrated value
     scatter more than the lab's uncertainty: the calibrated interval then misses the
@@ -505,8 +524,20 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
           f"{', quick' if quick else ''}): steps "
           f"{', '.join(s['name'] for s in camp.steps)}; simulator {sim.version}", flush=True)
     t1 = time.perf_counter()
-    result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler, quick=quick,
-                          workers=workers, progress=progress, calibrators=calibrators)
+    try:
+        result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler,
+                              quick=quick, workers=workers, progress=progress,
+                              calibrators=calibrators)
+    except (UserError, KeyboardInterrupt):
+        raise
+    except Exception as exc:        # noqa: BLE001 - explain a campaign stopped by failed runs
+        why = failed_runs_summary(out)
+        if not why:
+            raise
+        raise UserError(f"the campaign stopped ({type(exc).__name__}: {exc}). {why} Every "
+                        f"finished run is kept in {out / 'runs.sqlite'}; a rerun resumes "
+                        "(after fixing the model, or with --simulator mixed to give the pile "
+                        "and throw to the analytic stand-in).") from None
     t_cal = time.perf_counter() - t1
     if skipped:
         result.warnings.append("not calibrated (no lab data for their step): "

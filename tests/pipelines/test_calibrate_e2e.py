@@ -206,3 +206,31 @@ def test_bad_measurements_file_is_a_user_error(tmp_path, capsys):
     assert str(m) in err and "missing column 'run_id'" in err
     rc = cli.main(["calibrate", str(tmp_path / "nolab"), "-o", str(tmp_path / "o")])
     assert rc == 2 and "not a folder" in capsys.readouterr().err
+
+
+class _PileFails:
+    """The analytic bench, except that every pile run fails as a DEM pile that never forms."""
+    version = "pile-fails-1"
+    effects = ()
+
+    def __call__(self, spec):
+        from pipelines.campaign.analytic import AnalyticBench
+        if spec.test == "pile":
+            raise RuntimeError("pile run could not be measured: flanks do not slope outward")
+        return AnalyticBench()(spec)
+
+
+def test_campaign_stopped_by_failed_runs_is_explained(tmp_path, monkeypatch, capsys):
+    rows = [{"run_id": "s1", "test": "slope", "source": "lab", "angle_deg": 22.4},
+            {"run_id": "p1", "test": "pile", "source": "lab", "angle_deg": 26.2,
+             "angle_left_deg": 26.0, "angle_right_deg": 26.4}]
+    m = tmp_path / "m.csv"
+    pd.DataFrame(rows).to_csv(m, index=False)
+    (tmp_path / "lab").mkdir()
+    monkeypatch.setattr(C, "make_simulator", lambda *a, **k: _PileFails())
+    rc = cli.main(["calibrate", str(tmp_path / "lab"), "-o", str(tmp_path / "o"), "--quick",
+                   "--workers", "0", "--measurements", str(m), "--no-progress"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "simulated pile runs failed" in err and "flanks do not slope outward" in err
+    assert "a rerun resumes" in err

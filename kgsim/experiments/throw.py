@@ -40,16 +40,17 @@ class ThrowConfig:
     """Throwing bench (mm, rpm, s). Paper: rpm 400, 500, 600, 700; the rest is chosen."""
 
     rpm: float = 500.0
-    n_stalks: int = 24
+    n_stalks: int = 16
     mix: tuple = PAPER_MIX
-    chamber_radius_mm: float = 100.0
+    chamber_radius_mm: float = 115.0
     chamber_height_mm: float = 60.0
     plate_gap_mm: float = 3.0           # between the throwing plate's rim and the wall
     n_vanes: int = 4
     vane_inner_mm: float = 25.0
-    # vane tips stop this far from the wall: more than the largest sphere's diameter (10 mm),
-    # so no sphere can be wedged between a tip and the wall or the duct's edge
-    vane_clearance_mm: float = 12.0
+    # vane tips stop this far from the wall: more than the largest stalk's diameter (21.2 mm),
+    # so no stalk is wedged between a tip and the wall or the duct's edge (at 12 mm one was, at
+    # 600 rpm, until its overlap exceeded 0.8 of a sphere radius)
+    vane_clearance_mm: float = 25.0
     vane_height_mm: float = 40.0
     inlet_radius_mm: float = 45.0
     funnel_top_diameter_mm: float = 200.0

@@ -74,6 +74,8 @@ def run(args) -> int:
     base, effects, values = load_calibration(args.params)
     table, traj = measure_or_reuse(args.lab, out)
     res, observed, model, pred = compare_lab(table, traj, base, alpha=args.alpha)
+    for rid, fl in model.excluded:
+        print(f"  left out {rid}: the vision marks its e unreliable ({fl})")
     out.mkdir(parents=True, exist_ok=True)
     res.table.to_csv(out / "compare.csv", index=False)
     res.trends.to_csv(out / "trends.csv", index=False)

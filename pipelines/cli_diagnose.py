@@ -99,11 +99,14 @@ def run(args) -> int:
     d, observed, model, free = run_diagnosis(table, traj, base, candidate_names=names,
                                              extra=extra, alpha=args.alpha,
                                              progress=lambda s: print("  " + s, flush=True))
+    for rid, fl in model.excluded:
+        print(f"  left out {rid}: the vision marks its e unreliable ({fl})")
     out.mkdir(parents=True, exist_ok=True)
     doc = d.to_json()
     doc["lab"] = str(Path(args.lab))
     doc["calibration"] = {"parameters": values, "effects": effects}
     doc["tests"] = sorted(observed["test"].unique())
+    doc["excluded_runs"] = [{"run_id": r, "flags": f} for r, f in model.excluded]
     (out / "diagnosis.json").write_text(json.dumps(_clean(doc), indent=2))
     from pipelines.compare import compare
     base_t = compare(observed, model(d.baseline["params"], None, {})).table

@@ -396,6 +396,7 @@ class LabModel:
         self._m = stalk_mass()
         self._u_cache: dict = {}
         self.calls = 0
+        self.excluded: list = []          # (run_id, flags) left out as unreliable
 
     def params_for(self, base_params: dict):
         kw = {k: float(v) for k, v in base_params.items()
@@ -437,16 +438,27 @@ class LabModel:
 # synthetic media of known truth is off by about as much again; the per-run e_u the vision
 # quotes (the fit's own scatter) is often ten times smaller.
 E_U_FLOOR = 0.004
+# runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
+# release it did not see): left out of the comparison, named in the model's ``excluded``
+UNRELIABLE_BOUNCE_FLAGS = ("poor_parabola_fit", "release_not_seen")
 
 
-def bounce_measured_table(table: pd.DataFrame) -> tuple[pd.DataFrame, list[BounceCond]]:
-    """Bounce observables (e per surface and release height) and their conditions."""
+def bounce_measured_table(table: pd.DataFrame):
+    """Bounce observables (e per surface and release height), their conditions and the runs
+    left out as unreliable ``[(run_id, flags)]``."""
     from pipelines.compare import observables_from_measurements
 
     b = table[table["test"] == "bounce"]
     if b.empty:
-        return pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]), []
+        return pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]), [], []
     b = b.copy()
+    fl = b.get("flags", pd.Series("", index=b.index)).fillna("").astype(str)
+    bad = fl.apply(lambda f: any(x in f.split(";") for x in UNRELIABLE_BOUNCE_FLAGS))
+    excluded = [(r, f) for r, f in zip(b["run_id"][bad], fl[bad])]
+    b = b[~bad]
+    if b.empty:
+        return (pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]),
+                [], excluded)
     eu = pd.to_numeric(b.get("e_u", pd.Series(np.nan, index=b.index)), errors="coerce")
     b["e_u"] = np.sqrt(eu.fillna(0.0) ** 2 + E_U_FLOOR ** 2)
     obs = observables_from_measurements(b)
@@ -455,7 +467,7 @@ def bounce_measured_table(table: pd.DataFrame) -> tuple[pd.DataFrame, list[Bounc
     ok = pd.to_numeric(b["e"], errors="coerce").notna()
     for _, r in b[ok].drop_duplicates(["surface", "release_height_mm"]).iterrows():
         conds.append(BounceCond(str(r["surface"]), float(r["release_height_mm"])))
-    return obs, conds
+    return obs, conds, excluded
 
 
 def lab_model(result, base=None, stations=STATIONS_MM, fixed_effect_params=None):
@@ -466,12 +478,13 @@ def lab_model(result, base=None, stations=STATIONS_MM, fixed_effect_params=None)
     else:
         table, traj = result.table(), result.trajectories()
     throws = throw_observations(traj, table, stations) if (table["test"] == "throw").any() else []
-    bobs, bconds = bounce_measured_table(table)
+    bobs, bconds, excluded = bounce_measured_table(table)
     parts = [d for d in (throw_measured_table(throws), bobs) if not d.empty]
     observed = (pd.concat(parts, ignore_index=True) if parts else bobs)
     for c in ("mean", "std", "u"):
         observed[c] = pd.to_numeric(observed[c], errors="coerce").astype(float)
     model = LabModel(throws, bconds, base, fixed_effect_params)
+    model.excluded = excluded
     return observed, model
 
 

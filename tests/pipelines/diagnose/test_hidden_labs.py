@@ -9,6 +9,7 @@ below (which is how the folders were made, see docs/worked_example.md):
   hidden_3: kg synth --hidden air_jet:U0=8 --tests throw --small --seed 3
   hidden_4: kg synth --hidden none --tests throw,bounce --small --seed 4
   hidden_5: kg synth --hidden magnus_lift:c_m=4 --tests throw --small --seed 5 (not a candidate)
+  hidden_6: kg synth --hidden cohesion:k_coh=6e5 --tests bounce --small --seed 6
 """
 from pathlib import Path
 
@@ -68,21 +69,28 @@ def test_hidden_throw_effect_is_ranked_first(diagnosed, folder, effect, param, t
     assert d.verdict.startswith(f"Missing effect: {effect}.")
 
 
-def test_hidden_bounce_effect_is_ranked_first(diagnosed):
-    d = diagnosed("hidden_2")
-    assert [r["effect"] for r in d.ranked][0] == "viscoelastic_restitution"
+@pytest.mark.parametrize("folder, effect, param, lo, hi, trend", [
+    # made with x_ref = 0.02 and k_coh = 6e5; the lab's e is read by the vision from 1.2 mm/px
+    # frames, so the fits are looser than on the throws
+    ("hidden_2", "viscoelastic_restitution", "x_ref", 0.005, 0.04, "grows"),
+    ("hidden_6", "cohesion", "k_coh", 3e5, 9e5, "falls"),
+])
+def test_hidden_bounce_effect_is_ranked_first(diagnosed, folder, effect, param, lo, hi, trend):
+    d = diagnosed(folder)
+    assert [r["effect"] for r in d.ranked][0] == effect
     assert {r["effect"] for r in d.ranked} == {"viscoelastic_restitution", "cohesion"}
     best = d.ranked[0]
-    assert d.missing_effect == "viscoelastic_restitution"
+    assert d.missing_effect == effect
     assert best["error_removed_frac"] >= 0.7
     assert best["delta_bic"] < -6 and best["p_value"] < 0.01
-    # the fitted law's slope: made with x_ref = 0.02; the lab's e is read by the vision from
-    # 1.2 mm/px frames, so the fit is looser than on the throws
-    assert 0.005 < best["parameters"]["x_ref"] < 0.04
-    # the baseline restitution was re-fitted first (the calibrated 0.656 is where the lab
-    # was made: the re-fit must not wander off)
-    assert d.baseline["params"]["stalk_steel_cr"] == pytest.approx(0.656, abs=0.05)
-    assert "grows with release_height_mm" in d.verdict
+    assert lo < best["parameters"][param] < hi
+    # the restitution re-tuned with the effect returns to the one the lab was made with
+    # (cohesion alone lowers e, so the baseline's re-fit had pulled it down to about 0.59)
+    assert best["refitted_baseline"]["stalk_steel_cr"] == pytest.approx(0.656, abs=0.03)
+    assert d.ranked[1]["delta_bic"] > -6 and not d.ranked[1]["explains"]
+    # viscoelastic: e falls with impact speed, the model's error grows with height; cohesion:
+    # slow impacts lose most, the error falls with height
+    assert f"{trend} with release_height_mm" in d.verdict
 
 
 def test_no_hidden_effect_reports_nothing(diagnosed, measured):
@@ -108,7 +116,7 @@ def test_effect_outside_library_is_not_forced(diagnosed):
 def test_folders_do_not_name_their_effect():
     names = [e.lower() for e in EFFECTS if e != "gravity"]
     words = names + ["drag", "jet", "magnus", "viscoelastic", "cohesion", "hidden_effect"]
-    for k in range(1, 6):
+    for k in range(1, 7):
         folder = SAMPLES / f"hidden_{k}"
         texts = [p.name.lower() for p in folder.rglob("*")]
         for f in ("runs.csv", "truth.csv"):

@@ -124,3 +124,34 @@ def test_hidden_spec_errors():
                       ("quadratic_drag:cd=99", "outside")]:
         with pytest.raises(UserError, match=msg):
             parse_hidden(text)
+
+
+def test_measurements_are_reused_only_for_the_same_folder(tmp_path):
+    import json
+    import os
+
+    from pipelines.models import measure_or_reuse
+    lab = tmp_path / "lab"
+    (lab / "throw").mkdir(parents=True)
+    (lab / "runs.csv").write_text("run_id,test,media\nt1,throw,throw/t1.mp4\n")
+    (lab / "throw" / "t1.mp4").write_bytes(b"not a video")
+    out = tmp_path / "out"
+    with pytest.raises(UserError):                 # nothing cached: it measures (and fails)
+        measure_or_reuse(lab, out, progress=False)
+    # a cache written from this very folder is reused as it is
+    import hashlib
+    h = hashlib.sha1((lab / "runs.csv").read_bytes())
+    for f in sorted(lab.rglob("*")):
+        if f.is_file():
+            st = f.stat()
+            h.update(f"{f.relative_to(lab)}:{st.st_size}:{st.st_mtime_ns}".encode())
+    out.mkdir(exist_ok=True)
+    pd.DataFrame({"run_id": ["t1"], "test": ["throw"]}).to_csv(out / "measurements.csv")
+    pd.DataFrame({"run_id": ["t1"], "t_s": [0.0]}).to_csv(out / "trajectories.csv")
+    (out / "measured_from.json").write_text(json.dumps({"runs_sha1": h.hexdigest()}))
+    table, traj = measure_or_reuse(lab, out, progress=False)
+    assert list(table["run_id"]) == ["t1"]
+    # a changed medium under the same runs.csv invalidates it
+    os.utime(lab / "throw" / "t1.mp4", ns=(1, 1))
+    with pytest.raises(UserError):
+        measure_or_reuse(lab, out, progress=False)

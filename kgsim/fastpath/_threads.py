@@ -20,7 +20,15 @@ def _omp_available() -> bool:
 
 
 def select_layer() -> str:
-    """Set ``numba.config.THREADING_LAYER`` to 'omp' if available (unless the user chose)."""
+    """Set ``numba.config.THREADING_LAYER`` to 'omp' if available (unless the user chose).
+
+    Also asks OpenMP for passive waiting (unless OMP_WAIT_POLICY is set): on this shared 2-core
+    machine, with other jobs running, spinning threads made a 2-thread 5k pour 8-15 times slower
+    than one thread (5,000 steps: 26.7 s spinning vs 1.9-5.7 s passive vs 3.1 s on one thread),
+    because a spinning thread holds the core its partner needs.  It must be set before libgomp
+    is loaded, i.e. before the omppool import below.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if "NUMBA_THREADING_LAYER" not in os.environ and _omp_available():
         numba.config.THREADING_LAYER = "omp"
     return str(numba.config.THREADING_LAYER)

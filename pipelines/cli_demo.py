@@ -146,17 +146,12 @@ def run(args) -> int:
     times["verify"] = time.perf_counter() - t
 
     t = _stage(4, n, "compare model and measurement")
-    rc = _safe(_subcommand, "compare", [str(lab), "--params", str(out / "calibration.json"),
-                                        "-o", str(out), "--no-report"])
-    if rc is None:
-        print("kg compare is not installed in this version; section skipped")
+    state = {"lab": lab}
+    _model_stage("compare", lab, out, state)
     times["compare"] = time.perf_counter() - t
 
     t = _stage(5, n, "diagnose: which physical effect is missing")
-    rc = _safe(_subcommand, "diagnose", [str(lab), "--params", str(out / "calibration.json"),
-                                         "-o", str(out), "--no-report"])
-    if rc is None:
-        print("kg diagnose is not installed in this version; section skipped")
+    _model_stage("diagnose", lab, out, state)
     times["diagnose"] = time.perf_counter() - t
 
     t = _stage(6, n, "report")
@@ -182,6 +177,36 @@ def run(args) -> int:
             print(f"note: {w}")
     print(f"total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
     return 0
+
+
+def strobe_runs(lab: Path) -> list[str]:
+    """Throw runs filmed as one multi-exposure photo (``fps`` blank: no frame times)."""
+    with (lab / "runs.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [r["run_id"] for r in rows
+            if r.get("test") == "throw" and not (r.get("fps") or "").strip()]
+
+
+def _model_stage(name: str, lab: Path, out: Path, state: dict):
+    """``kg compare`` / ``kg diagnose`` on the lab; if the command fails and the lab has
+    strobe-photo throws (points without times, which the flight replay cannot use), once more
+    on the lab without them, saying so."""
+    def argv(L):
+        return [str(L), "--params", str(out / "calibration.json"), "-o", str(out),
+                "--no-report"]
+    rc = _safe(_subcommand, name, argv(state["lab"]))
+    if rc is None:
+        print(f"kg {name} is not installed in this version; section skipped")
+    elif rc == 3 and state["lab"] == lab:
+        strobe = strobe_runs(lab)
+        if strobe:
+            with (lab / "runs.csv").open(newline="") as f:
+                ids = [r["run_id"] for r in csv.DictReader(f) if r["run_id"] not in strobe]
+            state["lab"] = tiny_lab(lab, out / "lab_without_strobe", tuple(ids))
+            print(f"retrying kg {name} without the strobe-photo throw(s) {', '.join(strobe)} "
+                  f"(points without frame times): lab {state['lab']}")
+            rc = _safe(_subcommand, name, argv(state["lab"]))
+    return rc
 
 
 def _safe(fn, *a):

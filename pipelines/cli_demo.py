@@ -24,7 +24,7 @@ from kgvision.errors import UserError
 HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, compare, "
         "diagnose, report")
 EXAMPLE = """\
-kg demo -o out/demo                 # about 4 minutes on two cores
+kg demo -o out/demo                 # about 2 minutes on two cores
 kg demo -o out/demo --tiny          # the plumbing on two runs, about a minute
 kg demo -o out/demo --simulator dem # every test in the DEM (30-60 s per pile or throw run)"""
 

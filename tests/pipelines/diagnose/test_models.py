@@ -26,10 +26,11 @@ def test_flight_without_effects_is_the_parabola():
     assert np.allclose(y, 1000.0 * t - 0.5 * 9.81e3 * t ** 2, atol=1e-6)
 
 
-@pytest.mark.parametrize("effect", [("quadratic_drag", {"cd": 2.0}),
-                                    ("air_jet", {"U0": 8.0, "b0": 0.03})])
-def test_point_mass_replay_matches_the_dem_free_flight(effect):
+def test_point_mass_replay_matches_the_dem_free_flight():
     # the centroid of a rigid body under orientation-independent forces moves as a point mass
+    # (the air jet, a position-dependent force, is checked end to end by hidden_3: the DEM
+    # made that lab and the replay recovers its U0)
+    effect = ("quadratic_drag", {"cd": 2.0})
     ls = LaunchState(vel_mps=(3.2, 0.9, 0.0), spin_rad_s=(0.0, 0.0, 40.0))
     rec = fly([ls], Params(effects=(effect,)), drop_mm=300.0, fps=1000.0)
     tr = flight([effect], 0.0, 0.0, 3.2, 0.9, z_end_mm=-300.0)
@@ -37,8 +38,8 @@ def test_point_mass_replay_matches_the_dem_free_flight(effect):
         assert rec.x_mm[i] == pytest.approx(np.interp(rec.t_s[i], tr[:, 0], tr[:, 1]), abs=0.2)
         assert rec.y_mm[i] == pytest.approx(np.interp(rec.t_s[i], tr[:, 0], tr[:, 2]), abs=0.2)
     free = flight([], 0.0, 0.0, 3.2, 0.9, z_end_mm=-300.0)
-    # and the effect matters at that precision (drag: -22 mm at 0.3 s; jet then drag: +4.6 mm)
-    assert abs(np.interp(0.3, free[:, 0], free[:, 1]) - np.interp(0.3, tr[:, 0], tr[:, 1])) > 2
+    # and the effect matters at that precision (drag: 22 mm shorter at 0.3 s)
+    assert np.interp(0.3, free[:, 0], free[:, 1]) - np.interp(0.3, tr[:, 0], tr[:, 1]) > 15
 
 
 def _parabola_tables(vx=3.0, vy=0.8, fps=120.0, drop=300.0):

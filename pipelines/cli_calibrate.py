@@ -121,17 +121,22 @@ class LabDEMBench:
             v += f":analytic[{','.join(self.analytic_tests)}]={AnalyticBench().version}"
         return v
 
+    def lab_tilts(self, conditions: dict) -> list:
+        """The lab's measured tilts replayed at ``conditions``: those of the same surface and
+        release height, else of the same surface (the tilt does not depend on the height)."""
+        surf = conditions.get("surface", "steel")
+        h0 = float(conditions.get("release_height_mm", 350.0))
+        same = [t for s, h, t in self.bounce_tilts if s == surf and abs(h - h0) < 1e-6]
+        if not same:
+            same = [t for s, h, t in self.bounce_tilts if s == surf]
+        return [x for t in same for x in t]
+
     def tilt_for(self, conditions: dict, seed: int) -> float | None:
         """The release tilt (deg) of a simulated bounce, or None for kgsim's random rotation."""
         if self.orientation == "random":
             return None
         if self.orientation == "lab":
-            surf = conditions.get("surface", "steel")
-            h0 = float(conditions.get("release_height_mm", 350.0))
-            same = [t for s, h, t in self.bounce_tilts if s == surf and abs(h - h0) < 1e-6]
-            if not same:           # another release height: the tilt does not depend on it
-                same = [t for s, h, t in self.bounce_tilts if s == surf]
-            tilts = [x for t in same for x in t]
+            tilts = self.lab_tilts(conditions)
             if tilts:
                 return float(tilts[int(seed) % len(tilts)])
         import numpy as np
@@ -281,6 +286,31 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
     print(f"[measure] done in {sec:.0f} s" + (" (some runs failed; see failures.csv)"
                                               if rc else ""))
     return {"how": "measured", "seconds": sec}
+
+
+def replay_every_tilt(camp, tilts) -> list[str]:
+    """Raise the repeats of bounce steps to the lab's trial count at their condition, so that
+    every measured release tilt is replayed once per design point (repeat ``r`` has seed
+    ``base + r``, and seed ``s`` replays tilt ``s mod n``): a sim mean over fewer tilts than
+    the lab's would compare different drops."""
+    notes = []
+    bench = LabDEMBench(bounce_tilts=tuple(tilts))
+    for step in camp.steps:
+        if step["test"] != "bounce" or not tilts:
+            continue
+        need = {"repeats": len(bench.lab_tilts(step.get("conditions", {}))),
+                "confirm_repeats": max([len(bench.lab_tilts(c)) for c in
+                                        step.get("confirm_conditions") or
+                                        [step.get("conditions", {})]], default=0)}
+        for key, n in need.items():
+            if key == "repeats" and step["kind"] == "verify":
+                continue
+            old = int(step.get(key, 3 if key == "confirm_repeats" else 1))
+            if n > old:
+                step[key] = n
+                notes.append(f"step {step['name']}: {key} {old} -> {n}, one per lab trial, so "
+                             "that every measured release tilt is replayed")
+    return notes
 
 
 def _nearest(cond: dict, have: list[dict]) -> dict | None:
@@ -516,6 +546,9 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         elif any(v.test == "bounce" for v in summary.values):
             print("[campaign] no release tilt could be read from trajectories.csv; bounce "
                   f"simulations draw in-plane tilts within +/-{TILT_RANGE_DEG:g} deg")
+    for n_ in replay_every_tilt(camp, tilts):
+        notes.append(n_)
+        print(f"[campaign] {n_}")
     sim = make_simulator(simulator, tilts, bounce_orientation)
     if simulator == "mixed":
         print("[campaign] pile and throw runs use the analytic stand-in (--simulator mixed); "

@@ -234,3 +234,19 @@ def test_campaign_stopped_by_failed_runs_is_explained(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err
     assert "simulated pile runs failed" in err and "flanks do not slope outward" in err
     assert "a rerun resumes" in err
+
+
+def test_bounce_repeats_raised_to_replay_every_lab_tilt():
+    camp = load_campaign(C.default_campaign(), quick=True)
+    tilts = (("steel", 350.0, (10.0, 20.0, 30.0)), ("stalk", 350.0, (5.0,)))
+    notes = C.replay_every_tilt(camp, tilts)
+    steps = {s["name"]: s for s in camp.steps}
+    assert steps["bounce_steel"]["repeats"] == 3            # quick had 1
+    assert steps["bounce_steel"]["confirm_repeats"] == 3    # quick had 2
+    assert steps["bounce_stalk"]["repeats"] == 1            # one stalk trial: unchanged
+    assert steps["slope"]["repeats"] == 1
+    assert any("bounce_steel" in n and "repeats 1 -> 3" in n for n in notes)
+    # seeds base + r, r = 0..2, replay each of the three tilts once
+    b = C.LabDEMBench(bounce_tilts=tilts)
+    cond = steps["bounce_steel"]["conditions"]
+    assert sorted(b.tilt_for(cond, camp.seed + r) for r in range(3)) == [10.0, 20.0, 30.0]

@@ -21,7 +21,7 @@ from pathlib import Path
 
 HELP = "compare the model with a lab folder: table, flags, residual trends, plots, ledger"
 EXAMPLE = """\
-kg compare sample_media/hidden_drag --params calibration.json -o out/drag
+kg compare sample_media/hidden_1 --params calibration.json -o out/drag
 kg compare LAB --params calibration_with_drag.json -o out/drag     # a second version: the
                                                                     # ledger shows both"""
 

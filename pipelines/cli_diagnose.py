@@ -15,7 +15,7 @@ from pathlib import Path
 
 HELP = "find the physical effect the model is missing (ranked candidates, BIC, LR test)"
 EXAMPLE = """\
-kg diagnose sample_media/hidden_drag --params calibration.json -o out/drag
+kg diagnose sample_media/hidden_1 --params calibration.json -o out/drag
 kg diagnose LAB --params calibration.json -o OUT --candidates quadratic_drag,linear_drag
 kg diagnose LAB --params calibration.json -o OUT --effects my_effect.py"""
 

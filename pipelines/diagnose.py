@@ -4,8 +4,9 @@ The procedure (what ``kg diagnose`` runs):
 
 1. Re-fit the baseline's own parameters on the tests present, so that a mis-calibrated
    parameter (say a restitution) is not mistaken for a missing effect.
-2. Compare the re-fitted baseline with the lab (``pipelines.compare``). If every observable is
-   within its uncertainty and the chi-square goodness of fit is acceptable, nothing is missing.
+2. Compare the re-fitted baseline with the lab (``pipelines.compare``). If the observables
+   flagged are no more than chance flags (binomial upper tail at the flag level) and the
+   chi-square goodness of fit is acceptable, nothing is missing.
 3. For each candidate effect, switch it on and re-fit its own parameters together with the
    baseline parameters (which it may interact with) against the same observables.
 4. Rank candidates by the Bayesian information criterion. With known measurement variances the

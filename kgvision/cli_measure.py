@@ -5,8 +5,11 @@ HELP = "measure every run of a lab folder: bounce heights, pile angles, throws, 
 EXAMPLE = """\
 kg measure sample_media -o out/sample
 # writes out/sample/measurements.csv   one row per run: conditions, values, <value>_u, flags
+#                                      (a runs.csv column named like a measured value, e.g.
+#                                      slope angle_deg, is kept as angle_deg_instrument)
 #        out/sample/trajectories.csv   long format: height-time, throw points, plate angle
 #        out/sample/summary.csv        mean, std, n per test and condition
+#                                      (condition: surface=steel;release_height_mm=350)
 #        out/sample/failures.csv       runs that could not be measured, and why
 #        out/sample/overlays/<run_id>.png   what was detected, drawn on the media
 # exit status: 0 all runs measured, 1 some runs failed (listed; the others are measured),

@@ -19,9 +19,30 @@ from kgvision import measure as M
 from kgvision.errors import MeasurementFailure
 from kgvision.records import TRUTH_COLUMNS
 
-# conditions that group trials in the paper's tables
+# conditions that group trials in the paper's tables (the order of
+# pipelines.compare.CONDITION_COLUMNS: the condition keys of both are the same strings)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": ("orientation",),
             "pile": (), "throw": ("rpm",)}
+
+# a runs.csv column named like a measured value is the operator's instrument reading (slope
+# angle_deg read off the plate's protractor): it is kept, renamed, next to the measured value
+INSTRUMENT_SUFFIX = "_instrument"
+_MEASURED = {q for cols in TRUTH_COLUMNS.values() for q in cols} | \
+    {q + "_u" for cols in TRUTH_COLUMNS.values() for q in cols}
+
+
+def run_conditions(run: kio.Run) -> dict:
+    """The run's runs.csv conditions as records carry them: a column that has a measured
+    value's name (``angle_deg`` of a slope run) becomes ``<name>_instrument``, so a table has
+    one column per name and the measured value keeps its name."""
+    return {(k + INSTRUMENT_SUFFIX if k in _MEASURED else k): v
+            for k, v in run.conditions().items()}
+
+
+def condition_key(keys, values) -> str:
+    """``surface=steel;release_height_mm=350``: the format of
+    ``pipelines.compare.condition_key`` and of the campaign's lab summary; ``all`` if none."""
+    return ";".join(f"{k}={_fmt(v)}" for k, v in zip(keys, values)) or "all"
 
 
 @dataclass
@@ -38,7 +59,7 @@ class MeasureResult:
             run = next((r for r in self.runs if r.run_id == f.run_id), None)
             row = {"run_id": f.run_id, "test": run.test if run else "", "source": "lab"}
             if run:
-                row.update(run.conditions())
+                row.update(run_conditions(run))
             row["flags"] = "failed"
             row["failure"] = f.message
             rows.append(row)
@@ -49,12 +70,12 @@ class MeasureResult:
             # columns: ids, the manifest's conditions, measured values with uncertainties
             cond = []
             for r in self.runs:
-                cond += [k for k in r.conditions() if k not in cond]
+                cond += [k for k in run_conditions(r) if k not in cond]
             vals = []
             for test in ("bounce", "slope", "pile", "throw"):
                 for q in TRUTH_COLUMNS[test]:
                     vals += [c for c in (q, q + "_u") if c not in vals]
-            head = ["run_id", "test", "source"] + cond + vals
+            head = list(dict.fromkeys(["run_id", "test", "source"] + cond + vals))
             cols = [c for c in head if c in df.columns]
             tail = [c for c in df.columns if c not in cols and c not in ("flags", "failure")]
             df = df[cols + tail + [c for c in ("flags", "failure") if c in df.columns]]
@@ -102,7 +123,7 @@ class MeasureResult:
             groups = sub.groupby(keys, sort=True, dropna=False) if keys else [((), sub)]
             for key, g in groups:
                 key = key if isinstance(key, tuple) else (key,)
-                cond = ", ".join(f"{k}={_fmt(v)}" for k, v in zip(keys, key)) or "all"
+                cond = condition_key(keys, key)
                 for q in TRUTH_COLUMNS[test]:
                     v = pd.to_numeric(g[q], errors="coerce").dropna()
                     if v.empty:
@@ -148,7 +169,7 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
         return MeasurementFailure(f"pixel scale: {sc.message}", run.run_id)
     track = M.track_frames(kio.iter_frames(run.media), bg)
     rec = M.analyse_track(track, fps, sc.mm_per_px, sc.mm_per_px_u, run.run_id,
-                          run.conditions(), {"media": str(run.media), "fps": fps,
+                          run_conditions(run), {"media": str(run.media), "fps": fps,
                                              "grid_pitch_px": sc.pitch_px,
                                              "grid_rotation_deg": sc.rotation_deg})
     details["background"] = bg.image
@@ -161,7 +182,7 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
 def _pile(run, info, details):
     img = kio.read_image(run.media, gray=False)
     details["image"] = img
-    return M.measure_pile(img, run.run_id, run.conditions(), {"media": str(run.media)})
+    return M.measure_pile(img, run.run_id, run_conditions(run), {"media": str(run.media)})
 
 
 def _throw(run, info, details):
@@ -173,7 +194,7 @@ def _throw(run, info, details):
         img = kio.read_image(run.media, gray=False)
         details["image"] = img
         pts = M.detect_in_photo(img)
-        return M.measure_throw(pts, s, outlet, floor, None, run.run_id, run.conditions(), prov)
+        return M.measure_throw(pts, s, outlet, floor, None, run.run_id, run_conditions(run), prov)
     fps = run.num("fps")
     if not math.isfinite(fps):
         fps = info.fps
@@ -181,18 +202,19 @@ def _throw(run, info, details):
         return MeasurementFailure("no frame rate for the throw frames (runs.csv column 'fps')",
                                   run.run_id)
     samples = kio.sample_frames(run.media, n=31)
-    bg = M.background_model(samples, k_sigma=6.0, min_threshold=15.0)
+    # the throw detector was tuned with 6 x 1.48 sigma (an earlier MAD factor counted twice)
+    bg = M.background_model(samples, k_sigma=8.9, min_threshold=15.0)
     details["image"] = bg.image
     dets = M.detect_in_frames(kio.iter_frames(run.media), bg.image, bg.threshold)
     tr = M.link(dets)
     return M.measure_throw(tr[:, 1:], s, outlet, floor, tr[:, 0] / fps, run.run_id,
-                           run.conditions(), prov | {"fps": fps})
+                           run_conditions(run), prov | {"fps": fps})
 
 
 def _slope(run, info, details):
     ang = run.num("angle_deg")
     if math.isfinite(ang):
-        return M.slope_from_angle(ang, run_id=run.run_id, conditions=run.conditions(),
+        return M.slope_from_angle(ang, run_id=run.run_id, conditions=run_conditions(run),
                                   provenance={"media": str(run.media)})
     fps = run.num("fps")
     if not math.isfinite(fps):
@@ -200,7 +222,7 @@ def _slope(run, info, details):
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate for the tilting-plate video "
                                   "(runs.csv column 'fps')", run.run_id)
-    rec = M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run.conditions(),
+    rec = M.measure_slope_video(kio.iter_frames(run.media), fps, run.run_id, run_conditions(run),
                                 {"media": str(run.media), "fps": fps})
     k = int(round(rec.t_onset_s * fps)) if rec else 0
     frames = list(kio.iter_frames(run.media, gray=False, start=k, stop=k + 1))

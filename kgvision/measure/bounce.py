@@ -31,22 +31,65 @@ G_MPS2 = 9.80665
 
 @dataclass
 class Background:
-    image: np.ndarray        # uint8 median background
-    noise: float             # sensor noise sigma, grey levels
+    image: np.ndarray        # uint8 median background (at the samples' median brightness)
+    noise: float             # sensor noise sigma, grey levels (MAD of the sample residuals)
     threshold: float         # difference threshold for the stalk
 
 
-def background_model(samples: np.ndarray, k_sigma: float = 6.0,
-                     min_threshold: float = 12.0) -> Background:
-    """Median background of sampled frames (n, H, W) and a noise-based threshold."""
+# pixels sampled for the per-frame gain and noise estimates: a regular sparse grid of a few
+# thousand pixels (the stalk covers a few percent of the view; medians ignore it)
+_N_SAMPLE = 4096
+
+
+def _sample_index(shape, n: int = _N_SAMPLE) -> np.ndarray:
+    h, w = shape[:2]
+    step = max(int(math.sqrt(h * w / n)), 1)
+    yy, xx = np.mgrid[step // 2:h:step, step // 2:w:step]
+    return (yy * w + xx).ravel()
+
+
+def frame_gain(frame: np.ndarray, ref: np.ndarray, index: np.ndarray) -> float:
+    """Brightness of ``frame`` relative to ``ref``: median pixel ratio over sparse pixels.
+
+    AC lamps flicker at twice the mains frequency and exposures drift: the whole frame
+    brightens or dims by a few percent, far more than the sensor noise. The illumination is a
+    factor on the scene's reflectance (flat-field model, Russ, The Image Processing Handbook,
+    ch. 4), so one gain per frame, fitted by the median of the ratios (robust to the few
+    pixels the stalk covers), removes it before the background difference is thresholded.
+    """
+    f = frame.ravel()[index].astype(np.float32)
+    r = ref.ravel()[index].astype(np.float32)
+    ok = r > 20                                 # ratios of dark pixels are mostly noise
+    if ok.sum() < 16:
+        return 1.0
+    return float(np.median(f[ok] / r[ok]))
+
+
+def _mad_sigma(res) -> float:
+    """Gaussian sigma from the median absolute deviation (1.4826 MAD, Hampel 1974)."""
+    res = np.asarray(res, np.float32)
+    return 1.4826 * float(np.median(np.abs(res - np.median(res))))
+
+
+def background_model(samples: np.ndarray, k_sigma: float = 5.0,
+                     min_threshold: float = 10.0) -> Background:
+    """Median background of sampled frames (n, H, W), each first brought to the samples'
+    common brightness (lamp flicker), the sensor noise (MAD of the residuals) and the
+    threshold ``max(k_sigma * noise, min_threshold)``."""
     samples = np.asarray(samples)
-    med = np.median(samples, axis=0).astype(np.uint8) if len(samples) > 1 else samples[0].copy()
-    if len(samples) > 2:
-        res = np.abs(samples[:, ::4, ::4].astype(np.int16) - med[None, ::4, ::4])
-        sigma = 1.4826 * float(np.median(res)) / 0.6745 if np.median(res) > 0 else 1.0
-    else:
-        sigma = 2.0
-    return Background(med, sigma, max(k_sigma * sigma, min_threshold))
+    if samples.ndim == 4:
+        samples = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in samples])
+    if len(samples) <= 1:
+        return Background(samples[0].copy(), 2.0, max(k_sigma * 2.0, min_threshold))
+    med8 = np.median(samples, axis=0).astype(np.uint8)
+    index = _sample_index(med8.shape)
+    gains = np.array([frame_gain(f, med8, index) for f in samples], np.float32)
+    norm = samples.astype(np.float32) / gains[:, None, None]
+    med = np.median(norm, axis=0)
+    sigma = max(_mad_sigma(norm[:, ::4, ::4] - med[None, ::4, ::4]), 0.5) \
+        if len(samples) > 2 else 2.0
+    bg = np.clip(med + 0.5, 0, 255).astype(np.uint8)
+    return Background(bg, sigma, max(k_sigma * sigma, min_threshold))
 
 
 def motion_window(samples: np.ndarray, threshold: float, min_area: int = 12):
@@ -54,14 +97,21 @@ def motion_window(samples: np.ndarray, threshold: float, min_area: int = 12):
 
     A stalk held before release or lying still after the bounces is in the same place in
     many samples; a median over them would put it into the background. Consecutive samples
-    that differ (more than ``min_area`` pixels beyond ``threshold``) bracket the motion; a
-    second sampling inside it gives a clean background.
+    that differ (more than ``min_area`` pixels beyond ``threshold``, after bringing them to
+    the same brightness) bracket the motion; a second sampling inside it gives a clean
+    background.
     """
     s = np.asarray(samples)
     if len(s) < 3:
         return 0, len(s) - 1
-    moved = [int((cv2.absdiff(s[i], s[i + 1]) > threshold).sum()) > min_area
-             for i in range(len(s) - 1)]
+    index = _sample_index(s[0].shape)
+    k = np.ones((3, 3), np.uint8)
+    moved = []
+    for i in range(len(s) - 1):
+        ref = cv2.convertScaleAbs(s[i], alpha=frame_gain(s[i + 1], s[i], index))
+        m = cv2.morphologyEx((cv2.absdiff(ref, s[i + 1]) > threshold).astype(np.uint8),
+                             cv2.MORPH_OPEN, k)
+        moved.append(int(m.sum()) > min_area)
     idx = np.flatnonzero(moved)
     if len(idx) == 0:
         return 0, len(s) - 1
@@ -80,24 +130,56 @@ class Detection:
 
 
 class BounceTracker:
-    """Per-frame stalk detector with a region of interest around the predicted position."""
+    """Per-frame stalk detector with a region of interest around the predicted position.
 
-    def __init__(self, bg: Background, margin: int = 24, min_area: int = 12):
+    Each frame is first brought to the background's brightness (``frame_gain``: lamp
+    flicker) and its own noise is measured (MAD of the difference on sparse pixels), so the
+    threshold follows the frame: ``max(background threshold, k_sigma * frame noise)``.
+    """
+
+    def __init__(self, bg: Background, margin: int = 24, min_area: int = 12,
+                 k_sigma: float = 5.0):
         self.bg = bg
         self.bgi = bg.image
         self.h, self.w = bg.image.shape[:2]
         self.margin = margin
         self.min_area = min_area
-        self.thr = int(round(bg.threshold))
-        self.lo = max(bg.threshold * 0.5, 2 * bg.noise)  # soft edge from lo to thr
+        self.k_sigma = k_sigma
+        self.index = _sample_index(bg.image.shape)
+        self.bgs = bg.image.ravel()[self.index].astype(np.float32)
+        self.gain = 1.0
+        self.noise = bg.noise
+        self._set_threshold(bg.threshold, bg.noise)
+        self.open_k = np.ones((3, 3), np.uint8)
+        self.close_k = np.ones((5, 5), np.uint8)
         self.prev: Detection | None = None
         self.vel = (0.0, 0.0)
         self.half = (0, 0)
 
+    def _set_threshold(self, thr: float, noise: float):
+        self.thr = max(int(round(thr)), 2)
+        self.lo = min(max(thr * 0.5, 2 * noise), self.thr - 1.0)  # soft edge from lo to thr
+
+    def _normalise(self, frame: np.ndarray):
+        """Per-frame gain against the background and the frame's own noise (MAD)."""
+        f = frame.ravel()[self.index].astype(np.float32)
+        ok = self.bgs > 20
+        g = float(np.median(f[ok] / self.bgs[ok])) if ok.sum() >= 16 else 1.0
+        self.gain = g
+        self.noise = max(_mad_sigma(f - g * self.bgs), 0.5)
+        self._set_threshold(max(self.bg.threshold, self.k_sigma * self.noise), self.noise)
+
     def _detect(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> Detection:
         sub = frame[y0:y1, x0:x1]
-        diff = cv2.absdiff(sub, self.bgi[y0:y1, x0:x1])
+        ref = self.bgi[y0:y1, x0:x1]
+        if self.gain != 1.0:
+            ref = cv2.convertScaleAbs(ref, alpha=self.gain)
+        diff = cv2.absdiff(sub, ref)
         _, mask = cv2.threshold(diff, self.thr, 255, cv2.THRESH_BINARY)
+        # opening drops isolated noise pixels; closing bridges the coordinate paper's lines,
+        # where the stalk's contrast is lowest and the silhouette would split in pieces
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.open_k)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self.close_k)
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n < 2:
             return Detection(False)
@@ -106,14 +188,16 @@ class BounceTracker:
         if area < self.min_area:
             return Detection(False)
         bx, by, bw, bh = (int(v) for v in stats[k, :4])
-        # soft weights on the blob (dilated by 2 px to keep the blurred rim): sub-pixel moments
+        # soft weights on the blob's rim (dilated by 2 px to keep the blurred edge), full
+        # weight inside: sub-pixel moments
         p = 3
         cx0, cy0 = max(bx - p, 0), max(by - p, 0)
         cx1, cy1 = min(bx + bw + p, sub.shape[1]), min(by + bh + p, sub.shape[0])
         blob = (lab[cy0:cy1, cx0:cx1] == k).astype(np.uint8)
-        blob = cv2.dilate(blob, np.ones((5, 5), np.uint8))
+        ring = cv2.dilate(blob, self.close_k)
         d = diff[cy0:cy1, cx0:cx1].astype(np.float32)
-        wgt = np.clip((d - self.lo) * (1.0 / (self.thr - self.lo)), 0.0, 1.0) * blob
+        wgt = np.clip((d - self.lo) * (1.0 / (self.thr - self.lo)), 0.0, 1.0) * ring
+        wgt = np.maximum(wgt, blob.astype(np.float32))
         m = cv2.moments(wgt)
         if m["m00"] <= 0:
             return Detection(False)
@@ -129,6 +213,7 @@ class BounceTracker:
     def update(self, frame: np.ndarray) -> Detection:
         if frame.ndim == 3:
             frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        self._normalise(frame)
         det = Detection(False)
         if self.prev is not None:
             px, py = self.prev.x + self.vel[0], self.prev.y + self.vel[1]

@@ -79,6 +79,14 @@ def test_measure_writes_everything(lab, tmp_path, capsys):
     assert abs(m.loc["t_avi", "launch_speed_mps"] / truth.loc["t_avi", "launch_speed_mps"]
                - 1) < 0.03
     assert m.loc["s1", "mu"] == pytest.approx(truth.loc["s1", "mu"], abs=1e-3)
+    # one column per name: the measured angle keeps angle_deg, the runs.csv reading is
+    # angle_deg_instrument (pandas would have renamed a duplicate to angle_deg.1)
+    header = (out / "measurements.csv").read_text().splitlines()[0].split(",")
+    assert len(header) == len(set(header)) and "angle_deg.1" not in m.columns
+    assert m.loc["s1", "angle_deg_instrument"] == pytest.approx(truth.loc["s1", "angle_deg"],
+                                                                abs=0.01)
+    assert m.loc["s1", "angle_deg"] == pytest.approx(truth.loc["s1", "angle_deg"], abs=0.01)
+    assert pd.isna(m.loc["p1", "angle_deg_instrument"])
     f = pd.read_csv(out / "failures.csv")
     assert list(f.run_id) == ["still"]
     tr = pd.read_csv(out / "trajectories.csv")
@@ -87,8 +95,8 @@ def test_measure_writes_everything(lab, tmp_path, capsys):
     assert tr[tr.run_id == "t_avi"][["x_mm", "y_mm", "t_s"]].notna().all().all()
     s = pd.read_csv(out / "summary.csv")
     row = s[(s.test == "bounce") & (s.quantity == "e")]
-    assert set(row.condition) == {"surface=steel, release_height_mm=150",
-                                  "surface=steel, release_height_mm=140"}
+    assert set(row.condition) == {"surface=steel;release_height_mm=150",
+                                  "surface=steel;release_height_mm=140"}
     pngs = sorted(p.stem for p in (out / "overlays").glob("*.png"))
     assert pngs == sorted(m.index)
 

@@ -84,7 +84,8 @@ def _residuals(table: pd.DataFrame) -> np.ndarray:
 
 def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
               effect: str | None = None, effect_free: dict | None = None,
-              *, max_nfev: int = 60, flag_alpha: float = 0.05) -> Fit:
+              *, max_nfev: int = 60, flag_alpha: float = 0.05,
+              scan_starts: bool = True) -> Fit:
     """Least-squares fit of ``free`` baseline and ``effect_free`` effect parameters.
 
     ``free`` and ``effect_free`` map a parameter name to ``(x0, lo, hi)``. The misfit is the
@@ -114,8 +115,24 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
         calls["n"] += 1
         return compare(observed, model(bp, effect, ep), alpha=flag_alpha).table
 
+    x0 = np.clip(x0, 0, 1)
+    # an effect parameter and the baseline parameters it interacts with can form a curved
+    # valley in which a local least-squares fit stalls far from the minimum: start from the
+    # best of a coarse scan of the effect's parameter over its range (each one alone)
+    scan = (0.05, 0.2, 0.4, 0.6, 0.8, 0.95)
+    eff_idx = [i for i, k in enumerate(names) if k in effect_free]
+    if eff_idx and scan_starts:
+        best = (float(np.sum(_residuals(table_at(x0)) ** 2)), x0)
+        for i in eff_idx:
+            for v in scan:
+                s = x0.copy()
+                s[i] = v
+                c = float(np.sum(_residuals(table_at(s)) ** 2))
+                if c < best[0]:
+                    best = (c, s)
+        x0 = best[1]
     if names:
-        res = optimize.least_squares(lambda s: _residuals(table_at(s)), np.clip(x0, 0, 1),
+        res = optimize.least_squares(lambda s: _residuals(table_at(s)), x0,
                                      bounds=(0.0, 1.0), diff_step=1e-2, max_nfev=max_nfev,
                                      x_scale=1.0)
         s_best = res.x

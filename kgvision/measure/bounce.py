@@ -272,20 +272,76 @@ def track_frames(frames, bg: Background) -> Track:
     return track
 
 
-def _joint_fit(t1, y1, t2, y2):
-    """y = a t^2 + b1 t + c1 (fall), y = a t^2 + b2 t + c2 (rebound): shared curvature a."""
+def _design(t1, t2):
     n1, n2 = len(t1), len(t2)
     A = np.zeros((n1 + n2, 5))
     A[:n1, 0], A[n1:, 0] = t1 ** 2, t2 ** 2
     A[:n1, 1], A[:n1, 2] = t1, 1.0
     A[n1:, 3], A[n1:, 4] = t2, 1.0
+    return A
+
+
+def _joint_fit(t1, y1, t2, y2):
+    """y = a t^2 + b1 t + c1 (fall), y = a t^2 + b2 t + c2 (rebound): shared curvature a.
+
+    Returns (p, cov, r, keep): one refit without the frames whose residual exceeds 5 robust
+    sigmas (a frame where the stalk was half hidden or merged with a shadow), the white-noise
+    covariance of p and the residuals of the kept frames.
+    """
+    A = _design(t1, t2)
     yy = np.concatenate([y1, y2])
-    p, *_ = np.linalg.lstsq(A, yy, rcond=None)
-    r = yy - A @ p
-    dof = max(len(yy) - 5, 1)
+    keep = np.ones(len(yy), bool)
+    for _ in range(2):
+        p, *_ = np.linalg.lstsq(A[keep], yy[keep], rcond=None)
+        r = yy - A @ p
+        sig = _mad_sigma(r[keep])
+        new = np.abs(r) <= max(5 * sig, 0.5)
+        if new.all() or new.sum() < 10 or (new == keep).all():
+            break
+        keep = new
+    r = (yy - A @ p)[keep]
+    dof = max(int(keep.sum()) - 5, 1)
     s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.inv(A.T @ A)
-    return p, cov, r
+    cov = s2 * np.linalg.inv(A[keep].T @ A[keep])
+    return p, cov, r, keep
+
+
+def _block_length(r: np.ndarray) -> int:
+    """Block length for the residual bootstrap: twice the lag where the residuals'
+    autocorrelation falls below 1/e (at least 3, at most a quarter of the segment)."""
+    n = len(r)
+    if n < 12:
+        return max(min(3, n), 1)
+    z = r - r.mean()
+    den = float(z @ z) or 1.0
+    lag = 1
+    while lag < n // 4 and float(z[:-lag] @ z[lag:]) / den > math.exp(-1):
+        lag += 1
+    return int(min(max(2 * lag, 3), max(n // 4, 3)))
+
+
+def _bootstrap_heights(A, p, r_parts, n_boot: int = 300, seed: int = 0):
+    """Replicates of (H0 px, H1 px, e) from a circular block bootstrap of the residuals of
+    each segment (Politis & Romano 1992; Kuensch 1989: blocks keep the residuals'
+    correlation). A tumbling stalk's centroid wobbles smoothly about the parabola (shading,
+    blur, the coordinate paper's lines across it), so the residuals are correlated and the
+    white-noise covariance of the fit understates the error of the heights."""
+    rng = np.random.default_rng(seed)
+    P = np.linalg.pinv(A)                           # 5 x N
+    parts = []
+    for r in r_parts:
+        n = len(r)
+        L = _block_length(r)
+        nb = -(-n // L)
+        starts = rng.integers(0, n, (n_boot, nb))
+        ix = (starts[:, :, None] + np.arange(L)[None, None, :]).reshape(n_boot, -1)[:, :n] % n
+        parts.append(r[ix])
+    R = np.concatenate(parts, axis=1)               # n_boot x N
+    pb = p[:, None] + P @ R.T                       # 5 x n_boot
+    ev = _events(pb)
+    h0, h1 = ev[3] - ev[1], ev[3] - ev[5]
+    ok = (h0 > 0) & (h1 > 0) & (pb[0] > 0)
+    return h0[ok], h1[ok], np.sqrt(h1[ok] / h0[ok])
 
 
 def _events(p):
@@ -301,8 +357,8 @@ def _events(p):
 
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
-                  provenance: dict | None = None, rebound_px: float = 3.0
-                  ) -> BounceRecord | MeasurementFailure:
+                  provenance: dict | None = None, rebound_px: float = 3.0,
+                  centroid_bias_px: float = 0.04) -> BounceRecord | MeasurementFailure:
     """Release, first contact and apex from a centroid track; heights in mm (contract)."""
     x, y, ang, found, border = track.arrays()
     n = len(y)
@@ -371,7 +427,7 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         return MeasurementFailure(f"rebound too short to fit ({len(seg)} frames in flight)",
                                   run_id)
     t = np.arange(n, dtype=float)
-    p, cov, r = _joint_fit(t[fall], y[fall], t[seg], y[seg])
+    p, cov, r, keep = _joint_fit(t[fall], y[fall], t[seg], y[seg])
     if p[0] <= 0:
         return MeasurementFailure("fitted fall does not accelerate downwards", run_id)
     # apex must lie inside the fitted rebound, else the rebound is cut (left the frame or ended)
@@ -382,7 +438,13 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
                                   "(recording ends or stalk leaves the frame)", run_id)
     if ev[0] < t[idx[0]] - 3:
         flags.append("release_not_seen")
-    # uncertainties by the delta method (numerical Jacobian of the events wrt parameters)
+    # Uncertainties (GUM, JCGM 100:2008, 5.1: first-order propagation, components in
+    # quadrature). Heights in px are rows of the parabolas' vertices and crossing, which do
+    # not depend on the unit of time: the frame rate's uncertainty does not enter H0, H1 or
+    # e, and the sub-frame timing of release, contact and apex is carried by the fitted
+    # parameters. Motion blur shifts every centroid by the same a*t_exp^2/12 and cancels in
+    # the differences of rows. What remains is the centroid noise (fit) and the scale.
+    # (1) fit, white residuals: delta method (numerical Jacobian of the events)
     J = np.zeros((6, 5))
     for k in range(5):
         dp = np.zeros(5)
@@ -399,16 +461,44 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     c01 = g0 @ ce @ g1
     s = mm_per_px
     H0, H1 = h0_px * s, h1_px * s
-    rel_s = mm_per_px_u / s if s > 0 else 0.0
-    H0_u = math.hypot(u0_px * s, H0 * rel_s)
-    H1_u = math.hypot(u1_px * s, H1 * rel_s)
     if H0 <= 0 or H1 <= 0:
         return MeasurementFailure("fitted heights are not positive", run_id)
     e = math.sqrt(H1 / H0)
-    # scale cancels in e; fit covariance of the two heights kept (delta method)
     var_e = (e / 2) ** 2 * ((u1_px / h1_px) ** 2 + (u0_px / h0_px) ** 2
                             - 2 * c01 / (h0_px * h1_px))
     e_u = math.sqrt(max(var_e, 0.0))
+    # (2) fit, correlated residuals: block bootstrap; the larger of the two is stated
+    n1 = int(keep[:len(fall)].sum())
+    A = _design(t[fall], t[seg])[keep]
+    b0, b1, be = _bootstrap_heights(A, p, (r[:n1], r[n1:]))
+    if len(be) > 20:
+        u0_px = max(u0_px, float(np.std(b0, ddof=1)))
+        u1_px = max(u1_px, float(np.std(b1, ddof=1)))
+        e_u = max(e_u, float(np.std(be, ddof=1)))
+    # (3) centroid bias, type B: the centroid of a thresholded, blurred silhouette sits a
+    # fraction of a pixel off the stalk's centre of mass, by an amount that depends on its
+    # orientation, shading and blur; the stalk turns slowly in the fall and fast in the
+    # rebound, so each segment carries its own nearly constant offset that no residual
+    # shows. Each segment's parabola is shifted by an independent offset of standard
+    # uncertainty centroid_bias_px (0.04 px: the size of the errors left on synthetic trials
+    # with known truth, bench/vision_accuracy.py) and propagated to the heights and e.
+    if centroid_bias_px > 0:
+        dh = []
+        for k in (2, 4):                            # c1 (fall), c2 (rebound)
+            dp = np.zeros(5)
+            dp[k] = centroid_bias_px
+            eb = _events(p + dp)
+            h0b, h1b = eb[3] - eb[1], eb[3] - eb[5]
+            dh.append((h0b - h0_px, h1b - h1_px, math.sqrt(max(h1b / h0b, 0.0)) - e))
+        dh = np.array(dh)
+        u0_px = math.hypot(u0_px, float(np.hypot(*dh[:, 0])))
+        u1_px = math.hypot(u1_px, float(np.hypot(*dh[:, 1])))
+        e_u = math.hypot(e_u, float(np.hypot(*dh[:, 2])))
+    # (4) the pixel scale: a common factor of H0 and H1 (fully correlated), so it cancels in
+    # e = sqrt(H1/H0) exactly and adds its relative uncertainty to each height
+    rel_s = mm_per_px_u / s if s > 0 else 0.0
+    H0_u = math.hypot(u0_px * s, H0 * rel_s)
+    H1_u = math.hypot(u1_px * s, H1 * rel_s)
     # free-fall curvature vs g: a check on scale and frame rate together
     g_meas = 2 * p[0] * fps ** 2 * s / 1000.0
     if abs(g_meas / G_MPS2 - 1) > 0.05:

@@ -32,9 +32,10 @@ def _box(img, cx, cy, L, T, ang, val):
 
 def bounce_frames(H0=200.0, e=0.5, s=1.0, fps=500.0, h=300, w=160, y_contact=260.0,
                   seed=0, noise=2.0, L=30, T=10, spin=4.0, drift_px_s=0.0, pre_s=0.02,
-                  n=None, visible=True):
+                  n=None, visible=True, flicker=0.0):
     """A tumbling stalk released from rest, falling H0 (centroid) to first contact at row
-    ``y_contact``, rebounding with restitution e. Yields uint8 frames; truth in mm."""
+    ``y_contact``, rebounding with restitution e. Yields uint8 frames; truth in mm.
+    ``flicker``: the whole frame's brightness swings by that fraction at 100 Hz (AC lamps)."""
     g = G * 1000 / s                                   # px / s^2
     bg = grid_image(h, w, 10 / s, rot_deg=1.5, seed=seed, noise=0)
     bg[int(y_contact + 20):] = 90
@@ -60,6 +61,7 @@ def bounce_frames(H0=200.0, e=0.5, s=1.0, fps=500.0, h=300, w=160, y_contact=260
         img = bg.copy()
         if visible:
             _box(img, w / 2 + drift_px_s * t, yc, L, T, ph, 60)
+        img *= np.float32(1 + flicker * math.sin(2 * math.pi * 100.0 * t))
         img += rng.normal(0, noise, img.shape).astype(np.float32)
         frames.append(np.clip(img, 0, 255).astype(np.uint8))
     return frames, {"H0_mm": H0, "H1_mm": e * e * H0, "e": e}

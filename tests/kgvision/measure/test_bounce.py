@@ -92,3 +92,78 @@ def test_stalk_resting_for_most_of_the_recording(draw, tmp_path):
     samples = np.stack(frames[::35])
     a, b = motion_window(samples, background_model(samples).threshold)
     assert a == 0 and 6 <= b <= 12 < len(samples) - 1
+
+
+def _synth_lab(tmp_path, seed, **cam_kw):
+    """Two small rendered bounce runs (kgvision.synth: blur, shading, AVI compression)."""
+    from kgvision import synth
+    from kgvision.lab import measure_lab
+
+    cam = synth.BounceCamera(width_px=160, height_px=300, plate_row_px=270.3, x_center_px=80,
+                             mm_per_px=1.0, fps=300, blur_samples=2, **cam_kw)
+    runs = [synth.BounceRun("b", e=0.5, release_height_mm=180, media="avi", camera=cam),
+            synth.BounceRun("c", surface="stalk", e=0.45, release_height_mm=160,
+                            media="avi", camera=cam)]
+    truth = synth.write_lab(tmp_path, runs, seed=seed).set_index("run_id")
+    return measure_lab(tmp_path), truth
+
+
+@pytest.mark.parametrize("cam_kw,seed", [({"flicker": 0.02}, 1), ({"flicker": 0.06}, 2),
+                                         ({"noise_sigma": 0.035}, 3)])
+def test_lamp_flicker_and_sensor_noise(tmp_path, cam_kw, seed):
+    """A +-2 % / +-6 % frame-wide brightness swing at 100 Hz crossed the background
+    difference threshold in every frame, and noise 0.035 (about 9 grey levels) split the
+    stalk at the coordinate paper's lines: every run failed ('no free fall seen'). With a
+    per-frame gain, a MAD-based threshold and opening/closing, every run is measured within
+    the accuracy targets (H1 0.5 mm, e 0.005), inside three stated uncertainties."""
+    res, truth = _synth_lab(tmp_path, seed, **cam_kw)
+    assert [f.message for f in res.failures] == []
+    for rec in res.records:
+        t = truth.loc[rec.run_id]
+        assert abs(rec.H1_mm - t.H1_mm) < 0.5 and abs(rec.H0_mm - t.H0_mm) < 1.0
+        assert abs(rec.e - t.e) < 0.005
+        assert abs(rec.H1_mm - t.H1_mm) < 3 * rec.H1_mm_u
+        assert abs(rec.e - t.e) < 3 * rec.e_u
+        assert rec.provenance["g_fit_mps2"] == pytest.approx(9.81, rel=0.01)
+
+
+def test_background_and_gain_under_flicker(draw):
+    """The background is brought to the samples' common brightness; a frame's gain against
+    it is the lamp's factor; the noise estimate is the sensor's, not the flicker's."""
+    from kgvision.measure.bounce import _sample_index, frame_gain
+
+    frames, _ = draw.bounce_frames(H0=150.0, flicker=0.06, noise=2.0, seed=3)
+    flat, _ = draw.bounce_frames(H0=150.0, noise=2.0, seed=3)
+    bg = background_model(np.stack(frames[::8]))
+    assert 1.5 < bg.noise < 2.6                      # sensor sigma 2 (+ 8-bit rounding)
+    assert bg.threshold < 15                         # 6 % of 215 would be 13 grey levels
+    idx = _sample_index(bg.image.shape)
+    for i in (1, 3, 7):
+        g = 1 + 0.06 * np.sin(2 * np.pi * 100.0 * i / 500.0)
+        ref = background_model(np.stack(flat[::8])).image
+        assert frame_gain(frames[i], ref, idx) == pytest.approx(g, abs=0.004)
+
+
+def test_stated_uncertainty_covers_the_error(draw):
+    """Across seeded trials (flicker, noise 4 grey levels) |error| < 3 u for H0, H1 and e in
+    most trials; the pixel scale's uncertainty enters H0 and H1 in full, e not at all."""
+    hits, n = np.zeros(3), 0
+    for seed in range(6):
+        H0, e = 150.0 + 10 * seed, 0.45 + 0.02 * seed
+        frames, truth = draw.bounce_frames(H0=H0, e=e, seed=10 + seed, noise=4.0,
+                                           flicker=0.04)
+        bg = background_model(np.stack(frames[::8]))
+        rec = measure_bounce(iter(frames), bg, 500.0, 1.0, 0.0)
+        assert rec, rec
+        err = np.abs([rec.H0_mm - H0, rec.H1_mm - truth["H1_mm"], rec.e - e])
+        u = np.array([rec.H0_mm_u, rec.H1_mm_u, rec.e_u])
+        assert np.all(err < 0.5) and err[2] < 0.005
+        hits += err < 3 * u
+        n += 1
+        # a scale known to 0.3 %: H0 and H1 take it in full, e does not change
+        r2 = measure_bounce(iter(frames), bg, 500.0, 1.0, 0.003)
+        assert r2.H1_mm_u == pytest.approx(np.hypot(rec.H1_mm_u, 0.003 * rec.H1_mm), rel=1e-6)
+        assert r2.H0_mm_u >= 0.003 * rec.H0_mm and r2.e_u == pytest.approx(rec.e_u)
+        # and the stated e_u is an honest size, not the fit's 3e-5
+        assert 5e-5 < rec.e_u < 2e-3
+    assert np.all(hits >= 5), hits

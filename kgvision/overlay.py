@@ -11,9 +11,10 @@ import numpy as np
 
 from kgvision import io as kio
 
-RED, GREEN, BLUE, YELLOW, CYAN, MAGENTA, WHITE = ((0, 0, 255), (0, 180, 0), (255, 80, 0),
+RED, GREEN, BLUE, YELLOW, CYAN, MAGENTA, WHITE = ((0, 0, 255), (0, 180, 0), (255, 140, 40),
                                                   (0, 220, 255), (255, 255, 0), (255, 0, 255),
                                                   (255, 255, 255))
+GREY = (150, 150, 150)
 
 
 def _bgr(img):
@@ -24,8 +25,10 @@ def _bgr(img):
 
 def _text(img, lines, org=(8, 18), color=WHITE):
     scale = max(img.shape[1] / 1100.0, 0.4)
-    y = org[1]
     font = cv2.FONT_HERSHEY_SIMPLEX
+    # the first line's box must start inside the image (a large image's text is taller)
+    th0 = cv2.getTextSize("Hg", font, scale, 1)[0][1]
+    y = max(org[1], th0 + 4)
     for s in lines:
         (tw, th), base = cv2.getTextSize(s, font, scale, 1)
         x0, y0 = org[0] - 3, y - th - 3
@@ -35,6 +38,16 @@ def _text(img, lines, org=(8, 18), color=WHITE):
         y += th + base + 6
 
 
+def _below(img, lines) -> np.ndarray:
+    """The image with a dark panel under it holding ``lines``: text over a wide view would
+    hide what was detected (the throw's outlet and first points, the pile's top)."""
+    scale = max(img.shape[1] / 1100.0, 0.4)
+    (_, th), base = cv2.getTextSize("Hg", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    panel = np.full((len(lines) * (th + base + 6) + 12, img.shape[1], 3), 30, np.uint8)
+    _text(panel, lines)
+    return np.vstack([img, panel])
+
+
 def _pt(x, y):
     return int(round(x)), int(round(y))
 
@@ -42,12 +55,15 @@ def _pt(x, y):
 def draw_bounce(rec, details) -> np.ndarray:
     img = _bgr(details.get("background"))
     x, y, _ang, found, _border = details["track"]
-    pts = [(_pt(a, b)) for a, b, f in zip(x, y, found) if f]
-    for p0, p1 in zip(pts[:-1], pts[1:]):
-        cv2.line(img, p0, p1, YELLOW, 1, cv2.LINE_AA)
-    for p in pts[::max(len(pts) // 60, 1)]:
-        cv2.circle(img, p, 2, CYAN, -1, cv2.LINE_AA)
     pv = rec.provenance
+    # frames in the fit (fall and first rebound) in cyan, the others (held, later bounces,
+    # at rest) in grey: the heights come from the cyan ones only
+    f0, f1 = pv.get("frames_fit", (0, len(x) - 1))
+    pts = [(_pt(a, b), f0 <= i <= f1) for i, (a, b, f) in enumerate(zip(x, y, found)) if f]
+    for (p0, u0), (p1, _) in zip(pts[:-1], pts[1:]):
+        cv2.line(img, p0, p1, YELLOW if u0 else GREY, 1, cv2.LINE_AA)
+    for p, used in pts[::max(len(pts) // 60, 1)]:
+        cv2.circle(img, p, 2, CYAN if used else GREY, -1, cv2.LINE_AA)
     w = img.shape[1]
     xc = float(np.nanmedian(x[found])) if found.any() else w / 2
     for key, col, name in (("y_release_px", GREEN, "release"), ("y_contact_px", RED, "contact"),
@@ -56,11 +72,19 @@ def draw_bounce(rec, details) -> np.ndarray:
         if yy is None or not math.isfinite(yy):
             continue
         cv2.line(img, _pt(xc - 60, yy), _pt(xc + 60, yy), col, 2, cv2.LINE_AA)
-        _text(img, [name], org=(int(xc + 65), int(yy) + 5), color=col)
-    _text(img, [rec.run_id, f"H0 {rec.H0_mm:.1f} mm  H1 {rec.H1_mm:.1f} mm  e {rec.e:.3f}",
-                f"{rec.mm_per_px:.4f} mm/px  g_fit {pv.get('g_fit_mps2', math.nan):.2f}"]
+        _text(img, [name], org=(int(xc + 65), int(yy) + 5))
+    # the numbers go on a panel beside the frame: text over the view would hide the track
+    # and the release line near the top
+    panel = np.full((img.shape[0], 300, 3), 30, np.uint8)
+    _text(panel, [rec.run_id, f"H0 {rec.H0_mm:.2f} +- {rec.H0_mm_u:.2f} mm",
+                f"H1 {rec.H1_mm:.2f} +- {rec.H1_mm_u:.2f} mm",
+                f"e {rec.e:.4f} +- {rec.e_u:.4f}",
+                f"{rec.mm_per_px:.4f} +- {rec.mm_per_px_u:.4f} mm/px",
+                f"g_fit {pv.get('g_fit_mps2', math.nan):.2f} m/s2",
+                "lines: centroid rows (not the plate)",
+                "cyan: frames fitted, grey: not used"]
           + ([";".join(rec.flags)] if rec.flags else []))
-    return img
+    return np.hstack([img, panel])
 
 
 def draw_pile(rec, details) -> np.ndarray:
@@ -79,14 +103,15 @@ def draw_pile(rec, details) -> np.ndarray:
         if abs(dy) > 1e-9:
             xa = x0 + (base - y0) * dx / dy
             xb = x0 + (top - y0) * dx / dy
-            cv2.line(img, _pt(xa, base), _pt(xb, top), GREEN, 1, cv2.LINE_AA)
+            cv2.line(img, _pt(xa, base), _pt(xb, top), GREEN, 2, cv2.LINE_AA)
     cv2.line(img, (0, int(pv["base_row"])), (img.shape[1] - 1, int(pv["base_row"])), MAGENTA, 1)
     lo, hi = rec.angle_ci95_deg
-    _text(img, [rec.run_id, f"left {rec.angle_left_deg:.2f} deg  right "
+    return _below(img, [rec.run_id, f"left {rec.angle_left_deg:.2f} deg  right "
                 f"{rec.angle_right_deg:.2f} deg",
-                f"mean {rec.angle_deg:.2f} deg (95% CI {lo:.2f}-{hi:.2f})"]
+                f"mean {rec.angle_deg:.2f} deg (95% CI {lo:.2f}-{hi:.2f})",
+                "green: fitted flank lines; red/blue: edge points used,",
+                "yellow: edge points left out; magenta: plate level"]
           + ([";".join(rec.flags)] if rec.flags else []))
-    return img
 
 
 def draw_throw(rec, details) -> np.ndarray:
@@ -108,10 +133,11 @@ def draw_throw(rec, details) -> np.ndarray:
     extra = []
     if math.isfinite(rec.launch_speed_mps):
         extra = [f"launch {rec.launch_speed_mps:.3f} m/s at {rec.launch_angle_deg:.2f} deg"]
-    _text(img, [rec.run_id, f"distance {rec.distance_mm:.1f} mm "
-                f"(+- {rec.distance_mm_u:.1f})", *extra]
+    return _below(img, [rec.run_id,
+                        f"distance {rec.distance_mm:.1f} +- {rec.distance_mm_u:.1f} mm",
+                *extra, "yellow: detections; green: fitted curve, outlet (+);",
+                "red x: landing-level crossing; magenta: landing level"]
           + ([";".join(rec.flags)] if rec.flags else []))
-    return img
 
 
 def draw_slope(rec, details) -> np.ndarray:
@@ -136,7 +162,8 @@ def draw_slope(rec, details) -> np.ndarray:
         _text(img, [rec.run_id, f"onset {rec.t_onset_s:.2f} s at {rec.angle_deg:.2f} deg",
                     f"mu {rec.mu:.4f}", "red: plate line at the onset (frame shown)"])
     else:
-        _text(img, [rec.run_id, f"instrument: {rec.angle_deg:.2f} deg  mu {rec.mu:.4f}"])
+        _text(img, [rec.run_id, f"instrument: {rec.angle_deg:.2f} deg  mu {rec.mu:.4f}",
+                    "angle from runs.csv (angle_deg), not measured from this image"])
     return img
 
 

@@ -119,29 +119,47 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
     # an effect parameter and the baseline parameters it interacts with can form a curved
     # valley in which a local least-squares fit stalls far from the minimum: start from the
     # best of a coarse scan of the effect's parameter over its range (each one alone)
-    scan = (0.05, 0.2, 0.4, 0.6, 0.8, 0.95)
+    scan = (0.0, 0.05, 0.2, 0.4, 0.6, 0.8, 0.95, 1.0)
     eff_idx = [i for i, k in enumerate(names) if k in effect_free]
+    base_idx = [i for i in range(len(names)) if i not in eff_idx]
+    fun = lambda s: _residuals(table_at(s))
     if eff_idx and scan_starts:
-        best = (float(np.sum(_residuals(table_at(x0)) ** 2)), x0)
+        best = (float(np.sum(fun(x0) ** 2)), x0)
         for i in eff_idx:
             for v in scan:
                 s = x0.copy()
                 s[i] = v
-                c = float(np.sum(_residuals(table_at(s)) ** 2))
+                if base_idx:
+                    # profile: the baseline parameters re-fitted (briefly) at this value
+                    sub = lambda b, s=s: fun(_put(s, base_idx, b))
+                    rb = optimize.least_squares(sub, s[base_idx], bounds=(0.0, 1.0),
+                                                diff_step=5e-2, max_nfev=8)
+                    s = _put(s, base_idx, rb.x)
+                c = float(np.sum(fun(s) ** 2))
                 if c < best[0]:
                     best = (c, s)
         x0 = best[1]
     if names:
-        res = optimize.least_squares(lambda s: _residuals(table_at(s)), x0,
-                                     bounds=(0.0, 1.0), diff_step=1e-2, max_nfev=max_nfev,
-                                     x_scale=1.0)
-        s_best = res.x
+        # two passes: coarse finite-difference steps (5 % of each range) carry the fit along a
+        # valley where a DEM response that is only piecewise smooth stalls 1 % steps; the
+        # second pass, from there with 1 % steps, polishes
+        r1 = optimize.least_squares(fun, x0, bounds=(0.0, 1.0), diff_step=5e-2,
+                                    max_nfev=max_nfev, x_scale=1.0)
+        r2 = optimize.least_squares(fun, r1.x, bounds=(0.0, 1.0), diff_step=1e-2,
+                                    max_nfev=max_nfev, x_scale=1.0)
+        s_best = r2.x if r2.cost <= r1.cost else r1.x
     else:
         s_best = np.zeros(0)
     bp, ep = unpack(s_best)
     t = table_at(s_best)
     chi2 = float(np.sum(_residuals(t) ** 2))
     return Fit(effect, bp, ep, chi2, len(names), len(t), t, calls["n"])
+
+
+def _put(s: np.ndarray, idx: list, vals) -> np.ndarray:
+    out = s.copy()
+    out[idx] = vals
+    return out
 
 
 def rms_rel_error(table: pd.DataFrame, keys: pd.DataFrame) -> float:
@@ -227,7 +245,10 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
         ef = dict(cand.parameters)
-        f = fit_model(observed, model, base_params, free, cand.name, ef, max_nfev=max_nfev,
+        # start from the re-fitted baseline (the candidate then only has to add its effect)
+        free_c = {k: (min(max(base.params[k], lo), hi), lo, hi)
+                  for k, (_, lo, hi) in free.items()}
+        f = fit_model(observed, model, base_params, free_c, cand.name, ef, max_nfev=max_nfev,
                       flag_alpha=flag_alpha)
         dk = f.k - base.k
         dchi = base.chi2 - f.chi2

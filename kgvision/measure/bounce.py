@@ -81,14 +81,24 @@ def background_model(samples: np.ndarray, k_sigma: float = 5.0,
         samples = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in samples])
     if len(samples) <= 1:
         return Background(samples[0].copy(), 2.0, max(k_sigma * 2.0, min_threshold))
-    med8 = np.median(samples, axis=0).astype(np.uint8)
-    index = _sample_index(med8.shape)
-    gains = np.array([frame_gain(f, med8, index) for f in samples], np.float32)
-    norm = samples.astype(np.float32) / gains[:, None, None]
-    med = np.median(norm, axis=0)
-    sigma = max(_mad_sigma(norm[:, ::4, ::4] - med[None, ::4, ::4]), 0.5) \
-        if len(samples) > 2 else 2.0
-    bg = np.clip(med + 0.5, 0, 255).astype(np.uint8)
+    n, h, w = samples.shape
+    index = _sample_index((h, w))
+    # gains against a first median of the sparse pixels only; then the median of the
+    # normalised samples band by band (memory: a few rows of float32 per sample, not n frames)
+    ref = np.median(samples.reshape(n, -1)[:, index], axis=0)
+    ok = ref > 20
+    gains = (np.median(samples.reshape(n, -1)[:, index][:, ok] / ref[ok], axis=1)
+             if ok.sum() >= 16 else np.ones(n)).astype(np.float32)
+    bg = np.empty((h, w), np.uint8)
+    band = max(1, (1 << 21) // max(n * w * 4, 1))
+    for r0 in range(0, h, band):
+        norm = samples[:, r0:r0 + band].astype(np.float32) / gains[:, None, None]
+        bg[r0:r0 + band] = np.clip(np.median(norm, axis=0) + 0.5, 0, 255).astype(np.uint8)
+    if n > 2:
+        sub = samples[:, ::4, ::4].astype(np.float32) / gains[:, None, None]
+        sigma = max(_mad_sigma(sub - np.median(sub, axis=0)[None]), 0.5)
+    else:
+        sigma = 2.0
     return Background(bg, sigma, max(k_sigma * sigma, min_threshold))
 
 

@@ -99,6 +99,13 @@ def test_measure_writes_everything(lab, tmp_path, capsys):
                                   "surface=steel;release_height_mm=140"}
     pngs = sorted(p.stem for p in (out / "overlays").glob("*.png"))
     assert pngs == sorted(m.index)
+    # the numbers are beside (bounce) or below (throw) the view, never over the track
+    import cv2
+    ov = cv2.imread(str(out / "overlays" / "b_png.png"))
+    frame = cv2.imread(str(root / "bounce" / "b_png" / "frame_0.png"))
+    assert ov.shape[0] == frame.shape[0] and ov.shape[1] > frame.shape[1] + 200
+    top = ov[:40, :frame.shape[1]].astype(int)
+    assert abs(top.mean() - frame[:40].astype(int).mean()) < 3   # no text box on the view
 
 
 def test_help_shows_examples(capsys):

@@ -33,6 +33,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a lab made by the DEM with this kgsim effect switched on (throws at "
                         "several rpm, bounces from 100-600 mm); nothing in the folder names it; "
                         "'none' for the baseline model (see kgvision.synth.hidden)")
+    p.add_argument("--from-dem", action="store_true",
+                   help="simulate the tests in the DEM (kgsim.experiments) and render them; "
+                        "truth.csv holds the DEM's own values (kgvision.synth.from_dem)")
+    p.add_argument("--quick", action="store_true",
+                   help="with --from-dem: quick sizes (a few runs, about a minute each)")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="with --from-dem: JSON file of contact parameters (default: the "
+                        "paper's calibrated set)")
 
 
 def parse_tests(text: str) -> tuple:
@@ -68,6 +76,11 @@ def run(args) -> int:
     if getattr(args, "hidden", None) is not None:
         from kgvision.synth.hidden import run_cli
         return run_cli(args, out)
+    if getattr(args, "from_dem", False):
+        from kgvision.synth.from_dem import run_cli as run_dem
+        return run_dem(args, out)
+    if getattr(args, "quick", False) or getattr(args, "params", None):
+        raise UserError("--quick and --params go with --from-dem")
     runs = build_runs(args)
     truth = write_lab(out, runs, seed=args.seed, progress=True)
     print(f"wrote {len(runs)} runs to {out} (runs.csv, media, truth.csv with "

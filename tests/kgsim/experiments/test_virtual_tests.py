@@ -199,3 +199,18 @@ def test_flight_replay_uses_the_active_drag_effect():
     # under drag is not exact: within 0.5 % of the integrated path
     assert rec.distance_mm == pytest.approx(x_true, rel=0.005)
     assert rec.provenance["params"]["effects"] == [["quadratic_drag", {"cd": cd}]]
+
+
+def test_kg_synth_from_dem_cli(tmp_path, capsys):
+    from pipelines.cli import main
+    pfile = tmp_path / "p.json"
+    pfile.write_text('{"stalk_steel_csf": 0.45}')
+    out = tmp_path / "lab"
+    assert main(["synth", str(out), "--from-dem", "--tests", "slope", "--quick",
+                 "--params", str(pfile), "--seed", "2"]) == 0
+    truth = pd.read_csv(out / "truth.csv")
+    assert truth["mu"][0] == pytest.approx(0.45, abs=0.01)      # the file's parameters were used
+    pfile.write_text('{"stalk_steel_csf": 0.45, "colour": 1}')
+    assert main(["synth", str(tmp_path / "lab2"), "--from-dem", "--tests", "slope",
+                 "--params", str(pfile)]) == 2
+    assert "unknown parameter 'colour'" in capsys.readouterr().err

@@ -206,6 +206,8 @@ def _model_stage(name: str, lab: Path, out: Path, state: dict):
             print(f"retrying kg {name} without the strobe-photo throw(s) {', '.join(strobe)} "
                   f"(points without frame times): lab {state['lab']}")
             rc = _safe(_subcommand, name, argv(state["lab"]))
+    if rc not in (0, None):
+        print(f"kg {name}: section skipped; the report shows it as missing")
     return rc
 
 
@@ -223,7 +225,6 @@ def _safe(fn, *a):
     except Exception as exc:          # noqa: BLE001 - a bug in a later stage: keep the report
         import traceback
         tb = traceback.extract_tb(exc.__traceback__)[-1]
-        print(f"skipped: kg {a[0]} failed ({type(exc).__name__}: {exc}; at "
-              f"{Path(tb.filename).name}:{tb.lineno}); the report shows that section as "
-              "missing")
+        print(f"kg {a[0]} failed ({type(exc).__name__}: {exc}; at "
+              f"{Path(tb.filename).name}:{tb.lineno})")
         return 3

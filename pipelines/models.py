@@ -198,6 +198,8 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
         rid = row["run_id"]
         g = traj[(traj["run_id"] == rid)].sort_values("t_s")
         g = g[np.isfinite(g["x_mm"]) & np.isfinite(g["y_mm"])]
+        # a multi-exposure photo has no frame times: no launch state to replay from
+        g = g[np.isfinite(pd.to_numeric(g["t_s"], errors="coerce"))] if "t_s" in g else g.iloc[:0]
         if len(g) < N_LAUNCH_POINTS + 2:
             continue
         t = g["t_s"].to_numpy(float)

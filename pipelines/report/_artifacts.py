@@ -28,7 +28,7 @@ class ArtifactError(Exception):
 REQUIRED_COLUMNS: dict[str, tuple[str, ...]] = {
     "measurements.csv": ("run_id", "test"),
     "summary.csv": ("test", "quantity", "mean", "std", "n"),
-    "trajectories.csv": ("run_id", "x_mm"),
+    "trajectories.csv": ("run_id",),   # bounce-only labs have no x_mm
     "failures.csv": ("run_id", "message"),
     "verification.csv": ("test", "bench", "simulation"),
     "compare.csv": ("test", "quantity", "measured_mean", "predicted"),

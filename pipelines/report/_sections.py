@@ -744,8 +744,10 @@ def verification(ctx: Ctx) -> str:
         ctx.absent.append("verification.csv")
     t, err = ctx.soft(a.csv, "trajectories.csv")
     out.append(err)
-    if t is not None:
+    if t is not None and "x_mm" in t.columns and t["x_mm"].notna().any():
         out.append(_trajectories(ctx, t))
+    elif t is not None:
+        out.append("<p>No throw trajectories in this lab folder.</p>")
     elif not err:
         ctx.absent.append("trajectories.csv")
     return "".join(out)

@@ -273,11 +273,32 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
             (p_lr < alpha) and (entry["delta_bic"] < bic_strong) and
             (not (f.gof_p < gof_alpha)))
         ranked.append(entry)
+    order = {c.name: i for i, c in enumerate(candidates)}
+    nparams = {c.name: len(c.parameters) for c in candidates}
     ranked.sort(key=lambda r: r["delta_bic"])
+    # BIC differences below 2 are "not worth more than a bare mention" (Kass & Raftery 1995,
+    # sec. 3.2): among candidates that explain the data and are that close to the best, the
+    # simpler one (fewer parameters, then earlier in the library) is named, and the verdict
+    # says the data cannot tell them apart.
+    tied = []
+    if ranked and ranked[0]["explains"]:
+        close = [r for r in ranked if r["explains"] and
+                 r["delta_bic"] - ranked[0]["delta_bic"] < 2.0]
+        close.sort(key=lambda r: (nparams.get(r["effect"], 0), order.get(r["effect"], 0)))
+        if close[0] is not ranked[0]:
+            ranked.remove(close[0])
+            ranked.insert(0, close[0])
+        tied = [r["effect"] for r in close[1:]]
+        for r in ranked:
+            r["indistinguishable_from_best"] = r["effect"] in tied
     best = ranked[0] if ranked else None
     pattern = describe_pattern(base.table)
     if best is not None and best["explains"]:
-        verdict = (f"Missing effect: {best['effect']}. Switching it on removes "
+        also = ""
+        if tied:
+            also = (f" The data cannot tell it apart from {', '.join(tied)} (BIC within 2): "
+                    "the simpler candidate is named; more varied conditions would separate them.")
+        verdict = (f"Missing effect: {best['effect']}.{also} Switching it on removes "
                    f"{100 * best['error_removed_frac']:.0f} % of the failing observables' error "
                    f"(RMS relative error {100 * best['error_before']:.2f} % -> "
                    f"{100 * best['error_after']:.2f} %), delta BIC {best['delta_bic']:.1f}, "

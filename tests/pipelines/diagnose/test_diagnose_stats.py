@@ -105,3 +105,17 @@ def test_chance_flags_are_not_a_missing_effect():
     # four of seven: not chance (p = 2e-4), the candidates are tried
     d = diagnose(_exact_lab([0, 4, 0, -4, 0, 4, -4]), _model, {"eta": 0.8}, FREE, CANDIDATES)
     assert d.baseline["p_flags_by_chance"] < 1e-3 and len(d.ranked) == 2
+
+
+def test_indistinguishable_candidates_name_the_simpler_and_say_so():
+    def model(bp, effect, ep):
+        if effect == "drag_twin":        # the same physics as quadratic drag, one more parameter
+            effect, ep = "quadratic_drag", {"c2": ep["c2"]}
+        return _model(bp, effect, ep)
+
+    twin = Candidate("drag_twin", {"c2": (0.001, 0.0, 0.05), "unused": (0.5, 0.0, 1.0)},
+                     "quadratic drag under another name", ("throw",))
+    d = diagnose(_lab("quadratic_drag", {"c2": 0.01}), model, {"eta": 0.8}, FREE,
+                 [twin] + CANDIDATES)
+    assert d.missing_effect == "quadratic_drag"
+    assert "cannot tell it apart from drag_twin" in d.verdict

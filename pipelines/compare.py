@@ -81,7 +81,7 @@ def observables_from_measurements(meas: pd.DataFrame, *, source: str | None = No
     rows = []
     df = meas if source is None else meas[meas.get("source", source) == source]
     if "flags" in df.columns:
-        df = df[~df["flags"].fillna("").astype(str).str.contains("failed")]
+        df = df[~df["flags"].astype(object).fillna("").astype(str).str.contains("failed")]
     for test, g in df.groupby("test"):
         g = g.copy()
         g["condition"] = [condition_key(r, test) for _, r in g.iterrows()]

@@ -454,7 +454,7 @@ def bounce_measured_table(table: pd.DataFrame):
     if b.empty:
         return pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]), [], []
     b = b.copy()
-    fl = b.get("flags", pd.Series("", index=b.index)).fillna("").astype(str)
+    fl = b.get("flags", pd.Series("", index=b.index)).astype(object).fillna("").astype(str)
     bad = fl.apply(lambda f: any(x in f.split(";") for x in UNRELIABLE_BOUNCE_FLAGS))
     excluded = [(r, f) for r, f in zip(b["run_id"][bad], fl[bad])]
     b = b[~bad]

@@ -124,7 +124,7 @@ def lab_summary(ctx: Ctx) -> str:
     if m is not None:
         lab = _lab(m)
         flags = lab["flags"] if "flags" in lab.columns else pd.Series("", index=lab.index)
-        flags = flags.fillna("").astype(str)
+        flags = flags.astype(object).fillna("").astype(str)
         # kg measure keeps a run it could not measure as a row flagged "failed"
         failed = flags.str.split(";").map(lambda f: "failed" in f).astype(bool)
         if fails is not None:

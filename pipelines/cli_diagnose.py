@@ -33,6 +33,10 @@ def add_arguments(p) -> None:
     p.add_argument("--effects", action="append", default=[], metavar="FILE",
                    help="a Python file with a user effect (EFFECT = kgsim.effects.Effect(...)); "
                         "it becomes a candidate too (repeatable)")
+    p.add_argument("--air-grid", action="append", default=[], metavar="CSV",
+                   help="an air-flow field exported from CFD on a regular x-z grid (columns x, z,"
+                        " u, w in m and m/s, origin at the outlet): adds the candidate "
+                        "'air_grid' (drag relative to that flow, its scale fitted)")
     p.add_argument("--candidates", default=None, metavar="A,B",
                    help="only these candidates (default: the whole library)")
     p.add_argument("--alpha", type=float, default=0.01,
@@ -50,6 +54,22 @@ def load_user_effects(files) -> dict:
     for f in files:
         for name in load_effects_file(f):
             extra[name] = user_candidate(get(name))
+    return extra
+
+
+def load_air_grids(files) -> dict:
+    """Register ``--air-grid`` CFD exports as candidates (``air_grid``, ``air_grid_2``, ...)."""
+    from kgsim.effects.air_grid import load_air_grid
+
+    from pipelines.effects_library import LibraryEntry
+
+    extra = {}
+    for i, f in enumerate(files):
+        name = load_air_grid(f, name="air_grid" if i == 0 else f"air_grid_{i + 1}")
+        extra[name] = LibraryEntry(
+            name, {"scale": (1.0, 0.0, 5.0)}, {"dx0": 0.0, "dz0": 0.0, "cd": 1.0}, ("throw",),
+            (), f"air flow imported from {f} (one-way CFD-DEM coupling) with drag relative to "
+                "it; the flow's scale fitted")
     return extra
 
 
@@ -90,6 +110,7 @@ def run(args) -> int:
     if args.candidates:
         names = [s.strip() for s in args.candidates.split(",") if s.strip()]
     extra = load_user_effects(args.effects)
+    extra.update(load_air_grids(args.air_grid))
     base, effects, values = load_calibration(args.params)
     if not 0 < args.alpha < 1:
         raise UserError(f"--alpha: expected a level in (0, 1), got {args.alpha}")

@@ -52,9 +52,10 @@ def test_paper_tables_are_packaged():
 
 
 def test_nothing_reads_shared_at_run_time():
+    marker = "/".join(["..", "shared"])      # spelt so that this file does not match itself
     bad = []
     for p in list(ROOT.glob("kgvision/**/*.py")) + list(ROOT.glob("kgsim/**/*.py")) + \
             list(ROOT.glob("pipelines/**/*.py")):
-        if "../shared" in p.read_text():
+        if marker in p.read_text():
             bad.append(str(p))
     assert not bad, bad

@@ -86,6 +86,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default), in-plane tilts within +/-35 deg, or random rotations")
     p.add_argument("--calibrators", default=None, metavar="LIST",
                    help="sequential, joint or sequential,joint (default: the campaign's)")
+    p.add_argument("--effect", action="append", default=[], metavar="NAME[:k=v,...]",
+                   help="switch a kgsim effect on in every virtual run, e.g. "
+                        "quadratic_drag:cd=1.0 (what kg diagnose found missing); repeatable")
+    p.add_argument("--effects", action="append", default=[], metavar="FILE",
+                   help="a Python file with a user effect (EFFECT = kgsim.effects.Effect(...)) "
+                        "to make available to --effect")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -163,14 +169,32 @@ class LabDEMBench:
         return rec
 
 
-def make_simulator(kind: str, bounce_tilts=(), orientation: str = "lab"):
+def parse_effects(specs, files=()) -> tuple:
+    """``--effect NAME[:k=v,...]`` options (after loading ``--effects`` files) as the
+    ``(name, {param: value})`` entries of ``kgsim.experiments.Params.effects``."""
+    from kgsim.effects import load_effects_file
+    from kgvision.synth.hidden import parse_hidden
+
+    for f in files:
+        load_effects_file(f)
+    out = []
+    for text in specs:
+        h = parse_hidden(text)
+        if h.effect is None:
+            continue
+        out.append((h.effect, dict(h.values)))
+    return tuple(out)
+
+
+def make_simulator(kind: str, bounce_tilts=(), orientation: str = "lab", effects: tuple = ()):
     if kind not in SIMULATORS:
         raise UserError(f"--simulator: expected one of {', '.join(SIMULATORS)}, got {kind!r}")
     if kind == "analytic":
         from pipelines.campaign.analytic import AnalyticBench
         return AnalyticBench()
     return LabDEMBench(bounce_tilts=tuple(bounce_tilts), orientation=orientation,
-                       analytic_tests=("pile", "throw") if kind == "mixed" else ())
+                       analytic_tests=("pile", "throw") if kind == "mixed" else (),
+                       effects=tuple(effects))
 
 
 # ------------------------------------------------------------------ the lab side
@@ -504,7 +528,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                   workers: int | None = None, measurements: str | None = None,
                   simulator: str = "dem", bounce_orientation: str = "lab",
                   calibrators: list | None = None, progress: bool = True,
-                  report: bool = True, overlays: bool = True):
+                  report: bool = True, overlays: bool = True, effects: tuple = ()):
     """The whole of ``kg calibrate``; returns ``(CalibrationResult, info)`` where ``info`` has
     the notes, skipped parameters, truth, timings and the report path."""
     import pandas as pd
@@ -549,7 +573,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     for n_ in replay_every_tilt(camp, tilts):
         notes.append(n_)
         print(f"[campaign] {n_}")
-    sim = make_simulator(simulator, tilts, bounce_orientation)
+    sim = make_simulator(simulator, tilts, bounce_orientation, effects)
     if simulator == "mixed":
         print("[campaign] pile and throw runs use the analytic stand-in (--simulator mixed); "
               "slope and bounces run in the DEM")
@@ -635,11 +659,17 @@ def run(args) -> int:
     cals = None
     if args.calibrators:
         cals = [c.strip() for c in args.calibrators.split(",") if c.strip()]
+    effects = parse_effects(args.effect, args.effects)
     result, info = calibrate_lab(
         args.lab, args.out, quick=args.quick, scheduler=args.scheduler, campaign=args.campaign,
         workers=args.workers, measurements=args.measurements, simulator=args.simulator,
         bounce_orientation=args.bounce_orientation, calibrators=cals,
-        progress=not args.no_progress, report=not args.no_report)
+        progress=not args.no_progress, report=not args.no_report, effects=effects)
+    if effects:          # kg compare / kg diagnose read the model's effects from here
+        cj = Path(args.out) / "calibration.json"
+        doc = json.loads(cj.read_text())
+        doc["effects"] = {name: values for name, values in effects}
+        cj.write_text(json.dumps(doc, indent=2))
     print_result(result, info)
     out = Path(args.out)
     print(f"\nwrote {out / 'calibration.json'}, {out / 'tables'}/, {out / 'runs.sqlite'}"

@@ -180,16 +180,22 @@ def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:
                         t_apex_s=m.t_apex_s + pad_s)
 
 
+def landing_crossing(x, y, drop_mm) -> float:
+    """x (mm) where the path first crosses the landing level ``-drop_mm`` (linear between
+    samples), NaN if it never does."""
+    yy = y + drop_mm
+    i = np.flatnonzero((yy[:-1] > 0) & (yy[1:] <= 0))
+    if not len(i):
+        return math.nan
+    i = int(i[0])
+    f = yy[i] / (yy[i] - yy[i + 1])
+    return float(x[i] + f * (x[i + 1] - x[i]))
+
+
 def _throw_truth(t, x, y, drop_mm) -> dict:
     """The centroid path's crossing of the landing level (linear between dense samples) and
     the velocity at the outlet (first samples, quadratic in time)."""
-    yy = y + drop_mm
-    i = np.flatnonzero((yy[:-1] > 0) & (yy[1:] <= 0))
-    d = math.nan
-    if len(i):
-        i = int(i[0])
-        f = yy[i] / (yy[i] - yy[i + 1])
-        d = float(x[i] + f * (x[i + 1] - x[i]))
+    d = landing_crossing(x, y, drop_mm)
     n = min(len(t), 8)
     vx = np.polyfit(t[:n] - t[0], x[:n], 2)[1] / 1000
     vy = np.polyfit(t[:n] - t[0], y[:n], 2)[1] / 1000

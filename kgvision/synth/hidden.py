@@ -33,6 +33,7 @@ from ._bounce import BounceCamera
 from ._lab import BounceRun, ThrowRun, write_lab
 from ._motion import BounceMotion, Motion, StalkShape
 from ._throw import ThrowCamera
+from .from_dem import _pad_before, landing_crossing
 
 # the bench's launch law: the stalk leaves the rim of a 100 mm throwing plate at a fraction
 # eta of the rim speed (chosen so the paper's 400-700 rpm give 2-3.7 m/s, the speeds
@@ -135,7 +136,7 @@ def hidden_runs(spec: HiddenSpec, tests=("throw", "bounce"), seed: int = 0, para
             ang = math.degrees(rng.uniform(0, 2 * math.pi)) + np.degrees(ls.spin_rad_s[2] * t)
             runs.append(ThrowRun(run_id=rid, rpm=float(rpm), motion=Motion(t, x, y, ang),
                                  camera=cam, shape=StalkShape(24.0, 18.3), media="mp4"))
-            truths[rid] = _crossing(t, x, y, DROP_MM) | {
+            truths[rid] = {"distance_mm": landing_crossing(x, y, DROP_MM)} | {
                 "launch_speed_mps": float(math.hypot(*ls.vel_mps[:2])),
                 "launch_angle_deg": float(math.degrees(math.atan2(ls.vel_mps[1],
                                                                   ls.vel_mps[0])))}
@@ -178,26 +179,6 @@ def _bounce_camera(h_mm: float, rng) -> BounceCamera:
     return BounceCamera(width_px=240, height_px=int(plate_row + 40), fps=BOUNCE_FPS, mm_per_px=mmpp,
                         plate_row_px=plate_row, x_center_px=120.0 + rng.uniform(-3, 3),
                         grid_mm=20.0, noise_sigma=0.006, jpeg_quality=80)
-
-
-def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:
-    tp = np.arange(0.0, pad_s, 1e-3)
-    return BounceMotion(np.concatenate([tp, m.t_s + pad_s]),
-                        np.concatenate([np.full(len(tp), m.x_mm[0]), m.x_mm]),
-                        np.concatenate([np.full(len(tp), m.y_mm[0]), m.y_mm]),
-                        np.concatenate([np.full(len(tp), m.angle_deg[0]), m.angle_deg]),
-                        t_release_s=pad_s, t_contact_s=m.t_contact_s + pad_s,
-                        t_apex_s=m.t_apex_s + pad_s)
-
-
-def _crossing(t, x, y, drop_mm) -> dict:
-    yy = y + drop_mm
-    i = np.flatnonzero((yy[:-1] > 0) & (yy[1:] <= 0))
-    if not len(i):
-        return {"distance_mm": math.nan}
-    i = int(i[0])
-    f = yy[i] / (yy[i] - yy[i + 1])
-    return {"distance_mm": float(x[i] + f * (x[i + 1] - x[i]))}
 
 
 def write_hidden_lab(out_dir, hidden: str | HiddenSpec | None, tests=("throw", "bounce"),

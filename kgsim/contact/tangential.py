@@ -30,16 +30,18 @@ def mindlin_stiffness(Gstar, Rstar, delta):
 
 @njit(cache=True, error_model="numpy")
 def tangential_force(nx, ny, nz, vtx, vty, vtz, xix, xiy, xiz, St, gt, mu, Fn, dt):
-    # rotate the history into the tangent plane, keeping its magnitude
-    old = math.sqrt(xix * xix + xiy * xiy + xiz * xiz)
-    if old > 0.0:
+    # rotate the history into the tangent plane, keeping its magnitude (squared lengths: one
+    # root instead of two; the Coulomb test below compares squares and takes a root only when
+    # the contact slides, the rare case)
+    old2 = xix * xix + xiy * xiy + xiz * xiz
+    if old2 > 0.0:
         dn = xix * nx + xiy * ny + xiz * nz
         xix -= dn * nx
         xiy -= dn * ny
         xiz -= dn * nz
-        new = math.sqrt(xix * xix + xiy * xiy + xiz * xiz)
-        if new > 0.0:
-            s = old / new
+        new2 = xix * xix + xiy * xiy + xiz * xiz
+        if new2 > 0.0:
+            s = math.sqrt(old2 / new2)
             xix *= s
             xiy *= s
             xiz *= s
@@ -49,9 +51,10 @@ def tangential_force(nx, ny, nz, vtx, vty, vtz, xix, xiy, xiz, St, gt, mu, Fn, d
     ftx = -St * xix
     fty = -St * xiy
     ftz = -St * xiz
-    fs = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    fs2 = ftx * ftx + fty * fty + ftz * ftz
     flim = mu * abs(Fn)
-    if fs > flim:
+    if fs2 > flim * flim:
+        fs = math.sqrt(fs2)
         if fs > 0.0:
             r = flim / fs
             ftx *= r

@@ -24,10 +24,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from kgsim.contact.damping import damping_coefficient
-from kgsim.contact.normal import effective_mass, effective_radius, hertz_normal
+from kgsim.contact.hertz_mindlin import hertz_mindlin
+from kgsim.contact.normal import effective_mass, effective_radius
 from kgsim.contact.rolling import cdt_torque
-from kgsim.contact.tangential import mindlin_stiffness, tangential_force
+from kgsim.contact.tangential import tangential_force
 
 _FM = {"nsz", "arcp", "contract"}   # no NaN/inf assumptions: health checks must still see NaN
 _C43PI = 4.0 / 3.0 * math.pi
@@ -92,9 +92,12 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 radsum = ri + rj
                 rsq = dx * dx + dy * dy + dz * dz
                 if rsq >= radsum * radsum:
-                    sh[k, 0] = 0.0
-                    sh[k, 1] = 0.0
-                    sh[k, 2] = 0.0
+                    # most listed pairs are apart and already hold no history: reading is
+                    # cheaper than dirtying the line again
+                    if sh[k, 0] != 0.0 or sh[k, 1] != 0.0 or sh[k, 2] != 0.0:
+                        sh[k, 0] = 0.0
+                        sh[k, 1] = 0.0
+                        sh[k, 2] = 0.0
                     continue
                 nc += 1
                 r = math.sqrt(rsq)
@@ -125,10 +128,8 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 else:
                     rs = effective_radius(ri, rj)
                     ms = effective_mass(mi, rho * _C43PI * rj * rj * rj)
-                fel, sn = hertz_normal(ypp, rs, delta)
-                ftot = fel + damping_coefficient(bpp, sn, ms) * vn
-                st_ = mindlin_stiffness(gpp, rs, delta)
-                gt = damping_coefficient(bpp, st_, ms)
+                fel, sn, st_, gn, gt = hertz_mindlin(ypp, gpp, bpp, rs, ms, delta)
+                ftot = fel + gn * vn
                 ftx, fty, ftz, s0, s1, s2, _sl = tangential_force(
                     nx, ny, nz, vtx, vty, vtz, sh[k, 0], sh[k, 1], sh[k, 2], st_, gt, mupp, ftot,
                     dt)
@@ -177,10 +178,8 @@ def forces(st, nstart, nbr, sh, wsh, wmask, planes, buf, chunks, P, upd, ncont):
                 vtx = vxi - vn * nx + ai * (wyi * nz - wzi * ny)
                 vty = vyi - vn * ny + ai * (wzi * nx - wxi * nz)
                 vtz = vzi - vn * nz + ai * (wxi * ny - wyi * nx)
-                fel, sn = hertz_normal(ypw, ri, delta)
-                ftot = fel + damping_coefficient(bpw, sn, mi) * vn
-                st_ = mindlin_stiffness(gpw, ri, delta)
-                gt = damping_coefficient(bpw, st_, mi)
+                fel, sn, st_, gn, gt = hertz_mindlin(ypw, gpw, bpw, ri, mi, delta)
+                ftot = fel + gn * vn
                 ftx, fty, ftz, s0, s1, s2, _sl = tangential_force(
                     nx, ny, nz, vtx, vty, vtz, wsh[i, 3 * w], wsh[i, 3 * w + 1],
                     wsh[i, 3 * w + 2], st_, gt, mupw, ftot, dt)
@@ -325,8 +324,11 @@ def _permute_rows(a, order):
 
 @njit(parallel=True, cache=True, fastmath=_FM)
 def _scan_pairs(st, cstart, nx, ny, nz, skin, nstart, nbr, sh, hstart, hj, hs, count_only,
-                cellof):
-    """Half-stencil pair search; count pass (count_only) or fill pass with history lookup."""
+                cellof, ccnt):
+    """Half-stencil pair search; count pass (count_only) or fill pass with history lookup.
+
+    The fill pass also counts each sphere's listed pairs already in contact (``ccnt``), the
+    work estimate that balances the threads' ranges."""
     n = st.shape[0]
     for i in prange(n):
         xi = st[i, 0]
@@ -338,6 +340,7 @@ def _scan_pairs(st, cstart, nx, ny, nz, skin, nstart, nbr, sh, hstart, hj, hs, c
         iy = (c // nx) % ny
         iz = c // (nx * ny)
         cnt = 0
+        touching = 0
         k = 0
         if not count_only:
             k = nstart[i]
@@ -359,12 +362,16 @@ def _scan_pairs(st, cstart, nx, ny, nz, skin, nstart, nbr, sh, hstart, hj, hs, c
                         dx = xi - st[j, 0]
                         dy = yi - st[j, 1]
                         dz = zi - st[j, 2]
-                        cut = ri + st[j, 9] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                        rr = ri + st[j, 9]
+                        cut = rr + skin
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < cut * cut:
                             if count_only:
                                 cnt += 1
                             else:
                                 nbr[k] = j
+                                if d2 < rr * rr:
+                                    touching += 1
                                 s0 = 0.0
                                 s1 = 0.0
                                 s2 = 0.0
@@ -380,6 +387,8 @@ def _scan_pairs(st, cstart, nx, ny, nz, skin, nstart, nbr, sh, hstart, hj, hs, c
                                 k += 1
         if count_only:
             nstart[i + 1] = cnt
+        else:
+            ccnt[i] = touching
 
 
 @njit(cache=True)
@@ -439,14 +448,16 @@ def rebuild(st, ids, wsh, nstart, nbr, sh, planes, skin, nthreads):
     ns = np.zeros(n + 1, np.int64)
     dummy_i = np.empty(0, np.int64)
     dummy_s = np.empty((0, 3))
+    ccnt = np.zeros(n, np.int64)
     _scan_pairs(st2, cstart, nx, ny, nz, skin, ns, dummy_i, dummy_s, hcount, hj, hs, True,
-                cellof)
+                cellof, ccnt)
     for i in range(n):
         ns[i + 1] += ns[i]
     m = ns[n]
     nbr2 = np.empty(m, np.int64)
     sh2 = np.empty((m, 3))
-    _scan_pairs(st2, cstart, nx, ny, nz, skin, ns, nbr2, sh2, hcount, hj, hs, False, cellof)
+    _scan_pairs(st2, cstart, nx, ny, nz, skin, ns, nbr2, sh2, hcount, hj, hs, False, cellof,
+                ccnt)
     x0 = np.empty((n, 3))
     wmask = np.zeros(n, np.int64)
     for i in range(n):
@@ -458,14 +469,22 @@ def rebuild(st, ids, wsh, nstart, nbr, sh, planes, skin, nthreads):
         x0[i, 0] = st2[i, 0]
         x0[i, 1] = st2[i, 1]
         x0[i, 2] = st2[i, 2]
-    # thread ranges balanced on list length plus a per-sphere cost (walls, bookkeeping)
+    # thread ranges balanced on estimated work: a listed pair apart costs ~5 ns (distance test),
+    # one in contact ~50 ns more (the contact law), a sphere ~10 ns (walls, sums); balancing on
+    # list length alone gave the bottom of a settling bed (all contacts) to one thread: 63 % of
+    # the contacts at 5k spheres.  Contacts are counted at the rebuild, so the balance follows
+    # the bed as often as the list does.
     chunks = np.empty(nthreads + 1, np.int64)
     chunks[0] = 0
-    total = m + 2 * n
+    cum = np.empty(n + 1, np.int64)
+    cum[0] = 0
+    for i in range(n):
+        cum[i + 1] = cum[i] + (ns[i + 1] - ns[i]) + 10 * ccnt[i] + 2
+    total = cum[n]
     p = 0
     for t in range(1, nthreads):
         target = total * t / nthreads
-        while p < n and ns[p] + 2 * p < target:
+        while p < n and cum[p] < target:
             p += 1
         chunks[t] = p
     chunks[nthreads] = n

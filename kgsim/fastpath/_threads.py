@@ -7,6 +7,7 @@ step, so OpenMP is asked for explicitly when numba has it.
 from __future__ import annotations
 
 import os
+import time
 
 import numba
 
@@ -19,19 +20,68 @@ def _omp_available() -> bool:
     return True
 
 
+def _busy_cores(sample_s: float = 0.1) -> float:
+    """Cores kept busy by all processes over ``sample_s`` seconds (Linux /proc/stat), or inf."""
+    def read():
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        return sum(v), v[3] + v[4]          # total, idle + iowait
+    try:
+        t0, i0 = read()
+        time.sleep(sample_s)
+        t1, i1 = read()
+    except (OSError, ValueError, IndexError):
+        return float("inf")
+    if t1 <= t0:
+        return float("inf")
+    return (os.cpu_count() or 1) * (1.0 - (i1 - i0) / (t1 - t0))
+
+
+def wait_policy() -> str:
+    """How idle OpenMP threads wait between the two parallel regions of every step.
+
+    A region lasts 0.1-1 ms here, so how a thread waits decides the two-thread speed-up.
+    Measured on this 2-core machine (5k pour, 5,000 steps, 2 threads; 1 thread took 1.85 s):
+    quiet machine, passive (sleep at once) 1.85-2.10 s, bounded spin (GOMP_SPINCOUNT=50000,
+    then sleep) 1.01-1.13 s; with one other busy process, passive 0.48 s and bounded spin 1.27 s
+    for 2,000 steps (1 thread: 0.38 s): a spinning thread holds the core its partner needs.
+    So: bounded spin when other processes use less than half a core at start-up, else passive;
+    ``KGSIM_OMP_WAIT=spin|passive`` or the user's own OMP_WAIT_POLICY / GOMP_SPINCOUNT win.
+    """
+    if "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ:
+        return "user"
+    choice = os.environ.get("KGSIM_OMP_WAIT", "auto").lower()
+    if choice not in ("auto", "spin", "passive"):
+        choice = "auto"
+    if choice == "auto":
+        choice = "spin" if _busy_cores() < 0.5 else "passive"
+    if choice == "spin":
+        os.environ["GOMP_SPINCOUNT"] = "50000"      # libgomp: spin this many polls, then sleep
+    else:
+        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    return choice
+
+
+_POLICY = None
+
+
 def select_layer() -> str:
     """Set ``numba.config.THREADING_LAYER`` to 'omp' if available (unless the user chose).
 
-    Also asks OpenMP for passive waiting (unless OMP_WAIT_POLICY is set): on this shared 2-core
-    machine, with other jobs running, spinning threads made a 2-thread 5k pour 8-15 times slower
-    than one thread (5,000 steps: 26.7 s spinning vs 1.9-5.7 s passive vs 3.1 s on one thread),
-    because a spinning thread holds the core its partner needs.  It must be set before libgomp
-    is loaded, i.e. before the omppool import below.
+    Also sets how OpenMP threads wait (``wait_policy``), which must happen before libgomp is
+    loaded, i.e. before the omppool import below.
     """
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    global _POLICY
+    if _POLICY is None:
+        _POLICY = wait_policy()
     if "NUMBA_THREADING_LAYER" not in os.environ and _omp_available():
         numba.config.THREADING_LAYER = "omp"
     return str(numba.config.THREADING_LAYER)
+
+
+def policy() -> str:
+    """The wait policy chosen by ``select_layer`` ('spin', 'passive', 'user' or 'unset')."""
+    return _POLICY or "unset"
 
 
 def active_layer() -> str:

@@ -4,9 +4,11 @@ A stalk (a multi-sphere template) is released from rest with its lowest point ``
 a steel plate (``surface="steel"``) or above a row of fixed stalks laid side by side
 (``surface="stalk"``, the paper's "stalk row which was neatly strung together"), in a given or
 random orientation. The centroid's height-time series gives ``H0_mm``, ``H1_mm`` and
-``e = sqrt(H1/H0)`` with the lab's definitions (``docs/lab_format.md``); the record also carries
-what the lab's own bounce analysis (``kgvision.measure.bounce.analyse_track``) reads from the
-same motion seen by an ideal camera.
+``e = sqrt(H1/H0)`` with the lab's one definition (``docs/lab_format.md``, Conventions): the
+lab's own bounce analysis (``kgvision.measure.bounce.analyse_track``) applied to the exact
+centroid seen by an ideal camera, i.e. first contact where the free-fall and rebound parabolas
+of the centroid meet. The first touch (the smallest clearance reaching zero) is kept in the
+provenance under ``first_touch`` for comparison.
 """
 from __future__ import annotations
 
@@ -47,9 +49,11 @@ class BounceConfig:
     orientation: object = "random"
     row_count: int = 9
     row_template: str = "medium"
-    # drop point over the row, in row-stalk diameters from the middle stalk's crest; None draws
-    # it uniformly in [-0.5, 0.5] (the operator cannot aim at a crest)
+    # drop point over the row, in row-stalk diameters from the middle stalk's crest (along x,
+    # across the row). None: the protocol of docs/virtual_tests.md, the operator aims the
+    # tweezers at the crest and misses by N(0, aim_sd) diameters, drawn from the run's seed
     drop_offset: float | None = None
+    aim_sd: float = 0.05                # 0.9 mm for the medium row stalk (18.3 mm)
     after_contact_s: float = 0.40       # long enough for an apex up to 0.78 m (t = sqrt(2h/g))
     sample_hz: float = 5000.0
     camera_fps: float = 1000.0          # ideal camera for the lab analysis (Phantom v9.1 class)
@@ -132,13 +136,14 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         surf_c = np.concatenate(surf_c)
         surf_r = np.concatenate(surf_r)
         surface_top = float(np.max(surf_c[:, 2] + surf_r))
-        # drop point: above the middle of a stalk of the row, offset a random fraction of D
-        # (the operator cannot aim at the crest)
     if config.surface == "steel":
         x0 = 0.0
+        off = None
     else:
-        off = config.drop_offset if config.drop_offset is not None else rng.uniform(-0.5, 0.5)
-        x0 = float(off) * D
+        # drop point: aimed at the middle stalk's crest (the protocol, see BounceConfig)
+        off = (float(config.drop_offset) if config.drop_offset is not None
+               else float(rng.normal(0.0, config.aim_sd)))
+        x0 = off * D
     z0 = surface_top + config.H0_mm / 1000.0 - lowest
     k = bench.add_clump(tpl, (x0, 0.0, z0), q)
     T_fall = math.sqrt(2 * config.H0_mm / 1000.0 / 9.81)
@@ -169,10 +174,13 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
     cond = {"surface": config.surface, "release_height_mm": config.H0_mm}
     prov = {"seed": seed, "params": params.to_dict(), "config": _cfg_dict(config),
             "template": tpl.name, "n_spheres": int(len(tpl.radii)),
-            "orientation_quat": q.tolist(), "engine": E.engine_info(bench),
-            "wall_s": time.perf_counter() - t_wall}
+            "orientation_quat": q.tolist(), "drop_offset": off,
+            "engine": E.engine_info(bench), "wall_s": time.perf_counter() - t_wall}
     if not h:
         return MeasurementFailure(h.message, run_id, prov)
+    # the first touch: kept for comparison, not the record's definition
+    prov["first_touch"] = {"H0_mm": h.H0_mm, "H1_mm": h.H1_mm, "e": h.e,
+                           "t_contact_s": h.t_contact_s, "t_apex_s": h.t_apex_s}
     lab = lab_analysis(t, np.asarray(xs_), z, np.asarray(angs), h, config.camera_fps)
     prov["lab_analysis"] = lab
     # the motion for a renderer: centroid in mm above the surface's top, the axis angle
@@ -180,35 +188,53 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
     prov["z_mm"] = (z - surface_top) * 1000.0
     prov["diameter_mm"] = 2000.0 * float(np.max(np.hypot(tpl.centers[:, 1], tpl.centers[:, 2])
                                                 + tpl.radii))
+    if "error" in lab:
+        # the lab could not measure this bounce either (e.g. a rebound under 1.5 mm)
+        return MeasurementFailure(f"lab bounce analysis of the exact centroid: {lab['error']}",
+                                  run_id, prov)
     return BounceRecord(
         run_id=run_id, source="sim", conditions=cond, provenance=prov,
-        H0_mm=h.H0_mm, H0_mm_u=0.0, H1_mm=h.H1_mm, H1_mm_u=0.0, e=h.e, e_u=0.0,
-        t_release_s=0.0, t_contact_s=h.t_contact_s, t_apex_s=h.t_apex_s,
-        t_s=t, height_mm=h.height_mm, orientation_deg=np.asarray(angs))
+        H0_mm=lab["H0_mm"], H0_mm_u=0.0, H1_mm=lab["H1_mm"], H1_mm_u=0.0, e=lab["e"], e_u=0.0,
+        t_release_s=lab["t_release_s"], t_contact_s=lab["t_contact_s"],
+        t_apex_s=lab["t_apex_s"], t_s=t, height_mm=(z * 1000.0 - lab["z_contact_mm"]),
+        orientation_deg=np.asarray(angs))
 
 
-def lab_analysis(t, x_m, z_m, ang_deg, h, fps, mm_per_px: float = 0.5) -> dict:
-    """What the lab's bounce analysis reads from this motion seen by an ideal camera (exact
-    centroid per frame at ``fps``, ``mm_per_px``): ``kgvision.measure.bounce.analyse_track``
-    fits free-flight parabolas before and after the impact and intersects them, so for a
-    tumbling stalk its contact point differs from the first touch used above."""
-    try:
-        from kgvision.measure.bounce import Detection, Track, analyse_track
-    except ImportError as exc:          # kgvision's bounce analysis not available
-        return {"error": str(exc)}
+def lab_analysis(t, x_m, z_m, ang_deg, h=None, fps: float = 1000.0,
+                 mm_per_px: float = 0.5) -> dict:
+    """The bounce's ``H0_mm``, ``H1_mm``, ``e`` as the lab defines them: the lab's analysis
+    (``kgvision.measure.bounce.analyse_track``) of the exact centroid sampled by an ideal
+    camera at ``fps`` (a scale of ``mm_per_px``, no pixel noise). It fits one free-flight
+    parabola with common curvature to the fall and one to the rebound; first contact is where
+    they meet, release the fall parabola's vertex, the apex the rebound's. For a stalk that
+    hits with one end and keeps falling while it turns, this contact lies below the first
+    touch (``bounce_heights``) by 0.5-8 mm; it is what a camera can measure without knowing
+    the surface's row in the image, so it is the one definition for lab and simulation.
+
+    Returns a dict with ``H0_mm, H1_mm, e, t_release_s, t_contact_s, t_apex_s`` (s from the
+    series' t = 0), ``z_contact_mm`` (the centroid at first contact, in the series' z, mm),
+    ``fps``, ``mm_per_px``; or ``{"error": message}`` where the analysis fails. ``h`` (the
+    first-touch heights) is not used; kept for callers of the old signature."""
+    from kgvision.measure.bounce import Detection, Track, analyse_track
     tf = np.arange(0.0, t[-1], 1.0 / fps)
     x = np.interp(tf, t, x_m) * 1000.0
     z = np.interp(tf, t, z_m) * 1000.0
     a = np.interp(tf, t, ang_deg)
     tr = Track()
     z_ref = z.min() - 50.0
+    row0 = 1000.0
     for xi, zi, ai in zip(x, z, a):
-        tr.add(Detection(True, 500.0 + xi / mm_per_px, 1000.0 - (zi - z_ref) / mm_per_px,
+        tr.add(Detection(True, 500.0 + xi / mm_per_px, row0 - (zi - z_ref) / mm_per_px,
                          100.0, ai, 48.0, False))
     rec = analyse_track(tr, fps, mm_per_px)
     if not rec:
-        return {"error": rec.message}
-    return {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e, "fps": fps}
+        return {"error": rec.message, "fps": fps, "mm_per_px": mm_per_px}
+    y_c = float(rec.provenance["y_contact_px"])
+    return {"H0_mm": float(rec.H0_mm), "H1_mm": float(rec.H1_mm), "e": float(rec.e),
+            "t_release_s": float(rec.t_release_s), "t_contact_s": float(rec.t_contact_s),
+            "t_apex_s": float(rec.t_apex_s),
+            "z_contact_mm": z_ref + (row0 - y_c) * mm_per_px, "fps": fps,
+            "mm_per_px": mm_per_px}
 
 
 def _cfg_dict(c) -> dict:

@@ -7,13 +7,15 @@ photo) and writes ``runs.csv``, the media and ``truth.csv`` (the contract's colu
 DEM's own values, so ``kg measure`` on the folder can be checked against the model that made it.
 
 Truth is the DEM's record of each trial: bounce ``H0_mm, H1_mm, e`` (centroid heights above the
-first-contact centroid), slope ``angle_deg, mu`` at the onset of sliding, pile the angles the
+centroid at first contact, first contact taken as the lab takes it: where the fall and rebound
+parabolas of the exact centroid meet, ``kgsim.experiments.bounce.lab_analysis``), slope ``angle_deg, mu`` at the onset of sliding, pile the angles the
 kgvision pile code measures on the exact silhouette (the silhouette has no "true" angle other
 than that fit), throw ``distance_mm`` where the stalk's centroid path crosses the landing level
 and its launch speed and angle at the outlet.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +28,12 @@ from ._motion import BounceMotion, Motion, SlopeMotion, StalkShape
 from ._throw import ThrowCamera
 
 ALL_TESTS = ("bounce", "slope", "pile", "throw")
+# bounce trials per condition of the quick lab. A stalk's rebound depends on its tilt and, on
+# the stalk row, on where it lands (0.9 mm off the crest changes H1 by tens of mm): one drop per
+# surface cannot pin a restitution, so the quick lab films several (docs/virtual_tests.md)
+QUICK_BOUNCE_TRIALS = {"steel": 6, "stalk": 24}
+QUICK_SLOPE_TRIALS = 3      # slope videos of the quick lab (placement by hand varies)
+TILT_RANGE_DEG = 35.0       # in-plane release tilts drawn in +/- this (pipelines.cli_calibrate)
 
 
 def _conditions(quick: bool):
@@ -37,25 +45,42 @@ def _conditions(quick: bool):
 
 
 def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
-             repeats: int = 1, cache_dir=None):
+             repeats: int = 1, cache_dir=None, bounce_trials: int | None = None):
     """Simulate the trials; returns ``(runs, truths, records)``: ``kgvision.synth`` run specs
     carrying the DEM motions and silhouettes, the DEM's values per run_id, and the simulation
-    records (failures included)."""
+    records (failures included).
+
+    ``bounce_trials``: bounce drops per condition and repeat (default ``QUICK_BOUNCE_TRIALS``
+    when quick, else 1). The lab's own random draws (each drop's release tilt in the camera's
+    plane, uniform in +/- 35 deg, and on the stalk row its miss of the aimed-at crest,
+    N(0, ``BounceConfig.aim_sd``) diameters: the protocol of ``kgsim.experiments.bounce``) come
+    from one generator seeded ``[seed, 99]`` and are passed to the DEM explicitly, so no
+    simulation seed of a calibration can replay them."""
     from kgsim import experiments as X
     from kgsim.experiments.bounce import BounceConfig
 
     params = params or X.Params()
     bounce_c, slope_c, throw_c = _conditions(quick)
+
+    def n_bounce(surf):
+        if bounce_trials is not None:
+            return int(bounce_trials)
+        return int(QUICK_BOUNCE_TRIALS[surf]) if quick else 1
+
+    ns = QUICK_SLOPE_TRIALS if quick else 1
     runs, truths, recs = [], {}, []
     rng = np.random.default_rng([seed, 99])
     for k in range(repeats):
         s = seed * 1000 + k
         if "bounce" in tests:
-            for surf, h in bounce_c:
-                rid = f"dem_bounce_{surf}_{h:g}_{k + 1}"
+            for surf, h, j, nb in [(sf, hh, j, n_bounce(sf)) for sf, hh in bounce_c
+                                   for j in range(n_bounce(sf))]:
+                rid = f"dem_bounce_{surf}_{h:g}_{k * nb + j + 1}"
                 # axis in the camera's plane (x-z), random tilt: what the side view draws
-                tilt = float(rng.uniform(-35, 35))
-                cfg = BounceConfig(H0_mm=h, surface=surf, orientation=(tilt, 0.0))
+                tilt = float(rng.uniform(-TILT_RANGE_DEG, TILT_RANGE_DEG))
+                base = BounceConfig(H0_mm=h, surface=surf, orientation=(tilt, 0.0))
+                off = float(rng.normal(0.0, base.aim_sd)) if surf == "stalk" else None
+                cfg = dataclasses.replace(base, drop_offset=off)
                 rec = X.run_bounce(cfg, params, seed=s, run_id=rid)
                 recs.append(rec)
                 if not rec:
@@ -72,13 +97,15 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                                       shape=shape, motion=motion, media="avi"))
                 truths[rid] = {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e}
         if "slope" in tests:
-            for o in slope_c:
-                rid = f"dem_slope_{o}_{k + 1}"
-                import dataclasses
+            for o, j in [(o, j) for o in slope_c for j in range(ns)]:
+                rid = f"dem_slope_{o}_{k * ns + j + 1}"
+                # the placement by hand (kgsim.experiments.slope) drawn from a seed of the lab's
+                # own, not one a calibration's runs (seeds campaign.seed + r) could take
+                s_lab = int(np.random.SeedSequence([seed, k, j, 99]).generate_state(1)[0])
                 # slide far enough for the video to show it (the lab's camera sees ~40 mm)
                 cfg = dataclasses.replace(X.config_for("slope", {"orientation": o}, quick, params),
                                           stop_slide_mm=40.0)
-                rec = X.run_slope(cfg, params, seed=s, run_id=rid)
+                rec = X.run_slope(cfg, params, seed=s_lab, run_id=rid)
                 recs.append(rec)
                 if not rec:
                     continue
@@ -204,7 +231,8 @@ def _throw_truth(t, x, y, drop_mm) -> dict:
 
 
 def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
-                  repeats: int = 1, cache_dir=None) -> pd.DataFrame:
+                  repeats: int = 1, cache_dir=None,
+                  bounce_trials: int | None = None) -> pd.DataFrame:
     """Simulate, render and write a lab folder; returns the truth table (DEM values).
 
     Parameters
@@ -217,6 +245,9 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
     params : kgsim.experiments.Params, dict, path or None
         Contact parameters (None: the paper's calibrated set); a path is a JSON file.
     seed : int
+    bounce_trials : int or None
+        Bounce drops per condition (default: ``QUICK_BOUNCE_TRIALS`` when quick, else 1 per
+        repeat).
     """
     from kgsim.experiments import Params
 
@@ -228,7 +259,8 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
         params = Params.from_dict(params)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs, truths, recs = dem_runs(tuple(tests), quick, params, seed, repeats, cache_dir)
+    runs, truths, recs = dem_runs(tuple(tests), quick, params, seed, repeats, cache_dir,
+                                  bounce_trials)
     rows = []
     if runs:
         write_lab(out, runs, seed=seed)
@@ -241,6 +273,12 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
     truth = truth[[c for c in TRUTH_COLUMNS if c in truth.columns]]
     truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     meta = {"params": params.to_dict(), "seed": seed, "quick": quick, "tests": list(tests),
+            "bounce_protocol": {"tilt_deg": f"uniform(-{TILT_RANGE_DEG:g}, {TILT_RANGE_DEG:g})",
+                                "stalk_row_drop_offset": "N(0, BounceConfig.aim_sd) diameters",
+                                "trials": [{"run_id": r.run_id,
+                                            "tilt_deg": r.provenance["config"]["orientation"][0],
+                                            "drop_offset": r.provenance.get("drop_offset")}
+                                           for r in recs if r and r.test == "bounce"]},
             "failures": [str(r) for r in recs if not r]}
     import json
     (out / "dem_params.json").write_text(json.dumps(meta, indent=2))

@@ -22,12 +22,20 @@ def test_sphere_bounce_reaches_e2_H0(cr):
     rec = run_bounce(BounceConfig(H0_mm=350.0, orientation="horizontal"),
                      Params(stalk_steel_cr=cr), seed=1, template=sphere_template(0.0045))
     assert isinstance(rec, BounceRecord) and rec.source == "sim"
-    assert rec.H0_mm == pytest.approx(350.0, abs=0.05)
-    assert rec.H1_mm == pytest.approx(cr * cr * 350.0, rel=0.01)
+    # the record uses the lab's definition (fall and rebound parabolas meet), which lies below
+    # the first touch by e/(1+e) v t_c (the parabolas' straight ends meet inside the contact;
+    # ~0.3 mm here)
+    touch = rec.provenance["first_touch"]
+    assert touch["H0_mm"] == pytest.approx(350.0, abs=0.05)
+    assert 0.0 < rec.H0_mm - touch["H0_mm"] < 0.5
+    assert rec.H1_mm - touch["H1_mm"] == pytest.approx(rec.H0_mm - touch["H0_mm"], abs=0.05)
+    assert rec.H1_mm == pytest.approx(cr * cr * rec.H0_mm, rel=0.01)
     assert rec.e == pytest.approx(cr, rel=0.005)
-    # what the lab's parabola analysis reads from the same motion agrees for a sphere
-    lab = rec.provenance["lab_analysis"]
-    assert lab["H1_mm"] == pytest.approx(rec.H1_mm, abs=1.5)
+    assert rec.provenance["lab_analysis"]["H1_mm"] == rec.H1_mm
+    # heights are above the centroid at that contact: the release is at H0, the apex at H1
+    h = np.asarray(rec.height_mm)
+    assert h[0] == pytest.approx(rec.H0_mm, abs=0.01)
+    assert h[np.asarray(rec.t_s) > rec.t_contact_s].max() == pytest.approx(rec.H1_mm, abs=0.05)
     assert rec.provenance["seed"] == 1 and rec.provenance["params"]["stalk_steel_cr"] == cr
 
 
@@ -38,8 +46,9 @@ def test_sphere_on_stalk_row_restitutes_stalk_stalk_cr():
                      Params(stalk_stalk_cr=0.523, stalk_steel_cr=0.9), seed=0,
                      template=sphere_template(0.0045))
     assert rec.conditions["surface"] == "stalk"
-    assert rec.H0_mm == pytest.approx(300.0, abs=0.05)
-    assert rec.H1_mm == pytest.approx(0.523 ** 2 * 300.0, rel=0.01)
+    assert rec.provenance["first_touch"]["H0_mm"] == pytest.approx(300.0, abs=0.05)
+    assert rec.H0_mm == pytest.approx(300.0, abs=0.5)
+    assert rec.H1_mm == pytest.approx(0.523 ** 2 * rec.H0_mm, rel=0.01)
 
 
 def _e_with_mass_ratio(e, ratio):

@@ -44,6 +44,8 @@ def main() -> int:
                     help="simulated seconds run before the timed window (not timed), so that the "
                          "window is in the settling, contact-rich phase")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2,
+                    help="numba threads of the general engine's force loop (default 2: two cores)")
     ap.add_argument("--no-reference", action="store_true", help="skip the fast-path reference")
     args = ap.parse_args()
 
@@ -54,7 +56,7 @@ def main() -> int:
     from kgsim.geometry import box_planes
 
     half = 0.15
-    sc = Scene(paper_materials())
+    sc = Scene(paper_materials(), threads=args.threads)
     for p in box_planes((-half, -half, 0.0), (half, half, 1.0), open_top=True):
         sc.add_wall(p)
     templates = list(paper_templates().values())
@@ -89,8 +91,8 @@ def main() -> int:
     print(f"# {args.bodies} stalks ({', '.join(f'{k} {v}' for k, v in counts.items())}), "
           f"{nsph} spheres; dt {dt:.3g} s; insertion {t_ins:.1f} s, compile/cache {t_comp:.1f} s")
     print(f"# general engine: {steps} steps = {sim:.4g} s simulated in {wall:.1f} s wall "
-          f"(own CPU {own:.1f} s, other processes {other:.1f} s, numba threads "
-          f"{numba.get_num_threads()}); {us_ss:.3f} us per sphere-step; "
+          f"(own CPU {own:.1f} s, other processes {other:.1f} s, engine threads "
+          f"{args.threads}, numba threads {numba.get_num_threads()}); {us_ss:.3f} us per sphere-step; "
           f"contacts {c_start} at the start of the window (after {pre} untimed steps, "
           f"{t_pre:.0f} s), {sc.n_contacts()} at its end")
     ratio = float("nan")
@@ -101,7 +103,7 @@ def main() -> int:
         print(f"# reference: sphere fast path, pour of {nsph} spheres, {ref.steps} steps, "
               f"1 thread: {ref.us_per_sphere_step:.3f} us per sphere-step -> clumps cost "
               f"{ratio:.1f} x per sphere-step")
-    print(f"sim_seconds_per_wall_hour={rate:.4g} bodies={args.bodies} spheres={nsph} "
+    print(f"sim_seconds_per_wall_hour={rate:.4g} threads={args.threads} bodies={args.bodies} spheres={nsph} "
           f"us_per_sphere_step={us_ss:.4f} ratio_to_fastpath={ratio:.2f}")
     return 0
 

@@ -28,6 +28,22 @@ measured initial state (e.g. Coetzee 2017, Powder Technol. 310:104, doi:
 10.1016/j.powtec.2017.01.015, on matching calibration experiments' boundary conditions).
 ``inplane`` draws tilts uniformly within +/- 35 deg in the camera's plane (the protocol of
 ``kg synth --from-dem``), ``random`` uses kgsim's uniform random rotations.
+
+What a simulated bounce replays and what it draws. The tilt is measured, so it is replayed. The
+drop point on the stalk row is not measured (the video does not show where the row's crests
+are): every simulated drop follows the bench protocol of ``kgsim.experiments.bounce`` (the
+operator aims the tweezers at a crest and misses by N(0, ``BounceConfig.aim_sd``) row
+diameters), drawn from the simulation's own seed (``campaign.seed + repeat``; confirmation runs
+``+ 1000``). A synthetic lab (``kg synth --from-dem``) draws its tilts and misses from its own
+generator, so no virtual run reuses the lab's random state. Because 1 mm off the crest changes
+the rebound by tens of mm, a stalk-row restitution needs many drops (docs/virtual_tests.md).
+
+Intervals. Each sweep inversion combines the lab mean's uncertainty (repeat scatter
+``std / sqrt(n)`` and the vision's) with the fit's, whose residuals carry the simulated repeats'
+scatter (``pipelines.sweep.invert_sweep``). A lab condition filmed once has no repeat scatter;
+there ``widen_single_trial_intervals`` adds the scatter of the simulated repeats at the
+calibrated value as the stand-in for that of a trial (GUM, JCGM 100:2008, 4.3: a type B
+estimate from a model of the process), and says so.
 """
 from __future__ import annotations
 
@@ -58,6 +74,10 @@ PARAMETER_NAMES = ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr",
 SIMULATORS = ("dem", "mixed", "analytic")
 BOUNCE_ORIENTATIONS = ("lab", "inplane", "random")
 TILT_RANGE_DEG = 35.0          # kgvision.synth.from_dem draws in-plane tilts in +/- 35 deg
+# bounce trials whose parabola construction the analysis itself distrusts (a stalk chattering on
+# the row, a release not seen): left out of the lab means and, by the same flags on the exact
+# centroid, out of the simulated means, so that both sides select alike
+UNRELIABLE_BOUNCE_FLAGS = ("poor_parabola_fit", "gravity_mismatch", "release_not_seen")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -117,6 +137,8 @@ class LabDEMBench:
     def version(self) -> str:
         import kgsim
         v = f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
+        # bounce records: the lab's parabola definition, flagged runs left out
+        v += ":bounce-def=parabola-unflagged"
         if self.orientation == "lab" and self.bounce_tilts:
             h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
             v += f":bounce=lab-tilts-{h}"
@@ -166,6 +188,10 @@ class LabDEMBench:
                        run_id=f"sim-{spec.test}-{spec.seed}")
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
+        bad = [f for f in getattr(rec, "flags", ()) if f in UNRELIABLE_BOUNCE_FLAGS]
+        if spec.test == "bounce" and bad:
+            raise RuntimeError(f"bounce run flagged {', '.join(bad)}: left out, as the lab's "
+                               "trials with these flags are")
         return rec
 
 
@@ -467,6 +493,51 @@ def scatter_warnings(result, summary) -> list[str]:
     return out
 
 
+def widen_single_trial_intervals(result, summary, campaign) -> list[str]:
+    """Where a sweep step's lab condition has one trial (no repeat scatter), widen its
+    parameter's uncertainty by the scatter of the simulated repeats at the calibrated value:
+    ``u^2 = u_inversion^2 + (s_sim / |dy/dx|)^2`` (one trial scatters like one simulated run;
+    the slope is the fitted sweep's at the solution). Changes ``result.parameters`` in place;
+    returns notes. Where the simulated repeats do not scatter either (a trial replayed
+    deterministically), the note says that a trial's scatter is unknown."""
+    from pipelines.campaign.lab import _same, parse_condition
+    notes = []
+    bounds = campaign.bounds()
+    for step in campaign.steps:
+        if step.get("kind") != "sweep":
+            continue
+        name, test, obs = step["name"], step["test"], step["observable"]
+        par = step["parameter"]
+        cond = dict(step.get("conditions", {}))
+        lab = summary.find(test, obs, cond, required=False)
+        p = result.parameters.get(par)
+        if lab is None or lab.n > 1 or p is None or p.source != f"sequential:{name}":
+            continue
+        fit = [df for k, df in result.tables.items() if k.endswith(f"_{name}_fit")]
+        conf = [c for c in result.confirmation if c.get("step") == name
+                and _same(parse_condition(c.get("condition")), cond)]
+        if not fit or not conf:
+            continue
+        slope = float(fit[0]["slope"].iloc[0])
+        sd = conf[0].get("sim_std")
+        if sd is None or not math.isfinite(sd) or not slope:
+            continue
+        if sd <= 0:
+            notes.append(f"{par}: the lab has one {test} trial at [{conf[0]['condition']}] and "
+                         "the simulated repeats do not scatter: the interval holds the "
+                         "measurement and the fit only, not a trial's scatter (unknown)")
+            continue
+        u = math.hypot(p.uncertainty, sd / abs(slope))
+        lo, hi = bounds.get(par, (-math.inf, math.inf))
+        p.uncertainty = u
+        p.interval = (p.value - 1.96 * u, p.value + 1.96 * u)
+        p.pinned_by_data = bool(u < 0.1 * (hi - lo))
+        notes.append(f"{par}: the lab has one {test} trial at [{conf[0]['condition']}]; its "
+                     f"scatter is taken as the simulated repeats' ({sd:.3g} std over "
+                     f"{conf[0].get('n_sim')} runs): u = {u:.3f}")
+    return notes
+
+
 def write_verification(result, out: Path) -> None:
     """``OUT/verification.csv`` (the report's Table 9) from the confirmation runs."""
     import pandas as pd
@@ -556,9 +627,22 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     if "flags" in meas_lab.columns:
         failed = meas_lab["flags"].astype(object).fillna("").astype(str).str.contains("failed")
         meas_lab = meas_lab[~failed]
+    flagged_note = None
+    if "flags" in meas_lab.columns and simulator != "analytic":
+        fl = meas_lab["flags"].astype(object).fillna("").astype(str)
+        bad = (meas_lab["test"] == "bounce") & fl.apply(
+            lambda t: any(f in t.split(";") for f in UNRELIABLE_BOUNCE_FLAGS))
+        if bad.any():
+            flagged_note = (f"{int(bad.sum())} bounce trial(s) flagged "
+                            f"{'/'.join(UNRELIABLE_BOUNCE_FLAGS)} left out of the lab means "
+                            "(simulated runs with these flags are left out alike): "
+                            f"{', '.join(meas_lab.loc[bad, 'run_id'].astype(str))}")
+            meas_lab = meas_lab[~bad]
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
     notes, skipped = fit_campaign_to_lab(camp, summary)
+    if flagged_note:
+        notes.insert(0, flagged_note)
     for n in notes:
         print(f"[campaign] {n}")
     tilts = release_tilts(meas_lab, traj) if bounce_orientation == "lab" else ()
@@ -615,6 +699,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         result.warnings.insert(0, "simulator 'analytic': every run is the analytic stand-in "
                                "(the paper's fitted equations), not the DEM")
     result.warnings.extend(scatter_warnings(result, summary))
+    result.warnings.extend(widen_single_trial_intervals(result, summary, camp))
     from pipelines.calibrate.result import write_calibration_json
     write_calibration_json(result, out / "calibration.json")
     write_verification(result, out)

@@ -193,7 +193,7 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         return MeasurementFailure(f"lab bounce analysis of the exact centroid: {lab['error']}",
                                   run_id, prov)
     return BounceRecord(
-        run_id=run_id, source="sim", conditions=cond, provenance=prov,
+        run_id=run_id, source="sim", conditions=cond, provenance=prov, flags=lab["flags"],
         H0_mm=lab["H0_mm"], H0_mm_u=0.0, H1_mm=lab["H1_mm"], H1_mm_u=0.0, e=lab["e"], e_u=0.0,
         t_release_s=lab["t_release_s"], t_contact_s=lab["t_contact_s"],
         t_apex_s=lab["t_apex_s"], t_s=t, height_mm=(z * 1000.0 - lab["z_contact_mm"]),
@@ -213,7 +213,9 @@ def lab_analysis(t, x_m, z_m, ang_deg, h=None, fps: float = 1000.0,
 
     Returns a dict with ``H0_mm, H1_mm, e, t_release_s, t_contact_s, t_apex_s`` (s from the
     series' t = 0), ``z_contact_mm`` (the centroid at first contact, in the series' z, mm),
-    ``fps``, ``mm_per_px``; or ``{"error": message}`` where the analysis fails. ``h`` (the
+    ``fps``, ``mm_per_px``, ``flags`` (the analysis' own, e.g. ``gravity_mismatch`` where a
+    stalk chattering on the row leaves no clean free flight to fit: the lab flags such a trial
+    alike); or ``{"error": message}`` where the analysis fails. ``h`` (the
     first-touch heights) is not used; kept for callers of the old signature."""
     from kgvision.measure.bounce import Detection, Track, analyse_track
     tf = np.arange(0.0, t[-1], 1.0 / fps)
@@ -234,7 +236,7 @@ def lab_analysis(t, x_m, z_m, ang_deg, h=None, fps: float = 1000.0,
             "t_release_s": float(rec.t_release_s), "t_contact_s": float(rec.t_contact_s),
             "t_apex_s": float(rec.t_apex_s),
             "z_contact_mm": z_ref + (row0 - y_c) * mm_per_px, "fps": fps,
-            "mm_per_px": mm_per_px}
+            "mm_per_px": mm_per_px, "flags": tuple(rec.flags)}
 
 
 def _cfg_dict(c) -> dict:

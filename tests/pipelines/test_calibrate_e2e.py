@@ -250,3 +250,39 @@ def test_bounce_repeats_raised_to_replay_every_lab_tilt():
     b = C.LabDEMBench(bounce_tilts=tilts)
     cond = steps["bounce_steel"]["conditions"]
     assert sorted(b.tilt_for(cond, camp.seed + r) for r in range(3)) == [10.0, 20.0, 30.0]
+
+
+def test_single_trial_interval_takes_the_simulated_repeat_scatter():
+    from pipelines.calibrate.result import CalibrationResult, ParamEstimate
+    camp = load_campaign(C.default_campaign(), quick=True)
+    lab = _lab([{"run_id": "b1", "test": "bounce", "surface": "steel",
+                 "release_height_mm": 350, "H1_mm": 80.0},
+                {"run_id": "s1", "test": "bounce", "surface": "stalk",
+                 "release_height_mm": 350, "H1_mm": 40.0},
+                {"run_id": "s2", "test": "bounce", "surface": "stalk",
+                 "release_height_mm": 350, "H1_mm": 50.0}])
+    est = lambda v, u, step: ParamEstimate(v, u, True, (v - 1.96 * u, v + 1.96 * u),  # noqa
+                                           f"sequential:{step}")
+    res = CalibrationResult("sequential", {"stalk_steel_cr": est(0.6, 1e-4, "bounce_steel"),
+                                           "stalk_stalk_cr": est(0.5, 0.02, "bounce_stalk")}, 10,
+                            tables={"2_bounce_steel_fit": pd.DataFrame([{"slope": 200.0}]),
+                                    "3_bounce_stalk_fit": pd.DataFrame([{"slope": 150.0}])},
+                            confirmation=[
+                                {"step": "bounce_steel", "sim_std": 10.0, "n_sim": 3,
+                                 "condition": "release_height_mm=350;surface=steel"},
+                                {"step": "bounce_stalk", "sim_std": 30.0, "n_sim": 3,
+                                 "condition": "release_height_mm=350;surface=stalk"}])
+    notes = C.widen_single_trial_intervals(res, lab, camp)
+    p = res.parameters["stalk_steel_cr"]
+    # one trial scatters like one simulated run: u^2 = 1e-4^2 + (10 / 200)^2
+    assert p.uncertainty == pytest.approx(math.hypot(1e-4, 0.05), rel=1e-9)
+    assert p.interval == pytest.approx((0.6 - 1.96 * p.uncertainty, 0.6 + 1.96 * p.uncertainty))
+    assert p.pinned_by_data is True              # 0.05 < 0.1 x (0.95 - 0.30)
+    # two stalk trials: the lab's own repeat scatter is in the interval already, unchanged
+    assert res.parameters["stalk_stalk_cr"].uncertainty == 0.02
+    assert len(notes) == 1 and "stalk_steel_cr" in notes[0] and "one bounce trial" in notes[0]
+    # replayed deterministically (no simulated scatter either): said, not invented
+    res.confirmation[0]["sim_std"] = 0.0
+    res.parameters["stalk_steel_cr"] = est(0.6, 1e-4, "bounce_steel")
+    notes = C.widen_single_trial_intervals(res, lab, camp)
+    assert res.parameters["stalk_steel_cr"].uncertainty == 1e-4 and "unknown" in notes[0]

@@ -1,0 +1,110 @@
+"""DEM end-to-end recovery of the three bounce/slope parameters (issue 4's acceptance):
+``kg synth OUT --from-dem --quick --tests bounce,slope`` (the paper's calibrated set unless
+``--params``), then ``kg calibrate OUT -o CAL --quick --simulator mixed`` (the paper's
+sequence: slope -> stalk_steel_csf, steel bounces -> stalk_steel_cr, stalk-row bounces ->
+stalk_stalk_cr). Prints true against recovered with the uncertainty and 95 % interval of each,
+the number of simulations, and on the last line the worst error and the criterion (0.03).
+
+    python3 bench/dem_recovery.py                     # quick lab: 6 steel, 24 stalk-row drops
+    python3 bench/dem_recovery.py --stalk-trials 8 --out out/dem_recovery8
+
+What the virtual runs replay: the release tilts the vision reads off the lab's videos
+(``--bounce-orientation lab``). What they draw: the drop point on the stalk row (the bench
+protocol, ``BounceConfig.aim_sd``) and the slope's placement, from the campaign's own seeds;
+the lab's draws come from its own generator (``kgvision.synth.from_dem``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+SCORED = ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="out/dem_recovery")
+    ap.add_argument("--seed", type=int, default=0, help="the lab's seed")
+    ap.add_argument("--steel-trials", type=int, default=None)
+    ap.add_argument("--stalk-trials", type=int, default=None)
+    ap.add_argument("--sim-per-tilt", type=int, default=1,
+                    help="simulated drops per lab tilt and sweep level (other seeds)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--params", default=None, help="truth (JSON); default the paper's set")
+    ap.add_argument("--reuse-lab", action="store_true", help="keep OUT/lab if it exists")
+    a = ap.parse_args(argv)
+
+    import tomllib
+
+    import kgvision.synth.from_dem as FD
+    from kgsim.experiments import Params
+    from pipelines import cli_calibrate as C
+
+    out = Path(a.out)
+    lab, cal = out / "lab", out / "cal"
+    truth = Params.from_file(a.params) if a.params else Params()
+    trials = dict(FD.QUICK_BOUNCE_TRIALS)
+    if a.steel_trials:
+        trials["steel"] = a.steel_trials
+    if a.stalk_trials:
+        trials["stalk"] = a.stalk_trials
+    t0 = time.perf_counter()
+    if not (a.reuse_lab and (lab / "runs.csv").is_file()):
+        FD.QUICK_BOUNCE_TRIALS = trials
+        print(f"[lab] DEM lab (quick): bounce {trials}, slope x{FD.QUICK_SLOPE_TRIALS}, "
+              f"seed {a.seed}", flush=True)
+        FD.write_dem_lab(lab, tests=("bounce", "slope"), quick=True, params=truth,
+                         seed=a.seed)
+    t_lab = time.perf_counter() - t0
+    raw = tomllib.loads(C.default_campaign().read_text())
+    raw["campaign"]["calibrators"] = ["sequential"]
+    if a.sim_per_tilt > 1:
+        # repeats r cycle the lab's tilts (seed mod n): k * n repeats replay each tilt k times
+        for st in raw["steps"]:
+            if st["test"] == "bounce":
+                n = trials[st["conditions"]["surface"]]
+                st["repeats"] = st["confirm_repeats"] = a.sim_per_tilt * n
+        raw["quick"].pop("repeats", None)
+        raw["quick"].pop("confirm_repeats", None)
+    t1 = time.perf_counter()
+    res, info = C.calibrate_lab(lab, cal, quick=True, campaign=raw, workers=a.workers,
+                                simulator="mixed", progress=False, report=False,
+                                overlays=False)
+    t_cal = time.perf_counter() - t1
+    true = truth.to_dict()
+    print(f"\n{'parameter':<16} {'truth':>6} {'recovered':>9} {'error':>7} {'u':>6} "
+          f"{'95 % interval':>16}  covers")
+    worst = 0.0
+    for n in SCORED:
+        p = res.parameters[n]
+        err = p.value - true[n]
+        worst = max(worst, abs(err))
+        lo, hi = p.interval
+        print(f"{n:<16} {true[n]:>6.3f} {p.value:>9.3f} {err:>+7.3f} {p.uncertainty:>6.3f} "
+              f"[{lo:.3f}, {hi:.3f}]  {'yes' if lo <= true[n] <= hi else 'NO'}")
+    nsim = res.provenance.get("n_simulations", {})
+    print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
+    for w in res.warnings:
+        if "one " in w or "unreliable" in w:
+            print(f"note: {w}")
+    print(f"lab {t_lab:.0f} s, calibration {t_cal:.0f} s")
+    (out / "dem_recovery.json").write_text(json.dumps({
+        "truth": {n: true[n] for n in SCORED},
+        "recovered": {n: res.parameters[n].to_dict() for n in SCORED},
+        "n_simulations": nsim, "bounce_trials": trials}, indent=1, default=str))
+    total = sum(v for v in nsim.values() if isinstance(v, (int, float)))
+    ok = worst <= 0.03
+    print(f"worst |recovered - truth| {worst:.3f} (criterion 0.03: {'met' if ok else 'NOT met'})"
+          f" over {', '.join(SCORED)}; {total} simulations")
+    return 0 if math.isfinite(worst) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

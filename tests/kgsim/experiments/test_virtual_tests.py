@@ -175,11 +175,15 @@ def test_dem_lab_is_a_valid_lab_measured_back(tmp_path):
     truth = write_dem_lab(tmp_path, tests=("slope",), quick=True, seed=3)
     assert check_lab(tmp_path) == []
     runs = pd.read_csv(tmp_path / "runs.csv")
-    assert list(runs["test"]) == ["slope"] and (tmp_path / runs["media"][0]).exists()
+    # the quick lab films QUICK_SLOPE_TRIALS placements (a repeat scatter for the interval)
+    from kgvision.synth.from_dem import QUICK_SLOPE_TRIALS
+    assert list(runs["test"]) == ["slope"] * QUICK_SLOPE_TRIALS
+    assert all((tmp_path / m).exists() for m in runs["media"])
     assert set(truth.columns) == {"run_id", "angle_deg", "mu"}
     assert truth["angle_deg"][0] == pytest.approx(math.degrees(math.atan(0.372)), abs=0.5)
     meas = measure_lab(tmp_path).table().merge(truth, on="run_id", suffixes=("", "_true"))
-    assert meas["angle_deg"][0] == pytest.approx(meas["angle_deg_true"][0], abs=0.5)
+    assert len(meas) == QUICK_SLOPE_TRIALS
+    assert (meas["angle_deg"] - meas["angle_deg_true"]).abs().max() < 0.5
 
 
 def test_flight_replay_uses_the_active_drag_effect():

@@ -26,9 +26,9 @@ TRUE_CR = 0.58            # not the paper's 0.656, so a default cannot pass for 
 def dem_lab(tmp_path_factory):
     """One steel bounce from 350 mm simulated by kgsim at stalk_steel_cr = 0.58, rendered as a
     video by kgvision.synth, as ``kg synth --from-dem`` does (kgvision.synth.from_dem, whose
-    quick lab also holds a stalk-row trial; a lab that filmed steel only keeps this test to
-    one DEM step). The tilt at impact is the lab's secret: the calibration reads it off the
-    video."""
+    quick lab drops 6 stalks on steel and 24 on the stalk row: bench/dem_recovery.py; a lab
+    that filmed steel once keeps this test to one DEM step). The tilt at impact is the lab's
+    secret: the calibration reads it off the video."""
     from kgsim.experiments import Params
     from kgsim.experiments.bounce import BounceConfig, run_bounce
     from kgvision.synth import write_lab
@@ -66,6 +66,10 @@ def test_steel_restitution_recovered_from_dem_lab(dem_lab, tmp_path, capsys):
     # the others had no lab data: start values, said so, not pinned
     assert cal["parameters"]["stalk_stalk_cr"]["pinned_by_data"] is False
     assert any("not calibrated" in w and "stalk_stalk_cr" in w for w in cal["warnings"])
+    # one trial, replayed at its measured tilt: the simulated repeats do not scatter, and the
+    # output says that a trial's scatter is unknown rather than inventing one
+    assert any("stalk_steel_cr" in w and "one bounce trial" in w and "unknown" in w
+               for w in cal["warnings"])
     # the truth of the DEM lab is beside it for the report, and in the printed table
     truth = json.loads((out / "truth_params.json").read_text())["parameters"]
     assert truth["stalk_steel_cr"] == pytest.approx(TRUE_CR)

@@ -74,10 +74,6 @@ PARAMETER_NAMES = ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr",
 SIMULATORS = ("dem", "mixed", "analytic")
 BOUNCE_ORIENTATIONS = ("lab", "inplane", "random")
 TILT_RANGE_DEG = 35.0          # kgvision.synth.from_dem draws in-plane tilts in +/- 35 deg
-# bounce trials whose parabola construction the analysis itself distrusts (a stalk chattering on
-# the row, a release not seen): left out of the lab means and, by the same flags on the exact
-# centroid, out of the simulated means, so that both sides select alike
-UNRELIABLE_BOUNCE_FLAGS = ("poor_parabola_fit", "gravity_mismatch", "release_not_seen")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -137,8 +133,8 @@ class LabDEMBench:
     def version(self) -> str:
         import kgsim
         v = f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
-        # bounce records: the lab's parabola definition, flagged runs left out
-        v += ":bounce-def=parabola-unflagged"
+        # bounce records take the lab's parabola definition of first contact (docs/lab_format.md)
+        v += ":bounce-def=parabola"
         if self.orientation == "lab" and self.bounce_tilts:
             h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
             v += f":bounce=lab-tilts-{h}"
@@ -188,10 +184,6 @@ class LabDEMBench:
                        run_id=f"sim-{spec.test}-{spec.seed}")
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
-        bad = [f for f in getattr(rec, "flags", ()) if f in UNRELIABLE_BOUNCE_FLAGS]
-        if spec.test == "bounce" and bad:
-            raise RuntimeError(f"bounce run flagged {', '.join(bad)}: left out, as the lab's "
-                               "trials with these flags are")
         return rec
 
 
@@ -627,22 +619,9 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     if "flags" in meas_lab.columns:
         failed = meas_lab["flags"].astype(object).fillna("").astype(str).str.contains("failed")
         meas_lab = meas_lab[~failed]
-    flagged_note = None
-    if "flags" in meas_lab.columns and simulator != "analytic":
-        fl = meas_lab["flags"].astype(object).fillna("").astype(str)
-        bad = (meas_lab["test"] == "bounce") & fl.apply(
-            lambda t: any(f in t.split(";") for f in UNRELIABLE_BOUNCE_FLAGS))
-        if bad.any():
-            flagged_note = (f"{int(bad.sum())} bounce trial(s) flagged "
-                            f"{'/'.join(UNRELIABLE_BOUNCE_FLAGS)} left out of the lab means "
-                            "(simulated runs with these flags are left out alike): "
-                            f"{', '.join(meas_lab.loc[bad, 'run_id'].astype(str))}")
-            meas_lab = meas_lab[~bad]
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
     notes, skipped = fit_campaign_to_lab(camp, summary)
-    if flagged_note:
-        notes.insert(0, flagged_note)
     for n in notes:
         print(f"[campaign] {n}")
     tilts = release_tilts(meas_lab, traj) if bounce_orientation == "lab" else ()

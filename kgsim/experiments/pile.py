@@ -15,6 +15,7 @@ docs/virtual_tests.md.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -62,24 +63,75 @@ class PileConfig:
     # the record holds their mean (the lab takes one front view per pile; a virtual pile can be
     # photographed from all sides for free, which cuts the scatter of a lumpy pile's flanks)
     views: int = 8
+    # quick-mode levers (defaults = the paper's bench; see docs/virtual_tests.md, Stacking):
+    # base_radius_mm > 0 stands the pile on a steel disc of that radius (a fixed-base cone,
+    # ISO 4324; Al-Hashemi & Al-Amoudi 2018, Powder Technol. 330:397): what rolls off its edge
+    # falls onto a catch floor catch_depth_mm below and is not part of the pile
+    base_radius_mm: float = 0.0
+    catch_depth_mm: float = 60.0
+    # the stalk's shear modulus times stiffness_scale: a softer particle lengthens the Rayleigh
+    # step as 1/sqrt(G) (Lommen et al. 2014, Particuology 12:107: bulk flow and repose angle
+    # insensitive to G over orders of magnitude, as long as overlaps stay small)
+    stiffness_scale: float = 1.0
+    dt_fraction: float = 0.15
+    # Verlet skin (mm; 0 = the engine's half smallest radius): at 1.1 mm the neighbour lists
+    # are rebuilt every ~15 steps of a discharging funnel and the rebuilds dominate the run;
+    # a wider skin changes no force, only how often the lists are rebuilt
+    skin_mm: float = 0.0
+    # lifting funnel (quick mode): the filled funnel starts with its outlet lift_from_mm above
+    # the plate and rises at lift_speed_mm_s to outlet_above_plate_mm; the stalks flow out
+    # under it onto the growing pile instead of falling 75 mm (0 = the paper's fixed funnel)
+    lift_speed_mm_s: float = 0.0
+    lift_from_mm: float = 0.0
 
     def __post_init__(self):
         if self.n_stalks < 5:
             raise UserError(f"pile n_stalks must be at least 5, got {self.n_stalks}")
         if self.funnel_outlet_diameter_mm >= self.funnel_top_diameter_mm:
             raise UserError("pile funnel: outlet diameter must be smaller than the top diameter")
+        if not 0.0 < self.stiffness_scale <= 1.0:
+            raise UserError(f"pile stiffness_scale must lie in (0, 1], got {self.stiffness_scale}")
+        if self.lift_speed_mm_s < 0 or (self.lifting and not
+                                        0 <= self.lift_from_mm < self.outlet_above_plate_mm):
+            raise UserError(f"pile lift: lift_from_mm must lie in [0, outlet_above_plate_mm = "
+                            f"{self.outlet_above_plate_mm}) and the speed be >= 0, got "
+                            f"{self.lift_from_mm} mm at {self.lift_speed_mm_s} mm/s")
+        if self.base_radius_mm < 0 or (self.base_radius_mm
+                                       and self.base_radius_mm <= self.funnel_outlet_diameter_mm / 2):
+            raise UserError(f"pile base_radius_mm must be 0 (flat plate) or wider than the "
+                            f"outlet's radius, got {self.base_radius_mm}")
 
     @property
     def outlet_z(self) -> float:
         return self.outlet_above_plate_mm / 1000.0
 
+    @property
+    def lifting(self) -> bool:
+        return self.lift_speed_mm_s > 0
 
-QUICK = PileConfig(n_stalks=60, fill_settle_s=0.35, max_s=3.0)
+    @property
+    def start_outlet_z(self) -> float:
+        """Outlet height at release (and while filling)."""
+        return (self.lift_from_mm if self.lifting else self.outlet_above_plate_mm) / 1000.0
+
+    @property
+    def lift_end_s(self) -> float:
+        if not self.lifting:
+            return 0.0
+        return (self.outlet_above_plate_mm - self.lift_from_mm) / self.lift_speed_mm_s
 
 
-def funnel_mesh(c: PileConfig):
+# quick mode (docs/virtual_tests.md, Stacking): 150 stalks, the funnel lifted from 10 mm to the
+# paper's 75 mm at 100 mm/s, stalk G / 4 and 0.25 T_R (step 3.3x the paper-scale one), 3 mm skin
+QUICK = PileConfig(n_stalks=150, fill_settle_s=0.35, max_s=3.0, plate_half_mm=250.0,
+                   stiffness_scale=0.25, dt_fraction=0.25, skin_mm=3.0,
+                   lift_speed_mm_s=100.0, lift_from_mm=10.0, views=16)
+
+
+def funnel_mesh(c: PileConfig, z_outlet: float | None = None):
+    z = c.outlet_z if z_outlet is None else z_outlet
     return geo.frustum(c.funnel_outlet_diameter_mm / 2000.0, c.funnel_top_diameter_mm / 2000.0,
-                       c.outlet_z, c.outlet_z + c.funnel_height_mm / 1000.0, n=36)
+                       z, z + c.funnel_height_mm / 1000.0, n=36)
 
 
 def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
@@ -88,7 +140,19 @@ def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
                        c.funnel_height_mm, c.outlet_above_plate_mm],
             "settle": c.fill_settle_s, "seed": seed, "params": fill_params.to_dict(),
             "templates": E.templates_signature([m[0] for m in c.mix]),
-            "engine": E.engine_version()}
+            "engine": E.engine_version()} | _soft_key(c)
+
+
+def _soft_key(c: PileConfig) -> dict:
+    # only non-default numerics enter the key (paper-scale fillings stay valid)
+    d = {}
+    if c.stiffness_scale != 1.0:
+        d["stiffness_scale"] = c.stiffness_scale
+    if c.dt_fraction != 0.15:
+        d["dt_fraction"] = c.dt_fraction
+    if c.lifting:
+        d["fill_outlet_mm"] = c.lift_from_mm
+    return d
 
 
 def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cache_dir=None,
@@ -107,7 +171,7 @@ def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cach
     t0 = time.perf_counter()
     bench = _bench(c, fill_params, gate=True)
     r_top = c.funnel_top_diameter_mm / 2000.0
-    z_top = c.outlet_z + c.funnel_height_mm / 1000.0
+    z_top = c.start_outlet_z + c.funnel_height_mm / 1000.0
     # insertion: a column above the funnel's mouth, tall enough for the count at a loose
     # packing of 0.09 (the factory keeps bounding spheres apart, so random insertion packs
     # stalks to ~0.15 at best)
@@ -129,13 +193,36 @@ def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cach
 
 def _bench(c: PileConfig, params: Params, gate: bool):
     tpls = [E.template(n) for n, _ in c.mix]
-    bench = E.Bench(params, templates=tpls)
+    bench = E.Bench(params, templates=tpls, dt_fraction=c.dt_fraction,
+                    overlap_limit=0.5 if c.stiffness_scale == 1.0 else 0.7,
+                    skin=c.skin_mm / 1000.0 if c.skin_mm > 0 else None)
+    if c.stiffness_scale != 1.0:
+        mats = bench.scene.materials
+        st = mats.materials["stalk"]
+        mats.add(dataclasses.replace(st, shear_modulus=st.shear_modulus * c.stiffness_scale))
     h = c.plate_half_mm / 1000.0
-    bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(h, h))
-    V, T = funnel_mesh(c)
-    bench.mesh(V, T)
+    if c.base_radius_mm > 0:
+        Vb, Tb = geo.annulus(0.0, c.base_radius_mm / 1000.0, 0.0, n=48)
+        bench.mesh(Vb, Tb)
+        bench.plate(centre=(0.0, 0.0, -c.catch_depth_mm / 1000.0), normal=(0.0, 0.0, 1.0),
+                    half_size=(h, h))
+    else:
+        bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(h, h))
+        if c.catch_depth_mm > 0:
+            # stalks that roll off the plate's edge land here instead of falling for ever
+            # (which keeps the kinetic energy up and stretches the neighbour grid)
+            bench.plate(centre=(0.0, 0.0, -c.catch_depth_mm / 1000.0), normal=(0.0, 0.0, 1.0),
+                        half_size=(2 * h, 2 * h))
+    V, T = funnel_mesh(c, c.start_outlet_z)
+    if c.lifting and not gate:
+        from kgsim.geometry import Mesh, Motion
+        bench.scene.add_wall(Mesh(V, T, "steel", Motion.translation(
+            (0.0, 0.0, c.lift_speed_mm_s / 1000.0), 0.0, c.lift_end_s)))
+    else:
+        bench.mesh(V, T)
     if gate:
-        Vg, Tg = geo.annulus(0.0, c.funnel_outlet_diameter_mm / 2000.0 + 0.01, c.outlet_z, n=24)
+        Vg, Tg = geo.annulus(0.0, c.funnel_outlet_diameter_mm / 2000.0 + 0.01, c.start_outlet_z,
+                             n=24)
         bench.gate = bench.mesh(Vg, Tg)
     return bench
 
@@ -177,13 +264,20 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     ke_hist, t_hist = [], []
     hold = {"t": None}
 
+    empty = {"t": None}
+
     def sample(b):
-        ke = b.kinetic_energy() / n
+        ke = _ke_per_stalk(b, config)
+        if empty["t"] is None:
+            z_out = config.start_outlet_z + config.lift_speed_mm_s / 1000.0 * min(
+                b.time, config.lift_end_s)
+            if np.mean(b.scene.positions[:, 2] < z_out) >= 0.95:
+                empty["t"] = b.time
         ke_hist.append(ke)
         t_hist.append(b.time)
         # at rest: everything out of the funnel's reach is still (the run starts at rest in
         # the funnel, so wait for the outflow to start: t > 0.2 s)
-        if b.time > 0.2 and ke < config.rest_ke_J:
+        if b.time > max(0.2, config.lift_end_s) and ke < config.rest_ke_J:
             if hold["t"] is None:
                 hold["t"] = b.time
             return b.time - hold["t"] >= config.rest_hold_s
@@ -201,32 +295,55 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     drift = math.nan
     if config.check_s > 0:
         p_before = bench.clump_state()["pos"].copy()
+        on = _on_pile(p_before, config)
         bench.run(config.check_s, every_s=config.sample_s, callback=lambda b: (
-            ke_hist.append(b.kinetic_energy() / n), t_hist.append(b.time), False)[-1])
-        drift = float(np.max(np.linalg.norm(bench.clump_state()["pos"] - p_before, axis=1)))
+            ke_hist.append(_ke_per_stalk(b, config)), t_hist.append(b.time), False)[-1])
+        moved = np.linalg.norm(bench.clump_state()["pos"] - p_before, axis=1)[on]
+        drift = float(np.max(moved)) if len(moved) else math.nan
     run_s = time.perf_counter() - t_run0
     from kgvision.measure.pile import measure_pile
     run_id = run_id or f"sim-pile-{params.rolling_model}-s{seed}"
-    n_below = int(np.sum(bench.clump_state()["pos"][:, 2] < config.outlet_z))
+    pos_end = bench.clump_state()["pos"]
+    n_below = int(np.sum((pos_end[:, 2] < config.outlet_z) & _on_pile(pos_end, config)))
+    n_in_funnel = int(np.sum(pos_end[:, 2] >= config.outlet_z))
     prov = {"seed": seed, "params": params.to_dict(), "config": _cfg(config),
             "n_stalks": n, "n_spheres": int(len(radii)), "n_on_plate": n_below,
+            "n_in_funnel": n_in_funnel, "n_fell_off": n - n_below - n_in_funnel,
             "fill_cached": cached, "fill_s": fill_s, "run_s": run_s,
             "sim_time_s": bench.time, "at_rest": at_rest,
             "ke_per_stalk_J": (np.asarray(t_hist), np.asarray(ke_hist)),
-            "ke_end_J": ke_end, "drift_after_rest_mm": drift * 1000.0,
+            "ke_end_J": ke_end,
+            "funnel_empty_s": empty["t"] if empty["t"] is not None else math.nan, "drift_after_rest_mm": drift * 1000.0,
             "mm_per_px": config.mm_per_px, "engine": E.engine_info(bench),
+            "n_rebuilds": bench.scene.n_rebuilds,
             "wall_s": time.perf_counter() - t_wall}
-    rec = measure_pile(img, run_id=run_id, conditions={}, provenance=prov, polarity=-1)
-    if not rec:
-        return MeasurementFailure(rec.message, run_id, prov | {"image": img})
+    # every view measured by the lab's pile code; the record is built on the first view that
+    # measures (the front view unless a protruding stalk or a skirt of rolled stalks defeats
+    # the flank fit there), the angles on all that measure
+    views = []
+    for k in range(max(config.views, 1)):
+        az = 180.0 * k / max(config.views, 1)
+        im_k = img if k == 0 else pile_photo(centres, radii, config, az)[0]
+        r_k = measure_pile(im_k, run_id=run_id, conditions={}, provenance=prov, polarity=-1)
+        views.append((az, r_k, im_k))
+    good = [(az, r, im) for az, r, im in views if r]
+    n_failed_views = len(views) - len(good)
+    if len(good) < max(1, (len(views) + 1) // 2):
+        why = views[0][1].message if not views[0][1] else "most views failed"
+        return MeasurementFailure(f"{why} ({n_failed_views} of {len(views)} views failed)",
+                                  run_id, prov | {"image": img})
+    az0, rec, img0 = good[0]
     flags = tuple(rec.flags) + (() if at_rest else ("not_at_rest",))
-    per_view = [(0.0, rec.angle_left_deg, rec.angle_right_deg)]
-    for k in range(1, max(config.views, 1)):
-        az = 180.0 * k / config.views
-        im_k, _, _ = pile_photo(centres, radii, config, az)
-        r_k = measure_pile(im_k, polarity=-1)
-        if r_k:
-            per_view.append((az, r_k.angle_left_deg, r_k.angle_right_deg))
+    if n_in_funnel > 0.1 * n:
+        flags += ("funnel_jammed",)
+    if n_failed_views:
+        flags += (f"views_failed_{n_failed_views}",)
+
+    def mm(r):
+        return ((np.asarray(r.profile_x) + 0.5) * config.mm_per_px + x0,
+                np.asarray(r.profile_h) * config.mm_per_px)
+    per_view = [(az, r.angle_left_deg, r.angle_right_deg) for az, r, _ in good]
+    profiles = [mm(r) for _, r, _ in good]
     pv = np.array(per_view)
     # medians over the views: a lumpy pile of a few hundred stalks gives the odd flank fitted to
     # its toe or to a stalk standing out (a few degrees, or 60); the median ignores those
@@ -237,21 +354,44 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     sig = 1.4826 * float(np.median(np.abs(both - np.median(both))))
     u = 1.2533 * sig / math.sqrt(len(both)) if len(both) > 2 else rec.angle_deg_u
     prov = dict(rec.provenance)
-    prov["image"] = img
+    prov["image"] = img0
+    prov["front_view_azimuth_deg"] = az0
     prov["final_state"] = {"centres": centres, "radii": radii}
     prov["profile_units"] = "mm"      # profile_x from the pile axis' frame origin, h above the plate
-    prov["views"] = [{"azimuth_deg": a, "angle_left_deg": l, "angle_right_deg": r}
-                     for a, l, r in per_view]
+    # every view's silhouette (mm), so a synthetic lab can photograph the pile from each side
+    prov["views"] = [{"azimuth_deg": a, "angle_left_deg": l, "angle_right_deg": r,
+                      "profile_x_mm": px, "profile_h_mm": ph}
+                     for (a, l, r), (px, ph) in zip(per_view, profiles)]
+    # the estimator of a lab that photographs piles once each: the mean over views of each
+    # photo's flank mean (what a lab's mean over its photos estimates)
+    prov["angle_views_mean_deg"] = float(np.mean(0.5 * (pv[:, 1] + pv[:, 2])))
     prov["front_view"] = {"angle_left_deg": rec.angle_left_deg,
                           "angle_right_deg": rec.angle_right_deg, "angle_deg": rec.angle_deg}
     ang = float(np.median(both)) if len(pv) > 1 else 0.5 * (aL + aR)
+    x_mm, h_mm = profiles[0]
     return rec.replace(source="sim", flags=flags, provenance=prov,
                        angle_left_deg=aL, angle_right_deg=aR, angle_deg=ang, angle_deg_u=u,
                        angle_left_deg_u=u * math.sqrt(2) if len(pv) > 1 else rec.angle_left_deg_u,
                        angle_right_deg_u=u * math.sqrt(2) if len(pv) > 1 else rec.angle_right_deg_u,
                        angle_ci95_deg=(ang - 1.96 * u, ang + 1.96 * u),
-                       profile_x=(rec.profile_x + 0.5) * config.mm_per_px + x0,
-                       profile_h=rec.profile_h * config.mm_per_px)
+                       profile_x=x_mm, profile_h=h_mm)
+
+
+def _on_pile(pos, c: PileConfig) -> np.ndarray:
+    """Bodies on the plate or in the funnel (not those fallen off a fixed base)."""
+    return pos[:, 2] > -0.5 * c.catch_depth_mm / 1000.0
+
+
+def _ke_per_stalk(b, c: PileConfig) -> float:
+    """Mean kinetic energy (translation + rotation, 1/2 m v^2 + 1/2 omega.L) per stalk on the
+    pile or in the funnel; stalks fallen off a fixed base bounce on the catch floor unseen."""
+    sc = b.scene
+    on = _on_pile(sc.positions, c)
+    if not on.any():
+        return 0.0
+    ke = 0.5 * sc.masses[on] * np.sum(sc.velocities[on] ** 2, axis=1) \
+        + 0.5 * np.sum(sc.angular_velocities[on] * sc.angular_momenta[on], axis=1)
+    return float(np.sum(ke) / on.sum())
 
 
 def _cfg(c) -> dict:

@@ -125,11 +125,15 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                              cache_dir=cache_dir)
             recs.append(rec)
             if rec:
-                prof = DemPileProfile.from_record(rec)
-                runs.append(PileRun(run_id=rid, profile=prof))
-                truths[rid] = {"angle_left_deg": prof.angle_left_deg,
-                               "angle_right_deg": prof.angle_right_deg,
-                               "angle_deg": 0.5 * (prof.angle_left_deg + prof.angle_right_deg)}
+                # one photo per view the simulation took (a photographer walking round the
+                # pile; the first is the front view): more photos of one pile, no more runs
+                for j, prof in enumerate(DemPileProfile.views_of(rec)):
+                    rid_j = rid if j == 0 else f"{rid}_view{j + 1}"
+                    runs.append(PileRun(run_id=rid_j, profile=prof))
+                    truths[rid_j] = {"angle_left_deg": prof.angle_left_deg,
+                                     "angle_right_deg": prof.angle_right_deg,
+                                     "angle_deg": 0.5 * (prof.angle_left_deg
+                                                         + prof.angle_right_deg)}
         if "throw" in tests:
             for rpm in throw_c:
                 rec = X.simulate("throw", {"rpm": rpm}, params, seed=s, quick=quick,
@@ -176,13 +180,30 @@ class DemPileProfile:
         return ((f(xl, hl, 0.15), f(xl, hl, 0.85)), (f(xr, hr, 0.85), f(xr, hr, 0.15)))
 
     @classmethod
+    def views_of(cls, rec) -> list["DemPileProfile"]:
+        """One profile per view of a simulated pile (``provenance["views"]``; the front view
+        alone for a record without them)."""
+        views = [v for v in (rec.provenance or {}).get("views", []) if "profile_x_mm" in v]
+        if not views:
+            return [cls.from_record(rec)]
+        s = float(rec.provenance.get("mm_per_px", 0.5))
+        out = [cls.from_profile(v["profile_x_mm"], v["profile_h_mm"], s,
+                                v["angle_left_deg"], v["angle_right_deg"]) for v in views]
+        return out
+
+    @classmethod
     def from_record(cls, rec) -> "DemPileProfile":
         """From a simulated ``PileRecord``: its silhouette profile (mm) re-measured as a binary
         photo of the profile itself, so the truth is the angle of what is rendered."""
+        return cls.from_profile(rec.profile_x, rec.profile_h,
+                                float(rec.provenance.get("mm_per_px", 0.5)),
+                                rec.angle_left_deg, rec.angle_right_deg)
+
+    @classmethod
+    def from_profile(cls, x, h, s, left_deg, right_deg) -> "DemPileProfile":
         from kgvision.measure.pile import measure_pile
-        x = np.asarray(rec.profile_x, float)
-        h = np.asarray(rec.profile_h, float)
-        s = float(rec.provenance.get("mm_per_px", 0.5))
+        x = np.asarray(x, float)
+        h = np.asarray(h, float)
         xs = np.arange(x.min() - 40, x.max() + 40, s)
         hh = np.interp(xs, x, h, left=0.0, right=0.0)
         H = int((hh.max() + 30) / s)
@@ -193,7 +214,7 @@ class DemPileProfile:
         img[H:] = 70
         m = measure_pile(img, polarity=-1)
         if not m:
-            return cls(x, h, rec.angle_left_deg, rec.angle_right_deg)
+            return cls(x, h, float(left_deg), float(right_deg))
         return cls(x, h, float(m.angle_left_deg), float(m.angle_right_deg))
 
 

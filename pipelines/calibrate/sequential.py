@@ -116,6 +116,10 @@ def _sweep_step(ctx, step, idx, params, estimates):
 
 
 def _rsm_step(ctx, step, idx, params, estimates):
+    if step.get("design") in ("lhs",):
+        # the quick stacking step: space-filling design instead of path + CCD
+        from pipelines.campaign.stacking import space_filling_step
+        return space_filling_step(ctx, step, idx, params, estimates)
     test, obs, cond = step["test"], step["observable"], dict(step.get("conditions", {}))
     factors = list(step["factors"])
     lab = ctx.lab.find(test, obs, cond)

@@ -33,8 +33,8 @@ def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict,
         return warnings, flags, keys
     bounds = camp.bounds()
     for i, step in enumerate(camp.steps, start=1):
-        if step["kind"] != "rsm":
-            continue
+        if step["kind"] != "rsm" or step.get("design") == "lhs":
+            continue       # a space-filling stacking step screens with its own design
         factors = list(step["factors"])
         design = idf.screening_design({f: bounds[f] for f in factors}, cfg.get("n"),
                                       seed=camp.seed)

@@ -142,6 +142,8 @@ def _apply_quick(raw: dict) -> dict:
         if k.startswith("joint_"):
             joint[k[len("joint_"):]] = v
     for s in out["steps"]:
+        if isinstance(s.get("quick"), dict):     # a step's own [quick] overrides
+            s.update(copy.deepcopy(s.pop("quick")))
         if "repeats" in q and "repeats" in s:
             s["repeats"] = int(q["repeats"])
         if "confirm_repeats" in q:

@@ -1,0 +1,293 @@
+"""The stacking step of a quick DEM calibration: a space-filling design on the pile test.
+
+The paper's stacking step (steepest ascent, then a rotatable CCD of 20 runs, ``sequential.
+_rsm_step``) costs 27+ pile runs; at quick scale that is a quarter of an hour on two cores.
+With ``design = "lhs"`` (the campaign's ``[quick]`` table of the stacking step) the step runs
+instead:
+
+1. a Latin hypercube of ``points`` over the box of the three factors (``scipy.stats.qmc``,
+   optimised by random coordinate descent) plus the box centre, every point on the same
+   seed(s) (common random numbers: the same filled funnel and the same release, so the
+   differences between points are the parameters' effect, not the filling's; Law & Kelton,
+   *Simulation Modeling and Analysis*, 3rd ed., sec. 11.2); the seeds differ from the lab's;
+   the centre is run on a second seed too, which measures the seed-to-seed scatter;
+2. per observable a linear or a linear + square-terms surface by OLS (statsmodels), chosen by
+   AIC;
+3. the bounded calibration: ``chi2(z) = sum_obs ((f_obs(z) - lab_obs) / s_obs)^2`` with
+   ``s_obs^2 = u_lab^2 + s_seed^2 + MSE_fit``, plus a weak pull to the campaign's start values
+   (minimum-norm choice on the solution surface, Tikhonov), multi-start L-BFGS-B on the box;
+4. intervals: each parameter's range over the part of the box with
+   ``chi2 <= chi2_min + 3.84`` (the 95 % profile region of one observable; Bates & Watts 1988
+   sec. 6.1); a parameter is pinned when that range is under half the box;
+5. confirmation at the calibrated set on the design seed (the surface's own prediction) and on
+   a fresh seed; if the design-seed confirmation misses the lab by more than
+   ``tolerance_deg``, the run joins the design, the surfaces are refitted and the optimum is
+   re-solved (at most ``refine_rounds`` times).
+
+The pile's left and right flanks are measured and fitted, but the bench is axially symmetric:
+both flanks estimate the same angle, so they add repeat measurements, not an equation. The
+simulation also records what the photo cannot give (the time the funnel takes to empty, the
+height-to-width ratio of the heap); their sensitivities are reported so that a user can see
+what a video or a scaled photo would add (``*_sensitivity.csv``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+from pipelines import doe
+from pipelines.campaign.lab import format_condition
+from pipelines.campaign.spec import RunSpec
+
+# observables the simulator returns for a pile that no lab photo gives (pile_row)
+SIM_ONLY = ("funnel_empty_s", "height_ratio", "angle_views_mean_deg")
+FLANKS = ("angle_deg", "angle_left_deg", "angle_right_deg")
+CHI2_95_1DOF = 3.841     # chi-square 0.95 quantile, 1 degree of freedom
+
+
+def pile_row(rec) -> dict:
+    """A pile record as the campaign stores it: the lab's values (``to_row``) plus what only
+    the simulation knows: ``funnel_empty_s`` (time until 95 % of the stalks have left the
+    funnel), ``height_ratio`` (pile height over the half width of its silhouette at 15 % of
+    the height, scale-free), ``n_fell_off`` (stalks fallen off a fixed base)."""
+    row = {k: v for k, v in rec.to_row().items()
+           if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    pv = rec.provenance or {}
+    row["funnel_empty_s"] = float(pv.get("funnel_empty_s", math.nan))
+    row["angle_views_mean_deg"] = float(pv.get("angle_views_mean_deg", math.nan))
+    row["n_fell_off"] = float(pv.get("n_fell_off", 0))
+    row["height_ratio"] = height_ratio(rec.profile_x, rec.profile_h)
+    return row
+
+
+def height_ratio(x, h) -> float:
+    """Height of a silhouette over its half width at 15 % of the height (nan if empty)."""
+    if x is None or h is None or len(h) == 0:
+        return math.nan
+    x, h = np.asarray(x, float), np.asarray(h, float)
+    top = float(np.max(h))
+    if not top > 0:
+        return math.nan
+    above = x[h >= 0.15 * top]
+    half = 0.5 * float(above.max() - above.min())
+    return top / half if half > 0 else math.nan
+
+
+def _surface(Z: np.ndarray, y: np.ndarray):
+    """OLS of y on coded Z: linear, or linear + squares when AIC prefers it (and the degrees
+    of freedom allow). Returns (results, terms) where terms builds the design matrix."""
+    k = Z.shape[1]
+
+    def lin(z):
+        return sm.add_constant(np.atleast_2d(z), has_constant="add")
+
+    def quad(z):
+        z = np.atleast_2d(z)
+        return sm.add_constant(np.hstack([z, z ** 2]), has_constant="add")
+    best = (sm.OLS(y, lin(Z)).fit(), lin)
+    if len(y) >= 2 * k + 1 + 3:
+        r2 = sm.OLS(y, quad(Z)).fit()
+        if r2.aic < best[0].aic - 2.0:
+            best = (r2, quad)
+    return best
+
+
+def _predict(fit, z):
+    res, X = fit
+    return np.asarray(res.predict(X(z)), float)
+
+
+def space_filling_step(ctx, step, idx, params, estimates):
+    """The quick stacking step (see the module docstring); writes its tables into
+    ``ctx.tables`` and fills ``estimates`` and ``params`` for the three factors."""
+    from pipelines.calibrate.result import ParamEstimate
+    from pipelines.identifiability import analyze_identifiability
+
+    test, lab_obs, cond = step["test"], step["observable"], dict(step.get("conditions", {}))
+    # the simulated value compared with the lab's (the same estimator: a lab's mean over its
+    # photos <-> the mean over a simulated pile's views)
+    obs = step.get("sim_observable", lab_obs)
+    factors = list(step["factors"])
+    k = len(factors)
+    bounds = ctx.campaign.bounds()
+    box = {f: tuple(step.get("box", {}).get(f, bounds[f])) for f in factors}
+    codings = [doe.Factor.from_bounds(f, *box[f]) for f in factors]
+    n_pts = int(step.get("points", 8))
+    tol = float(step.get("tolerance_deg", 0.5))
+    seed0 = ctx.seed
+    lhs = qmc.LatinHypercube(d=k, seed=seed0, optimization="random-cd").random(n_pts)
+    Z = np.vstack([2.0 * lhs - 1.0, np.zeros(k)])
+    seeds = [seed0] * len(Z) + [seed0 + 1]       # the centre again on a second seed
+    Z = np.vstack([Z, np.zeros(k)])
+
+    def specs_for(Zs, ss):
+        return [RunSpec(test, cond, {**params, **{c.name: float(c.to_actual(z[j]))
+                                                  for j, c in enumerate(codings)}},
+                        int(s), ctx.options) for z, s in zip(Zs, ss)]
+
+    from pipelines.calibrate.sequential import _run, _value
+    res = _run(ctx, specs_for(Z, seeds), f"{idx} {step['name']} design")
+    observables = list(FLANKS) + list(SIM_ONLY)
+
+    def table(Zs, ss, rs, kind):
+        rows = []
+        for z, s, r in zip(Zs, ss, rs):
+            row = {"kind": kind, "seed": int(s)}
+            for j, c in enumerate(codings):
+                row[c.name] = float(c.to_actual(z[j]))
+                row[c.name + "_coded"] = float(z[j])
+            for o in observables:
+                row[o] = _value(r, o)
+            rows.append(row)
+        return pd.DataFrame(rows)
+    design = table(Z, seeds, res, "design")
+    ctx.tables[f"{idx}_{step['name']}_design"] = design
+
+    # the pile's flanks share one expectation: fit the mean angle; the lab's flank scatter is
+    # in its uncertainty (u of a mean of the photos' flanks)
+    lab = ctx.lab.find(test, lab_obs, cond)
+    lab_vals = {obs: lab}
+    targets = [obs]
+    centre = design[(design[[c.name + "_coded" for c in codings]].abs().sum(axis=1) == 0)]
+    cv = centre[obs].to_numpy(float)
+    cv = cv[np.isfinite(cv)]
+    s_seed = float(abs(cv[0] - cv[1]) / math.sqrt(2)) if len(cv) >= 2 else 0.0
+    start = np.array([c.to_coded(ctx.campaign.start()[c.name]) for c in codings])
+    start = np.clip(start, -1, 1)
+
+    def solve(d):
+        ok = d[np.isfinite(d[obs])]
+        Zd = ok[[c.name + "_coded" for c in codings]].to_numpy(float)
+        fits = {o: _surface(Zd, ok[o].to_numpy(float)) for o in targets}
+        sig2 = {o: lab_vals[o].u ** 2 + s_seed ** 2 + float(fits[o][0].mse_resid)
+                for o in targets}
+
+        def chi2(z):
+            z = np.atleast_2d(z)
+            return sum((_predict(fits[o], z) - lab_vals[o].mean) ** 2 / sig2[o] for o in targets)
+
+        def obj(z):
+            return float(chi2(z)[0] + 0.01 * np.sum((z - start) ** 2))
+        x0s = np.vstack([start, np.zeros(k), qmc.Sobol(k, seed=seed0).random(8) * 2 - 1])
+        best = min((minimize(obj, x0, method="L-BFGS-B", bounds=[(-1, 1)] * k) for x0 in x0s),
+                   key=lambda r: r.fun)
+        return fits, sig2, chi2, np.clip(best.x, -1, 1)
+
+    fits, sig2, chi2, zopt = solve(design)
+    confirm_rows = []
+    rounds = int(step.get("refine_rounds", 2))
+    for rnd in range(rounds + 1):
+        rc = _run(ctx, specs_for([zopt], [seed0]), f"{idx} {step['name']} confirm")
+        row = table([zopt], [seed0], rc, f"confirm{rnd}").iloc[0].to_dict()
+        row["predicted"] = float(_predict(fits[obs], zopt[None, :])[0])
+        row["lab_mean"] = lab.mean
+        row["abs_error_deg"] = abs(row[obs] - lab.mean)
+        confirm_rows.append(row)
+        if not math.isfinite(row[obs]) or row["abs_error_deg"] <= tol or rnd == rounds:
+            break
+        design = pd.concat([design, pd.DataFrame([row])[design.columns]], ignore_index=True)
+        fits, sig2, chi2, zopt = solve(design)
+    # a fresh seed at the calibrated set: what another filling gives (the seed scatter)
+    rf = _run(ctx, specs_for([zopt], [seed0 + 2]), f"{idx} {step['name']} confirm")
+    row = table([zopt], [seed0 + 2], rf, "confirm_fresh_seed").iloc[0].to_dict()
+    row["predicted"] = float(_predict(fits[obs], zopt[None, :])[0])
+    row["lab_mean"] = lab.mean
+    row["abs_error_deg"] = abs(row[obs] - lab.mean)
+    confirm_rows.append(row)
+    conf = pd.DataFrame(confirm_rows)
+    ctx.tables[f"{idx}_{step['name']}_design"] = design
+    ctx.tables[f"{idx}_{step['name']}_confirm_runs"] = conf
+
+    # fit table: coefficients per observable (all observables, for the sensitivities)
+    ok = design[np.isfinite(design[obs])]
+    Zd = ok[[c.name + "_coded" for c in codings]].to_numpy(float)
+    fit_rows = []
+    for o in observables:
+        y = ok[o].to_numpy(float)
+        if np.isfinite(y).sum() < k + 2:
+            continue
+        m = np.isfinite(y)
+        res_o, X = _surface(Zd[m], y[m])
+        names = ["const"] + [c.name for c in codings] + (
+            [c.name + "^2" for c in codings] if len(res_o.params) > k + 1 else [])
+        fit_rows.append({"observable": o, "r2": float(res_o.rsquared),
+                         "residual_std": float(math.sqrt(res_o.mse_resid)), "n": int(m.sum()),
+                         **{f"coef_{nm}": float(v) for nm, v in zip(names, res_o.params)},
+                         **{f"p_{nm}": float(v) for nm, v in zip(names, res_o.pvalues)}})
+    ctx.tables[f"{idx}_{step['name']}_fit"] = pd.DataFrame(fit_rows)
+
+    # identifiability from the design itself (Brun et al. 2001 via pipelines.identifiability)
+    have = [o for o in observables if ok[o].notna().sum() >= k + 2 and ok[o].std() > 0]
+    # each observable's noise: its seed-to-seed scatter at the centre (the pair of seeds),
+    # floored at 5 % of its spread over the design (one pair is a crude estimate)
+    noise = {}
+    for o in have:
+        cvo = centre[o].to_numpy(float)
+        cvo = cvo[np.isfinite(cvo)]
+        sc = float(abs(cvo[0] - cvo[1]) / math.sqrt(2)) if len(cvo) >= 2 else 0.0
+        noise[o] = max(sc, 0.05 * float(ok[o].std()), 1e-9)
+    try:
+        ident = analyze_identifiability(ok[factors + have], factors, have, bounds=box,
+                                        noise=noise)
+        sens = ident.sensitivity.copy()
+        sens.insert(0, "observable", sens.index)
+        sens["in_lab_media"] = [o in FLANKS + ("angle_views_mean_deg",) for o in sens.index]
+        sens["noise"] = [noise[o] for o in sens.index]
+        ctx.tables[f"{idx}_{step['name']}_sensitivity"] = sens.reset_index(drop=True)
+        ident_lab = analyze_identifiability(ok[factors + [obs]], factors, [obs], bounds=box,
+                                            noise={obs: max(s_seed, 1e-9)})
+        for w in ident_lab.warnings:
+            ctx.warnings.append(f"step {step['name']} (identifiability): {w}")
+    except (ValueError, np.linalg.LinAlgError) as exc:   # a degenerate design: say so
+        ctx.warnings.append(f"step {step['name']}: identifiability not computed ({exc})")
+
+    # intervals: projection of the 95 % region of chi2 on each parameter
+    g = np.linspace(-1, 1, 21)
+    grid = np.array(np.meshgrid(*[g] * k, indexing="ij")).reshape(k, -1).T
+    c2 = chi2(grid)
+    inside = c2 <= float(chi2(zopt[None, :])[0]) + CHI2_95_1DOF
+    rows = []
+    for j, c in enumerate(codings):
+        zin = grid[inside, j] if inside.any() else np.array([zopt[j]])
+        lo_, hi_ = float(c.to_actual(zin.min())), float(c.to_actual(zin.max()))
+        width = box[c.name][1] - box[c.name][0]
+        pinned = (hi_ - lo_) < 0.5 * width and not ctx.ident.get(c.name, False)
+        val = float(c.to_actual(zopt[j]))
+        params[c.name] = val
+        estimates[c.name] = ParamEstimate(val, (hi_ - lo_) / (2 * 1.96), pinned, (lo_, hi_),
+                                          f"sequential:{step['name']}")
+        rows.append({"factor": c.name, "coded": float(zopt[j]), "actual": val, "low95": lo_,
+                     "high95": hi_, "box_low": box[c.name][0], "box_high": box[c.name][1],
+                     "pinned_by_data": pinned})
+    ctx.tables[f"{idx}_{step['name']}_optimum"] = pd.DataFrame(rows)
+    unpinned = [r["factor"] for r in rows if not r["pinned_by_data"]]
+    pinned = [r["factor"] for r in rows if r["pinned_by_data"]]
+    if unpinned:
+        ctx.warnings.append(
+            f"step {step['name']}: the {test} angle (one number; the two flanks of an axially "
+            f"symmetric pile measure the same angle) does not pin down {', '.join(unpinned)}"
+            + (f"; it pins {', '.join(pinned)}" if pinned else "")
+            + ": every set in the 95 % region (intervals in "
+            f"{idx}_{step['name']}_optimum.csv) reproduces the lab within its uncertainty")
+    first = conf.iloc[0]
+    last_crn = conf[conf["kind"].str.startswith("confirm") & (conf["kind"] != "confirm_fresh_seed")].iloc[-1]
+    fresh = conf[conf["kind"] == "confirm_fresh_seed"].iloc[0]
+    summary = [{"step": step["name"], "test": test, "observable": obs,
+                "condition": format_condition(cond), "seeds": "design seed (common random numbers)",
+                "sim_mean": float(last_crn[obs]), "sim_std": 0.0, "n_sim": 1,
+                "lab_mean": lab.mean, "lab_u": lab.u,
+                "rel_error_pct": 100 * abs(float(last_crn[obs]) - lab.mean) / abs(lab.mean)},
+               {"step": step["name"], "test": test, "observable": obs,
+                "condition": format_condition(cond), "seeds": "fresh seed", "sim_mean": float(fresh[obs]), "sim_std": s_seed,
+                "n_sim": 1, "lab_mean": lab.mean, "lab_u": lab.u,
+                "rel_error_pct": 100 * abs(float(fresh[obs]) - lab.mean) / abs(lab.mean)}]
+    df = pd.DataFrame(summary)
+    ctx.tables[f"{idx}_{step['name']}_confirm"] = df
+    ctx.confirmation.extend(df.to_dict("records"))
+    del first
+    return conf

@@ -1,0 +1,82 @@
+"""The quick stacking configuration: a real pile, measured by the lab's pile code.
+
+One quick DEM pile (about 20-30 s on two cores, cached filling) at the paper's calibrated set.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from kgsim.experiments import Params, simulate
+from kgsim.experiments.pile import QUICK, PileConfig, _fill_key, pile_photo
+from kgvision.errors import UserError
+from kgvision.measure.pile import measure_pile
+
+
+@pytest.fixture(scope="module")
+def quick_pile():
+    return simulate("pile", {}, Params(), seed=0, quick=True)
+
+
+def test_quick_pile_is_a_real_pile_at_rest(quick_pile):
+    rec = quick_pile
+    assert rec, str(rec)
+    pv = rec.provenance
+    assert pv["at_rest"] and pv["n_in_funnel"] == 0
+    # a heap, not a layer: its top stands several stalk diameters (8-10 mm) high and its
+    # flanks slope; the old quick bench (60 stalks, fixed funnel) gave 6 deg and ~25 mm
+    assert max(rec.profile_h) > 40.0
+    assert 12.0 < pv["angle_views_mean_deg"] < 35.0
+    assert 12.0 < rec.angle_deg < 35.0
+    # the funnel empties while it is lifted (the lift ends at the paper's 75 mm)
+    assert 0.2 < pv["funnel_empty_s"] < QUICK.lift_end_s + 0.6
+    # the front-view numbers are the lab code's on the rendered silhouette
+    img = pv["image"]
+    m = measure_pile(img, polarity=-1)
+    assert m.angle_left_deg == pytest.approx(pv["front_view"]["angle_left_deg"], abs=1e-9)
+    assert m.angle_right_deg == pytest.approx(pv["front_view"]["angle_right_deg"], abs=1e-9)
+    # the views' mean is what a lab's mean over its photos estimates
+    v = np.array([[w["angle_left_deg"], w["angle_right_deg"]] for w in pv["views"]])
+    assert pv["angle_views_mean_deg"] == pytest.approx(float(np.mean(v.mean(axis=1))))
+    assert len(pv["views"]) >= QUICK.views // 2
+
+
+def test_quick_photo_keeps_only_what_lies_below_the_outlet(quick_pile):
+    c, r = quick_pile.provenance["final_state"]["centres"], quick_pile.provenance["final_state"]["radii"]
+    img, mask, _ = pile_photo(c, r, QUICK)
+    # top of the silhouette (rows from the top) below the outlet row
+    rows = np.flatnonzero(mask.any(axis=1))
+    top_mm = (mask.shape[0] - rows.min()) * QUICK.mm_per_px - 10.0
+    assert top_mm <= QUICK.outlet_above_plate_mm + 1e-6
+
+
+def test_paper_scale_filling_key_is_unchanged_by_the_quick_levers():
+    k = _fill_key(PileConfig(), 0, Params())
+    assert not {"stiffness_scale", "dt_fraction", "fill_outlet_mm"} & set(k)
+    kq = _fill_key(QUICK, 0, Params())
+    assert kq["stiffness_scale"] == QUICK.stiffness_scale and kq["fill_outlet_mm"] == QUICK.lift_from_mm
+
+
+@pytest.mark.parametrize("kw,what", [({"stiffness_scale": 0.0}, "stiffness_scale"),
+                                     ({"stiffness_scale": 1.5}, "stiffness_scale"),
+                                     ({"base_radius_mm": 20.0}, "base_radius_mm"),
+                                     ({"lift_speed_mm_s": 50.0, "lift_from_mm": 80.0}, "lift_from_mm")])
+def test_bad_quick_levers_are_user_errors(kw, what):
+    with pytest.raises(UserError, match=what):
+        dataclasses.replace(PileConfig(), **kw)
+
+
+def test_soft_stalk_lengthens_the_step_as_one_over_sqrt_g():
+    from kgsim.experiments.pile import _bench
+    from kgsim.experiments._engine import template
+    b1 = _bench(PileConfig(), Params(), gate=False)
+    b2 = _bench(dataclasses.replace(PileConfig(), stiffness_scale=0.25), Params(), gate=False)
+    for b in (b1, b2):
+        b.add_clump(template("semi"), (0.0, 0.0, 0.5))
+    # Rayleigh time ~ R sqrt(rho / G) (EDEM; Li et al. 2005): G / 4 doubles it
+    assert b2.scene.rayleigh_time() / b1.scene.rayleigh_time() == pytest.approx(2.0, rel=1e-9)
+    assert math.isclose(b1.scene.materials.materials["steel"].shear_modulus,
+                        b2.scene.materials.materials["steel"].shear_modulus)

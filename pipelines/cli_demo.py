@@ -1,13 +1,18 @@
 """``kg demo -o OUT``: the whole job on the embedded sample lab, for a newcomer.
 
 measure -> calibrate (quick campaign) -> verify (the campaign's throw step) -> compare ->
-diagnose -> report, on ``sample_media/`` (or ``--lab``), printing each stage and, at the end,
-the report's path and the six parameters beside the truth the lab was made with. A lab made
-by ``kgvision.synth`` (as ``sample_media`` is) has true bounce heights, angles and distances
-but no true contact parameters; the parameters are then shown beside the paper's calibrated
-set, and the output says so.
+diagnose -> report, on ``sample_media/dem/`` (or ``--lab``), printing each stage and, at the
+end, the report's path and the six parameters beside the truth the lab was made with.
 
-``--tiny`` runs the same plumbing on a two-run subset (one steel bounce, one slope photo) in
+``sample_media/dem/`` was made by the DEM itself (``kg synth --from-dem --quick``,
+``kgvision.synth.from_dem``) with a known parameter set (its ``dem_params.json``, neither the
+paper's calibrated set nor the campaign's start values), so the demo can show how far the quick
+campaign lands from the truth, and every virtual test runs in the same DEM (``--simulator dem``,
+the default). A lab made by the vision synth (``--lab sample_media``) has true heights, angles
+and distances but no true contact parameters; the parameters are then shown beside the paper's
+calibrated set, and the output says so.
+
+``--tiny`` runs the same plumbing on a two-run subset (one steel bounce, one slope video) in
 about a minute: the test suite's check of the demo.
 """
 from __future__ import annotations
@@ -24,33 +29,39 @@ from kgvision.errors import UserError
 HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, compare, "
         "diagnose, report")
 EXAMPLE = """\
-kg demo -o out/demo                 # about 2 minutes on two cores
-kg demo -o out/demo --tiny          # the plumbing on two runs, about a minute
-kg demo -o out/demo --simulator dem # every test in the DEM (30-60 s per pile or throw run)"""
+kg demo -o out/demo                       # the DEM-made sample, every test in the DEM
+kg demo -o out/demo --tiny                # the plumbing on two runs, about a minute
+kg demo -o out/vis --lab sample_media --simulator mixed   # the vision-synth sample"""
 
-TINY_RUNS = ("bounce_steel_400_1", "slope_longitudinal_1")
+TINY_RUNS = ("dem_bounce_steel_350_1", "dem_slope_transverse_1")
+# files of a synthetic lab that name the parameters it was made with (cli_calibrate.truth_params)
+TRUTH_FILES = ("dem_params.json", "truth_params.json")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
     p.add_argument("--lab", default=None, metavar="LAB",
-                   help="lab folder (default: the embedded sample_media/)")
-    p.add_argument("--simulator", default="mixed", choices=("mixed", "dem", "analytic"),
-                   help="mixed (default): slope and bounces in the DEM, pile and throw by the "
-                        "analytic stand-in, to finish in minutes; dem: every test in the DEM")
+                   help="lab folder (default: the embedded DEM-made sample_media/dem/)")
+    p.add_argument("--simulator", default="dem", choices=("dem", "mixed", "analytic"),
+                   help="dem (default): every virtual test in the DEM; mixed: slope and "
+                        "bounces in the DEM, pile and throw by the analytic stand-in; "
+                        "analytic: every run by the stand-in")
     p.add_argument("--tiny", action="store_true",
-                   help="two runs of the lab (a steel bounce and a slope photo): the plumbing "
-                        "in about a minute")
+                   help="two runs of the lab (a steel bounce and a slope video; with --lab, "
+                        "give a lab holding the runs " + ", ".join(TINY_RUNS) + "): the "
+                        "plumbing in about a minute")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def sample_media() -> Path:
-    """The embedded sample lab (beside the package in a source checkout)."""
+def sample_media(dem: bool = True) -> Path:
+    """The embedded sample lab (beside the package in a source checkout): the DEM-made
+    ``sample_media/dem/`` (known contact parameters), or with ``dem=False`` the vision synth's
+    ``sample_media/``."""
     import pipelines
     root = Path(pipelines.__file__).resolve().parent.parent
-    lab = root / "sample_media"
+    lab = root / "sample_media" / ("dem" if dem else "")
     if not (lab / "runs.csv").is_file():
         raise UserError(f"{lab}: the sample lab is not there (kg demo needs a source checkout "
                         "installed with pip install -e .); give a lab folder with --lab")
@@ -58,8 +69,12 @@ def sample_media() -> Path:
 
 
 def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
-    """A lab folder holding only ``run_ids`` of ``lab`` (runs.csv rows, media, truth rows)."""
+    """A lab folder holding only ``run_ids`` of ``lab`` (runs.csv rows, media, truth rows, and
+    the file naming the parameters a synthetic lab was made with)."""
     dest.mkdir(parents=True, exist_ok=True)
+    for name in TRUTH_FILES:
+        if (lab / name).is_file():
+            shutil.copyfile(lab / name, dest / name)
     for name in ("runs.csv", "truth.csv"):
         src = lab / name
         if not src.is_file():
@@ -91,6 +106,12 @@ def _subcommand(name: str, argv: list[str]):
 
 
 _T0 = [time.perf_counter()]
+_SIMULATOR_SAYS = {
+    "dem": "every virtual test (slope, bounces, pile, throws) runs in kgsim's DEM",
+    "mixed": "slope and bounces in the DEM; pile and throw by the analytic stand-in "
+             "(pipelines.campaign.analytic), not the DEM",
+    "analytic": "every run by the analytic stand-in (the paper's fitted equations), not the DEM",
+}
 
 
 def _stage(i: int, n: int, text: str) -> float:
@@ -120,6 +141,7 @@ def run(args) -> int:
 
     t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
                      "stacking; simulator " + args.simulator + ")")
+    print(_SIMULATOR_SAYS[args.simulator], flush=True)
     campaign = None
     if args.tiny:
         # the plumbing, not the accuracy: three sweep levels (a quadratic's minimum) and one
@@ -170,6 +192,8 @@ def run(args) -> int:
               "vision synth (kgvision.synth), which renders motions, not contacts, so it has no "
               "true contact parameters")
     print(C.parameter_table(result, truth, None if truth else dict(CALIBRATED)))
+    for line in pinned_lines(result, truth):
+        print(line)
     nsim = result.provenance.get("n_simulations", {})
     print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
     for w in result.warnings:
@@ -177,6 +201,28 @@ def run(args) -> int:
             print(f"note: {w}")
     print(f"total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
     return 0
+
+
+def pinned_lines(result, truth: dict | None) -> list[str]:
+    """Which parameters the data pin down (a step of the campaign inverted or optimised them
+    from the lab's numbers) and which keep a start value or come out unidentified; with a
+    truth, which truths lie inside their 95 % intervals."""
+    import math
+    pars = result.parameters
+    pinned = [n for n, p in pars.items() if p.pinned_by_data]
+    loose = [n for n, p in pars.items() if not p.pinned_by_data]
+    out = [f"pinned down by the data: {', '.join(pinned) or 'none'}",
+           f"not pinned (start value, or the data do not identify it): "
+           f"{', '.join(loose) or 'none'}"]
+    if truth:
+        inside, outside = [], []
+        for n in pinned:
+            lo, hi = pars[n].interval
+            if n in truth and math.isfinite(lo) and math.isfinite(hi):
+                (inside if lo <= truth[n] <= hi else outside).append(n)
+        out.append(f"truth inside the 95 % interval: {', '.join(inside) or 'none'}"
+                   + (f"; outside: {', '.join(outside)}" if outside else ""))
+    return out
 
 
 def strobe_runs(lab: Path) -> list[str]:

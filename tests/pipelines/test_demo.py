@@ -1,9 +1,10 @@
-"""kg demo's plumbing on two runs of sample_media (``--tiny``): every stage runs, the report
-and calibration.json are written, the table has the six names, and the two calibrated
-parameters reproduce the sample's measured slope angle and steel bounce height.
+"""kg demo's plumbing on two runs of the DEM-made sample ``sample_media/dem`` (``--tiny``):
+every stage runs, the report and calibration.json are written, the table has the six names
+beside the truth the sample was made with (its ``dem_params.json``), and the two calibrated
+parameters land on that truth and reproduce the sample's measured slope angle and steel bounce.
 
-The full demo (twelve runs, every stage, under 10 minutes on two cores) is timed by hand; the
-closing note of issue 6 gives its time.
+The full demo (56 runs, every test in the DEM, under 10 minutes on two cores) is timed by hand;
+the closing note of issue 6 gives its time.
 """
 from __future__ import annotations
 
@@ -13,16 +14,39 @@ import pandas as pd
 
 from pipelines import cli
 from pipelines.cli_calibrate import PARAMETER_NAMES
-from pipelines.cli_demo import sample_media, tiny_lab
+from pipelines.cli_demo import TINY_RUNS, sample_media, tiny_lab
 
 
-def test_tiny_lab_is_a_subset_of_sample_media(tmp_path):
+def test_sample_is_dem_made_with_known_parameters():
+    lab = sample_media()
+    assert lab.name == "dem"
+    made = json.loads((lab / "dem_params.json").read_text())
+    asked = json.loads((lab / "params.json").read_text())
+    assert {n: made["params"][n] for n in PARAMETER_NAMES} == asked
+    # neither the paper's calibrated set nor the campaign's start values
+    import tomllib
+
+    from pipelines.cli_calibrate import default_campaign
+    from pipelines.paper import CALIBRATED
+    camp = tomllib.loads(default_campaign().read_text())["parameters"]
+    assert all(asked[n] != CALIBRATED[n] for n in PARAMETER_NAMES)
+    assert all(asked[n] != camp[n]["start"] for n in PARAMETER_NAMES)
+    assert all(camp[n]["bounds"][0] < asked[n] < camp[n]["bounds"][1] for n in PARAMETER_NAMES)
+    runs = pd.read_csv(lab / "runs.csv")
+    assert all((lab / m).is_file() for m in runs["media"])
+    assert set(runs["test"]) == {"bounce", "slope", "pile", "throw"}
+    assert sum(f.stat().st_size for f in lab.rglob("*") if f.is_file()) < 8e6
+
+
+def test_tiny_lab_is_a_subset_of_the_sample(tmp_path):
     lab = tiny_lab(sample_media(), tmp_path / "lab")
     runs = pd.read_csv(lab / "runs.csv")
-    assert list(runs["run_id"]) == ["bounce_steel_400_1", "slope_longitudinal_1"]
+    assert tuple(runs["run_id"]) == TINY_RUNS
     assert all((lab / m).exists() for m in runs["media"])
     truth = pd.read_csv(lab / "truth.csv")
     assert set(truth["run_id"]) == set(runs["run_id"])
+    assert (lab / "dem_params.json").read_text() == \
+        (sample_media() / "dem_params.json").read_text()
 
 
 def test_demo_tiny_end_to_end(tmp_path, capsys):
@@ -32,22 +56,31 @@ def test_demo_tiny_end_to_end(tmp_path, capsys):
     for stage in ("[1/6] measure", "[2/6] calibrate", "[3/6] verify", "[4/6] compare",
                   "[5/6] diagnose", "[6/6] report"):
         assert stage in text
+    assert "simulator dem" in text
     assert f"report: {out / 'report.html'}" in text
     html = (out / "report.html").read_text()
     assert "Calibrated parameters" in html or "calibrated parameters" in html
     cal = json.loads((out / "calibration.json").read_text())
     assert set(cal["parameters"]) == set(PARAMETER_NAMES)
-    # the printed table: six names, and beside the paper's set (sample_media has no truth)
+    # the printed table: six names beside the truth of dem_params.json
+    assert "beside the truth the lab was made with" in text
     table = text[text.index("parameter "):]
-    assert all(n in table for n in PARAMETER_NAMES)
-    assert "paper" in table and "no true contact parameters" in text
-    # the calibrated set reproduces what the sample's media show: the instrument's slope
-    # angle (22.48 deg in runs.csv) and the steel bounce measured from the video
+    assert all(n in table for n in PARAMETER_NAMES) and " truth " in table.splitlines()[0]
+    pinned = next(ln for ln in text.splitlines() if ln.startswith("pinned down by the data:"))
+    assert "stalk_steel_csf" in pinned and "stalk_steel_cr" in pinned
+    assert "stalk_stalk_cr" not in pinned          # no stalk-row bounce in the tiny lab
+    # the two parameters the two runs pin land near the truth (0.45, 0.62): one slope video
+    # (the placement by hand scatters the onset by ~0.2 deg) and one steel drop, its tilt replayed
+    truth = json.loads((sample_media() / "params.json").read_text())
+    assert abs(cal["parameters"]["stalk_steel_csf"]["value"] - truth["stalk_steel_csf"]) < 0.02
+    assert abs(cal["parameters"]["stalk_steel_cr"]["value"] - truth["stalk_steel_cr"]) < 0.02
+    # and reproduce what the media show
     ver = pd.read_csv(out / "verification.csv").set_index("step")
-    assert abs(ver.loc["slope", "bench"] - 22.48) < 0.05
+    runs_truth = pd.read_csv(out / "tiny_lab" / "truth.csv").set_index("run_id")
+    slope_id, steel_id = "dem_slope_transverse_1", "dem_bounce_steel_350_1"
+    assert abs(ver.loc["slope", "bench"] - runs_truth.loc[slope_id, "angle_deg"]) < 0.5
     assert ver.loc["slope", "rel_error_pct"] < 1.0
+    assert abs(ver.loc["bounce_steel", "bench"] - runs_truth.loc[steel_id, "H1_mm"]) < 1.0
     assert ver.loc["bounce_steel", "rel_error_pct"] < 3.0
-    truth = pd.read_csv(out / "tiny_lab" / "truth.csv").set_index("run_id")
-    assert abs(ver.loc["bounce_steel", "bench"] - truth.loc["bounce_steel_400_1", "H1_mm"]) < 3.0
     prov = json.loads((out / "provenance.json").read_text())
     assert {"measure", "calibrate", "verify", "compare", "diagnose"} <= set(prov["run_times_s"])

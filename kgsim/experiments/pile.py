@@ -363,8 +363,17 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
                       "profile_x_mm": px, "profile_h_mm": ph}
                      for (a, l, r), (px, ph) in zip(per_view, profiles)]
     # the estimator of a lab that photographs piles once each: the mean over views of each
-    # photo's flank mean (what a lab's mean over its photos estimates)
-    prov["angle_views_mean_deg"] = float(np.mean(0.5 * (pv[:, 1] + pv[:, 2])))
+    # photo's flank mean (what a lab's mean over its photos estimates), each photo being the
+    # view's silhouette as a lab photo shows it (filled below its top edge, as
+    # kgvision.synth renders a DEM lab's pile photo; the disc image has see-through gaps and
+    # overhangs that moved the flank fit by +-5 deg per view and 2.7 deg on the mean)
+    from kgvision.synth.from_dem import DemPileProfile
+    photo = [DemPileProfile.from_profile(px, ph, config.mm_per_px, l, r)
+             for (a, l, r), (px, ph) in zip(per_view, profiles)]
+    prov["photo_angles_deg"] = [(p_.angle_left_deg, p_.angle_right_deg) for p_ in photo]
+    prov["angle_views_mean_deg"] = float(np.mean([0.5 * (p_.angle_left_deg + p_.angle_right_deg)
+                                                  for p_ in photo]))
+    prov["angle_views_mean_disc_deg"] = float(np.mean(0.5 * (pv[:, 1] + pv[:, 2])))
     prov["front_view"] = {"angle_left_deg": rec.angle_left_deg,
                           "angle_right_deg": rec.angle_right_deg, "angle_deg": rec.angle_deg}
     ang = float(np.median(both)) if len(pv) > 1 else 0.5 * (aL + aR)

@@ -129,7 +129,8 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 # pile; the first is the front view): more photos of one pile, no more runs
                 for j, prof in enumerate(DemPileProfile.views_of(rec)):
                     rid_j = rid if j == 0 else f"{rid}_view{j + 1}"
-                    runs.append(PileRun(run_id=rid_j, profile=prof))
+                    runs.append(PileRun(run_id=rid_j, profile=prof,
+                                        camera=_dem_pile_camera(prof)))
                     truths[rid_j] = {"angle_left_deg": prof.angle_left_deg,
                                      "angle_right_deg": prof.angle_right_deg,
                                      "angle_deg": 0.5 * (prof.angle_left_deg
@@ -216,6 +217,18 @@ class DemPileProfile:
         if not m:
             return cls(x, h, float(left_deg), float(right_deg))
         return cls(x, h, float(m.angle_left_deg), float(m.angle_right_deg))
+
+
+def _dem_pile_camera(prof: "DemPileProfile"):
+    """A pile camera that frames the whole DEM silhouette (stalks roll out to +-200 mm, wider
+    than the default frame, which would cut the toe off) and adds no protruding stalk ends of
+    its own (the DEM's silhouette has its real ones)."""
+    from ._pile import PileCamera
+    c = PileCamera()
+    half = max(c.plate_halfwidth_mm, float(np.max(np.abs(prof.x_mm))) + 20.0)
+    width = int(np.ceil(2 * (half + 15.0) / c.mm_per_px))
+    return PileCamera(width_px=width, x_center_px=width / 2.0, plate_halfwidth_mm=half,
+                      n_protruding=0)
 
 
 def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:

@@ -16,8 +16,8 @@ instead:
 3. the bounded calibration: ``chi2(z) = sum_obs ((f_obs(z) - lab_obs) / s_obs)^2`` with
    ``s_obs^2 = u_lab^2 + s_seed^2 + MSE_fit``, plus a weak pull to the campaign's start values
    (minimum-norm choice on the solution surface, Tikhonov), multi-start L-BFGS-B on the box;
-4. intervals: each parameter's range over the part of the box with
-   ``chi2 <= chi2_min + 3.84`` (the 95 % profile region of one observable; Bates & Watts 1988
+4. intervals: profile likelihood, each parameter's range where the minimum of chi2 over the
+   others stays within 3.84 of the global minimum (95 %, one parameter; Bates & Watts 1988
    sec. 6.1); a parameter is pinned when that range is under half the box;
 5. confirmation at the calibrated set on the design seed (the surface's own prediction) and on
    a fresh seed; if the design-seed confirmation misses the lab by more than
@@ -99,7 +99,42 @@ def _surface(Z: np.ndarray, y: np.ndarray):
 
 def _predict(fit, z):
     res, X = fit
-    return np.asarray(res.predict(X(z)), float)
+    return X(z) @ np.asarray(res.params, float)
+
+
+def _profile_interval(chi2, j, k, z_best, level):
+    """Profile-likelihood interval of coded parameter ``j``: the z_j where the minimum of chi2
+    over the other parameters stays within ``level`` of the global minimum (Bates & Watts
+    1988, sec. 6.1; Venzon & Moolgavkar 1988). Returns (lo, hi, global minimum)."""
+    others = [i for i in range(k) if i != j]
+    zs = np.linspace(-1.0, 1.0, 41)
+    starts = [np.asarray(z_best)[others], np.zeros(k - 1)]
+    prof = np.empty(len(zs))
+    best_w = starts[0]
+    for n, zj in enumerate(zs):
+        def f(w, zj=zj):
+            z = np.empty(k)
+            z[j] = zj
+            z[others] = w
+            return float(chi2(z[None, :])[0])
+        if n:        # warm start from the neighbouring grid point
+            starts[0] = best_w
+        res_n = [minimize(f, x0, method="L-BFGS-B", bounds=[(-1, 1)] * (k - 1))
+                 for x0 in starts]
+        r_best = min(res_n, key=lambda r: r.fun)
+        best_w = r_best.x
+        prof[n] = r_best.fun
+    c_min = float(prof.min())
+    inside = prof <= c_min + level
+    idx = np.flatnonzero(inside)
+    lo_i, hi_i = idx.min(), idx.max()
+
+    def edge(a, b):      # linear interpolation of the crossing between grid points a (in), b
+        ca, cb = prof[a] - c_min - level, prof[b] - c_min - level
+        return zs[a] + (zs[b] - zs[a]) * ca / (ca - cb) if cb != ca else zs[a]
+    lo = zs[0] if lo_i == 0 else edge(lo_i, lo_i - 1)
+    hi = zs[-1] if hi_i == len(zs) - 1 else edge(hi_i, hi_i + 1)
+    return float(lo), float(hi), c_min
 
 
 def space_filling_step(ctx, step, idx, params, estimates):
@@ -153,10 +188,20 @@ def space_filling_step(ctx, step, idx, params, estimates):
     lab = ctx.lab.find(test, lab_obs, cond)
     lab_vals = {obs: lab}
     targets = [obs]
+    # beyond the photo: a lab that also timed the funnel (a video) or reports the heap's
+    # height-to-width ratio gives more equations (lab summary rows pile/funnel_empty_s, ...)
+    for o in ("funnel_empty_s", "height_ratio"):
+        v = ctx.lab.find(test, o, cond, required=False)
+        if v is not None:
+            lab_vals[o] = v
+            targets.append(o)
     centre = design[(design[[c.name + "_coded" for c in codings]].abs().sum(axis=1) == 0)]
-    cv = centre[obs].to_numpy(float)
-    cv = cv[np.isfinite(cv)]
-    s_seed = float(abs(cv[0] - cv[1]) / math.sqrt(2)) if len(cv) >= 2 else 0.0
+    def seed_scatter(o):
+        cv = centre[o].to_numpy(float)
+        cv = cv[np.isfinite(cv)]
+        return float(abs(cv[0] - cv[1]) / math.sqrt(2)) if len(cv) >= 2 else 0.0
+    s_seeds = {o: seed_scatter(o) for o in targets}
+    s_seed = s_seeds[obs]
     start = np.array([c.to_coded(ctx.campaign.start()[c.name]) for c in codings])
     start = np.clip(start, -1, 1)
 
@@ -164,7 +209,7 @@ def space_filling_step(ctx, step, idx, params, estimates):
         ok = d[np.isfinite(d[obs])]
         Zd = ok[[c.name + "_coded" for c in codings]].to_numpy(float)
         fits = {o: _surface(Zd, ok[o].to_numpy(float)) for o in targets}
-        sig2 = {o: lab_vals[o].u ** 2 + s_seed ** 2 + float(fits[o][0].mse_resid)
+        sig2 = {o: lab_vals[o].u ** 2 + s_seeds[o] ** 2 + float(fits[o][0].mse_resid)
                 for o in targets}
 
         def chi2(z):
@@ -246,15 +291,11 @@ def space_filling_step(ctx, step, idx, params, estimates):
     except (ValueError, np.linalg.LinAlgError) as exc:   # a degenerate design: say so
         ctx.warnings.append(f"step {step['name']}: identifiability not computed ({exc})")
 
-    # intervals: projection of the 95 % region of chi2 on each parameter
-    g = np.linspace(-1, 1, 21)
-    grid = np.array(np.meshgrid(*[g] * k, indexing="ij")).reshape(k, -1).T
-    c2 = chi2(grid)
-    inside = c2 <= float(chi2(zopt[None, :])[0]) + CHI2_95_1DOF
+    # intervals: profile likelihood of chi2 at the 95 % level, one parameter at a time
     rows = []
     for j, c in enumerate(codings):
-        zin = grid[inside, j] if inside.any() else np.array([zopt[j]])
-        lo_, hi_ = float(c.to_actual(zin.min())), float(c.to_actual(zin.max()))
+        zlo, zhi, _ = _profile_interval(chi2, j, k, zopt, CHI2_95_1DOF)
+        lo_, hi_ = float(c.to_actual(zlo)), float(c.to_actual(zhi))
         width = box[c.name][1] - box[c.name][0]
         pinned = (hi_ - lo_) < 0.5 * width and not ctx.ident.get(c.name, False)
         val = float(c.to_actual(zopt[j]))
@@ -269,8 +310,11 @@ def space_filling_step(ctx, step, idx, params, estimates):
     pinned = [r["factor"] for r in rows if r["pinned_by_data"]]
     if unpinned:
         ctx.warnings.append(
-            f"step {step['name']}: the {test} angle (one number; the two flanks of an axially "
-            f"symmetric pile measure the same angle) does not pin down {', '.join(unpinned)}"
+            f"step {step['name']}: "
+            + (f"the {test} angle (one number; the two flanks of an axially symmetric pile "
+               f"measure the same angle)" if len(targets) == 1 else
+               f"the {test} observables {', '.join(targets)}")
+            + f" do{'es' if len(targets) == 1 else ''} not pin down {', '.join(unpinned)}"
             + (f"; it pins {', '.join(pinned)}" if pinned else "")
             + ": every set in the 95 % region (intervals in "
             f"{idx}_{step['name']}_optimum.csv) reproduces the lab within its uncertainty")

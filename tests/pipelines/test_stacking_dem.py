@@ -110,3 +110,21 @@ def test_pile_row_carries_sim_only_values():
     assert row["angle_deg"] == 21.0 and row["funnel_empty_s"] == 1.25
     assert row["angle_views_mean_deg"] == 20.5 and row["n_fell_off"] == 3.0
     assert row["height_ratio"] == pytest.approx(50 / 85, rel=0.02)
+
+
+def test_funnel_time_from_a_video_pins_static_friction(tmp_path):
+    # a lab that also timed the funnel (pile/funnel_empty_s): a second equation; in the
+    # stand-in the funnel time depends on stalk-stalk static friction only
+    lab_angle = angle_of(TRUTH, 0)
+    lab = pd.DataFrame([
+        {"test": "pile", "observable": "angle_deg", "condition": "", "mean": lab_angle,
+         "std": 0.6, "n": 8},
+        {"test": "pile", "observable": "funnel_empty_s", "condition": "",
+         "mean": 1.0 + 0.8 * TRUTH["stalk_stalk_csf"], "std": 0.01, "n": 4}])
+    res = run_campaign(lab, FakePile(), _campaign(), out_dir=tmp_path, quick=True, workers=0,
+                       progress=False)
+    csf = res.parameters["stalk_stalk_csf"]
+    assert csf.pinned_by_data and abs(csf.value - TRUTH["stalk_stalk_csf"]) < 0.03
+    assert csf.interval[0] <= TRUTH["stalk_stalk_csf"] <= csf.interval[1]
+    assert not res.parameters["stalk_steel_crf"].pinned_by_data
+    assert any("pins stalk_stalk_csf" in w for w in res.warnings)

@@ -38,10 +38,14 @@ def test_quick_pile_is_a_real_pile_at_rest(quick_pile):
     m = measure_pile(img, polarity=-1)
     assert m.angle_left_deg == pytest.approx(pv["front_view"]["angle_left_deg"], abs=1e-9)
     assert m.angle_right_deg == pytest.approx(pv["front_view"]["angle_right_deg"], abs=1e-9)
-    # the views' mean is what a lab's mean over its photos estimates
     v = np.array([[w["angle_left_deg"], w["angle_right_deg"]] for w in pv["views"]])
-    assert pv["angle_views_mean_deg"] == pytest.approx(float(np.mean(v.mean(axis=1))))
+    assert pv["angle_views_mean_disc_deg"] == pytest.approx(float(np.mean(v.mean(axis=1))))
     assert len(pv["views"]) >= QUICK.views // 2
+    # the estimator the stacking step compares with a lab is the mean of the angles that a DEM
+    # lab's photos of this pile have as truth (kg synth --from-dem writes one photo per view)
+    from kgvision.synth.from_dem import DemPileProfile
+    truth = [0.5 * (p.angle_left_deg + p.angle_right_deg) for p in DemPileProfile.views_of(rec)]
+    assert pv["angle_views_mean_deg"] == pytest.approx(float(np.mean(truth)), abs=1e-9)
 
 
 def test_quick_photo_keeps_only_what_lies_below_the_outlet(quick_pile):

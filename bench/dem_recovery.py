@@ -89,6 +89,10 @@ def main(argv=None) -> int:
         lo, hi = p.interval
         print(f"{n:<16} {true[n]:>6.3f} {p.value:>9.3f} {err:>+7.3f} {p.uncertainty:>6.3f} "
               f"[{lo:.3f}, {hi:.3f}]  {'yes' if lo <= true[n] <= hi else 'NO'}")
+    paired = paired_uncertainty(cal, info, res, raw)
+    for n, (sd, k, u) in paired.items():
+        print(f"paired (diagnostic) {n}: lab - sim at the calibrated value, same tilt: std "
+              f"{sd:.2f} mm over {k} pairs -> u {u:.3f}")
     nsim = res.provenance.get("n_simulations", {})
     print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
     for w in res.warnings:
@@ -104,6 +108,44 @@ def main(argv=None) -> int:
     print(f"worst |recovered - truth| {worst:.3f} (criterion 0.03: {'met' if ok else 'NOT met'})"
           f" over {', '.join(SCORED)}; {total} simulations")
     return 0 if math.isfinite(worst) else 1
+
+
+def paired_uncertainty(cal: Path, info: dict, res, raw: dict) -> dict:
+    """The bounce steps' uncertainty if the pairing were used: each confirmation run (seed
+    ``campaign.seed + 1000 + r``) replays lab tilt ``seed mod n`` of its condition, so the
+    difference to that lab trial is free of the tilt's spread; ``u = std(d) / sqrt(n) /
+    |slope|``. A diagnostic beside the calibrator's unpaired interval, not used by it."""
+    import sqlite3
+
+    import numpy as np
+    import pandas as pd
+    meas = pd.read_csv(cal / "measurements.csv")
+    out = {}
+    con = sqlite3.connect(f"file:{cal / 'runs.sqlite'}?mode=ro", uri=True)
+    rows = [(json.loads(sp), json.loads(r)) for sp, r, st in
+            con.execute("select spec, result, status from runs where test = 'bounce'")
+            if st == "ok"]
+    con.close()
+    base = int(raw["campaign"].get("seed", 1)) + 1000
+    for step, par in (("bounce_steel", "stalk_steel_cr"), ("bounce_stalk", "stalk_stalk_cr")):
+        surf = step.split("_")[1]
+        p = res.parameters[par]
+        lab = meas[(meas["test"] == "bounce") & (meas["surface"] == surf)]
+        tilts = [t for s_, h, t in info["tilts"] if s_ == surf]
+        if not tilts or len(tilts[0]) != len(lab):
+            continue
+        n = len(tilts[0])
+        h1_lab = lab["H1_mm"].to_numpy()
+        d = []
+        for sp, r in rows:
+            if (sp["conditions"].get("surface") == surf and sp["seed"] >= base
+                    and abs(sp["params"][par] - p.value) < 1e-9):
+                d.append(h1_lab[int(sp["seed"]) % n] - r["H1_mm"])
+        fit = [df for k, df in res.tables.items() if k.endswith(f"_{step}_fit")]
+        if len(d) > 1 and fit:
+            sd = float(np.std(d, ddof=1))
+            out[par] = (sd, len(d), sd / math.sqrt(len(d)) / abs(float(fit[0]["slope"].iloc[0])))
+    return out
 
 
 if __name__ == "__main__":

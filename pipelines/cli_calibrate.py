@@ -43,7 +43,10 @@ Intervals. Each sweep inversion combines the lab mean's uncertainty (repeat scat
 scatter (``pipelines.sweep.invert_sweep``). A lab condition filmed once has no repeat scatter;
 there ``widen_single_trial_intervals`` adds the scatter of the simulated repeats at the
 calibrated value as the stand-in for that of a trial (GUM, JCGM 100:2008, 4.3: a type B
-estimate from a model of the process), and says so.
+estimate from a model of the process), and says so. With replayed tilts the bounce intervals
+are conservative: the lab's and the fit's scatter are mostly the spread of tilts, which the
+replay makes common to the lab and the simulated means (bench/dem_recovery.py prints the
+paired, same-tilt figure beside them).
 """
 from __future__ import annotations
 
@@ -184,9 +187,6 @@ class LabDEMBench:
                        run_id=f"sim-{spec.test}-{spec.seed}")
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
-        if spec.test == "pile":     # plus what only the simulation knows (stacking step)
-            from pipelines.campaign.stacking import pile_row
-            return pile_row(rec)
         return rec
 
 

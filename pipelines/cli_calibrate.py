@@ -187,6 +187,9 @@ class LabDEMBench:
                        run_id=f"sim-{spec.test}-{spec.seed}")
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
+        if spec.test == "pile":     # plus what only the simulation knows (stacking step)
+            from pipelines.campaign.stacking import pile_row
+            return pile_row(rec)
         return rec
 
 

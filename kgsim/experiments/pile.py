@@ -328,7 +328,9 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
         views.append((az, r_k, im_k))
     good = [(az, r, im) for az, r, im in views if r]
     n_failed_views = len(views) - len(good)
-    if len(good) < max(1, (len(views) + 1) // 2):
+    # a lumpy quick pile defeats the flank fit in up to 2/3 of its views (a skirt of rolled-out
+    # stalks, a stalk standing out); a quarter of the views, at least one, is enough to report
+    if len(good) < max(1, len(views) // 4):
         why = views[0][1].message if not views[0][1] else "most views failed"
         return MeasurementFailure(f"{why} ({n_failed_views} of {len(views)} views failed)",
                                   run_id, prov | {"image": img})

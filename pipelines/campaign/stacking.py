@@ -181,6 +181,10 @@ def space_filling_step(ctx, step, idx, params, estimates):
             rows.append(row)
         return pd.DataFrame(rows)
     design = table(Z, seeds, res, "design")
+    if obs != lab_obs and lab_obs in design and not np.isfinite(design[obs]).any() \
+            and np.isfinite(design[lab_obs]).any():
+        # a simulator without the views' mean (the analytic stand-in): its own angle
+        obs = lab_obs
     ctx.tables[f"{idx}_{step['name']}_design"] = design
 
     # the pile's flanks share one expectation: fit the mean angle; the lab's flank scatter is

@@ -40,7 +40,7 @@ def test_quick_pile_is_a_real_pile_at_rest(quick_pile):
     assert m.angle_right_deg == pytest.approx(pv["front_view"]["angle_right_deg"], abs=1e-9)
     v = np.array([[w["angle_left_deg"], w["angle_right_deg"]] for w in pv["views"]])
     assert pv["angle_views_mean_disc_deg"] == pytest.approx(float(np.mean(v.mean(axis=1))))
-    assert len(pv["views"]) >= QUICK.views // 2
+    assert len(pv["views"]) >= QUICK.views // 4
     # the estimator the stacking step compares with a lab is the mean of the angles that a DEM
     # lab's photos of this pile have as truth (kg synth --from-dem writes one photo per view)
     from kgvision.synth.from_dem import DemPileProfile

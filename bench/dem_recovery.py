@@ -122,10 +122,14 @@ def paired_uncertainty(cal: Path, info: dict, res, raw: dict) -> dict:
     meas = pd.read_csv(cal / "measurements.csv")
     out = {}
     con = sqlite3.connect(f"file:{cal / 'runs.sqlite'}?mode=ro", uri=True)
-    rows = [(json.loads(sp), json.loads(r)) for sp, r, st in
-            con.execute("select spec, result, status from runs where test = 'bounce'")
-            if st == "ok"]
+    # the latest run of each spec (a store reused across code versions holds older keys too)
+    latest = {}
+    for sp, r, st in con.execute("select spec, result, status from runs where test = 'bounce' "
+                                 "order by finished_at"):
+        d = json.loads(sp)
+        latest[json.dumps([d["conditions"], d["params"], d["seed"]], sort_keys=True)] = (d, r, st)
     con.close()
+    rows = [(d, json.loads(r)) for d, r, st in latest.values() if st == "ok"]
     base = int(raw["campaign"].get("seed", 1)) + 1000
     for step, par in (("bounce_steel", "stalk_steel_cr"), ("bounce_stalk", "stalk_stalk_cr")):
         surf = step.split("_")[1]

@@ -121,11 +121,10 @@ class PileConfig:
         return (self.outlet_above_plate_mm - self.lift_from_mm) / self.lift_speed_mm_s
 
 
-# quick mode (docs/virtual_tests.md, Stacking): 150 stalks, the funnel lifted from 10 mm to the
-# paper's 75 mm at 100 mm/s, stalk G / 4 and 0.25 T_R (step 3.3x the paper-scale one), 3 mm skin
-QUICK = PileConfig(n_stalks=150, fill_settle_s=0.35, max_s=3.0, plate_half_mm=250.0,
-                   stiffness_scale=0.25, dt_fraction=0.25, skin_mm=3.0,
-                   lift_speed_mm_s=100.0, lift_from_mm=10.0, views=16)
+# quick mode (docs/virtual_tests.md, Stacking): the paper's bench and 200 stalks, with a step of
+# 0.25 instead of 0.15 Rayleigh times, a 3 mm Verlet skin, 0.35 s of settling in the funnel
+# and 16 photos; 22-25 s a run on the loaded two-core machine
+QUICK = PileConfig(fill_settle_s=0.35, max_s=3.0, dt_fraction=0.25, skin_mm=3.0, views=16)
 
 
 def funnel_mesh(c: PileConfig, z_outlet: float | None = None):

@@ -51,13 +51,18 @@ CHI2_95_1DOF = 3.841     # chi-square 0.95 quantile, 1 degree of freedom
 
 
 def pile_row(rec) -> dict:
-    """A pile record as the campaign stores it: the lab's values (``to_row``) plus what only
-    the simulation knows: ``funnel_empty_s`` (time until 95 % of the stalks have left the
+    """A pile record as the campaign stores it (a jammed funnel is an error): the lab's values
+    (``to_row``) plus what only the simulation knows: ``funnel_empty_s`` (time until 95 % of the stalks have left the
     funnel), ``height_ratio`` (pile height over the half width of its silhouette at 15 % of
     the height, scale-free), ``n_fell_off`` (stalks fallen off a fixed base)."""
+    pv = rec.provenance or {}
+    if "funnel_jammed" in tuple(rec.flags):
+        # an arch over the outlet held more than a tenth of the stalks: not a pile test (the
+        # run is stored as failed and left out of the surfaces)
+        raise RuntimeError(f"pile run {rec.run_id}: the funnel jammed ({pv.get('n_in_funnel')} "
+                           f"of {pv.get('n_stalks')} stalks left in it)")
     row = {k: v for k, v in rec.to_row().items()
            if isinstance(v, (int, float)) and not isinstance(v, bool)}
-    pv = rec.provenance or {}
     row["funnel_empty_s"] = float(pv.get("funnel_empty_s", math.nan))
     row["angle_views_mean_deg"] = float(pv.get("angle_views_mean_deg", math.nan))
     row["n_fell_off"] = float(pv.get("n_fell_off", 0))

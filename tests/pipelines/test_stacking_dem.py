@@ -128,3 +128,11 @@ def test_funnel_time_from_a_video_pins_static_friction(tmp_path):
     assert csf.interval[0] <= TRUTH["stalk_stalk_csf"] <= csf.interval[1]
     assert not res.parameters["stalk_steel_crf"].pinned_by_data
     assert any("pins stalk_stalk_csf" in w for w in res.warnings)
+
+
+def test_a_jammed_funnel_is_not_a_pile_result():
+    from kgvision.records import PileRecord
+    rec = PileRecord(run_id="s", source="sim", angle_deg=8.0, flags=("funnel_jammed",),
+                     provenance={"n_in_funnel": 134, "n_stalks": 200})
+    with pytest.raises(RuntimeError, match="134 of 200"):
+        pile_row(rec)

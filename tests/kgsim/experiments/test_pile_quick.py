@@ -27,12 +27,12 @@ def test_quick_pile_is_a_real_pile_at_rest(quick_pile):
     pv = rec.provenance
     assert pv["at_rest"] and pv["n_in_funnel"] == 0
     # a heap, not a layer: its top stands several stalk diameters (8-10 mm) high and its
-    # flanks slope; the old quick bench (60 stalks, fixed funnel) gave 6 deg and ~25 mm
+    # flanks slope; the old quick bench (60 stalks) gave 6 deg and ~25 mm
     assert max(rec.profile_h) > 40.0
     assert 12.0 < pv["angle_views_mean_deg"] < 35.0
     assert 12.0 < rec.angle_deg < 35.0
-    # the funnel empties while it is lifted (the lift ends at the paper's 75 mm)
-    assert 0.2 < pv["funnel_empty_s"] < QUICK.lift_end_s + 0.6
+    # the funnel empties in about half a second (0.42-0.88 s over the campaign's box)
+    assert 0.2 < pv["funnel_empty_s"] < 1.5
     # the front-view numbers are the lab code's on the rendered silhouette
     img = pv["image"]
     m = measure_pile(img, polarity=-1)
@@ -61,7 +61,11 @@ def test_paper_scale_filling_key_is_unchanged_by_the_quick_levers():
     k = _fill_key(PileConfig(), 0, Params())
     assert not {"stiffness_scale", "dt_fraction", "fill_outlet_mm"} & set(k)
     kq = _fill_key(QUICK, 0, Params())
-    assert kq["stiffness_scale"] == QUICK.stiffness_scale and kq["fill_outlet_mm"] == QUICK.lift_from_mm
+    assert kq["dt_fraction"] == QUICK.dt_fraction and kq["settle"] == QUICK.fill_settle_s
+    lifted = dataclasses.replace(QUICK, lift_speed_mm_s=100.0, lift_from_mm=10.0,
+                                 stiffness_scale=0.25)
+    kl = _fill_key(lifted, 0, Params())
+    assert kl["fill_outlet_mm"] == 10.0 and kl["stiffness_scale"] == 0.25
 
 
 @pytest.mark.parametrize("kw,what", [({"stiffness_scale": 0.0}, "stiffness_scale"),

@@ -13,7 +13,7 @@ and distances but no true contact parameters; the parameters are then shown besi
 calibrated set, and the output says so.
 
 ``--tiny`` runs the same plumbing on a two-run subset (one steel bounce, one slope video) in
-about a minute: the test suite's check of the demo.
+about half a minute: the test suite's check of the demo.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, c
         "diagnose, report")
 EXAMPLE = """\
 kg demo -o out/demo                       # the DEM-made sample, every test in the DEM
-kg demo -o out/demo --tiny                # the plumbing on two runs, about a minute
+kg demo -o out/demo --tiny                # the plumbing on two runs, about half a minute
 kg demo -o out/vis --lab sample_media --simulator mixed   # the vision-synth sample"""
 
 TINY_RUNS = ("dem_bounce_steel_350_1", "dem_slope_transverse_1")
@@ -48,8 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "analytic: every run by the stand-in")
     p.add_argument("--tiny", action="store_true",
                    help="two runs of the lab (a steel bounce and a slope video; with --lab, "
-                        "give a lab holding the runs " + ", ".join(TINY_RUNS) + "): the "
-                        "plumbing in about a minute")
+                        "its first steel bounce and first slope run): the plumbing in about "
+                        "half a minute")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -66,6 +66,23 @@ def sample_media(dem: bool = True) -> Path:
         raise UserError(f"{lab}: the sample lab is not there (kg demo needs a source checkout "
                         "installed with pip install -e .); give a lab folder with --lab")
     return lab
+
+
+def tiny_runs(lab: Path) -> tuple:
+    """The two runs of ``--tiny``: ``TINY_RUNS`` when the lab has them (the embedded sample),
+    else the lab's first steel bounce and first slope run (``--lab LAB --tiny``)."""
+    with (lab / "runs.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    ids = [r.get("run_id", "") for r in rows]
+    if all(r in ids for r in TINY_RUNS):
+        return TINY_RUNS
+    steel = [r["run_id"] for r in rows
+             if r.get("test") == "bounce" and r.get("surface") == "steel"]
+    slope = [r["run_id"] for r in rows if r.get("test") == "slope"]
+    if not steel or not slope:
+        raise UserError(f"{lab / 'runs.csv'}: --tiny needs a bounce run on steel and a slope "
+                        f"run (the lab has {'no steel bounce' if not steel else 'no slope run'})")
+    return (steel[0], slope[0])
 
 
 def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
@@ -130,7 +147,7 @@ def run(args) -> int:
     if not (lab / "runs.csv").is_file():
         raise UserError(f"{lab}: not a lab folder (no runs.csv)")
     if args.tiny:
-        lab = tiny_lab(lab, out / "tiny_lab")
+        lab = tiny_lab(lab, out / "tiny_lab", tiny_runs(lab))
     times = {}
     n = 6
     print(f"kg demo: lab {lab} -> {out}")

@@ -14,7 +14,7 @@ import pandas as pd
 
 from pipelines import cli
 from pipelines.cli_calibrate import PARAMETER_NAMES
-from pipelines.cli_demo import TINY_RUNS, sample_media, tiny_lab
+from pipelines.cli_demo import TINY_RUNS, sample_media, tiny_lab, tiny_runs
 
 
 def test_sample_is_dem_made_with_known_parameters():
@@ -47,6 +47,19 @@ def test_tiny_lab_is_a_subset_of_the_sample(tmp_path):
     assert set(truth["run_id"]) == set(runs["run_id"])
     assert (lab / "dem_params.json").read_text() == \
         (sample_media() / "dem_params.json").read_text()
+
+
+def test_tiny_runs_of_another_lab(tmp_path):
+    # the embedded sample has the named runs; the vision synth's sample (--lab sample_media)
+    # gives its first steel bounce and first slope run
+    assert tiny_runs(sample_media()) == TINY_RUNS
+    assert tiny_runs(sample_media(dem=False)) == ("bounce_steel_300_1", "slope_transverse_1")
+    (tmp_path / "runs.csv").write_text("run_id,test,media,surface\nb1,bounce,b.mp4,stalk\n")
+    import pytest
+
+    from kgvision.errors import UserError
+    with pytest.raises(UserError, match="runs.csv.*steel bounce"):
+        tiny_runs(tmp_path)
 
 
 def test_demo_tiny_end_to_end(tmp_path, capsys):

@@ -40,7 +40,7 @@ class PileConfig:
     """Stacking-test geometry and run settings (mm, s; SI inside).
 
     ``n_stalks``: the paper does not give it; 200 stalks at paper scale (a pile whose apex
-    nearly reaches the funnel's outlet), 60 in quick mode.
+    nearly reaches the funnel's outlet), the same in quick mode (``QUICK``).
     Rest: mean kinetic energy (translational + rotational) per stalk under ``rest_ke_J`` for
     ``rest_hold_s``; ``max_s`` ends a run that never comes to rest (flagged ``not_at_rest``).
     """
@@ -78,7 +78,7 @@ class PileConfig:
     # are rebuilt every ~15 steps of a discharging funnel and the rebuilds dominate the run;
     # a wider skin changes no force, only how often the lists are rebuilt
     skin_mm: float = 0.0
-    # lifting funnel (quick mode): the filled funnel starts with its outlet lift_from_mm above
+    # lifting funnel (tried for quick mode, not used: see docs): the filled funnel starts with its outlet lift_from_mm above
     # the plate and rises at lift_speed_mm_s to outlet_above_plate_mm; the stalks flow out
     # under it onto the growing pile instead of falling 75 mm (0 = the paper's fixed funnel)
     lift_speed_mm_s: float = 0.0

@@ -368,8 +368,19 @@ def _events(p):
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
                   provenance: dict | None = None, rebound_px: float = 3.0,
-                  centroid_bias_px: float = 0.04) -> BounceRecord | MeasurementFailure:
-    """Release, first contact and apex from a centroid track; heights in mm (contract)."""
+                  centroid_bias_px: float = 0.04, rebound_mm: float = 3.0,
+                  second_mm: float = 1.5, second_px: float = 1.0) -> BounceRecord | MeasurementFailure:
+    """Release, first contact and apex from a centroid track; heights in mm (contract).
+
+    A bounce is an event in mm, not in pixels: the centroid must rise more than
+    ``rebound_mm`` (at least ``rebound_px``, the noise floor) after a low point for that point
+    to be the first contact, and more than ``second_mm`` (at least ``second_px``) after the
+    apex for the second contact that ends the rebound's free flight.  With thresholds in
+    pixels, a camera at 1 mm/px missed a 2 mm chatter bounce that the DEM's ideal 0.5 mm/px
+    camera saw, fitted the rebound parabola through it and read H1 10 mm high
+    (docs/virtual_tests.md, "A DEM lab measured back"); in mm both see the same events."""
+    thr1 = max(rebound_px, rebound_mm / mm_per_px)
+    thr2 = max(second_px, second_mm / mm_per_px)
     x, y, ang, found, border = track.arrays()
     n = len(y)
     ok = found & ~border
@@ -380,10 +391,10 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     if len(idx) < 8:
         return MeasurementFailure(f"stalk leaves the frame: seen whole in only {len(idx)} "
                                   "frames", run_id)
-    # first contact: the lowest point (max image row) before the centroid rises by rebound_px
+    # first contact: the lowest point (max image row) before the centroid rises by thr1
     yv = y[idx]
     run_max = np.maximum.accumulate(yv)
-    rises = np.flatnonzero(run_max - yv > rebound_px)
+    rises = np.flatnonzero(run_max - yv > thr1)
     if len(rises) == 0:
         last_border = bool(border[idx[-1]:].any()) or idx[-1] < n - 1
         if last_border and found[idx[-1]:].any() and border[idx[-1]:].any():
@@ -412,14 +423,15 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     ya = y[after]
     j_ap = None
     # second contact: after the apex (lowest row), the lowest point before the centroid rises
-    # again by rebound_px (the same test as the first contact; the contact row differs from
-    # the first one since it depends on the stalk's tilt)
-    # apex: the lowest row before the centroid has come down again by rebound_px
-    back_dn = np.flatnonzero(ya - np.minimum.accumulate(ya) > rebound_px)
+    # again by thr2 (smaller than thr1: after the apex the free flight only descends, so any
+    # rise beyond the noise is a contact; the contact row differs from the first one since it
+    # depends on the stalk's tilt)
+    # apex: the lowest row before the centroid has come down again by thr1
+    back_dn = np.flatnonzero(ya - np.minimum.accumulate(ya) > thr1)
     j_top = int(np.argmin(ya[: back_dn[0]] if len(back_dn) else ya))
     dn = ya[j_top:]
     rmax = np.maximum.accumulate(dn)
-    rise2 = np.flatnonzero(rmax - dn > rebound_px)
+    rise2 = np.flatnonzero(rmax - dn > thr2)
     if len(rise2):
         end = j_top + int(np.argmax(dn[: rise2[0] + 1]))
     else:

@@ -137,7 +137,7 @@ class LabDEMBench:
         import kgsim
         v = f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
         # bounce records take the lab's parabola definition of first contact (docs/lab_format.md)
-        v += ":bounce-def=parabola"
+        v += ":bounce-def=parabola-mm"
         if self.orientation == "lab" and self.bounce_tilts:
             h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
             v += f":bounce=lab-tilts-{h}"

@@ -434,11 +434,12 @@ class LabModel:
                                            "predicted_u"])
 
 
-# Floor of a run's e uncertainty: the lab's e (free-flight parabolas before and after the
-# impact, intersected) and the DEM's first-touch e differ by up to 0.003 on the same motion of a
-# level stalk (kgsim.experiments.bounce.lab_analysis at 100-700 mm), and the vision's e on
-# synthetic media of known truth is off by about as much again; the per-run e_u the vision
-# quotes (the fit's own scatter) is often ten times smaller.
+# Floor of a run's e uncertainty. It was set when the DEM's e (first touch) and the lab's
+# (free-flight parabolas intersected) differed by up to 0.003 on one motion; since both use the
+# parabola construction (docs/lab_format.md) that gap is gone, and the vision's e on synthetic
+# media is within 1e-4. The floor is kept for real footage, whose errors synthetic media
+# understate (no lens distortion, shadows or depth of field; docs/status.md): the per-run e_u
+# the vision quotes (the fit's own scatter) is often ten times smaller than such errors.
 E_U_FLOOR = 0.004
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see): left out of the comparison, named in the model's ``excluded``

@@ -26,7 +26,11 @@ class BounceHeights:
 
 
 def bounce_heights(t_s, z_m, gap_m) -> BounceHeights | MeasurementFailure:
-    """Apply the lab's bounce definitions to a simulated centroid series.
+    """Bounce heights above the centroid at FIRST TOUCH (the smallest clearance reaching zero).
+
+    Not the contract's definition: the lab and the DEM's records both take first contact where
+    the fall and rebound parabolas meet (``kgsim.experiments.bounce.lab_analysis``,
+    docs/lab_format.md); these heights are kept in a record's provenance (``first_touch``).
 
     Parameters
     ----------

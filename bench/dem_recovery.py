@@ -2,8 +2,10 @@
 ``kg synth OUT --from-dem --quick --tests bounce,slope`` (the paper's calibrated set unless
 ``--params``), then ``kg calibrate OUT -o CAL --quick --simulator mixed`` (the paper's
 sequence: slope -> stalk_steel_csf, steel bounces -> stalk_steel_cr, stalk-row bounces ->
-stalk_stalk_cr). Prints true against recovered with the uncertainty and 95 % interval of each,
-the number of simulations, and on the last line the worst error and the criterion (0.03).
+stalk_stalk_cr), and the joint surrogate calibrator on the same lab (``--calibrators``).
+Prints true against recovered with the uncertainty and 95 % interval of each, the number of
+simulations, and on the last line the worst error of each calibrator and the criterion (0.03).
+(This replaced bench/recovery.py, which ran both calibrators without the paired diagnostic.)
 
     python3 bench/dem_recovery.py                     # quick lab: 6 steel, 24 stalk-row drops
     python3 bench/dem_recovery.py --stalk-trials 8 --out out/dem_recovery8
@@ -39,7 +41,15 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--params", default=None, help="truth (JSON); default the paper's set")
     ap.add_argument("--reuse-lab", action="store_true", help="keep OUT/lab if it exists")
+    ap.add_argument("--calibrators", default="sequential,joint",
+                    help="sequential (the paper's sequence), joint (the surrogate calibrator of "
+                         "all parameters at once) or both (default)")
+    ap.add_argument("--tests", default="bounce,slope",
+                    help="lab tests (add pile for the stacking step; its three parameters are "
+                         "then scored against the pile angle, not the truth)")
     a = ap.parse_args(argv)
+    calibrators = [c.strip() for c in a.calibrators.split(",") if c.strip()]
+    tests = tuple(t.strip() for t in a.tests.split(",") if t.strip())
 
     import tomllib
 
@@ -60,11 +70,10 @@ def main(argv=None) -> int:
         FD.QUICK_BOUNCE_TRIALS = trials
         print(f"[lab] DEM lab (quick): bounce {trials}, slope x{FD.QUICK_SLOPE_TRIALS}, "
               f"seed {a.seed}", flush=True)
-        FD.write_dem_lab(lab, tests=("bounce", "slope"), quick=True, params=truth,
-                         seed=a.seed)
+        FD.write_dem_lab(lab, tests=tests, quick=True, params=truth, seed=a.seed)
     t_lab = time.perf_counter() - t0
     raw = tomllib.loads(C.default_campaign().read_text())
-    raw["campaign"]["calibrators"] = ["sequential"]
+    raw["campaign"]["calibrators"] = calibrators
     if a.sim_per_tilt > 1:
         # repeats r cycle the lab's tilts (seed mod n): k * n repeats replay each tilt k times
         for st in raw["steps"]:
@@ -79,16 +88,24 @@ def main(argv=None) -> int:
                                 overlays=False)
     t_cal = time.perf_counter() - t1
     true = truth.to_dict()
-    print(f"\n{'parameter':<16} {'truth':>6} {'recovered':>9} {'error':>7} {'u':>6} "
-          f"{'95 % interval':>16}  covers")
-    worst = 0.0
-    for n in SCORED:
-        p = res.parameters[n]
-        err = p.value - true[n]
-        worst = max(worst, abs(err))
-        lo, hi = p.interval
-        print(f"{n:<16} {true[n]:>6.3f} {p.value:>9.3f} {err:>+7.3f} {p.uncertainty:>6.3f} "
-              f"[{lo:.3f}, {hi:.3f}]  {'yes' if lo <= true[n] <= hi else 'NO'}")
+    results = {calibrators[0]: res, **{k: v for k, v in res.others.items() if k in calibrators}}
+    worst = {}
+    print(f"\n{'calibrator':<11} {'parameter':<16} {'truth':>6} {'recovered':>9} {'error':>7} "
+          f"{'u':>6} {'95 % interval':>16}  covers  pinned")
+    for name, r in results.items():
+        worst[name] = 0.0
+        for n in SCORED:
+            p = r.parameters[n]
+            err = p.value - true[n]
+            worst[name] = max(worst[name], abs(err))
+            lo, hi = p.interval
+            print(f"{name:<11} {n:<16} {true[n]:>6.3f} {p.value:>9.3f} {err:>+7.3f} "
+                  f"{p.uncertainty:>6.3f} [{lo:.3f}, {hi:.3f}]  "
+                  f"{'yes' if lo <= true[n] <= hi else 'NO':<6}  "
+                  f"{'y' if p.pinned_by_data else 'n'}")
+    for c in [c for c in res.confirmation if c.get("test") == "pile"]:
+        print(f"pile angle at the calibrated set: {c['sim_mean']:.2f} deg against the lab's "
+              f"{c['lab_mean']:.2f} deg ({c['sim_mean'] - c['lab_mean']:+.2f} deg)")
     paired = paired_uncertainty(cal, info, res, raw)
     for n, (sd, k, u) in paired.items():
         print(f"paired (diagnostic) {n}: lab - sim at the calibrated value, same tilt: std "
@@ -101,13 +118,14 @@ def main(argv=None) -> int:
     print(f"lab {t_lab:.0f} s, calibration {t_cal:.0f} s")
     (out / "dem_recovery.json").write_text(json.dumps({
         "truth": {n: true[n] for n in SCORED},
-        "recovered": {n: res.parameters[n].to_dict() for n in SCORED},
-        "n_simulations": nsim, "bounce_trials": trials}, indent=1, default=str))
-    total = sum(v for v in nsim.values() if isinstance(v, (int, float)))
-    ok = worst <= 0.03
-    print(f"worst |recovered - truth| {worst:.3f} (criterion 0.03: {'met' if ok else 'NOT met'})"
-          f" over {', '.join(SCORED)}; {total} simulations")
-    return 0 if math.isfinite(worst) else 1
+        "recovered": {k: {n: r.parameters[n].to_dict() for n in SCORED}
+                      for k, r in results.items()},
+        "n_simulations": nsim, "bounce_trials": trials, "tests": list(tests)}, indent=1,
+        default=str))
+    summary = ", ".join(f"{k} {w:.3f} ({nsim.get(k)} sims, "
+                        f"{'met' if w <= 0.03 else 'NOT met'})" for k, w in worst.items())
+    print(f"worst |recovered - truth| over {', '.join(SCORED)} (criterion 0.03): {summary}")
+    return 0 if all(math.isfinite(w) for w in worst.values()) else 1
 
 
 def paired_uncertainty(cal: Path, info: dict, res, raw: dict) -> dict:

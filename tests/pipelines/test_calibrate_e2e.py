@@ -3,7 +3,7 @@ rendered video, calibrated with the DEM, recovered within 0.03; a rerun resumes 
 simulation. Plus the fast parts of the CLI (release tilts, fitting the campaign to a lab,
 truth files, bad input) with the analytic bench.
 
-The full recovery of all six parameters with both calibrators is ``bench/recovery.py``.
+The full recovery with both calibrators is ``bench/dem_recovery.py``.
 """
 from __future__ import annotations
 

@@ -138,6 +138,8 @@ class LabDEMBench:
         v = f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
         # bounce records take the lab's parabola definition of first contact (docs/lab_format.md)
         v += ":bounce-def=parabola-mm"
+        # pile rows carry the views-mean estimator and the quick bench of 3191585
+        v += ":pile=views-mean-q200"
         if self.orientation == "lab" and self.bounce_tilts:
             h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
             v += f":bounce=lab-tilts-{h}"

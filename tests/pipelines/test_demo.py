@@ -3,8 +3,8 @@ every stage runs, the report and calibration.json are written, the table has the
 beside the truth the sample was made with (its ``dem_params.json``), and the two calibrated
 parameters land on that truth and reproduce the sample's measured slope angle and steel bounce.
 
-The full demo (56 runs, every test in the DEM, under 10 minutes on two cores) is timed by hand;
-the closing note of issue 6 gives its time.
+The full demo (56 runs, every test in the DEM) is timed by hand, not here: 14 min 16 s on the
+shared two-core machine at load average 4.2, 11 min of CPU (README, Set-up).
 """
 from __future__ import annotations
 

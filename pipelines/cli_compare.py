@@ -91,8 +91,10 @@ def run(args) -> int:
     t = res.table
     print(f"{len(t)} observables, {int(t['flag'].sum())} flagged "
           f"(|z| > critical value at alpha = {args.alpha}); version {rows['version'].iloc[0]}")
-    for s in res.trends[res.trends["significant"]]["statement"].head(6):
-        print("  " + s)
+    tr = res.trends
+    if not tr.empty and {"significant", "statement"} <= set(tr.columns):
+        for s in tr[tr["significant"].astype(bool)]["statement"].head(6):
+            print("  " + s)
     print(L.summary(led).to_string(index=False))
     if not args.no_report:
         from pipelines.report import write_report

@@ -405,12 +405,20 @@ def build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, 
 
 @njit(cache=True)
 def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h,
-                          ow_start, ow_f, ow_h):
+                          ow_start, ow_f, ow_h, bs):
     """Sphere-facet candidates (distance < r + skin), history carried over; brute force over
-    facets with a bounding-sphere reject. Returns the count or -(needed)."""
+    facets with a bounding-sphere reject. Returns the count or -(needed).
+
+    ``bs`` (>= nf rows, >= 4 columns; the force loop's per-sphere scratch, free during a
+    rebuild) receives each facet's bounding sphere once, so the sphere x facet loop is a bare
+    distance test: computing it per pair through ``facet_radius`` (an array-argument call,
+    ~60 ns each, NUMBA_NOTES) made a rebuild of the paper-scale pile (2,864 spheres, funnel
+    mesh) cost more than the ~15 steps between rebuilds."""
     nf = fa_cur.shape[0]
     cap = wl_f.shape[0]
     total = 0
+    for f in range(nf):
+        bs[f, 0], bs[f, 1], bs[f, 2], bs[f, 3] = facet_radius(fa_type, fa_cur, f)
     for sweep in range(2):
         if sweep == 1:
             if total > cap:
@@ -427,9 +435,11 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
                 wl_start[i] = n
             px, py, pz, r = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i]
             for f in range(nf):
-                fx, fy, fz, fr = facet_radius(fa_type, fa_cur, f)
-                lim = fr + r + skin
-                if (px - fx) ** 2 + (py - fy) ** 2 + (pz - fz) ** 2 > lim * lim:
+                lim = bs[f, 3] + r + skin
+                dx = px - bs[f, 0]
+                dy = py - bs[f, 1]
+                dz = pz - bs[f, 2]
+                if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
                 qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, px, py, pz)
                 lim = r + skin

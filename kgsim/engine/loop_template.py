@@ -247,7 +247,7 @@ _forces_call = _forces_serial   # the threaded variant rebinds this (kgsim.engin
 @njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
                        nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
-                       wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, force):
+                       wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, force):
     ns = s_pos.shape[0]
     skin = gp[GP_SKIN]
     ds = math.sqrt(max_displacement2(ns, s_pos, s_pos0))
@@ -259,7 +259,8 @@ def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_nex
     if n < 0:
         ip[IP_NPAIRS] = -n
         return ST_GROW_PAIRS
-    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h)
+    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h,
+                              scr[0])
     if m < 0:
         ip[IP_NWCAND] = -m
         return ST_GROW_WALL
@@ -293,7 +294,7 @@ def run_steps(nsteps, EP, ip, gp, info,
         update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, True)
+                                ow_start, ow_f, ow_h, scr, True)
         if st != ST_DONE:
             return st, 0
         b_force[:, :] = 0.0
@@ -316,7 +317,7 @@ def run_steps(nsteps, EP, ip, gp, info,
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, False)
+                                ow_start, ow_f, ow_h, scr, False)
         if st != ST_DONE:
             return st, done
         b_force[:, :] = 0.0

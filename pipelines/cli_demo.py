@@ -237,7 +237,8 @@ def pinned_lines(result, truth: dict | None) -> list[str]:
             lo, hi = pars[n].interval
             if n in truth and math.isfinite(lo) and math.isfinite(hi):
                 (inside if lo <= truth[n] <= hi else outside).append(n)
-        out.append(f"truth inside the 95 % interval: {', '.join(inside) or 'none'}"
+        out.append("truth inside the 95 % interval of a pinned parameter: "
+                   f"{', '.join(inside) or 'none'}"
                    + (f"; outside: {', '.join(outside)}" if outside else ""))
     return out
 

@@ -102,6 +102,41 @@ def _surface(Z: np.ndarray, y: np.ndarray):
     return best
 
 
+def _anova(Z: np.ndarray, y, names: list[str]) -> pd.DataFrame | None:
+    """ANOVA of the step's surface for the calibrated observable (statsmodels ``anova_lm``,
+    type II sums of squares), in the layout of ``kg rsm``'s anova.csv (source, sum_sq, df,
+    mean_sq, F, p; residual and total rows), so the report shows it as the paper's Table 8.
+    The same linear-or-quadratic choice as ``_surface`` (AIC)."""
+    from statsmodels.formula.api import ols
+    from statsmodels.stats.anova import anova_lm
+    if y is None:
+        return None
+    m = np.isfinite(y)
+    k = Z.shape[1]
+    if m.sum() < k + 3:
+        return None
+    cols = [f"z{i + 1}" for i in range(k)]
+    df = pd.DataFrame(Z[m], columns=cols)
+    df["y"] = y[m]
+    quad = len(_surface(Z[m], y[m])[0].params) > k + 1
+    rhs = " + ".join(cols + ([f"I({c} ** 2)" for c in cols] if quad else []))
+    fit = ols(f"y ~ {rhs}", data=df).fit()
+    a = anova_lm(fit, typ=2)
+    label = {c: n for c, n in zip(cols, names)}
+    label.update({f"I({c} ** 2)": f"{n}^2" for c, n in zip(cols, names)})
+    rows = []
+    for src, r in a.iterrows():
+        name = "residual" if src == "Residual" else label.get(src, src)
+        rows.append({"source": name, "sum_sq": float(r["sum_sq"]), "df": float(r["df"]),
+                     "mean_sq": float(r["sum_sq"] / r["df"]) if r["df"] else math.nan,
+                     "F": float(r["F"]) if np.isfinite(r["F"]) else math.nan,
+                     "p": float(r["PR(>F)"]) if np.isfinite(r["PR(>F)"]) else math.nan})
+    sst = float(((df["y"] - df["y"].mean()) ** 2).sum())
+    rows.append({"source": "total", "sum_sq": sst, "df": float(len(df) - 1),
+                 "mean_sq": math.nan, "F": math.nan, "p": math.nan})
+    return pd.DataFrame(rows)
+
+
 def _predict(fit, z):
     res, X = fit
     return X(z) @ np.asarray(res.params, float)
@@ -274,6 +309,9 @@ def space_filling_step(ctx, step, idx, params, estimates):
                          **{f"coef_{nm}": float(v) for nm, v in zip(names, res_o.params)},
                          **{f"p_{nm}": float(v) for nm, v in zip(names, res_o.pvalues)}})
     ctx.tables[f"{idx}_{step['name']}_fit"] = pd.DataFrame(fit_rows)
+    an = _anova(Zd, ok[obs].to_numpy(float) if obs in ok else None, [c.name for c in codings])
+    if an is not None:
+        ctx.tables[f"{idx}_{step['name']}_anova"] = an
 
     # identifiability from the design itself (Brun et al. 2001 via pipelines.identifiability)
     have = [o for o in observables if ok[o].notna().sum() >= k + 2 and ok[o].std() > 0]

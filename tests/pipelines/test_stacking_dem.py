@@ -136,3 +136,26 @@ def test_a_jammed_funnel_is_not_a_pile_result():
                      provenance={"n_in_funnel": 134, "n_stalks": 200})
     with pytest.raises(RuntimeError, match="134 of 200"):
         pile_row(rec)
+
+
+def test_quick_stacking_anova_matches_least_squares():
+    """The quick step's ANOVA (statsmodels, type II) against a direct least-squares check."""
+    import numpy as np
+    from pipelines.campaign.stacking import _anova, _surface
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-1, 1, size=(12, 3))
+    y = 25.0 + 4.0 * Z[:, 0] + 1.0 * Z[:, 1] + rng.normal(0, 0.5, 12)
+    a = _anova(Z, y, ["csf", "crf", "steel_crf"]).set_index("source")
+    res, build = _surface(Z, y)           # the model the step chose (linear or + squares)
+    X = build(Z)
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    sse = float(np.sum((y - X @ beta) ** 2))
+    assert abs(a.loc["residual", "sum_sq"] - sse) < 1e-9 * max(sse, 1)
+    assert a.loc["residual", "df"] == 12 - X.shape[1]
+    assert abs(a.loc["total", "sum_sq"] - np.sum((y - y.mean()) ** 2)) < 1e-9
+    # type II SS of a factor = SSE without its column - SSE with it
+    Xr = np.delete(X, 1, axis=1)
+    br, *_ = np.linalg.lstsq(Xr, y, rcond=None)
+    ss1 = float(np.sum((y - Xr @ br) ** 2)) - sse
+    assert abs(a.loc["csf", "sum_sq"] - ss1) < 1e-8
+    assert a.loc["csf", "p"] < 1e-4 and a.loc["steel_crf", "p"] > 0.01

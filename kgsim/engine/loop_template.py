@@ -31,9 +31,9 @@ def _body_effects(ep, t, nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torq
 # ---- TEMPLATE ----
 import math  # noqa: E402
 
-from kgsim.contact.normal import effective_radius, effective_mass, hertz_normal  # noqa: E402
-from kgsim.contact.damping import damping_coefficient  # noqa: E402
-from kgsim.contact.tangential import mindlin_stiffness, tangential_force  # noqa: E402
+from kgsim.contact.normal import effective_radius, effective_mass  # noqa: E402
+from kgsim.contact.hertz_mindlin import hertz_mindlin  # noqa: E402
+from kgsim.contact.tangential import tangential_force  # noqa: E402
 from kgsim.contact.rolling import cdt_torque, epsd_torque, epsd_stiffness, epsd_damping  # noqa: E402
 from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
@@ -57,12 +57,11 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
     vn = vrx * nx + vry * ny + vrz * nz           # > 0: approaching
     if h6 == 0.0:
         h6 = max(abs(vn), 1e-300)                 # impact normal speed (for restitution effects)
-    Fn, Sn = hertz_normal(Es, Rs, delta)
     beta = _hook_beta(ep, beta0, e_in, h6, delta, Rs, ms, wall)
-    gn = damping_coefficient(beta, Sn, ms)
+    # the same coefficients the fast path uses (kgsim.contact.hertz_mindlin: EDEM's normal and
+    # tangential stiffness and damping in one call)
+    Fn, Sn, St, gn, gt = hertz_mindlin(Es, Gs, beta, Rs, ms, delta)
     Ftot = Fn + gn * vn + _hook_normal(ep, delta, vn, Rs, Es, wall)
-    St = mindlin_stiffness(Gs, Rs, delta)
-    gt = damping_coefficient(beta, St, ms)
     vtx, vty, vtz = vrx - vn * nx, vry - vn * ny, vrz - vn * nz
     ftx, fty, ftz, h0, h1, h2, sl = tangential_force(nx, ny, nz, vtx, vty, vtz, h0, h1, h2, St, gt, mu, Ftot, dt)
     tx = 0.0

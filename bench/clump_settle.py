@@ -28,11 +28,9 @@ sys.path.insert(0, str(ROOT))
 
 
 def busy_s() -> float:
-    try:
-        f = open("/proc/stat").readline().split()
-        return sum(int(f[k]) for k in (1, 2, 3, 6, 7, 8)) / os.sysconf("SC_CLK_TCK")
-    except OSError:
-        return float("nan")
+    """Busy CPU seconds of the whole machine (/proc/stat), as run_liggghts.sh counts them."""
+    from kgsim.sysload import busy_cpu_s
+    return busy_cpu_s()
 
 
 def main() -> int:

@@ -38,13 +38,9 @@ TOL = 0.05
 
 
 def busy_s() -> float:
-    """Busy CPU seconds of the whole machine (as run_liggghts.sh: user nice system irq softirq
-    steal)."""
-    try:
-        f = open("/proc/stat").readline().split()
-        return sum(int(f[k]) for k in (1, 2, 3, 6, 7, 8)) / os.sysconf("SC_CLK_TCK")
-    except OSError:
-        return float("nan")
+    """Busy CPU seconds of the whole machine (/proc/stat), as run_liggghts.sh counts them."""
+    from kgsim.sysload import busy_cpu_s
+    return busy_cpu_s()
 
 
 def run_ours(n: int, steps: int, threads: int, env=None) -> dict:

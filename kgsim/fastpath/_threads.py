@@ -11,6 +11,8 @@ import time
 
 import numba
 
+from kgsim.sysload import busy_cpu_s
+
 
 def _omp_available() -> bool:
     try:
@@ -21,20 +23,12 @@ def _omp_available() -> bool:
 
 
 def _busy_cores(sample_s: float = 0.1) -> float:
-    """Cores kept busy by all processes over ``sample_s`` seconds (Linux /proc/stat), or inf."""
-    def read():
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:]]
-        return sum(v), v[3] + v[4]          # total, idle + iowait
-    try:
-        t0, i0 = read()
-        time.sleep(sample_s)
-        t1, i1 = read()
-    except (OSError, ValueError, IndexError):
-        return float("inf")
-    if t1 <= t0:
-        return float("inf")
-    return (os.cpu_count() or 1) * (1.0 - (i1 - i0) / (t1 - t0))
+    """Cores kept busy by all processes over ``sample_s`` seconds, or inf."""
+    b0, t0 = busy_cpu_s(), time.perf_counter()
+    time.sleep(sample_s)
+    b1, t1 = busy_cpu_s(), time.perf_counter()
+    v = (b1 - b0) / (t1 - t0)
+    return v if v == v else float("inf")
 
 
 def wait_policy() -> str:

@@ -102,11 +102,11 @@ def _surface(Z: np.ndarray, y: np.ndarray):
     return best
 
 
-def _anova(Z: np.ndarray, y, names: list[str]) -> pd.DataFrame | None:
+def _anova(Z: np.ndarray, y, names: list[str], quad: bool | None = None) -> pd.DataFrame | None:
     """ANOVA of the step's surface for the calibrated observable (statsmodels ``anova_lm``,
     type II sums of squares), in the layout of ``kg rsm``'s anova.csv (source, sum_sq, df,
     mean_sq, F, p; residual and total rows), so the report shows it as the paper's Table 8.
-    The same linear-or-quadratic choice as ``_surface`` (AIC)."""
+    ``quad``: whether the step's surface has the squares (None: ``_surface``'s AIC choice)."""
     from statsmodels.formula.api import ols
     from statsmodels.stats.anova import anova_lm
     if y is None:
@@ -118,7 +118,8 @@ def _anova(Z: np.ndarray, y, names: list[str]) -> pd.DataFrame | None:
     cols = [f"z{i + 1}" for i in range(k)]
     df = pd.DataFrame(Z[m], columns=cols)
     df["y"] = y[m]
-    quad = len(_surface(Z[m], y[m])[0].params) > k + 1
+    if quad is None:
+        quad = len(_surface(Z[m], y[m])[0].params) > k + 1
     rhs = " + ".join(cols + ([f"I({c} ** 2)" for c in cols] if quad else []))
     fit = ols(f"y ~ {rhs}", data=df).fit()
     a = anova_lm(fit, typ=2)
@@ -296,20 +297,23 @@ def space_filling_step(ctx, step, idx, params, estimates):
     ok = design[np.isfinite(design[obs])]
     Zd = ok[[c.name + "_coded" for c in codings]].to_numpy(float)
     fit_rows = []
+    squares = {}
     for o in observables:
         y = ok[o].to_numpy(float)
         if np.isfinite(y).sum() < k + 2:
             continue
         m = np.isfinite(y)
         res_o, X = _surface(Zd[m], y[m])
+        squares[o] = len(res_o.params) > k + 1
         names = ["const"] + [c.name for c in codings] + (
-            [c.name + "^2" for c in codings] if len(res_o.params) > k + 1 else [])
+            [c.name + "^2" for c in codings] if squares[o] else [])
         fit_rows.append({"observable": o, "r2": float(res_o.rsquared),
                          "residual_std": float(math.sqrt(res_o.mse_resid)), "n": int(m.sum()),
                          **{f"coef_{nm}": float(v) for nm, v in zip(names, res_o.params)},
                          **{f"p_{nm}": float(v) for nm, v in zip(names, res_o.pvalues)}})
     ctx.tables[f"{idx}_{step['name']}_fit"] = pd.DataFrame(fit_rows)
-    an = _anova(Zd, ok[obs].to_numpy(float) if obs in ok else None, [c.name for c in codings])
+    an = _anova(Zd, ok[obs].to_numpy(float) if obs in ok else None, [c.name for c in codings],
+                squares.get(obs))
     if an is not None:
         ctx.tables[f"{idx}_{step['name']}_anova"] = an
 

@@ -3,6 +3,8 @@ lab's pile angle within 0.5 deg, with what interval, and how close do the three 
 parameters come to the truth with the photo's angle alone and with what else the media give?
 
     taskset -c 1 env NUMBA_NUM_THREADS=1 python3 bench/pile_confirmation.py [LAB] [-o OUT]
+    NUMBA_NUM_THREADS=1 python3 bench/pile_confirmation.py --variants angle --workers 2 \
+        --confirm-seeds 32 --refine-rounds 4 --until shown      # issue 4's 0.5 deg, shown
 
 The lab is ``sample_media/dem`` (its truth in params.json: stalk-stalk csf 0.42, crf 0.10,
 stalk-steel crf 0.12). Its pile photos are measured by ``kgvision.measure.pile`` (the angle:
@@ -14,6 +16,10 @@ steps had found them). Lab variants (``--variants``):
 * ``profile``: + the heap's height ratio from the same photos;
 * ``funnel``: + the funnel's emptying time (a video of the funnel would give it; taken from
   the sample's own simulation, ``--funnel-s``, +-1/240 s).
+
+``--until shown`` keeps adding rounds of ``--confirm-seeds`` fresh replicates (at most
+``--refine-rounds`` more) until the pooled 95 % interval of the mean angle at the calibrated
+set lies inside the lab's angle +- 0.5 deg (``pipelines.campaign.stacking.pooled_level``).
 
 One run store serves every variant, so the design is simulated once; the confirmation
 replicates (``confirm_seeds`` of the campaign's quick table) and any correction round run per
@@ -65,6 +71,11 @@ def main(argv=None):
                     help="the lab pile's funnel emptying time (s) for the 'funnel' variant")
     ap.add_argument("--confirm-seeds", type=int, default=None,
                     help="replicates at the calibrated set (default: the campaign's)")
+    ap.add_argument("--refine-rounds", type=int, default=None,
+                    help="rounds after the first (default: the campaign's)")
+    ap.add_argument("--until", choices=("within", "shown"), default=None,
+                    help="stop when the mean is within 0.5 deg, or when its interval is")
+    ap.add_argument("--workers", type=int, default=1)
     a = ap.parse_args(argv)
     lab, out = Path(a.lab), Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -89,8 +100,13 @@ def main(argv=None):
     for k, p in raw["parameters"].items():
         if k not in FACTORS:
             p["start"] = truth[k]
+    q = raw["steps"][0].setdefault("quick", {})
     if a.confirm_seeds:
-        raw["steps"][0].setdefault("quick", {})["confirm_seeds"] = a.confirm_seeds
+        q["confirm_seeds"] = a.confirm_seeds
+    if a.refine_rounds is not None:
+        q["refine_rounds"] = a.refine_rounds
+    if a.until:
+        q["confirm_until"] = a.until
     sim = LabDEMBench()
     table, summary = [], []
     seen = 0
@@ -102,7 +118,7 @@ def main(argv=None):
             continue
         t0 = time.perf_counter()
         res = run_campaign(pd.DataFrame([rows[p] for p in parts]), sim, raw, out_dir=out,
-                           quick=True, workers=1, progress=False)
+                           quick=True, workers=a.workers, progress=False)
         new = res.n_simulations
         rounds = res.tables["1_stacking_confirm_rounds"]
         cal = rounds[rounds["calibrated_set"]].iloc[0]
@@ -112,10 +128,13 @@ def main(argv=None):
         summary.append({"variant": variant, "n_simulations": new,
                         "wall_s": time.perf_counter() - t0, "rounds": len(rounds),
                         **{k: cal[k] for k in ("n_sim", "sim_mean", "sim_std", "sim_ci95_low",
-                                               "sim_ci95_high", "lab_mean", "lab_u",
+                                               "sim_ci95_high", "pooled_n", "pooled_mean",
+                                               "pooled_ci95_low", "pooled_ci95_high",
+                                               "rounds_consistency_p", "lab_mean", "lab_u",
                                                "difference", "difference_ci95_low",
                                                "difference_ci95_high", "within_tolerance",
                                                "shown_within_tolerance",
+                                               "consistent_with_lab",
                                                "replicates_to_show_tol")}})
         for f in FACTORS:
             p = res.parameters[f]
@@ -138,11 +157,11 @@ def main(argv=None):
     print(s.round(3).to_string(index=False))
     if len(s):
         r = s.iloc[0]
-        print(f"pile_confirmation: {r['variant']}: {int(r['n_sim'])} replicates, sim "
-              f"{r['sim_mean']:.2f} [{r['sim_ci95_low']:.2f}, {r['sim_ci95_high']:.2f}] vs lab "
-              f"{r['lab_mean']:.2f} +- {r['lab_u']:.2f}: difference {r['difference']:+.2f} "
-              f"[{r['difference_ci95_low']:+.2f}, {r['difference_ci95_high']:+.2f}] deg, "
-              f"within 0.5: {bool(r['within_tolerance'])}, shown: "
+        print(f"pile_confirmation: {r['variant']}: {int(r['pooled_n'])} replicates in "
+              f"{int(r['rounds'])} round(s), mean at the calibrated set {r['pooled_mean']:.2f} "
+              f"[{r['pooled_ci95_low']:.2f}, {r['pooled_ci95_high']:.2f}] vs lab "
+              f"{r['lab_mean']:.2f} (u {r['lab_u']:.2f}): difference {r['difference']:+.2f}, "
+              f"within 0.5: {bool(r['within_tolerance'])}, interval inside lab +- 0.5: "
               f"{bool(r['shown_within_tolerance'])}; {int(seen)} simulations in the store")
 
 

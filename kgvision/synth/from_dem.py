@@ -129,8 +129,10 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 # pile; the first is the front view): more photos of one pile, no more runs
                 for j, prof in enumerate(DemPileProfile.views_of(rec)):
                     rid_j = rid if j == 0 else f"{rid}_view{j + 1}"
+                    # pile_id (an extra runs.csv column): these photos show one pile, so the
+                    # lab summary counts one pile, not one per photo (pipelines.campaign.lab)
                     runs.append(PileRun(run_id=rid_j, profile=prof,
-                                        camera=_dem_pile_camera(prof)))
+                                        camera=_dem_pile_camera(prof), extra={"pile_id": rid}))
                     truths[rid_j] = {"angle_left_deg": prof.angle_left_deg,
                                      "angle_right_deg": prof.angle_right_deg,
                                      "angle_deg": 0.5 * (prof.angle_left_deg

@@ -6,6 +6,12 @@ Columns: ``test``, ``observable`` (a measured value's name: ``angle_deg``, ``H1_
 and optionally ``u_instr`` (one standard uncertainty of the instrument/vision: pixels, scale,
 frame rate). The uncertainty of the lab mean is ``sqrt(std^2/n + u_instr^2)`` (GUM, JCGM
 100:2008, 4.2 and 5.1: type A of the mean combined with type B in quadrature).
+
+Pile photos: by the contract each pile row is a trial, a pile of its own. A lab that
+photographs one pile several times (from several sides) says so with an extra runs.csv column
+``pile_id``: the photos of a pile are averaged first, and ``n`` counts piles. With one pile
+only, the photos' scatter is all the table has; ``n_piles = 1`` then says that the pile-to-pile
+scatter is missing from ``u`` (the stacking step adds the simulation's).
 """
 from __future__ import annotations
 
@@ -70,6 +76,9 @@ class LabValue:
     std: float
     n: int
     u_instr: float = 0.0
+    # piles behind a pile value when fewer than its n (photos of one pile): 0 = every trial
+    # its own pile, as the contract has it
+    n_piles: int = 0
 
     @property
     def u(self) -> float:
@@ -94,11 +103,12 @@ class LabSummary:
         for i, row in enumerate(df.to_dict("records"), start=1):
             where = f"{source}, row {i}"
             nums = {}
-            for c in ("mean", "std", "n") + (("u_instr",) if "u_instr" in df.columns else ()):
+            opt = tuple(c for c in ("u_instr", "n_piles") if c in df.columns)
+            for c in ("mean", "std", "n") + opt:
                 v = row.get(c)
                 try:
                     v = float(v) if v is not None and str(v).strip() != "" else (
-                        0.0 if c in ("std", "u_instr") else math.nan)
+                        0.0 if c in ("std", "u_instr", "n_piles") else math.nan)
                 except ValueError:
                     raise UserError(f"{where}, column '{c}': expected a number, got {v!r}")
                 if c == "mean" and not math.isfinite(v):
@@ -109,11 +119,14 @@ class LabSummary:
                         raise UserError(f"{where}, column '{c}': must not be negative")
                 if c == "n" and (not math.isfinite(v) or v < 1):
                     raise UserError(f"{where}, column 'n': expected a count >= 1, got {v!r}")
+                if c == "n_piles" and (not math.isfinite(v) or v < 0 or v != int(v)):
+                    raise UserError(f"{where}, column 'n_piles': expected a count >= 0 (0: "
+                                    f"every trial its own pile), got {row.get(c)!r}")
                 nums[c] = v
             vals.append(LabValue(str(row["test"]).strip(), str(row["observable"]).strip(),
                                  parse_condition(row["condition"], f"{where}, column 'condition'"),
                                  nums["mean"], nums["std"], int(nums["n"]),
-                                 nums.get("u_instr", 0.0)))
+                                 nums.get("u_instr", 0.0), int(nums.get("n_piles", 0))))
         return cls(vals, source)
 
     @classmethod
@@ -151,7 +164,8 @@ class LabSummary:
     def to_frame(self) -> pd.DataFrame:
         return pd.DataFrame([{"test": v.test, "observable": v.observable,
                               "condition": format_condition(v.conditions), "mean": v.mean,
-                              "std": v.std, "n": v.n, "u_instr": v.u_instr}
+                              "std": v.std, "n": v.n, "u_instr": v.u_instr,
+                              "n_piles": v.n_piles}
                              for v in self.values])
 
 
@@ -159,6 +173,16 @@ class LabSummary:
 # slope orientations are pooled, as the paper averages its three orientations (22.40 deg)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": (), "pile": (),
             "throw": ("rpm",)}
+
+
+def _pile_ids(g: pd.DataFrame) -> pd.Series | None:
+    """The pile each photo shows: runs.csv's optional ``pile_id`` (blank: a pile of its own,
+    named by its run_id), or None when the column is absent."""
+    if "pile_id" not in g.columns:
+        return None
+    pid = g["pile_id"].astype(str).str.strip()
+    blank = pid.isin(("", "nan", "None"))
+    return pid.where(~blank, "run:" + g["run_id"].astype(str))
 
 
 def summarize_measurements(df: pd.DataFrame, group_by: dict | None = None,
@@ -197,9 +221,21 @@ def summarize_measurements(df: pd.DataFrame, group_by: dict | None = None,
                 u = pd.to_numeric(g.get(obs + "_u", pd.Series(0.0, index=g.index)),
                                   errors="coerce").fillna(0.0)[ok]
                 n = int(ok.sum())
+                u_i = float(math.sqrt((u ** 2).mean() / n))
+                piles = _pile_ids(g) if test == "pile" else None
+                if piles is not None and piles[ok].nunique() < n:
+                    piles = piles[ok]
+                    per = y[ok].groupby(piles).mean()
+                    if len(per) >= 2:      # photos averaged per pile, then over the piles
+                        rows.append(LabValue(test, obs, cond, float(per.mean()),
+                                             float(per.std(ddof=1)), len(per), u_i))
+                        continue
+                    # one pile: only its photos' scatter is known
+                    rows.append(LabValue(test, obs, cond, float(y[ok].mean()),
+                                         float(y[ok].std(ddof=1)), n, u_i, n_piles=1))
+                    continue
                 rows.append(LabValue(test, obs, cond, float(y[ok].mean()),
-                                     float(y[ok].std(ddof=1)) if n > 1 else 0.0, n,
-                                     float(math.sqrt((u ** 2).mean() / n))))
+                                     float(y[ok].std(ddof=1)) if n > 1 else 0.0, n, u_i))
     if not rows:
         raise UserError(f"{source}: no measured values of the tests {', '.join(group_by)}")
     return LabSummary(rows, source)

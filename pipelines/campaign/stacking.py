@@ -91,6 +91,13 @@ def height_ratio(x, h) -> float:
     return top / half if half > 0 else math.nan
 
 
+def _linear_surface(Z: np.ndarray, y: np.ndarray):
+    """First-order OLS of y on coded Z, in ``_surface``'s (results, terms) form."""
+    def lin(z):
+        return sm.add_constant(np.atleast_2d(z), has_constant="add")
+    return sm.OLS(y, lin(Z)).fit(), lin
+
+
 def _surface(Z: np.ndarray, y: np.ndarray):
     """OLS of y on coded Z: linear, or linear + squares when AIC prefers it (and the degrees
     of freedom allow). Returns (results, terms) where terms builds the design matrix."""
@@ -238,55 +245,152 @@ def _gradient(fit, z, h: float = 1e-4) -> np.ndarray:
                       - _predict(fit, (z - E[j])[None, :])[0]) / (2 * h) for j in range(k)])
 
 
+def pooled_level(fit, Zr: np.ndarray, y: np.ndarray, rounds: np.ndarray, z_at: np.ndarray,
+                 level: float = 0.95) -> dict:
+    """The mean of the observable at ``z_at`` from every confirmation replicate of every
+    round, each moved to ``z_at`` by the surface: ``y_i - (f(z_i) - f(z_at))``.
+
+    ``fit`` is best the first-order surface (``_linear_surface``): the rounds lie close
+    together, where the squares change the differences little, and a quadratic of 7 terms on
+    the quick design's 10 runs leaves 3 degrees of freedom for its covariance (a Monte Carlo
+    of the two-round procedure covered 94.3 and 95.3 % (two designs, 4000 campaigns each) with
+    the linear surface, 93 % with the AIC-chosen one;
+    tests/pipelines/test_pile_robust_confirmation.py).
+
+    The replicates of the rounds are independent draws (fresh seeds every round), so their
+    noise averages over all N of them whatever set the earlier rounds chose; the surface
+    only carries the small parameter differences between rounds, and its own uncertainty
+    enters through the covariance of its coefficients (``c^T Cov(beta) c`` with ``c`` the
+    mean difference of design-matrix rows; GUM, JCGM 100:2008, sec. 5.1.2). The replicates'
+    scatter is the pooled within-round variance (N - R degrees of freedom), the coverage
+    factor Student's t with the Welch-Satterthwaite degrees of freedom (GUM G.4). Whether
+    the surface describes the rounds' differences is checked by a one-way F test of the
+    rounds' moved means (Montgomery, *Design and Analysis of Experiments*, 8th ed., sec. 3.3);
+    p < 0.01 means it does not, and only the last round should be trusted.
+    Returns mean, u, ci (lo, hi), n, n_rounds, dof, p_rounds."""
+    from scipy import stats
+    res, X = fit
+    y = np.asarray(y, float)
+    ok = np.isfinite(y)
+    Zr, y, rounds = np.atleast_2d(Zr)[ok], y[ok], np.asarray(rounds)[ok]
+    n = len(y)
+    out = {"mean": math.nan, "u": math.nan, "lo": -math.inf, "hi": math.inf, "n": n,
+           "n_rounds": len(set(rounds.tolist())), "dof": math.nan, "p_rounds": math.nan}
+    if n == 0:
+        return out
+    beta = np.asarray(res.params, float)
+    dX = X(Zr) - X(np.asarray(z_at, float)[None, :])
+    adj = y - dX @ beta
+    m = float(adj.mean())
+    out["mean"] = m
+    groups = [adj[rounds == r] for r in dict.fromkeys(rounds.tolist())]
+    dof_w = n - len(groups)
+    if dof_w < 1:
+        return out
+    s2 = float(sum(((g - g.mean()) ** 2).sum() for g in groups)) / dof_w
+    c = dX.mean(axis=0)
+    u_surf2 = float(c @ np.asarray(res.cov_params(), float) @ c)
+    u_rep2 = s2 / n
+    u = math.sqrt(u_rep2 + u_surf2)
+    df_s = max(float(res.df_resid), 1.0)
+    den = u_rep2 ** 2 / dof_w + (u_surf2 ** 2 / df_s if u_surf2 > 0 else 0.0)
+    nu = u ** 4 / den if den > 0 else math.inf
+    h = float(stats.t.ppf(0.5 + level / 2, nu)) * u if math.isfinite(nu) else 1.96 * u
+    out.update(u=u, lo=m - h, hi=m + h, dof=nu)
+    if len(groups) >= 2 and s2 > 0:
+        between = sum(len(g) * (g.mean() - m) ** 2 for g in groups) / (len(groups) - 1)
+        out["p_rounds"] = float(stats.f.sf(between / s2, len(groups) - 1, dof_w))
+    return out
+
+
 def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codings,
-                        specs_for, table, seed0):
+                        specs_for, table, seed0, lin_fit=None):
     """Confirmation by replicates: ``confirm_seeds`` runs at the calibrated set on fresh
-    seeds (neither the design's nor the lab's); their mean with its 95 % t interval against
-    the lab. While the mean misses the lab by more than ``tolerance_deg`` (at most
-    ``refine_rounds`` times): a Gauss-Newton step from the calibrated set, the surfaces'
-    gradients for the direction and slope, the replicates' measured misfit for the size
-    (the design ran on one seed, so its surface's level is that filling's; the replicates
-    measure the level over fillings), then the same seeds again at the new set (common
-    random numbers between rounds). The round closest to the lab is the calibrated set.
+    seeds (neither the design's nor the lab's, and new ones every round, so that every
+    replicate is an independent draw of the pile-to-pile scatter). After each round the mean
+    at the current set is estimated from the replicates of all rounds (``pooled_level``).
+    While that misses the lab by more than ``tolerance_deg`` (or, with ``confirm_until =
+    "shown"``, while its interval does not lie inside the lab's value +- tolerance), at most
+    ``refine_rounds`` times: a Gauss-Newton step from the current set, the surfaces'
+    gradients for the direction and slope, the pooled misfit for the size (the design ran on
+    one seed, so its surfaces' level is that filling's; the replicates measure the level
+    over fillings), then a new round there. The last round's set is the calibrated set.
     Returns (runs table, rounds table, per-target offset replicates - surface, z)."""
     from pipelines.calibrate.sequential import _run
     tol = float(step.get("tolerance_deg", 0.5))
     n_rep = max(int(step.get("confirm_seeds", 4)), 2)
     rounds = int(step.get("refine_rounds", 1))
+    until = str(step.get("confirm_until", "within"))
+    if until not in ("within", "shown"):
+        raise ValueError(f"step {step['name']}: confirm_until must be 'within' or 'shown', "
+                         f"got {until!r}")
     lab = lab_vals[obs]
-    seeds = [seed0 + 2 + r for r in range(n_rep)]
     run_rows, round_rows, state = [], [], []
     z = np.asarray(zopt, float)
+    zcols = [c.name + "_coded" for c in codings]
     for rnd in range(rounds + 1):
+        seeds = [seed0 + 2 + rnd * n_rep + r for r in range(n_rep)]
         rc = _run(ctx, specs_for([z] * n_rep, seeds), f"{idx} {step['name']} confirm")
         t = table([z] * n_rep, seeds, rc, f"confirm{rnd}")
+        t["round"] = rnd
         t["predicted"] = float(_predict(fits[obs], z[None, :])[0])
         t["lab_mean"] = lab.mean
         t["abs_error_deg"] = (t[obs] - lab.mean).abs()
         run_rows.append(t)
+        allr = pd.concat(run_rows, ignore_index=True)
         m, sd, n, lo, hi = replicate_ci(t[obs])
-        d, dlo, dhi = difference_ci(m, sd, n, lab.mean, lab.u)
+        pl = pooled_level(lin_fit or fits[obs], allr[zcols].to_numpy(float),
+                          allr[obs].to_numpy(float),
+                          allr["round"].to_numpy(), z)
+        if pl["n_rounds"] > 1 and math.isfinite(pl["p_rounds"]) and pl["p_rounds"] < 0.01:
+            ctx.warnings.append(
+                f"step {step['name']}: the rounds' replicates disagree beyond their scatter "
+                f"once moved by the surface (F test p = {pl['p_rounds']:.3g}); the level at "
+                "the calibrated set is taken from its own round only")
+            pl = {**pl, "mean": m, "lo": lo, "hi": hi, "n": n, "n_rounds": 1,
+                  "u": sd / math.sqrt(n) if n > 1 else math.nan}
+        pm = pl["mean"] if math.isfinite(pl["mean"]) else m
+        u_p = pl["u"]
+        # a lab that photographed one pile (pile_id) has no pile-to-pile scatter in its u:
+        # the replicates' run-to-run scatter is the model's estimate of it (GUM 4.3, a type B
+        # evaluation from other information), added for the comparison with the lab
+        u_lab = lab.u
+        if getattr(lab, "n_piles", 0) == 1 and math.isfinite(sd):
+            u_lab = math.sqrt(lab.u ** 2 + sd ** 2)
+        d, dlo, dhi = difference_ci(pm, u_p * math.sqrt(max(pl["n"], 2)), max(pl["n"], 2),
+                                    lab.mean, u_lab) if math.isfinite(u_p) else \
+            (pm - lab.mean, -math.inf, math.inf)
         means = {o: float(np.nanmean(t[o])) if np.isfinite(t[o]).any() else math.nan
                  for o in targets}
+        means[obs] = pm
+        shown = bool(lab.mean - tol <= pl["lo"] and pl["hi"] <= lab.mean + tol)
         row = {"round": rnd, **{c.name: float(c.to_actual(z[j])) for j, c in enumerate(codings)},
                **{c.name + "_coded": float(z[j]) for j, c in enumerate(codings)},
                "n_sim": n, "n_failed": n_rep - n, "sim_mean": m, "sim_std": sd,
-               "sim_ci95_low": lo,
-               "sim_ci95_high": hi, "predicted": float(t["predicted"].iloc[0]),
-               "lab_mean": lab.mean, "lab_u": lab.u, "difference": d,
+               "sim_ci95_low": lo, "sim_ci95_high": hi,
+               "predicted": float(t["predicted"].iloc[0]),
+               "pooled_mean": pm, "pooled_u": u_p, "pooled_ci95_low": pl["lo"],
+               "pooled_ci95_high": pl["hi"], "pooled_n": pl["n"],
+               "pooled_rounds": pl["n_rounds"], "rounds_consistency_p": pl["p_rounds"],
+               "lab_mean": lab.mean, "lab_u": lab.u, "lab_u_compared": u_lab,
+               "lab_piles": int(getattr(lab, "n_piles", 0) or lab.n), "difference": d,
                "difference_ci95_low": dlo, "difference_ci95_high": dhi,
                "within_tolerance": bool(abs(d) <= tol),
-               "shown_within_tolerance": bool(-tol <= dlo and dhi <= tol),
-               # replicates needed for the interval of the difference to fit in +-tol (the
-               # lab's u alone already uses part of it)
-               "replicates_to_show_tol": _runs_needed(sd, lab.u, tol)}
+               # the model's mean angle at this set, interval and all, inside the lab's
+               # measured value +- tol: what "reproduces the lab's angle" asks
+               "shown_within_tolerance": shown,
+               # ... and whether the difference is within the lab's own uncertainty too
+               "consistent_with_lab": bool(dlo <= 0.0 <= dhi),
+               "replicates_to_show_tol": _runs_needed(
+                   math.sqrt(pl["n"]) * u_p if math.isfinite(u_p) else sd, d, tol)}
         for o in targets:
             if o != obs:
                 row[f"{o}_sim_mean"] = means[o]
                 row[f"{o}_lab_mean"] = lab_vals[o].mean
         round_rows.append(row)
         state.append((z.copy(), means))
-        if not math.isfinite(m) or abs(d) <= tol or rnd == rounds:
+        done = shown if until == "shown" else abs(d) <= tol
+        if not math.isfinite(pm) or done or rnd == rounds:
             break
         ok = [o for o in targets if math.isfinite(means[o])]
         sig = {o: math.sqrt(lab_vals[o].u ** 2 + float(fits[o][0].mse_resid)) or 1.0 for o in ok}
@@ -294,13 +398,15 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
         r = np.array([(means[o] - lab_vals[o].mean) / sig[o] for o in ok])
         z_new = newton_step(J, r, z)
         if np.allclose(z_new, z, atol=1e-6):
-            ctx.warnings.append(f"step {step['name']}: the correction step cannot move (the "
-                                "calibrated set is at the edge of the box along the gradient)")
-            break
+            if abs(d) > tol:
+                ctx.warnings.append(
+                    f"step {step['name']}: the correction step cannot move (the calibrated "
+                    "set is at the edge of the box along the gradient)")
+                break
+            # on the lab's value already: more replicates at the same set narrow it
         z = z_new
     rounds_df = pd.DataFrame(round_rows)
-    diff = np.abs(rounds_df["difference"].to_numpy(float))
-    best = int(np.nanargmin(diff)) if np.isfinite(diff).any() else len(rounds_df) - 1
+    best = len(rounds_df) - 1
     rounds_df["calibrated_set"] = rounds_df.index == best
     z_best, means = state[best]
     bias = {o: (means[o] - float(_predict(fits[o], z_best[None, :])[0]))
@@ -308,13 +414,14 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
     return pd.concat(run_rows, ignore_index=True), rounds_df, bias, z_best
 
 
-def _runs_needed(sd, lab_u, tol) -> float:
-    """Replicates for a 95 % half-width of the difference under ``tol`` (normal
-    approximation); inf when the lab's uncertainty alone is wider."""
-    if not (math.isfinite(sd) and sd > 0):
+def _runs_needed(sd, d, tol) -> float:
+    """Replicates in all for the pooled mean's 95 % interval to fit inside the lab's value
+    +- ``tol`` around a difference ``d`` (normal approximation, 1.96 sd / sqrt(N) <= tol -
+    |d|); inf when the difference alone uses the tolerance up."""
+    if not (math.isfinite(sd) and sd > 0 and math.isfinite(d)):
         return math.nan
-    room = (tol / 1.96) ** 2 - (float(lab_u) ** 2 if math.isfinite(lab_u) else 0.0)
-    return float(math.ceil(sd * sd / room)) if room > 0 else math.inf
+    room = tol - abs(float(d))
+    return float(math.ceil((1.96 * sd / room) ** 2)) if room > 0 else math.inf
 
 
 def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
@@ -325,21 +432,35 @@ def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
     failed = (f" ({int(last['n_failed'])} more failed: jammed funnel or unmeasurable pile)"
               if last.get("n_failed", 0) else "")
     s = (f"step {name} (confirmation): {int(last['n_sim'])} runs on fresh seeds{failed} {where} "
-         f"give "
-         f"{obs} {last['sim_mean']:.2f} deg (95 % CI {last['sim_ci95_low']:.2f} to "
-         f"{last['sim_ci95_high']:.2f}; run-to-run sd {last['sim_std']:.2f}) against the lab's "
-         f"{lab.mean:.2f} +- {lab.u:.2f} deg: difference {last['difference']:+.2f} deg (95 % CI "
-         f"{last['difference_ci95_low']:+.2f} to {last['difference_ci95_high']:+.2f}); ")
+         f"give {obs} {last['sim_mean']:.2f} deg (95 % CI {last['sim_ci95_low']:.2f} to "
+         f"{last['sim_ci95_high']:.2f}; run-to-run sd {last['sim_std']:.2f})")
+    if int(last.get("pooled_rounds", 1)) > 1:
+        s += (f"; with the {int(last['pooled_n'])} replicates of all {int(last['pooled_rounds'])}"
+              f" rounds, each moved to the calibrated set by the surface, the mean there is "
+              f"{last['pooled_mean']:.2f} deg (95 % CI {last['pooled_ci95_low']:.2f} to "
+              f"{last['pooled_ci95_high']:.2f})")
+    s += (f"; the lab measured {lab.mean:.2f} deg: ")
     if last["shown_within_tolerance"]:
-        s += f"the {test} angle is reproduced within {tol:g} deg, the whole interval inside"
+        s += (f"the {test} angle is reproduced within {tol:g} deg, the whole interval inside "
+              f"{lab.mean - tol:.2f} to {lab.mean + tol:.2f}")
     elif last["within_tolerance"]:
         need = last["replicates_to_show_tol"]
         s += (f"the mean is within {tol:g} deg, but the interval is wider than +-{tol:g} deg, "
               f"so these runs do not show it"
-              + (f" (about {need:.0f} replicates would)" if math.isfinite(need) else
-                 " (the lab's own uncertainty is wider than that)"))
+              + (f" (about {need:.0f} replicates in all would)" if math.isfinite(need) else ""))
     else:
         s += f"the {test} angle is NOT reproduced within {tol:g} deg"
+    # the lab's own uncertainty is not the model's to shrink: say how the difference stands
+    # against it separately
+    one = int(last.get("lab_piles", 0)) == 1 and last["lab_u_compared"] > lab.u
+    s += (f". Against the lab's own uncertainty (+- {last.get('lab_u_compared', lab.u):.2f} deg"
+          + (f": its {lab.n} photos show one pile, so the run-to-run sd of the replicates is "
+             f"added to their +- {lab.u:.2f} for the pile-to-pile scatter" if one else "")
+          + f") the difference "
+          f"{last['difference']:+.2f} deg (95 % CI {last['difference_ci95_low']:+.2f} to "
+          f"{last['difference_ci95_high']:+.2f}) is "
+          + ("consistent with zero" if last.get("consistent_with_lab", True) else
+             "NOT consistent with zero"))
     return s
 
 
@@ -434,8 +555,12 @@ def space_filling_step(ctx, step, idx, params, estimates):
         return fits, sig2, chi2, np.clip(best.x, -1, 1)
 
     fits, sig2, chi2, zopt = solve(design)
+    okd = design[np.isfinite(design[obs])]
+    lin_fit = _linear_surface(okd[[c.name + "_coded" for c in codings]].to_numpy(float),
+                              okd[obs].to_numpy(float))
     conf, rounds_df, bias, zopt = _confirm_replicates(
-        ctx, step, idx, fits, targets, lab_vals, obs, zopt, codings, specs_for, table, seed0)
+        ctx, step, idx, fits, targets, lab_vals, obs, zopt, codings, specs_for, table, seed0,
+        lin_fit)
     ctx.tables[f"{idx}_{step['name']}_design"] = design
     ctx.tables[f"{idx}_{step['name']}_confirm_runs"] = conf
     ctx.tables[f"{idx}_{step['name']}_confirm_rounds"] = rounds_df
@@ -525,18 +650,23 @@ def space_filling_step(ctx, step, idx, params, estimates):
             + ": every set in the 95 % region (intervals in "
             f"{idx}_{step['name']}_optimum.csv) reproduces the lab within its uncertainty")
     last = rounds_df[rounds_df["calibrated_set"]].iloc[0]
+    # the calibrated set's value: the pooled mean of every round's replicates moved there
     summary = [{"step": step["name"], "test": test, "observable": obs,
                 "condition": format_condition(cond),
-                "seeds": f"{int(last['n_sim'])} replicate seeds at the calibrated set",
-                "sim_mean": float(last["sim_mean"]), "sim_std": float(last["sim_std"]),
-                "n_sim": int(last["n_sim"]), "sim_ci95_low": float(last["sim_ci95_low"]),
-                "sim_ci95_high": float(last["sim_ci95_high"]),
+                "seeds": (f"{int(last['pooled_n'])} replicate seeds in "
+                          f"{int(last['pooled_rounds'])} round(s), moved to the calibrated set"),
+                "sim_mean": float(last["pooled_mean"]), "sim_std": float(last["sim_std"]),
+                "n_sim": int(last["pooled_n"]), "sim_ci95_low": float(last["pooled_ci95_low"]),
+                "sim_ci95_high": float(last["pooled_ci95_high"]),
+                "last_round_mean": float(last["sim_mean"]),
+                "last_round_n": int(last["n_sim"]),
                 "lab_mean": lab.mean, "lab_u": lab.u, "difference": float(last["difference"]),
                 "difference_ci95_low": float(last["difference_ci95_low"]),
                 "difference_ci95_high": float(last["difference_ci95_high"]),
                 "tolerance": tol, "within_tolerance": bool(last["within_tolerance"]),
                 "shown_within_tolerance": bool(last["shown_within_tolerance"]),
-                "rel_error_pct": 100 * abs(float(last["sim_mean"]) - lab.mean) / abs(lab.mean)}]
+                "consistent_with_lab": bool(last["consistent_with_lab"]),
+                "rel_error_pct": 100 * abs(float(last["pooled_mean"]) - lab.mean) / abs(lab.mean)}]
     df = pd.DataFrame(summary)
     ctx.tables[f"{idx}_{step['name']}_confirm"] = df
     ctx.confirmation.extend(df.to_dict("records"))

@@ -3,6 +3,7 @@ import multiprocessing
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -125,6 +126,35 @@ def test_summarize_measurements_groups_by_condition():
     assert b.u == pytest.approx((4 / 3 + 0.36 / 3) ** 0.5)
     assert lab.find("throw", "distance_mm", {"rpm": 400}).mean == 605.0
     assert lab.find("throw", "distance_mm", {"rpm": 500}).n == 1
+
+
+def test_pile_photos_are_averaged_per_pile_when_runs_csv_names_the_piles():
+    from pipelines.campaign.lab import summarize_measurements
+    # three piles, two photos each (front and back); one photo names no pile: its own pile
+    ang = {"a": (24.0, 26.0), "b": (28.0, 30.0), "c": (20.0, 22.0)}
+    rows = [{"run_id": f"{p}{i}", "test": "pile", "pile_id": p, "angle_deg": a,
+             "angle_deg_u": 0.2} for p, v in ang.items() for i, a in enumerate(v)]
+    rows.append({"run_id": "lone", "test": "pile", "pile_id": "", "angle_deg": 27.0,
+                 "angle_deg_u": 0.2})
+    v = summarize_measurements(pd.DataFrame(rows)).find("pile", "angle_deg", {})
+    # pile means 25, 29, 21 and the lone 27: mean 25.5, sd of the four pile means
+    assert (v.mean, v.n, v.n_piles) == (25.5, 4, 0)
+    assert v.std == pytest.approx(np.std([25.0, 29.0, 21.0, 27.0], ddof=1))
+    # one pile photographed four times: the photos' scatter, flagged as one pile
+    one = [{"run_id": f"p{i}", "test": "pile", "pile_id": "P1", "angle_deg": a}
+           for i, a in enumerate((25.0, 27.0, 29.0, 31.0))]
+    v1 = summarize_measurements(pd.DataFrame(one)).find("pile", "angle_deg", {})
+    assert (v1.mean, v1.n, v1.n_piles) == (28.0, 4, 1)
+    # without the column every photo is a pile of its own (the contract)
+    v0 = summarize_measurements(pd.DataFrame(one).drop(columns="pile_id")).find(
+        "pile", "angle_deg", {})
+    assert (v0.mean, v0.n, v0.n_piles) == (28.0, 4, 0)
+    # the summary keeps n_piles through its CSV form, and checks it
+    lab = LabSummary.from_frame(summarize_measurements(pd.DataFrame(one)).to_frame())
+    assert lab.find("pile", "angle_deg", {}).n_piles == 1
+    bad = summarize_measurements(pd.DataFrame(one)).to_frame().assign(n_piles=-1)
+    with pytest.raises(UserError, match="row 1, column 'n_piles'"):
+        LabSummary.from_frame(bad)
 
 
 class _Flaky:

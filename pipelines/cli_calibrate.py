@@ -111,6 +111,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--effects", action="append", default=[], metavar="FILE",
                    help="a Python file with a user effect (EFFECT = kgsim.effects.Effect(...)) "
                         "to make available to --effect")
+    p.add_argument("--confirm-until", choices=("within", "shown"), default=None,
+                   help="stacking confirmation: stop when the pooled mean angle at the "
+                        "calibrated set is within the tolerance of the lab's (the quick "
+                        "default), or only when its 95 %% interval is (about 60-100 DEM "
+                        "piles at a pile-to-pile sd of 2 deg)")
+    p.add_argument("--confirm-seeds", type=int, default=None, metavar="N",
+                   help="stacking confirmation: fresh replicate piles per round")
+    p.add_argument("--refine-rounds", type=int, default=None, metavar="N",
+                   help="stacking confirmation: rounds after the first, at most")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -603,7 +612,8 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                   workers: int | None = None, measurements: str | None = None,
                   simulator: str = "dem", bounce_orientation: str = "lab",
                   calibrators: list | None = None, progress: bool = True,
-                  report: bool = True, overlays: bool = True, effects: tuple = ()):
+                  report: bool = True, overlays: bool = True, effects: tuple = (),
+                  confirm: dict | None = None):
     """The whole of ``kg calibrate``; returns ``(CalibrationResult, info)`` where ``info`` has
     the notes, skipped parameters, truth, timings and the report path."""
     import pandas as pd
@@ -619,6 +629,10 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     if bounce_orientation not in BOUNCE_ORIENTATIONS:
         raise UserError(f"--bounce-orientation: expected one of "
                         f"{', '.join(BOUNCE_ORIENTATIONS)}, got {bounce_orientation!r}")
+    confirm = {k: v for k, v in (confirm or {}).items() if v is not None}
+    for k, low in (("confirm_seeds", 2), ("refine_rounds", 0)):
+        if k in confirm and confirm[k] < low:
+            raise UserError(f"--{k.replace('_', '-')}: expected {low} or more, got {confirm[k]}")
     t0 = time.perf_counter()
     m_info = measure_into(lab, out, measurements, progress, overlays)
     meas = pd.read_csv(out / "measurements.csv")
@@ -642,6 +656,10 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         meas_lab = meas_lab[~failed & ~unmeasurable]
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
+    for k, v in confirm.items():      # --confirm-until / --confirm-seeds / --refine-rounds
+        for st in camp.steps:
+            if st.get("test") == "pile" and st.get("kind") == "rsm":
+                st[k] = v
     notes, skipped = fit_campaign_to_lab(camp, summary)
     for n in notes:
         print(f"[campaign] {n}")
@@ -749,7 +767,9 @@ def run(args) -> int:
         args.lab, args.out, quick=args.quick, scheduler=args.scheduler, campaign=args.campaign,
         workers=args.workers, measurements=args.measurements, simulator=args.simulator,
         bounce_orientation=args.bounce_orientation, calibrators=cals,
-        progress=not args.no_progress, report=not args.no_report, effects=effects)
+        progress=not args.no_progress, report=not args.no_report, effects=effects,
+        confirm={"confirm_until": args.confirm_until, "confirm_seeds": args.confirm_seeds,
+                 "refine_rounds": args.refine_rounds})
     if effects:          # kg compare / kg diagnose read the model's effects from here
         cj = Path(args.out) / "calibration.json"
         doc = json.loads(cj.read_text())

@@ -199,6 +199,59 @@ def test_calibrate_from_measurements_with_analytic_bench(tmp_path, capsys):
     assert "no lab data" in cal["stalk_stalk_csf"]["source"]
 
 
+def test_calibrate_confirms_the_pile_until_shown_and_counts_piles(tmp_path, capsys):
+    """``--confirm-until shown``: the stacking step adds rounds of fresh replicates until the
+    pooled 95 % interval of the angle at the calibrated set lies inside the lab's +- 0.5 deg;
+    the lab's pile photos name their piles (pile_id), so n counts piles."""
+    from pipelines.campaign.analytic import AnalyticBench
+    from pipelines.campaign.spec import RunSpec
+    bench = AnalyticBench()
+    rows = []
+    for i, (test, cond, obs) in enumerate([
+            ("slope", {}, "angle_deg"),
+            ("bounce", {"surface": "steel", "release_height_mm": 350}, "H1_mm"),
+            ("bounce", {"surface": "stalk", "release_height_mm": 350}, "H1_mm")]):
+        r = AnalyticBench(noise=0.0)(RunSpec(test, cond, {}, 0, {}))
+        rows.append({"run_id": f"r{i}", "test": test, "source": "lab", **cond, obs: r[obs]})
+    # three piles at the truth, two photos each (front and back view: left and right swapped)
+    for k in range(3):
+        r = bench(RunSpec("pile", {}, {}, 100 + k, {}))
+        for j, (lft, rgt) in enumerate(((r["angle_left_deg"], r["angle_right_deg"]),
+                                        (r["angle_right_deg"], r["angle_left_deg"]))):
+            rows.append({"run_id": f"p{k}_{j}", "test": "pile", "source": "lab",
+                         "pile_id": f"pile{k}", "angle_deg": 0.5 * (lft + rgt),
+                         "angle_left_deg": lft, "angle_right_deg": rgt})
+    m = tmp_path / "m" / "measurements.csv"
+    m.parent.mkdir()
+    pd.DataFrame(rows).to_csv(m, index=False)
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    out = tmp_path / "out"
+    args = ["calibrate", str(lab), "-o", str(out), "--quick", "--workers", "0", "--simulator",
+            "analytic", "--measurements", str(m), "--no-progress", "--no-report"]
+    assert cli.main(args + ["--confirm-seeds", "1"]) == 2
+    assert "--confirm-seeds: expected 2 or more, got 1" in capsys.readouterr().err
+    assert cli.main(args + ["--confirm-until", "shown", "--confirm-seeds", "5",
+                            "--refine-rounds", "3"]) == 0
+    summ = pd.read_csv(out / "lab_summary.csv", keep_default_na=False)
+    pile = summ[(summ["test"] == "pile") & (summ["observable"] == "angle_deg")].iloc[0]
+    assert int(pile["n"]) == 3 and int(pile["n_piles"]) == 0
+    rounds = pd.read_csv(next((out / "tables").glob("*_stacking_confirm_rounds.csv")))
+    assert (rounds["n_sim"] == 5).all() and len(rounds) <= 4
+    last = rounds.iloc[-1]
+    assert bool(last["shown_within_tolerance"]) and bool(last["calibrated_set"])
+    assert last["lab_mean"] - 0.5 <= last["pooled_ci95_low"]
+    assert last["pooled_ci95_high"] <= last["lab_mean"] + 0.5
+    assert int(last["pooled_n"]) == 5 * len(rounds)
+    # ground truth: the analytic pile's noise-free angle at the reported set is in the interval
+    cal = json.loads((out / "calibration.json").read_text())
+    p = {k: v["value"] for k, v in cal["parameters"].items()}
+    true_angle = AnalyticBench(noise=0.0)(RunSpec("pile", {}, p, 0, {}))["angle_deg"]
+    assert last["pooled_ci95_low"] <= true_angle <= last["pooled_ci95_high"]
+    conf = [c for c in cal["confirmation"] if c.get("step") == "stacking"][0]
+    assert conf["shown_within_tolerance"] and conf["n_sim"] == int(last["pooled_n"])
+
+
 def test_bad_measurements_file_is_a_user_error(tmp_path, capsys):
     m = tmp_path / "m.csv"
     m.write_text("run,value\nx,1\n")

@@ -381,8 +381,10 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
                "shown_within_tolerance": shown,
                # ... and whether the difference is within the lab's own uncertainty too
                "consistent_with_lab": bool(dlo <= 0.0 <= dhi),
+               # replicates in all for the interval to fit once the mean sits on the lab's
+               # value (more while it is off; the corrections move it there)
                "replicates_to_show_tol": _runs_needed(
-                   math.sqrt(pl["n"]) * u_p if math.isfinite(u_p) else sd, d, tol)}
+                   math.sqrt(pl["n"]) * u_p if math.isfinite(u_p) else sd, 0.0, tol)}
         for o in targets:
             if o != obs:
                 row[f"{o}_sim_mean"] = means[o]
@@ -447,7 +449,8 @@ def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
         need = last["replicates_to_show_tol"]
         s += (f"the mean is within {tol:g} deg, but the interval is wider than +-{tol:g} deg, "
               f"so these runs do not show it"
-              + (f" (about {need:.0f} replicates in all would)" if math.isfinite(need) else ""))
+              + (f" (at a mean on the lab's value about {need:.0f} replicates in all would, "
+                 f"more while it is off)" if math.isfinite(need) else ""))
     else:
         s += f"the {test} angle is NOT reproduced within {tol:g} deg"
     # the lab's own uncertainty is not the model's to shrink: say how the difference stands

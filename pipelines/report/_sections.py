@@ -486,12 +486,20 @@ def _load_step_tables(ctx: Ctx, files: dict) -> dict:
     titles = {"steepest_ascent": "Steepest ascent", "runs": "Runs", "confirm":
               "Confirmation at the calibrated value", "anova_reduced":
               "ANOVA after elimination of non-significant terms", "coefficients": "Coefficients",
-              "confirm_rounds": "Confirmation rounds (replicate seeds; a correction when the "
-              "mean misses)", "confirm_runs": "Confirmation runs"}
+              "confirm_rounds": "Confirmation rounds (fresh replicate seeds each round, a "
+              "correction when the mean misses; every round pooled at the calibrated set; "
+              "all columns in the CSV)", "confirm_runs": "Confirmation runs"}
     for kind in ("steepest_ascent", "runs", "anova_reduced", "coefficients", "confirm",
                  "confirm_rounds", "confirm_runs"):
         if kind in got:
             df, rel = got.pop(kind)
+            if kind == "confirm_rounds":     # the page shows what answers "reproduced?"
+                names = ("round", "n_sim", "sim_mean", "pooled_n", "pooled_mean",
+                         "pooled_ci95_low", "pooled_ci95_high", "lab_mean", "difference",
+                         "within_tolerance", "shown_within_tolerance", "calibrated_set")
+                keep = [c for c in df.columns if c in names or (
+                    str(c).startswith("stalk_") and not str(c).endswith(("_coded", "_mean")))]
+                df = df[keep] if "pooled_mean" in df.columns else df
             L["extras"].append((titles[kind], df, rel))
     for kind, (df, rel) in got.items():
         L["extras"].append((kind.replace("_", " ").capitalize(), df, rel))

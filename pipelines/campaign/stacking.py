@@ -248,63 +248,65 @@ def _gradient(fit, z, h: float = 1e-4) -> np.ndarray:
 def pooled_level(fit, Zr: np.ndarray, y: np.ndarray, rounds: np.ndarray, z_at: np.ndarray,
                  level: float = 0.95) -> dict:
     """The mean of the observable at ``z_at`` from every confirmation replicate of every
-    round, each moved to ``z_at`` by the surface: ``y_i - (f(z_i) - f(z_at))``.
+    round: the local linear model ``y_i = a + g . (z_i - z_at) + e_i`` fitted to all of them,
+    with the design's first-order surface (``fit``, ``_linear_surface``) as the prior of the
+    gradient ``g`` (normal, its mean and covariance from the design's OLS) and a flat prior on
+    the level ``a`` (conjugate normal linear model with the noise variance plugged in:
+    Gelman et al., *Bayesian Data Analysis*, 3rd ed., sec. 14.2 and 14.8; the design's slope
+    is one seed's, so the rounds' own data may correct it along the path they took).
 
-    ``fit`` is best the first-order surface (``_linear_surface``): the rounds lie close
-    together, where the squares change the differences little, and a quadratic of 7 terms on
-    the quick design's 10 runs leaves 3 degrees of freedom for its covariance (a Monte Carlo
-    of the two-round procedure covered 94.3 and 95.3 % (two designs, 4000 campaigns each) with
-    the linear surface, 93 % with the AIC-chosen one;
-    tests/pipelines/test_pile_robust_confirmation.py).
-
-    The replicates of the rounds are independent draws (fresh seeds every round), so their
-    noise averages over all N of them whatever set the earlier rounds chose; the surface
-    only carries the small parameter differences between rounds, and its own uncertainty
-    enters through the covariance of its coefficients (``c^T Cov(beta) c`` with ``c`` the
-    mean difference of design-matrix rows; GUM, JCGM 100:2008, sec. 5.1.2). The replicates'
-    scatter is the pooled within-round variance (N - R degrees of freedom), the coverage
-    factor Student's t with the Welch-Satterthwaite degrees of freedom (GUM G.4). Whether
-    the surface describes the rounds' differences is checked by a one-way F test of the
-    rounds' moved means (Montgomery, *Design and Analysis of Experiments*, 8th ed., sec. 3.3);
-    p < 0.01 means it does not, and only the last round should be trusted.
-    Returns mean, u, ci (lo, hi), n, n_rounds, dof, p_rounds."""
+    The rounds are independent draws (fresh seeds every round); the interval for ``a`` is
+    the posterior's with the pooled within-round variance ``s_w^2`` (N - R degrees of
+    freedom, Student's t), valid whatever sets the earlier rounds chose from the data (a
+    Monte Carlo of the whole procedure covers the true mean 95 % of the time:
+    tests/pipelines/test_pile_robust_confirmation.py). With one round it is the replicates'
+    own t interval. ``p_rounds``: how well the rounds' means sit on the fitted model
+    (chi-square of their residuals, R - 1 degrees of freedom); small means the local linear
+    model does not hold and the calibrated set should be confirmed again.
+    Returns mean, u, lo, hi, n, n_rounds, dof, p_rounds, grad (the posterior gradient)."""
     from scipy import stats
-    res, X = fit
+    res, _X = fit
     y = np.asarray(y, float)
     ok = np.isfinite(y)
     Zr, y, rounds = np.atleast_2d(Zr)[ok], y[ok], np.asarray(rounds)[ok]
     n = len(y)
+    beta = np.asarray(res.params, float)
+    k = len(beta) - 1
     out = {"mean": math.nan, "u": math.nan, "lo": -math.inf, "hi": math.inf, "n": n,
-           "n_rounds": len(set(rounds.tolist())), "dof": math.nan, "p_rounds": math.nan}
+           "n_rounds": len(set(rounds.tolist())), "dof": math.nan, "p_rounds": math.nan,
+           "grad": beta[1:].copy()}
     if n == 0:
         return out
-    beta = np.asarray(res.params, float)
-    dX = X(Zr) - X(np.asarray(z_at, float)[None, :])
-    adj = y - dX @ beta
-    m = float(adj.mean())
-    out["mean"] = m
-    groups = [adj[rounds == r] for r in dict.fromkeys(rounds.tolist())]
-    dof_w = n - len(groups)
-    if dof_w < 1:
+    groups = list(dict.fromkeys(rounds.tolist()))
+    D = Zr - np.asarray(z_at, float)[None, :]
+    dof = n - len(groups)
+    s2 = (float(sum(((y[rounds == r] - y[rounds == r].mean()) ** 2).sum() for r in groups))
+          / dof) if dof >= 1 else math.nan
+    if not (math.isfinite(s2) and s2 > 0):
+        out["mean"] = float(y.mean() - D.mean(axis=0) @ beta[1:])
         return out
-    s2 = float(sum(((g - g.mean()) ** 2).sum() for g in groups)) / dof_w
-    c = dX.mean(axis=0)
-    u_surf2 = float(c @ np.asarray(res.cov_params(), float) @ c)
-    u_rep2 = s2 / n
-    u = math.sqrt(u_rep2 + u_surf2)
-    df_s = max(float(res.df_resid), 1.0)
-    den = u_rep2 ** 2 / dof_w + (u_surf2 ** 2 / df_s if u_surf2 > 0 else 0.0)
-    nu = u ** 4 / den if den > 0 else math.inf
-    h = float(stats.t.ppf(0.5 + level / 2, nu)) * u if math.isfinite(nu) else 1.96 * u
-    out.update(u=u, lo=m - h, hi=m + h, dof=nu)
-    if len(groups) >= 2 and s2 > 0:
-        between = sum(len(g) * (g.mean() - m) ** 2 for g in groups) / (len(groups) - 1)
-        out["p_rounds"] = float(stats.f.sf(between / s2, len(groups) - 1, dof_w))
+    cov_g = np.asarray(res.cov_params(), float)[1:, 1:]
+    P0 = np.linalg.pinv(cov_g) if np.all(np.isfinite(cov_g)) else np.zeros((k, k))
+    M = np.hstack([np.ones((n, 1)), D])
+    A = M.T @ M / s2
+    A[1:, 1:] += P0
+    rhs = M.T @ y / s2
+    rhs[1:] += P0 @ beta[1:]
+    cov = np.linalg.pinv(A)
+    theta = cov @ rhs
+    m, u = float(theta[0]), math.sqrt(max(float(cov[0, 0]), 0.0))
+    h = float(stats.t.ppf(0.5 + level / 2, dof)) * u
+    out.update(mean=m, u=u, lo=m - h, hi=m + h, dof=float(dof), grad=theta[1:])
+    if len(groups) >= 2:
+        fitted = M @ theta
+        chi = sum((rounds == r).sum() * ((y - fitted)[rounds == r].mean()) ** 2
+                  for r in groups) / s2
+        out["p_rounds"] = float(stats.chi2.sf(chi, len(groups) - 1))
     return out
 
 
 def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codings,
-                        specs_for, table, seed0, lin_fit=None):
+                        specs_for, table, seed0, lin_fit):
     """Confirmation by replicates: ``confirm_seeds`` runs at the calibrated set on fresh
     seeds (neither the design's nor the lab's, and new ones every round, so that every
     replicate is an independent draw of the pile-to-pile scatter). After each round the mean
@@ -339,16 +341,14 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
         run_rows.append(t)
         allr = pd.concat(run_rows, ignore_index=True)
         m, sd, n, lo, hi = replicate_ci(t[obs])
-        pl = pooled_level(lin_fit or fits[obs], allr[zcols].to_numpy(float),
-                          allr[obs].to_numpy(float),
+        pl = pooled_level(lin_fit, allr[zcols].to_numpy(float), allr[obs].to_numpy(float),
                           allr["round"].to_numpy(), z)
         if pl["n_rounds"] > 1 and math.isfinite(pl["p_rounds"]) and pl["p_rounds"] < 0.01:
             ctx.warnings.append(
-                f"step {step['name']}: the rounds' replicates disagree beyond their scatter "
-                f"once moved by the surface (F test p = {pl['p_rounds']:.3g}); the level at "
-                "the calibrated set is taken from its own round only")
-            pl = {**pl, "mean": m, "lo": lo, "hi": hi, "n": n, "n_rounds": 1,
-                  "u": sd / math.sqrt(n) if n > 1 else math.nan}
+                f"step {step['name']} (confirmation round {rnd}): the rounds' means do not sit "
+                f"on the local linear model (chi-square p = {pl['p_rounds']:.3g}): the pile's "
+                "response is not linear over the rounds' sets, or one round drew an unusual "
+                "set of fillings; look at the confirmation rounds")
         pm = pl["mean"] if math.isfinite(pl["mean"]) else m
         u_p = pl["u"]
         # a lab that photographed one pile (pile_id) has no pile-to-pile scatter in its u:
@@ -396,7 +396,11 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
             break
         ok = [o for o in targets if math.isfinite(means[o])]
         sig = {o: math.sqrt(lab_vals[o].u ** 2 + float(fits[o][0].mse_resid)) or 1.0 for o in ok}
-        J = np.array([_gradient(fits[o], z) / sig[o] for o in ok])
+        # the observable's slope: the posterior gradient of the pooled model (the design's
+        # first-order surface, corrected by the rounds), so that the step puts the pooled
+        # mean on the lab's value to first order
+        J = np.array([(np.asarray(pl["grad"], float) if o == obs else _gradient(fits[o], z))
+                      / sig[o] for o in ok])
         r = np.array([(means[o] - lab_vals[o].mean) / sig[o] for o in ok])
         z_new = newton_step(J, r, z)
         if np.allclose(z_new, z, atol=1e-6):

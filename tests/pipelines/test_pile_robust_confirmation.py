@@ -78,11 +78,11 @@ def test_a_design_seed_off_the_level_is_corrected_and_reconfirmed(tmp_path):
     # the reported value pools both rounds (8 replicates), the first moved by the surface
     assert conf["sim_mean"] == pytest.approx(cal["pooled_mean"]) and conf["n_sim"] == 8
     assert conf["last_round_mean"] == pytest.approx(cal["sim_mean"])
-    # the stand-in is linear: moving round 0 by the surface adds the true change of the angle
-    # (to the 0.15 deg seed offset of the design's second centre run, which tilts the fit)
-    r0 = runs[runs["round"] == 0]["angle_views_mean_deg"].mean()
-    assert r0 + (_angle(p, 7) - _angle({f: float(rounds.iloc[0][f]) for f in TRUTH}, 7)) \
-        == pytest.approx(2 * cal["pooled_mean"] - cal["sim_mean"], abs=0.01)
+    # the stand-in is linear with +-0.15 deg seed offsets: the pooled level is its angle at the
+    # reported set to those offsets
+    true_at = _angle(p, 3) - 0.15 * math.sin(3.7 * 3 + 1.0)
+    assert cal["pooled_mean"] == pytest.approx(true_at, abs=0.15)
+    assert cal["pooled_ci95_low"] <= true_at <= cal["pooled_ci95_high"]
     w = [x for x in res.warnings if "(confirmation)" in x]
     assert len(w) == 1 and "after 1 correction step" in w[0] and "within 0.5 deg" in w[0]
 
@@ -124,9 +124,15 @@ def test_pooled_level_moves_each_round_by_the_surface():
     assert pl["u"] == pytest.approx(1 / math.sqrt(6), rel=1e-3)      # surface part ~1e-7
     from scipy import stats
     assert pl["hi"] - pl["mean"] == pytest.approx(stats.t.ppf(0.975, 4) / math.sqrt(6), rel=2e-3)
-    # the rounds' moved means (23.5, 22.5) differ by 1 against a within-round sd of 1:
-    # F = 3 (0.5^2 + 0.5^2) / 1 on (1, 4) degrees of freedom
-    assert pl["p_rounds"] == pytest.approx(stats.f.sf(1.5, 1, 4), rel=1e-3) and pl["p_rounds"] > 0.2
+    # the rounds' moved means (23.5, 22.5) sit 0.5 off the fit each, against a within-round
+    # sd of 1: chi-square 3 (0.5^2 + 0.5^2) / 1 on 1 degree of freedom
+    assert pl["p_rounds"] == pytest.approx(stats.chi2.sf(1.5, 1), rel=1e-3)
+    # a loose prior (a design 100 x noisier: slope 3 +- ~50): the rounds' own slope wins
+    # (means 22 and 22.5 half a coded unit apart: +1), and the level at z1 is round 1's mean
+    noisy = _surface(Z, 20 + 3 * Z[:, 0] - Z[:, 1] + 1e5 * wob)
+    pl2 = pooled_level(noisy, Zr, y, np.array([0, 0, 0, 1, 1, 1]), np.array([0.5, 0, 0]))
+    assert pl2["mean"] == pytest.approx(22.5, abs=0.02)
+    assert pl2["grad"][0] == pytest.approx(1.0, abs=0.05)
 
 
 def test_pooled_interval_covers_the_true_mean_95_percent_of_the_time():

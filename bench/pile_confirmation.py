@@ -60,6 +60,26 @@ def lab_pile(lab: Path) -> dict:
     return {"angle": np.array(ang), "ratio": np.array(ratio), "flanks": np.array(flanks)}
 
 
+def dem_lab_piles(truth: dict, k: int, out: Path, workers: int) -> dict:
+    """A lab of ``k`` DEM piles at the true set, each one's value the mean over its views
+    (a lab photographing each pile from all sides, photos grouped by pile_id), through the
+    campaign's runner and store (seeds 5000 + i)."""
+    from pipelines.campaign.runner import Runner
+    from pipelines.campaign.spec import RunSpec
+    from pipelines.campaign.store import ResultStore
+    from pipelines.cli_calibrate import LabDEMBench
+    specs = [RunSpec("pile", {}, dict(truth), 5000 + i, {"quick": True}) for i in range(k)]
+    with Runner(LabDEMBench(), ResultStore(out / "runs.sqlite"), workers=workers,
+                progress=False) as r:
+        res = r.run(specs, "lab piles")
+    ang = [x.get("angle_views_mean_deg", math.nan) if isinstance(x, dict) else math.nan
+           for x in res]
+    ang = np.array([v for v in ang if v is not None and math.isfinite(v)], float)
+    print(f"DEM lab at the truth: {len(ang)} of {k} piles, views-mean angles "
+          f"{np.round(np.sort(ang), 1).tolist()}", flush=True)
+    return {"angle": ang, "ratio": np.full(len(ang), math.nan), "flanks": ang}
+
+
 def main(argv=None):
     from pipelines.campaign import load_campaign, run_campaign
     from pipelines.cli_calibrate import LabDEMBench, default_campaign
@@ -76,15 +96,22 @@ def main(argv=None):
     ap.add_argument("--until", choices=("within", "shown"), default=None,
                     help="stop when the mean is within 0.5 deg, or when its interval is")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--lab-piles", type=int, default=0, metavar="K",
+                    help="instead of LAB's photos: a lab of K DEM piles at LAB's true set "
+                         "(params.json), each photographed from all sides (the views' mean "
+                         "per pile, pile_id), seeds 5000.. (never a campaign's)")
     a = ap.parse_args(argv)
     lab, out = Path(a.lab), Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     truth = json.loads((lab / "params.json").read_text())
-    m = lab_pile(lab)
+    if a.lab_piles:
+        m = dem_lab_piles(truth, a.lab_piles, out, a.workers)
+    else:
+        m = lab_pile(lab)
     n = len(m["angle"])
     rows = {"angle": {"test": "pile", "observable": "angle_deg", "condition": "",
                       "mean": float(m["angle"].mean()), "std": float(m["angle"].std(ddof=1)),
-                      "n": n},
+                      "n": n, "n_piles": 0 if a.lab_piles else 1},
             "profile": {"test": "pile", "observable": "height_ratio", "condition": "",
                         "mean": float(np.mean(m["ratio"])),
                         "std": float(np.std(m["ratio"], ddof=1)), "n": n},

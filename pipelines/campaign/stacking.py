@@ -442,7 +442,8 @@ def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
          f"{last['sim_ci95_high']:.2f}; run-to-run sd {last['sim_std']:.2f})")
     if int(last.get("pooled_rounds", 1)) > 1:
         s += (f"; with the {int(last['pooled_n'])} replicates of all {int(last['pooled_rounds'])}"
-              f" rounds, each moved to the calibrated set by the surface, the mean there is "
+              f" rounds in one local linear model (the design's slopes its prior), the mean at "
+              f"the calibrated set is "
               f"{last['pooled_mean']:.2f} deg (95 % CI {last['pooled_ci95_low']:.2f} to "
               f"{last['pooled_ci95_high']:.2f})")
     s += (f"; the lab measured {lab.mean:.2f} deg: ")

@@ -454,8 +454,9 @@ def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
         need = last["replicates_to_show_tol"]
         s += (f"the mean is within {tol:g} deg, but the interval is wider than +-{tol:g} deg, "
               f"so these runs do not show it"
-              + (f" (at a mean on the lab's value about {need:.0f} replicates in all would, "
-                 f"more while it is off)" if math.isfinite(need) else ""))
+              + (f" (at their run-to-run sd and a mean on the lab's value about {need:.0f} "
+                 f"replicates in all would, more while it is off; --confirm-until shown)"
+                 if math.isfinite(need) else ""))
     else:
         s += f"the {test} angle is NOT reproduced within {tol:g} deg"
     # the lab's own uncertainty is not the model's to shrink: say how the difference stands

@@ -211,6 +211,7 @@ def test_four_replicates_say_how_many_would_show_it(tmp_path):
         # (1.96 sd / 0.5)^2 replicates at a mean on the lab's value: 1.96 sd / sqrt(N) = 0.5
         need = (1.96 * cal["pooled_u"] * math.sqrt(cal["pooled_n"]) / 0.5) ** 2
         assert f"about {math.ceil(need)} replicates in all would, more while it is off" in w
+        assert "--confirm-until shown" in w
         assert cal["replicates_to_show_tol"] == math.ceil(need)
     else:
         assert "NOT reproduced within 0.5 deg" in w

@@ -77,7 +77,8 @@ def dem_lab_piles(truth: dict, k: int, out: Path, workers: int) -> dict:
     ang = np.array([v for v in ang if v is not None and math.isfinite(v)], float)
     print(f"DEM lab at the truth: {len(ang)} of {k} piles, views-mean angles "
           f"{np.round(np.sort(ang), 1).tolist()}", flush=True)
-    return {"angle": ang, "ratio": np.full(len(ang), math.nan), "flanks": ang}
+    # no photos here: the flanks and the height ratio are not measured
+    return {"angle": ang, "ratio": np.full(len(ang), math.nan), "flanks": np.array([math.nan])}
 
 
 def main(argv=None):

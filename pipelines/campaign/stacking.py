@@ -20,17 +20,20 @@ instead:
    others stays within 3.84 of the global minimum (95 %, one parameter; Bates & Watts 1988
    sec. 6.1); a parameter is pinned when that range is under half the box;
 5. confirmation by replicates: ``confirm_seeds`` runs at the calibrated set on fresh seeds
-   (neither the design's nor the lab's), their mean with a Student-t 95 % interval, and the
-   difference from the lab with its interval (the replicates' standard error and the lab's u
-   in quadrature); a single run says little, since two runs of the same filling at nearly
-   the same parameters differ by several degrees (the discharge is chaotic; common random
-   numbers keep only the filling). While the mean misses the lab by more than
-   ``tolerance_deg`` (at most ``refine_rounds`` times) a Gauss-Newton step moves the set:
-   the surfaces give the direction and the slope, the replicates the misfit (the design ran
-   on one seed, so its surfaces' level is that filling's); the same seeds then run again
-   there. The round closest to the lab is the calibrated set, its offset from the surfaces
-   shifts them for the intervals, and the output says whether the angle is reproduced within
-   the tolerance, whether the interval shows it, and how many replicates would.
+   (neither the design's nor the lab's, new ones every round); a single run says little,
+   since two runs of the same filling at nearly the same parameters differ by several
+   degrees (the discharge is chaotic; common random numbers keep only the filling). After
+   each round every round's replicates are pooled at the current set by a local linear model
+   whose gradient prior is the design's first-order surface (``pooled_level``), and the
+   mean's 95 % interval is compared with the lab's value. While the mean misses the lab by
+   more than ``tolerance_deg`` (``confirm_until = "within"``) or its interval is not inside
+   the lab's value +- ``tolerance_deg`` (``"shown"``), at most ``refine_rounds`` times, a
+   Gauss-Newton step along the posterior gradient moves the set and a new round runs there.
+   The last round's set is the calibrated set; its measured offset from the surfaces shifts
+   them for the intervals, and the output says whether the angle is reproduced within the
+   tolerance, whether the interval shows it, how many replicates would, and how the
+   difference stands against the lab's own uncertainty (a one-pile lab's widened by the
+   replicates' pile-to-pile scatter, ``pile_id``).
 
 The pile's left and right flanks are measured and fitted, but the bench is axially symmetric:
 both flanks estimate the same angle, so they add repeat measurements, not an equation. The
@@ -103,13 +106,10 @@ def _surface(Z: np.ndarray, y: np.ndarray):
     of freedom allow). Returns (results, terms) where terms builds the design matrix."""
     k = Z.shape[1]
 
-    def lin(z):
-        return sm.add_constant(np.atleast_2d(z), has_constant="add")
-
     def quad(z):
         z = np.atleast_2d(z)
         return sm.add_constant(np.hstack([z, z ** 2]), has_constant="add")
-    best = (sm.OLS(y, lin(Z)).fit(), lin)
+    best = _linear_surface(Z, y)
     if len(y) >= 2 * k + 1 + 3:
         r2 = sm.OLS(y, quad(Z)).fit()
         if r2.aic < best[0].aic - 2.0:
@@ -313,10 +313,11 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
     at the current set is estimated from the replicates of all rounds (``pooled_level``).
     While that misses the lab by more than ``tolerance_deg`` (or, with ``confirm_until =
     "shown"``, while its interval does not lie inside the lab's value +- tolerance), at most
-    ``refine_rounds`` times: a Gauss-Newton step from the current set, the surfaces'
-    gradients for the direction and slope, the pooled misfit for the size (the design ran on
-    one seed, so its surfaces' level is that filling's; the replicates measure the level
-    over fillings), then a new round there. The last round's set is the calibrated set.
+    ``refine_rounds`` times: a Gauss-Newton step from the current set, the pooled model's
+    posterior gradient (the other targets' surfaces) for the direction and slope, the pooled
+    misfit for the size (the design ran on one seed, so its surfaces' level is that
+    filling's; the replicates measure the level over fillings), then a new round there. The
+    last round's set is the calibrated set.
     Returns (runs table, rounds table, per-target offset replicates - surface, z)."""
     from pipelines.calibrate.sequential import _run
     tol = float(step.get("tolerance_deg", 0.5))
@@ -357,6 +358,7 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
         u_lab = lab.u
         if getattr(lab, "n_piles", 0) == 1 and math.isfinite(sd):
             u_lab = math.sqrt(lab.u ** 2 + sd ** 2)
+        # difference_ci takes (sd, n) of a mean: u_p * sqrt(N) and N give its standard error
         d, dlo, dhi = difference_ci(pm, u_p * math.sqrt(max(pl["n"], 2)), max(pl["n"], 2),
                                     lab.mean, u_lab) if math.isfinite(u_p) else \
             (pm - lab.mean, -math.inf, math.inf)
@@ -384,7 +386,7 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
                # replicates in all for the interval to fit once the mean sits on the lab's
                # value (more while it is off; the corrections move it there)
                "replicates_to_show_tol": _runs_needed(
-                   math.sqrt(pl["n"]) * u_p if math.isfinite(u_p) else sd, 0.0, tol)}
+                   math.sqrt(pl["n"]) * u_p if math.isfinite(u_p) else sd, tol)}
         for o in targets:
             if o != obs:
                 row[f"{o}_sim_mean"] = means[o]
@@ -420,14 +422,12 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
     return pd.concat(run_rows, ignore_index=True), rounds_df, bias, z_best
 
 
-def _runs_needed(sd, d, tol) -> float:
+def _runs_needed(sd, tol) -> float:
     """Replicates in all for the pooled mean's 95 % interval to fit inside the lab's value
-    +- ``tol`` around a difference ``d`` (normal approximation, 1.96 sd / sqrt(N) <= tol -
-    |d|); inf when the difference alone uses the tolerance up."""
-    if not (math.isfinite(sd) and sd > 0 and math.isfinite(d)):
+    +- ``tol`` once the mean sits on it (normal approximation, 1.96 sd / sqrt(N) <= tol)."""
+    if not (math.isfinite(sd) and sd > 0):
         return math.nan
-    room = tol - abs(float(d))
-    return float(math.ceil((1.96 * sd / room) ** 2)) if room > 0 else math.inf
+    return float(math.ceil((1.96 * sd / tol) ** 2))
 
 
 def _confirm_sentence(name, test, obs, last, lab, tol, n_rounds) -> str:
@@ -659,11 +659,11 @@ def space_filling_step(ctx, step, idx, params, estimates):
             + ": every set in the 95 % region (intervals in "
             f"{idx}_{step['name']}_optimum.csv) reproduces the lab within its uncertainty")
     last = rounds_df[rounds_df["calibrated_set"]].iloc[0]
-    # the calibrated set's value: the pooled mean of every round's replicates moved there
+    # the calibrated set's value: the pooled level of every round's replicates there
     summary = [{"step": step["name"], "test": test, "observable": obs,
                 "condition": format_condition(cond),
                 "seeds": (f"{int(last['pooled_n'])} replicate seeds in "
-                          f"{int(last['pooled_rounds'])} round(s), moved to the calibrated set"),
+                          f"{int(last['pooled_rounds'])} round(s), pooled at the calibrated set"),
                 "sim_mean": float(last["pooled_mean"]), "sim_std": float(last["sim_std"]),
                 "n_sim": int(last["pooled_n"]), "sim_ci95_low": float(last["pooled_ci95_low"]),
                 "sim_ci95_high": float(last["pooled_ci95_high"]),

@@ -114,8 +114,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--confirm-until", choices=("within", "shown"), default=None,
                    help="stacking confirmation: stop when the pooled mean angle at the "
                         "calibrated set is within the tolerance of the lab's (the quick "
-                        "default), or only when its 95 %% interval is (about 60-100 DEM "
-                        "piles at a pile-to-pile sd of 2 deg)")
+                        "default), or only when its 95 %% interval is (about 190 quick DEM "
+                        "piles at their pile-to-pile sd of ~3 deg)")
     p.add_argument("--confirm-seeds", type=int, default=None, metavar="N",
                    help="stacking confirmation: fresh replicate piles per round")
     p.add_argument("--refine-rounds", type=int, default=None, metavar="N",

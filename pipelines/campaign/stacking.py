@@ -325,8 +325,9 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
     rounds = int(step.get("refine_rounds", 1))
     until = str(step.get("confirm_until", "within"))
     if until not in ("within", "shown"):
-        raise ValueError(f"step {step['name']}: confirm_until must be 'within' or 'shown', "
-                         f"got {until!r}")
+        from kgvision.errors import UserError
+        raise UserError(f"campaign step {step['name']}: confirm_until must be 'within' or "
+                        f"'shown', got {until!r}")
     lab = lab_vals[obs]
     run_rows, round_rows, state = [], [], []
     z = np.asarray(zopt, float)

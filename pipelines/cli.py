@@ -29,6 +29,8 @@ COMMANDS: dict[str, str] = {
     "diagnose": "pipelines.cli_diagnose",
     "report": "pipelines.cli_report",
     "demo": "pipelines.cli_demo",
+    "export": "pipelines.cli_export",
+    "import": "pipelines.cli_import",
 }
 
 DESCRIPTION = """\

@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""Is the LIGGGHTS export right?  Run the exported decks and kgsim's virtual tests side by side.
+
+    python3 bench/export_check.py                                  # the test fixture's calibration
+    python3 bench/export_check.py --calibration out/calibration.json --tilts 0 15 30
+    python3 bench/export_check.py --models      # + kgsim alone with other rolling models
+
+For the calibration given, ``kg export --to liggghts`` writes the decks into a temporary folder;
+then
+
+* bounce: the steel bounce from 350 mm at each release tilt (long axis ``tilt`` deg from the
+  horizontal, kgsim's ``BounceConfig(orientation=(tilt, 0))``), in LIGGGHTS (``bounce.in``) and
+  in kgsim (``run_bounce``); both trajectories go through the lab's one analysis
+  (``kgsim.experiments.bounce.lab_analysis``): rebound height H1 and e = sqrt(H1/H0).
+  Target: LIGGGHTS's H1 within 3 % of kgsim's at every tilt.
+* slope: the pinned pair on the tilting plate (``slope.in``), quick protocol
+  (``config_for("slope", quick=True)``: from 3 deg below atan(mu) at 3 deg/s), the same
+  placement as kgsim's seeded ``run_slope`` (yaw and position drawn from the seed as it does);
+  onset of sliding by ``kgsim.experiments._series.onset_of_sliding``.  Target: within 0.5 deg.
+
+``--models`` adds kgsim runs of the same bounces with rolling friction ``none`` and ``epsd``:
+how much the rolling-friction model moves the result (docs/export.md).
+
+Needs ``liggghts`` on PATH (Debian: ``apt-get install -y liggghts``); without it the script
+says so and exits 0.  The last line is the figure: the worst relative difference of H1, the
+slope onset difference, and the CPU seconds other processes used meanwhile (kgsim.sysload).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from kgsim.sysload import busy_cpu_s  # noqa: E402
+
+FIXTURE = ROOT / "tests" / "pipelines" / "export" / "calibration.json"
+
+
+def run_liggghts(deck: str, folder: Path, variables: dict) -> float:
+    """Run one deck in ``folder``; returns LIGGGHTS's wall seconds."""
+    cmd = ["liggghts", "-in", deck]
+    for k, v in variables.items():
+        cmd += ["-var", k, str(v)]
+    if shutil.which("stdbuf"):
+        cmd = ["stdbuf", "-o0"] + cmd       # keep the error message when LIGGGHTS aborts
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+    if p.returncode != 0 or "ERROR" in p.stdout:
+        err = [ln for ln in p.stdout.splitlines() if "ERROR" in ln]
+        raise SystemExit(f"liggghts {deck} {variables} failed: {err or p.stderr[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def body_series(path: Path):
+    """(t, x, y, z, axis angle in the x-z plane [deg], quaternions) of a deck's output."""
+    import numpy as np
+    from kgsim.experiments._rot import quat_rotate
+    d = np.loadtxt(path)
+    d = d[d[:, 3] > -1e19]              # -1e20: no body (lost)
+    ax = np.array([quat_rotate(q, [1.0, 0.0, 0.0]) for q in d[:, 4:8]])
+    ang = np.degrees(np.arctan2(ax[:, 2], ax[:, 0]))
+    return d[:, 0], d[:, 1], d[:, 2], d[:, 3], ang
+
+
+def bounce_pair(folder: Path, params, tilt: float, models: bool) -> dict:
+    from kgsim.experiments.bounce import BounceConfig, lab_analysis, run_bounce
+    wall = run_liggghts("bounce.in", folder, {"TILT": int(tilt), "OUT": f"b{int(tilt)}.dat"})
+    t, x, _, z, ang = body_series(folder / f"b{int(tilt)}.dat")
+    lig = lab_analysis(t, x, z, ang)
+    if "error" in lig:
+        raise SystemExit(f"LIGGGHTS bounce at tilt {tilt}: {lig['error']}")
+    cfg = BounceConfig(H0_mm=350.0, orientation=(float(tilt), 0.0))
+    t0 = time.perf_counter()
+    rec = run_bounce(cfg, params)
+    kw = time.perf_counter() - t0
+    if not rec:
+        raise SystemExit(f"kgsim bounce at tilt {tilt}: {rec.message}")
+    out = {"tilt": tilt, "lig_H1": lig["H1_mm"], "lig_e": lig["e"], "lig_H0": lig["H0_mm"],
+           "kg_H1": rec.H1_mm, "kg_e": rec.e, "kg_H0": rec.H0_mm, "lig_s": wall, "kg_s": kw,
+           "dt": rec.provenance["engine"]["dt_s"]}
+    out["rel"] = (out["lig_H1"] - out["kg_H1"]) / out["kg_H1"]
+    if models:
+        for m in ("none", "epsd"):
+            r = run_bounce(cfg, params.replace(rolling_model=m))
+            out[f"kg_H1_{m}"] = r.H1_mm if r else float("nan")
+    return out
+
+
+def slope_pair(folder: Path, params, seed: int) -> dict:
+    import numpy as np
+    from kgsim.experiments import config_for, run_slope
+    from kgsim.experiments._series import onset_of_sliding
+    from kgsim.experiments.slope import ORIENTATIONS
+    cfg = config_for("slope", {}, quick=True, params=params)
+    t0 = time.perf_counter()
+    rec = run_slope(cfg, params, seed=seed)
+    kw = time.perf_counter() - t0
+    if not rec:
+        raise SystemExit(f"kgsim slope: {rec.message}")
+    # the placement kgsim's run_slope draws from its seed, in the same order
+    rng = np.random.default_rng(seed)
+    yaw = ORIENTATIONS[cfg.orientation] + rng.normal(0, 2.0)
+    xp, yp = rng.uniform(-0.01, 0.01), 0.15 + rng.uniform(-0.01, 0.01)
+    end = rec.angle_deg + 1.5            # far enough past the onset for the slip threshold
+    v = {"START": cfg.start_deg, "RATE": cfg.tilt_rate_deg_s, "MAX": end,
+         "SETTLE": cfg.settle_s, "YAW": yaw, "XP": xp, "YP": yp, "OUT": "slope_check.dat"}
+    wall = run_liggghts("slope.in", folder, v)
+    t, _, y, z, _ = body_series(folder / "slope_check.dat")
+    from pipelines.export.facts import bench_dt
+    dt = bench_dt("slope")
+    t_tilt = round(cfg.settle_s / dt) * dt           # the deck's first tilting step
+    ang = cfg.start_deg + cfg.tilt_rate_deg_s * np.maximum(t - t_tilt, 0.0)
+    a = np.radians(ang)
+    y_plate = y * np.cos(a) + z * np.sin(a)          # rotate back about the hinge (x axis)
+    ref = y_plate[t <= t_tilt][-1]
+    slip = (ref - y_plate) * 1000.0
+    on = onset_of_sliding(t, ang, slip, cfg.slip_threshold_mm)
+    if not on:
+        raise SystemExit(f"LIGGGHTS slope: {on.message}")
+    return {"lig": float(on[1]), "kg": float(rec.angle_deg), "u": float(rec.angle_deg_u),
+            "lig_s": wall, "kg_s": kw, "start": cfg.start_deg, "rate": cfg.tilt_rate_deg_s}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--calibration", default=str(FIXTURE))
+    ap.add_argument("--tilts", type=float, nargs="+", default=[0.0, 15.0, 30.0])
+    ap.add_argument("--seed", type=int, default=0, help="seed of the slope placement")
+    ap.add_argument("--models", action="store_true",
+                    help="also kgsim with rolling friction none and epsd")
+    ap.add_argument("--keep", help="write the decks and outputs here instead of a temp folder")
+    a = ap.parse_args(argv)
+    if shutil.which("liggghts") is None:
+        print("export_check: skipped: 'liggghts' is not installed (Debian: apt-get install -y "
+              "liggghts); nothing was compared")
+        return 0
+    from kgsim.experiments.bounce import BounceConfig  # noqa: F401  (import before timing)
+    from pipelines.export import export, read_calibration
+    from pipelines.export.liggghts import TILTS
+    for t in a.tilts:
+        if int(t) not in TILTS or t != int(t):
+            raise SystemExit(f"tilt {t}: the export has release files for {TILTS} deg")
+    cs = read_calibration(a.calibration)
+    params = cs.to_params()
+    b0, c0 = busy_cpu_s(), os.times()
+    folder = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="kg_export_check_"))
+    export(cs, "liggghts", folder)
+    print(f"calibration {a.calibration} (sha256 {cs.sha256[:12]}), rolling {cs.rolling_model}; "
+          f"decks in {folder}")
+    rows = [bounce_pair(folder, params, t, a.models) for t in a.tilts]
+    print("\nsteel bounce from 350 mm (lab analysis of the centroid; H1 = rebound height)")
+    print(f"{'tilt deg':>8} {'H1 LIGGGHTS mm':>15} {'H1 kgsim mm':>12} {'diff %':>7} "
+          f"{'e LIGGGHTS':>10} {'e kgsim':>8} {'dt s':>9} {'wall s lig/kg':>14}")
+    for r in rows:
+        print(f"{r['tilt']:>8g} {r['lig_H1']:>15.3f} {r['kg_H1']:>12.3f} {100 * r['rel']:>7.3f} "
+              f"{r['lig_e']:>10.4f} {r['kg_e']:>8.4f} {r['dt']:>9.3g} "
+              f"{r['lig_s']:>6.1f}/{r['kg_s']:<6.1f}")
+    if a.models:
+        print("\nkgsim alone, rolling-friction model changed (H1 mm; change vs cdt)")
+        for r in rows:
+            print(f"  tilt {r['tilt']:g}: cdt {r['kg_H1']:.3f}, none {r['kg_H1_none']:.3f} "
+                  f"({100 * (r['kg_H1_none'] / r['kg_H1'] - 1):+.2f} %), epsd "
+                  f"{r['kg_H1_epsd']:.3f} ({100 * (r['kg_H1_epsd'] / r['kg_H1'] - 1):+.2f} %)")
+    s = slope_pair(folder, params, a.seed)
+    print(f"\nslope, pinned pair, from {s['start']:.2f} deg at {s['rate']:g} deg/s (seed {a.seed})")
+    print(f"  onset LIGGGHTS {s['lig']:.3f} deg, kgsim {s['kg']:.3f} deg (+-{s['u']:.3f} "
+          f"sampling), diff {s['lig'] - s['kg']:+.3f} deg; atan(mu) = "
+          f"{math.degrees(math.atan(cs.value('stalk_steel_csf'))):.3f} deg; wall s "
+          f"{s['lig_s']:.1f}/{s['kg_s']:.1f}")
+    c1 = os.times()
+    own = (c1.user - c0.user + c1.system - c0.system + c1.children_user - c0.children_user
+           + c1.children_system - c0.children_system)
+    other = max(0.0, busy_cpu_s() - b0 - own)
+    worst = max(abs(r["rel"]) for r in rows)
+    ok = worst <= 0.03 and abs(s["lig"] - s["kg"]) <= 0.5
+    print(f"\nexport_check worst_bounce_H1_rel_diff={100 * worst:.3f}% (target 3 %) "
+          f"slope_onset_diff_deg={s['lig'] - s['kg']:+.3f} (target 0.5) "
+          f"{'PASS' if ok else 'FAIL'} own_cpu_s={own:.1f} other_cpu_s={other:.1f}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,172 @@
+"""Yade export: one Python script with the materials, the clump templates and two benches.
+
+The contact law is Yade's Hertz-Mindlin (``Ip2_FrictMat_FrictMat_MindlinPhys`` +
+``Law2_ScGeom_MindlinPhys_Mindlin``), the normal and tangential restitution given per material
+pair with ``MatchMaker`` (the pattern of the project's Yade pour reference). Yade's Hertz-Mindlin
+law has no CDT rolling friction: the script runs without rolling resistance, and
+docs/export.md gives the change this makes to kgsim's own results (measured with
+``bench/export_check.py --models``).
+
+Clumps: ``O.bodies.appendClumped`` puts the clump at the centroid of its spheres and gives it the
+spheres' mass; the script then sets the real solid's mass and principal inertia (kgsim.shapes).
+For the symmetric fillings (small, medium, large) the spheres' centroid is the solid's centre of
+mass; the offset of the semi-cylinder's is written into the script.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import facts
+from .calset import CalibratedSet
+from .header import commented, fmt, header_lines
+
+
+def _template_py(b: facts.Body) -> str:
+    sph = ",\n    ".join(f"({fmt(x)}, {fmt(y)}, {fmt(z)}, {fmt(r)})"
+                         for (x, y, z), r in zip(b.centers, b.radii))
+    # the union's centroid is approximated by the sphere-volume-weighted mean (overlaps ignored)
+    w = b.radii ** 3
+    c = (b.centers * w[:, None]).sum(0) / w.sum()
+    Ixx, Iyy, Izz = b.inertia
+    return (f"# {b.name}: {len(b.radii)} spheres (x, y, z, r) [m], principal frame of the real solid\n"
+            f"# mass {b.mass:.6e} kg, principal inertia {Ixx:.6e} {Iyy:.6e} {Izz:.6e} kg m^2;\n"
+            f"# volume-weighted sphere centroid offset from the solid's centre of mass: "
+            f"{1000 * float(np.linalg.norm(c)):.3f} mm\n"
+            f"TEMPLATES[{b.name!r}] = dict(mass={fmt(b.mass)}, inertia=({fmt(Ixx)}, {fmt(Iyy)}, "
+            f"{fmt(Izz)}), spheres=[\n    {sph}])\n")
+
+
+def script(cs: CalibratedSet) -> str:
+    stalk, steel = facts.materials()
+    v = cs.values()
+    bodies = facts.bodies()
+    tpl = "\n".join(_template_py(b) for b in bodies.values())
+    dt = facts.bench_dt("bounce")
+    dt_pile = facts.bench_dt("pile")
+    from kgsim.experiments.pile import PileConfig
+    pc = PileConfig()
+    return f'''# Yade (2023.02a, Debian package "yade") script of the calibrated King Grass stalk model.
+#
+#   yade -n -x kgcal_yade.py bounce [TILT_DEG]     one medium stalk dropped from 350 mm on steel
+#   yade -n -x kgcal_yade.py stacking [N]          N stalks poured through the funnel onto steel
+#
+# Materials and contact: Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys,
+# Law2_ScGeom_MindlinPhys_Mindlin); restitution en = es and friction angle atan(mu) per material
+# pair (MatchMaker).  Rolling friction: Yade's Hertz-Mindlin law has none (kgsim:
+# {cs.rolling_model}); docs/export.md gives how much that changes kgsim's own results.
+import math, random, sys
+from yade import utils
+
+CAL = dict(
+    stalk_steel_cr={fmt(v["stalk_steel_cr"])}, stalk_stalk_cr={fmt(v["stalk_stalk_cr"])},
+    stalk_steel_csf={fmt(v["stalk_steel_csf"])}, stalk_stalk_csf={fmt(v["stalk_stalk_csf"])},
+    # not used by Yade's Hertz-Mindlin law (no rolling resistance), kept for reference:
+    stalk_steel_crf={fmt(v["stalk_steel_crf"])}, stalk_stalk_crf={fmt(v["stalk_stalk_crf"])},
+)
+# Young's modulus E = 2 G (1 + nu) [Pa], Poisson's ratio [-], density [kg/m^3] (kgsim.materials)
+stalk = O.materials.append(FrictMat(young={fmt(stalk.youngs_modulus)}, poisson={fmt(stalk.poisson)},
+                                    density={fmt(stalk.density)},
+                                    frictionAngle=math.atan(CAL["stalk_stalk_csf"]), label="stalk"))
+steel = O.materials.append(FrictMat(young={fmt(steel.youngs_modulus)}, poisson={fmt(steel.poisson)},
+                                    density={fmt(steel.density)},
+                                    frictionAngle=math.atan(CAL["stalk_steel_csf"]), label="steel"))
+
+TEMPLATES = {{}}
+{tpl}
+
+def add_stalk(name, pos, quat=None):
+    """One clump of template `name` with its centre at `pos`; mass and inertia of the real solid."""
+    t = TEMPLATES[name]
+    q = quat or Quaternion((1, 0, 0), 0)
+    sph = [utils.sphere(Vector3(*pos) + q * Vector3(x, y, z), r, material=stalk)
+           for x, y, z, r in t["spheres"]]
+    cid, _ = O.bodies.appendClumped(sph)
+    b = O.bodies[cid]
+    b.state.mass = t["mass"]
+    b.state.inertia = Vector3(*t["inertia"])
+    return cid
+
+
+def engines(dt):
+    mm = lambda ss, sw: MatchMaker(matches=((stalk, stalk, ss), (stalk, steel, sw), (steel, steel, sw)))
+    O.engines = [
+        ForceResetter(),
+        InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb()]),
+        InteractionLoop(
+            [Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom(hertzian=True), Ig2_Facet_Sphere_ScGeom()],
+            [Ip2_FrictMat_FrictMat_MindlinPhys(
+                en=mm(CAL["stalk_stalk_cr"], CAL["stalk_steel_cr"]),
+                es=mm(CAL["stalk_stalk_cr"], CAL["stalk_steel_cr"]),
+                frictAngle=mm(math.atan(CAL["stalk_stalk_csf"]), math.atan(CAL["stalk_steel_csf"])))],
+            [Law2_ScGeom_MindlinPhys_Mindlin()]),
+        NewtonIntegrator(damping=0.0, gravity=(0, 0, -9.81)),
+    ]
+    O.dt = dt
+
+
+def bounce(tilt_deg=0.0, H0=0.35):
+    """kgsim BounceConfig(H0_mm=350, orientation=(tilt, 0)): lowest point H0 above the plate."""
+    O.bodies.append(utils.wall(0.0, axis=2, sense=1, material=steel))
+    q = Quaternion((0, 1, 0), -math.radians(tilt_deg))
+    lowest = min((q * Vector3(x, y, z))[2] - r for x, y, z, r in TEMPLATES["medium"]["spheres"])
+    cid = add_stalk("medium", (0.0, 0.0, H0 - lowest), q)
+    engines({fmt(dt)})          # kgsim's bounce step: 0.02 of the Rayleigh time
+    t_fall = math.sqrt(2 * H0 / 9.81)
+    z = []
+    while O.time < t_fall + 0.40:
+        O.run(64, True)
+        z.append((O.time, O.bodies[cid].state.pos[2]))
+    zc = min(z, key=lambda p: p[1])
+    apex = max(p[1] for p in z if p[0] > zc[0])
+    print("bounce tilt %g deg: centroid apex after the first contact %.2f mm above the lowest "
+          "centroid (kgsim/lab definition: bench/export_check.py)" % (tilt_deg, 1000 * (apex - zc[1])))
+
+
+def stacking(n={pc.n_stalks}):
+    """Funnel (kgsim PileConfig: top {pc.funnel_top_diameter_mm:g} mm, outlet {pc.funnel_outlet_diameter_mm:g} mm, height {pc.funnel_height_mm:g} mm,
+    outlet {pc.outlet_above_plate_mm:g} mm above the plate) from funnel.stl of the LIGGGHTS export's geometry, rebuilt
+    here as facets; stalks of the 6:15:3:7 mix start on a loose lattice above the funnel."""
+    from yade import ymport
+    O.bodies.append(utils.wall(0.0, axis=2, sense=1, material=steel))
+    zb, zt = {fmt(pc.outlet_z)}, {fmt(pc.outlet_z + pc.funnel_height_mm / 1000)}
+    rb, rt, k = {fmt(pc.funnel_outlet_diameter_mm / 2000)}, {fmt(pc.funnel_top_diameter_mm / 2000)}, 36
+    for i in range(k):
+        a0, a1 = 2 * math.pi * i / k, 2 * math.pi * (i + 1) / k
+        p = lambda r, a, z: Vector3(r * math.cos(a), r * math.sin(a), z)
+        O.bodies.append(utils.facet([p(rb, a0, zb), p(rb, a1, zb), p(rt, a0, zt)], material=steel))
+        O.bodies.append(utils.facet([p(rb, a1, zb), p(rt, a1, zt), p(rt, a0, zt)], material=steel))
+    rng = random.Random(1)
+    mix = ["small"] * 6 + ["medium"] * 15 + ["large"] * 3 + ["semi"] * 7
+    side, step = 4, 0.032
+    for i in range(n):
+        lay, cell = divmod(i, side * side)
+        x, y = (cell % side - 1.5) * step, (cell // side - 1.5) * step
+        q = Quaternion(Vector3(rng.gauss(0, 1), rng.gauss(0, 1), rng.gauss(0, 1)).normalized(),
+                       rng.uniform(0, 2 * math.pi))
+        add_stalk(rng.choice(mix), (x, y, zt + 0.03 + lay * step), q)
+    engines({fmt(dt_pile)})     # kgsim's step: 0.15 of the Rayleigh time of the 2.25 mm sphere
+    O.run(int(6.0 / O.dt), True)
+    print("stacking: %d stalks poured; measure the repose angle from the side view" % n)
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "bounce"
+    if what == "bounce":
+        bounce(float(sys.argv[2]) if len(sys.argv) > 2 else 0.0)
+    elif what == "stacking":
+        stacking(int(sys.argv[2]) if len(sys.argv) > 2 else {pc.n_stalks})
+    else:
+        sys.exit("usage: yade -n -x kgcal_yade.py bounce [TILT_DEG] | stacking [N]")
+'''
+
+
+def export_yade(cs: CalibratedSet, out_dir) -> list[Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    p = out / "kgcal_yade.py"
+    p.write_text(commented(header_lines(cs, "Yade", "materials, clump templates, bounce and "
+                                        "stacking benches")) + "\n" + script(cs))
+    return [p]

@@ -71,14 +71,19 @@ def body_series(path: Path):
     return d[:, 0], d[:, 1], d[:, 2], d[:, 3], ang
 
 
-def bounce_pair(folder: Path, params, tilt: float, models: bool) -> dict:
+def bounce_pair(folder: Path, params, tilt: float, models: bool,
+                dt_fraction: float | None = None) -> dict:
     from kgsim.experiments.bounce import BounceConfig, lab_analysis, run_bounce
-    wall = run_liggghts("bounce.in", folder, {"TILT": int(tilt), "OUT": f"b{int(tilt)}.dat"})
+    from pipelines.export.facts import bench_dt
+    frac = BounceConfig().dt_fraction if dt_fraction is None else dt_fraction
+    dt = bench_dt("bounce") * frac / BounceConfig().dt_fraction
+    wall = run_liggghts("bounce.in", folder, {"TILT": int(tilt), "OUT": f"b{int(tilt)}.dat",
+                                              "DT": repr(dt)})
     t, x, _, z, ang = body_series(folder / f"b{int(tilt)}.dat")
     lig = lab_analysis(t, x, z, ang)
     if "error" in lig:
         raise SystemExit(f"LIGGGHTS bounce at tilt {tilt}: {lig['error']}")
-    cfg = BounceConfig(H0_mm=350.0, orientation=(float(tilt), 0.0))
+    cfg = BounceConfig(H0_mm=350.0, orientation=(float(tilt), 0.0), dt_fraction=frac)
     t0 = time.perf_counter()
     rec = run_bounce(cfg, params)
     kw = time.perf_counter() - t0
@@ -95,7 +100,7 @@ def bounce_pair(folder: Path, params, tilt: float, models: bool) -> dict:
     return out
 
 
-def slope_pair(folder: Path, params, seed: int) -> dict:
+def slope_pair(folder: Path, params, seed: int, models: bool = False) -> dict:
     import numpy as np
     from kgsim.experiments import config_for, run_slope
     from kgsim.experiments._series import onset_of_sliding
@@ -126,7 +131,12 @@ def slope_pair(folder: Path, params, seed: int) -> dict:
     on = onset_of_sliding(t, ang, slip, cfg.slip_threshold_mm)
     if not on:
         raise SystemExit(f"LIGGGHTS slope: {on.message}")
+    none = float("nan")
+    if models:
+        r = run_slope(cfg, params.replace(rolling_model="none"), seed=seed)
+        none = float(r.angle_deg) if r else float("nan")
     return {"lig": float(on[1]), "kg": float(rec.angle_deg), "u": float(rec.angle_deg_u),
+            "kg_none": none,
             "lig_s": wall, "kg_s": kw, "start": cfg.start_deg, "rate": cfg.tilt_rate_deg_s}
 
 
@@ -137,13 +147,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the slope placement")
     ap.add_argument("--models", action="store_true",
                     help="also kgsim with rolling friction none and epsd")
+    ap.add_argument("--dt-fraction", type=float, default=None,
+                    help="bounce time step as a fraction of the Rayleigh time, in both codes "
+                         "(default: kgsim's BounceConfig.dt_fraction, 0.02)")
     ap.add_argument("--keep", help="write the decks and outputs here instead of a temp folder")
     a = ap.parse_args(argv)
     if shutil.which("liggghts") is None:
         print("export_check: skipped: 'liggghts' is not installed (Debian: apt-get install -y "
               "liggghts); nothing was compared")
         return 0
-    from kgsim.experiments.bounce import BounceConfig  # noqa: F401  (import before timing)
     from pipelines.export import export, read_calibration
     from pipelines.export.liggghts import TILTS
     for t in a.tilts:
@@ -156,7 +168,7 @@ def main(argv=None) -> int:
     export(cs, "liggghts", folder)
     print(f"calibration {a.calibration} (sha256 {cs.sha256[:12]}), rolling {cs.rolling_model}; "
           f"decks in {folder}")
-    rows = [bounce_pair(folder, params, t, a.models) for t in a.tilts]
+    rows = [bounce_pair(folder, params, t, a.models, a.dt_fraction) for t in a.tilts]
     print("\nsteel bounce from 350 mm (lab analysis of the centroid; H1 = rebound height)")
     print(f"{'tilt deg':>8} {'H1 LIGGGHTS mm':>15} {'H1 kgsim mm':>12} {'diff %':>7} "
           f"{'e LIGGGHTS':>10} {'e kgsim':>8} {'dt s':>9} {'wall s lig/kg':>14}")
@@ -170,12 +182,15 @@ def main(argv=None) -> int:
             print(f"  tilt {r['tilt']:g}: cdt {r['kg_H1']:.3f}, none {r['kg_H1_none']:.3f} "
                   f"({100 * (r['kg_H1_none'] / r['kg_H1'] - 1):+.2f} %), epsd "
                   f"{r['kg_H1_epsd']:.3f} ({100 * (r['kg_H1_epsd'] / r['kg_H1'] - 1):+.2f} %)")
-    s = slope_pair(folder, params, a.seed)
+    s = slope_pair(folder, params, a.seed, a.models)
     print(f"\nslope, pinned pair, from {s['start']:.2f} deg at {s['rate']:g} deg/s (seed {a.seed})")
     print(f"  onset LIGGGHTS {s['lig']:.3f} deg, kgsim {s['kg']:.3f} deg (+-{s['u']:.3f} "
           f"sampling), diff {s['lig'] - s['kg']:+.3f} deg; atan(mu) = "
           f"{math.degrees(math.atan(cs.value('stalk_steel_csf'))):.3f} deg; wall s "
           f"{s['lig_s']:.1f}/{s['kg_s']:.1f}")
+    if a.models:
+        print(f"  kgsim with rolling friction none: {s['kg_none']:.3f} deg "
+              f"({s['kg_none'] - s['kg']:+.3f} deg vs {cs.rolling_model})")
     c1 = os.times()
     own = (c1.user - c0.user + c1.system - c0.system + c1.children_user - c0.children_user
            + c1.children_system - c0.children_system)

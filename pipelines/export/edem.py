@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from pathlib import Path
 
 from kgvision.errors import UserError
@@ -139,6 +138,8 @@ def _col(header: list[str], key: str, source: str) -> int:
     low = [h.strip().lower() for h in header]
     for i, h in enumerate(low):
         base = h.split("[")[0].strip()
+        if base.startswith("u(") or "pinned" in base:      # uncertainty and flag columns
+            continue
         if base in ALIASES[key] or any(base.endswith(f"({a})") for a in ALIASES[key]):
             return i
     raise UserError(f"{source}: no column for {key.upper()} (expected one of "

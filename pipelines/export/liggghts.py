@@ -28,8 +28,6 @@ import numpy as np
 
 from kgvision.errors import UserError
 
-from pipelines.paper import PARAMETER_NAMES
-
 from . import facts
 from .calset import CalibratedSet, check_value
 from .header import commented, fmt, header_lines, merge_estimates, read_machine_line

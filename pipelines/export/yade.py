@@ -14,7 +14,6 @@ mass; the offset of the semi-cylinder's is written into the script.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -126,10 +125,9 @@ def bounce(tilt_deg=0.0, H0=0.35):
 
 
 def stacking(n={pc.n_stalks}):
-    """Funnel (kgsim PileConfig: top {pc.funnel_top_diameter_mm:g} mm, outlet {pc.funnel_outlet_diameter_mm:g} mm, height {pc.funnel_height_mm:g} mm,
-    outlet {pc.outlet_above_plate_mm:g} mm above the plate) from funnel.stl of the LIGGGHTS export's geometry, rebuilt
-    here as facets; stalks of the 6:15:3:7 mix start on a loose lattice above the funnel."""
-    from yade import ymport
+    """A pour through the funnel (kgsim PileConfig: top {pc.funnel_top_diameter_mm:g} mm, outlet {pc.funnel_outlet_diameter_mm:g} mm, height {pc.funnel_height_mm:g} mm,
+    outlet {pc.outlet_above_plate_mm:g} mm above the plate) as 2 x 36 facets, without a gate (the LIGGGHTS deck has one);
+    stalks of the 6:15:3:7 mix start on a loose lattice above the funnel, seeded orientations."""
     O.bodies.append(utils.wall(0.0, axis=2, sense=1, material=steel))
     zb, zt = {fmt(pc.outlet_z)}, {fmt(pc.outlet_z + pc.funnel_height_mm / 1000)}
     rb, rt, k = {fmt(pc.funnel_outlet_diameter_mm / 2000)}, {fmt(pc.funnel_top_diameter_mm / 2000)}, 36

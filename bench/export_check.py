@@ -140,6 +140,20 @@ def slope_pair(folder: Path, params, seed: int, models: bool = False) -> dict:
             "lig_s": wall, "kg_s": kw, "start": cfg.start_deg, "rate": cfg.tilt_rate_deg_s}
 
 
+def smoke(folder: Path) -> list[str]:
+    """The stacking and throwing decks, a few hundred steps each with few stalks: they run."""
+    import re
+    out = []
+    for deck, v in (("pile.in", {"N": 20, "FILL": 0.002, "RUN": 0.002}),
+                    ("throw.in", {"N": 4, "RUN": 0.002})):
+        run_liggghts(deck, folder, v)
+        log = (folder / "log.liggghts").read_text()
+        loops = re.findall(r"Loop time of \S+ on \d+ procs for (\d+) steps with (\d+) atoms", log)
+        out.append(f"{deck} {v}: ran {sum(int(a) for a, _ in loops)} steps, "
+                   f"{loops[-1][1]} spheres at the end")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--calibration", default=str(FIXTURE))
@@ -191,6 +205,9 @@ def main(argv=None) -> int:
     if a.models:
         print(f"  kgsim with rolling friction none: {s['kg_none']:.3f} deg "
               f"({s['kg_none'] - s['kg']:+.3f} deg vs {cs.rolling_model})")
+    print("\nsmoke runs (the decks run; no comparison):")
+    for line in smoke(folder):
+        print("  " + line)
     c1 = os.times()
     own = (c1.user - c0.user + c1.system - c0.system + c1.children_user - c0.children_user
            + c1.children_system - c0.children_system)

@@ -296,3 +296,15 @@ def test_an_edited_value_drops_its_exported_uncertainty(out, tmp_path):
     assert e.value == 0.5 and e.uncertainty is None and e.pinned_by_data is None
     assert any("stalk_steel_csf: the value 0.5 differs" in w for w in warns)
     assert cs.parameters["stalk_steel_cr"].uncertainty == CAL["stalk_steel_cr"]["uncertainty"]
+
+
+def test_decks_use_kgsims_time_steps(out):
+    # kgsim's bounce ran at dt = 3.0981783249893734e-06 s (engine_info of run_bounce: 0.02 of
+    # the Rayleigh time pi R sqrt(rho/G) / (0.1631 nu + 0.8766) of the 4.5 mm stalk sphere)
+    TR = math.pi * 0.0045 * math.sqrt(1090 / 10.45e6) / (0.1631 * 0.34 + 0.8766)
+    steps = {"bounce.in": 0.02 * TR, "slope.in": 0.15 * TR, "pile.in": 0.15 * TR / 2,
+             "throw.in": 0.15 * TR / 2}
+    assert steps["bounce.in"] == pytest.approx(3.0981783249893734e-06, rel=1e-12)
+    for deck, dt in steps.items():
+        m = re.search(r"^variable DT\s+index (\S+)", (out / "liggghts" / deck).read_text(), re.M)
+        assert float(m.group(1)) == pytest.approx(dt, rel=1e-12), deck

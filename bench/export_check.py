@@ -191,11 +191,22 @@ def main(argv=None) -> int:
               f"{r['lig_e']:>10.4f} {r['kg_e']:>8.4f} {r['dt']:>9.3g} "
               f"{r['lig_s']:>6.1f}/{r['kg_s']:<6.1f}")
     if a.models:
-        print("\nkgsim alone, rolling-friction model changed (H1 mm; change vs cdt)")
-        for r in rows:
-            print(f"  tilt {r['tilt']:g}: cdt {r['kg_H1']:.3f}, none {r['kg_H1_none']:.3f} "
-                  f"({100 * (r['kg_H1_none'] / r['kg_H1'] - 1):+.2f} %), epsd "
-                  f"{r['kg_H1_epsd']:.3f} ({100 * (r['kg_H1_epsd'] / r['kg_H1'] - 1):+.2f} %)")
+        import dataclasses
+        from kgsim.experiments.bounce import lab_analysis
+        print("\nrolling-friction model changed (H1 mm): kgsim's change vs its cdt, and the "
+              "LIGGGHTS export of that model vs kgsim")
+        for m in ("none", "epsd"):
+            sub = folder / f"rolling_{m}"
+            export(dataclasses.replace(cs, rolling_model=m), "liggghts", sub)
+            for r in rows:
+                tag = f"b{int(r['tilt'])}.dat"
+                run_liggghts("bounce.in", sub, {"TILT": int(r["tilt"]), "OUT": tag})
+                t, x, _, z, ang = body_series(sub / tag)
+                h1 = lab_analysis(t, x, z, ang).get("H1_mm", float("nan"))
+                k = r[f"kg_H1_{m}"]
+                print(f"  {m:<5} tilt {r['tilt']:>4g}: kgsim {k:8.3f} "
+                      f"({100 * (k / r['kg_H1'] - 1):+7.2f} % vs cdt), LIGGGHTS {h1:8.3f} "
+                      f"({100 * (h1 / k - 1):+6.2f} % vs kgsim)")
     s = slope_pair(folder, params, a.seed, a.models)
     print(f"\nslope, pinned pair, from {s['start']:.2f} deg at {s['rate']:g} deg/s (seed {a.seed})")
     print(f"  onset LIGGGHTS {s['lig']:.3f} deg, kgsim {s['kg']:.3f} deg (+-{s['u']:.3f} "

@@ -439,13 +439,13 @@ def export_liggghts(cs: CalibratedSet, out_dir) -> list[Path]:
         "[kg m^2] = its principal moments (diagonal).\n" + tpl,
         "multi-sphere templates (fix particletemplate/multisphere)")
     for n, b in bodies.items():
-        put(f"templates/{n}.ms", _ms(b))
+        put(f"templates/{n}.ms", _ms(b), f"sphere list of template '{n}' (x y z r, m)")
         for tilt in TILTS:
             q, com = bounce_release(b, tilt)
-            put(f"bounce_release/{n}_tilt{tilt}.in",
-                f"# release of '{n}' tilted {tilt} deg, lowest point 0.35 m above z = 0\n"
-                + _release_file(q, com))
-    put("templates/pinned_pair.ms", _ms(facts.pinned_pair()))
+            put(f"bounce_release/{n}_tilt{tilt}.in", _release_file(q, com),
+                f"bounce release of '{n}' tilted {tilt} deg, lowest point 0.35 m above z = 0")
+    put("templates/pinned_pair.ms", _ms(facts.pinned_pair()),
+        "sphere list of the slope test's pinned pair (x y z r, m)")
     put("bounce.in", bounce_deck(cs), "bounce test deck")
     put("slope.in", slope_deck(cs), "slope test deck")
     put("pile.in", pile_deck(cs), "stacking (funnel) test deck")

@@ -38,9 +38,8 @@ def _numbers(line: str) -> list[float]:
 
 
 def test_every_file_names_the_calibration_and_the_unpinned(out):
-    files = [p for p in out.rglob("*") if p.is_file() and p.suffix in (".in", ".py", ".csv", ".md")
-             and "bounce_release" not in p.parts]
-    assert len(files) >= 14
+    files = [p for p in out.rglob("*") if p.is_file() and p.suffix != ".stl"]
+    assert len(files) == 39 + 1 + 7          # LIGGGHTS 39 (+5 STL meshes), Yade 1, EDEM 7
     unpinned = [n for n in PARAMETER_NAMES if not CAL[n]["pinned_by_data"]]
     assert unpinned == ["stalk_stalk_cr", "stalk_stalk_csf", "stalk_stalk_crf", "stalk_steel_crf"]
     for p in files:

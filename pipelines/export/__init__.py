@@ -20,7 +20,10 @@ def export(calibration, target: str, out_dir):
     """Write ``calibration`` (a calibration.json path or a ``CalibratedSet``) for ``target``
     into ``out_dir``; returns the list of paths written."""
     from kgvision.errors import UserError
+    from pathlib import Path
     cs = calibration if isinstance(calibration, CalibratedSet) else read_calibration(calibration)
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise UserError(f"{out_dir}: exists and is not a folder; give -o a folder to write into")
     if target == "liggghts":
         from .liggghts import export_liggghts
         return export_liggghts(cs, out_dir)
@@ -55,6 +58,8 @@ def import_set(source, out_dir, fmt: str | None = None, stalk_type: int = 1,
     else:
         raise UserError(f"import format {fmt!r} unknown; expected one of {', '.join(FORMATS)}")
     import hashlib
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise UserError(f"{out_dir}: exists and is not a folder; give -o a folder to write into")
     sha = hashlib.sha256(src.read_bytes()).hexdigest()
     path = write_calibration(cs, Path(out_dir) / "calibration.json",
                              imported_from=f"{src.name} sha256 {sha}", fmt=fmt, warnings=warns)

@@ -307,3 +307,10 @@ def test_decks_use_kgsims_time_steps(out):
     for deck, dt in steps.items():
         m = re.search(r"^variable DT\s+index (\S+)", (out / "liggghts" / deck).read_text(), re.M)
         assert float(m.group(1)) == pytest.approx(dt, rel=1e-12), deck
+
+
+def test_output_folder_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "f"
+    f.write_text("x")
+    e = _err(["export", str(FIXTURE), "--to", "yade", "-o", str(f)], capsys)
+    assert "exists and is not a folder" in e

@@ -1,7 +1,7 @@
 """A DEM lab's bounces measured back (issue 3's acceptance for bounce: ``kg measure`` recovers
 the DEM's own H1 within the kgvision targets, median 0.5 mm, worst 1.5 mm).
 
-Writes the bounce part of the quick DEM lab (``kgvision.synth.from_dem.write_dem_lab``: 6
+Writes the bounce part of the quick DEM lab (``pipelines.render_lab.from_dem.write_dem_lab``: 6
 steel and 24 stalk-row drops from 350 mm, the paper's calibrated set), measures it with
 ``kgvision.lab.measure_lab`` and compares each run with truth.csv (the DEM's own analysis of
 its exact centroid). A drop flagged as not measurable by either side (the vision's record or
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     import numpy as np
     import pandas as pd
 
-    import kgvision.synth.from_dem as FD
+    import pipelines.render_lab.from_dem as FD
     from kgvision.io import check_lab
     from kgvision.lab import measure_lab
 

@@ -13,7 +13,7 @@ simulations, and on the last line the worst error of each calibrator and the cri
 What the virtual runs replay: the release tilts the vision reads off the lab's videos
 (``--bounce-orientation lab``). What they draw: the drop point on the stalk row (the bench
 protocol, ``BounceConfig.aim_sd``) and the slope's placement, from the campaign's own seeds;
-the lab's draws come from its own generator (``kgvision.synth.from_dem``).
+the lab's draws come from its own generator (``pipelines.render_lab.from_dem``).
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
 
     import tomllib
 
-    import kgvision.synth.from_dem as FD
+    import pipelines.render_lab.from_dem as FD
     from kgsim.experiments import Params
     from pipelines import cli_calibrate as C
 

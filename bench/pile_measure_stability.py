@@ -72,7 +72,7 @@ def measure_view(centres, radii, az):
     """(disc record, photo profile) of one view, as kgsim.experiments.pile.run_pile does."""
     from kgsim.experiments.pile import QUICK, pile_photo
     from kgvision.measure import pile as P
-    from kgvision.synth.from_dem import DemPileProfile
+    from pipelines.render_lab.from_dem import DemPileProfile
     c = QUICK
     img, _, x0 = pile_photo(centres, radii, c, az)
     r = P.measure_pile(img, polarity=-1)
@@ -88,7 +88,7 @@ def lab_photo_errors(prof, seed):
     """A DEM lab's photo of the profile measured against the profile's own angles."""
     from kgvision import synth
     from kgvision.measure import pile as P
-    from kgvision.synth.from_dem import _dem_pile_camera
+    from pipelines.render_lab.from_dem import _dem_pile_camera
     if not np.isfinite(prof.angle_left_deg):
         return [math.nan, math.nan]
     img = synth.render_pile(prof, _dem_pile_camera(prof), synth.run_rng(seed, "pile"))

@@ -1,7 +1,7 @@
 """Re-make the pile part of the DEM sample lab (sample_media/dem) with the current pile code.
 
 The DEM lab's pile truth (truth.csv, pile rows) is what ``kgvision.measure.pile`` measures on
-the exact silhouette of each view (``kgvision.synth.from_dem.DemPileProfile``), so a change of
+the exact silhouette of each view (``pipelines.render_lab.from_dem.DemPileProfile``), so a change of
 the pile definition changes the truth. The silhouettes are not stored in the sample, and the
 engine has changed since the sample was made (the same seed no longer gives the same pile), so
 this re-simulates the pile exactly as ``regenerate.sh`` does (``kg synth --from-dem --quick
@@ -41,7 +41,7 @@ def _merge(old: Path, new: Path, is_pile) -> pd.DataFrame:
 
 
 def main(argv=None):
-    from kgvision.synth.from_dem import write_dem_lab
+    from pipelines.render_lab.from_dem import write_dem_lab
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lab", default=str(ROOT / "sample_media" / "dem"))
     ap.add_argument("--seed", type=int, default=1, help="the lab's seed (regenerate.sh: 1)")

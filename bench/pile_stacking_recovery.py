@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from kgsim.experiments import Params, simulate
-from kgvision.synth.from_dem import DemPileProfile
+from pipelines.render_lab.from_dem import DemPileProfile
 from pipelines.campaign import load_campaign, run_campaign
 from pipelines.campaign.stacking import pile_row
 from pipelines.cli_calibrate import LabDEMBench, default_campaign

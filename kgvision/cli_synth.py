@@ -32,10 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hidden", metavar="EFFECT[:k=v,...]", default=None,
                    help="a lab made by the DEM with this kgsim effect switched on (throws at "
                         "several rpm, bounces from 100-600 mm); nothing in the folder names it; "
-                        "'none' for the baseline model (see kgvision.synth.hidden)")
+                        "'none' for the baseline model (see pipelines.render_lab.hidden)")
     p.add_argument("--from-dem", action="store_true",
                    help="simulate the tests in the DEM (kgsim.experiments) and render them; "
-                        "truth.csv holds the DEM's own values (kgvision.synth.from_dem)")
+                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem)")
     p.add_argument("--quick", action="store_true",
                    help="with --from-dem: quick sizes (a few runs, about a minute each)")
     p.add_argument("--params", metavar="FILE", default=None,
@@ -74,10 +74,10 @@ def run(args) -> int:
     if (out / "runs.csv").exists() and not args.force:
         raise UserError(f"{out / 'runs.csv'}: already exists; pass --force to overwrite the lab")
     if getattr(args, "hidden", None) is not None:
-        from kgvision.synth.hidden import run_cli
+        from pipelines.render_lab.hidden import run_cli
         return run_cli(args, out)
     if getattr(args, "from_dem", False):
-        from kgvision.synth.from_dem import run_cli as run_dem
+        from pipelines.render_lab.from_dem import run_cli as run_dem
         return run_dem(args, out)
     if getattr(args, "quick", False) or getattr(args, "params", None):
         raise UserError("--quick and --params go with --from-dem")

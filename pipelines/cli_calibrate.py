@@ -76,7 +76,7 @@ PARAMETER_NAMES = ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr",
                    "stalk_stalk_csf", "stalk_stalk_crf", "stalk_steel_crf")
 SIMULATORS = ("dem", "mixed", "analytic")
 BOUNCE_ORIENTATIONS = ("lab", "inplane", "random")
-TILT_RANGE_DEG = 35.0          # kgvision.synth.from_dem draws in-plane tilts in +/- 35 deg
+TILT_RANGE_DEG = 35.0          # pipelines.render_lab.from_dem draws in-plane tilts in +/- 35 deg
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -212,7 +212,7 @@ def parse_effects(specs, files=()) -> tuple:
     """``--effect NAME[:k=v,...]`` options (after loading ``--effects`` files) as the
     ``(name, {param: value})`` entries of ``kgsim.experiments.Params.effects``."""
     from kgsim.effects import load_effects_file
-    from kgvision.synth.hidden import parse_hidden
+    from pipelines.render_lab.hidden import parse_hidden
 
     for f in files:
         load_effects_file(f)
@@ -449,7 +449,7 @@ def fit_campaign_to_lab(camp, lab) -> tuple[list[str], list[str]]:
 
 def truth_params(lab: Path) -> dict | None:
     """The parameters a synthetic lab was made with: ``truth_params.json`` or the DEM lab's
-    ``dem_params.json`` (kgvision.synth.from_dem); None for a real lab."""
+    ``dem_params.json`` (pipelines.render_lab.from_dem); None for a real lab."""
     for name, key in (("truth_params.json", "parameters"), ("dem_params.json", "params")):
         f = lab / name
         if not f.is_file():

@@ -5,7 +5,7 @@ diagnose -> report, on ``sample_media/dem/`` (or ``--lab``), printing each stage
 end, the report's path and the six parameters beside the truth the lab was made with.
 
 ``sample_media/dem/`` was made by the DEM itself (``kg synth --from-dem --quick``,
-``kgvision.synth.from_dem``) with a known parameter set (its ``dem_params.json``, neither the
+``pipelines.render_lab.from_dem``) with a known parameter set (its ``dem_params.json``, neither the
 paper's calibrated set nor the campaign's start values), so the demo can show how far the quick
 campaign lands from the truth, and every virtual test runs in the same DEM (``--simulator dem``,
 the default). A lab made by the vision synth (``--lab sample_media``) has true heights, angles

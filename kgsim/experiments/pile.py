@@ -369,7 +369,7 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     # view's silhouette as a lab photo shows it (filled below its top edge, as
     # kgvision.synth renders a DEM lab's pile photo; the disc image has see-through gaps and
     # overhangs that moved the flank fit by +-5 deg per view and 2.7 deg on the mean)
-    from kgvision.synth.from_dem import DemPileProfile
+    from pipelines.render_lab.from_dem import DemPileProfile
     photo = [DemPileProfile.from_profile(px, ph, config.mm_per_px, l, r)
              for (a, l, r), (px, ph) in zip(per_view, profiles)]
     prov["photo_angles_deg"] = [(p_.angle_left_deg, p_.angle_right_deg) for p_ in photo]

@@ -130,12 +130,12 @@ def throw_table(n: int | None = None, quick: bool = False, seed: int = 0) -> dic
 
 
 def demlab(out_dir, quick: bool = True, seed: int = 0, tests=("bounce", "slope", "pile", "throw")) -> dict:
-    """Write a DEM lab (kgvision.synth.from_dem), check it, measure it with kgvision and compare
+    """Write a DEM lab (pipelines.render_lab.from_dem), check it, measure it with kgvision and compare
     the measurements with the DEM's truth."""
     import pandas as pd
     from kgvision.io import check_lab
     from kgvision.lab import measure_lab
-    from kgvision.synth.from_dem import write_dem_lab
+    from pipelines.render_lab.from_dem import write_dem_lab
     t0 = time.perf_counter()
     truth = write_dem_lab(out_dir, tests, quick=quick, seed=seed)
     t_write = time.perf_counter() - t0

@@ -25,7 +25,7 @@ TRUE_CR = 0.58            # not the paper's 0.656, so a default cannot pass for 
 @pytest.fixture(scope="module")
 def dem_lab(tmp_path_factory):
     """One steel bounce from 350 mm simulated by kgsim at stalk_steel_cr = 0.58, rendered as a
-    video by kgvision.synth, as ``kg synth --from-dem`` does (kgvision.synth.from_dem, whose
+    video by kgvision.synth, as ``kg synth --from-dem`` does (pipelines.render_lab.from_dem, whose
     quick lab drops 6 stalks on steel and 24 on the stalk row: bench/dem_recovery.py; a lab
     that filmed steel once keeps this test to one DEM step). The tilt at impact is the lab's
     secret: the calibration reads it off the video."""
@@ -34,7 +34,7 @@ def dem_lab(tmp_path_factory):
     from kgvision.synth import write_lab
     from kgvision.synth._lab import BounceRun
     from kgvision.synth._motion import BounceMotion, StalkShape
-    from kgvision.synth.from_dem import _pad_before
+    from pipelines.render_lab.from_dem import _pad_before
     lab = tmp_path_factory.mktemp("demlab")
     params = Params(stalk_steel_cr=TRUE_CR)
     rec = run_bounce(BounceConfig(H0_mm=350.0, surface="steel", orientation=(23.0, 0.0)),

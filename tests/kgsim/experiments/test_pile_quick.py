@@ -43,7 +43,7 @@ def test_quick_pile_is_a_real_pile_at_rest(quick_pile):
     assert len(pv["views"]) >= QUICK.views // 4
     # the estimator the stacking step compares with a lab is the mean of the angles that a DEM
     # lab's photos of this pile have as truth (kg synth --from-dem writes one photo per view)
-    from kgvision.synth.from_dem import DemPileProfile
+    from pipelines.render_lab.from_dem import DemPileProfile
     truth = [0.5 * (p.angle_left_deg + p.angle_right_deg) for p in DemPileProfile.views_of(rec)]
     assert pv["angle_views_mean_deg"] == pytest.approx(float(np.mean(truth)), abs=1e-9)
 

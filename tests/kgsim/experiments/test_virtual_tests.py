@@ -174,12 +174,12 @@ def test_dem_lab_is_a_valid_lab_measured_back(tmp_path):
     # video measurement recovers the DEM's onset angle within its accuracy target (0.5 deg)
     from kgvision.io import check_lab
     from kgvision.lab import measure_lab
-    from kgvision.synth.from_dem import write_dem_lab
+    from pipelines.render_lab.from_dem import write_dem_lab
     truth = write_dem_lab(tmp_path, tests=("slope",), quick=True, seed=3)
     assert check_lab(tmp_path) == []
     runs = pd.read_csv(tmp_path / "runs.csv")
     # the quick lab films QUICK_SLOPE_TRIALS placements (a repeat scatter for the interval)
-    from kgvision.synth.from_dem import QUICK_SLOPE_TRIALS
+    from pipelines.render_lab.from_dem import QUICK_SLOPE_TRIALS
     assert list(runs["test"]) == ["slope"] * QUICK_SLOPE_TRIALS
     assert all((tmp_path / m).exists() for m in runs["media"])
     assert set(truth.columns) == {"run_id", "angle_deg", "mu"}

@@ -114,7 +114,7 @@ def test_ledger_versions(tmp_path):
 
 
 def test_hidden_spec_errors():
-    from kgvision.synth.hidden import parse_hidden
+    from pipelines.render_lab.hidden import parse_hidden
     assert parse_hidden("none").effect is None
     s = parse_hidden("quadratic_drag:cd=2")
     assert (s.effect, s.values) == ("quadratic_drag", {"cd": 2.0})

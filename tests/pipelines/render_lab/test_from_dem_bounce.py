@@ -13,7 +13,7 @@ from kgsim.experiments.bounce import BounceConfig, lab_analysis, run_bounce
 
 @pytest.fixture(scope="module")
 def dem_bounce_lab(tmp_path_factory):
-    from kgvision.synth.from_dem import write_dem_lab
+    from pipelines.render_lab.from_dem import write_dem_lab
     lab = tmp_path_factory.mktemp("dembounce")
     truth = write_dem_lab(lab, tests=("bounce",), quick=True, seed=4, bounce_trials=2)
     return lab, truth

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ._lab import RUNS_COLUMNS, TRUTH_COLUMNS, BounceRun, PileRun, SlopeRun, ThrowRun, write_lab
-from ._motion import BounceMotion, Motion, SlopeMotion, StalkShape
-from ._throw import ThrowCamera
+from kgvision.synth import (BounceMotion, BounceRun, Motion, PileRun, SlopeMotion, SlopeRun,
+                            StalkShape, ThrowCamera, ThrowRun, write_lab)
+from kgvision.synth._lab import RUNS_COLUMNS, TRUTH_COLUMNS
 
 ALL_TESTS = ("bounce", "slope", "pile", "throw")
 # bounce trials per condition of the quick lab. A stalk's rebound depends on its tilt and, on
@@ -225,7 +225,7 @@ def _dem_pile_camera(prof: "DemPileProfile"):
     """A pile camera that frames the whole DEM silhouette (stalks roll out to +-200 mm, wider
     than the default frame, which would cut the toe off) and adds no protruding stalk ends of
     its own (the DEM's silhouette has its real ones)."""
-    from ._pile import PileCamera
+    from kgvision.synth import PileCamera
     c = PileCamera()
     half = max(c.plate_halfwidth_mm, float(np.max(np.abs(prof.x_mm))) + 20.0)
     width = int(np.ceil(2 * (half + 15.0) / c.mm_per_px))

@@ -29,10 +29,8 @@ import pandas as pd
 
 from kgvision.errors import UserError
 
-from ._bounce import BounceCamera
-from ._lab import BounceRun, ThrowRun, write_lab
-from ._motion import BounceMotion, Motion, StalkShape
-from ._throw import ThrowCamera
+from kgvision.synth import (BounceCamera, BounceMotion, BounceRun, Motion, StalkShape,
+                            ThrowCamera, ThrowRun, write_lab)
 from .from_dem import _pad_before, landing_crossing
 
 # the bench's launch law: the stalk leaves the rim of a 100 mm throwing plate at a fraction

@@ -502,8 +502,19 @@ class Scene:
 
     @classmethod
     def load_checkpoint(cls, path) -> "Scene":
-        from kgsim.io.checkpoint import load
-        return load(path)
+        from kgsim.io.checkpoint import read
+        meta, arrays = read(path)
+        s = meta["settings"]
+        sc = cls(MaterialSet.from_dict(meta["materials"]), dt=s["dt"], dt_fraction=s["dt_fraction"], skin=s["skin"],
+                 overlap_limit=s["overlap_limit"], vmax=s["vmax"], gravity=None, allow_unsafe_dt=s["allow_unsafe_dt"],
+                 ke_limit=s.get("ke_limit"), threads=s.get("threads", 1))
+        sc.effects = {k: list(v) for k, v in meta["effects"].items()}
+        sc.templates = [Template(name=t["name"], centers=np.array(t["centers"]).reshape(-1, 3), radii=np.array(t["radii"]),
+                                 mass_per_density=t["volume"], inertia_per_density=np.array(t["inertia"]),
+                                 material=t["material"], ratio=t["ratio"], solid=t["solid"]) for t in meta["templates"]]
+        sc.walls = [wall_from_dict(w) for w in meta["walls"]]
+        sc.a = arrays
+        return sc
 
     def meta(self) -> dict:
         return {"materials": self.materials.to_dict(), "effects": self.effects,

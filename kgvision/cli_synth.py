@@ -1,8 +1,9 @@
 """``kg synth``: render a synthetic lab folder (runs.csv, media, truth.csv).
 
-The command builds a list of run specs and hands it to ``kgvision.synth.write_lab``;
-options that change where the specs come from (a DEM, a parameter file, a hidden effect)
-plug in as further spec builders in ``build_runs``.
+The command builds a list of run specs and hands it to ``kgvision.synth.write_lab``. Labs
+whose specs come from the DEM (``--from-dem``, ``--hidden``) are a pipeline across the layers:
+``pipelines.cli_synth`` (the ``kg synth`` command) adds those options to these and calls
+``pipelines.render_lab``.
 """
 from __future__ import annotations
 
@@ -29,18 +30,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a few runs per test with compressed media (the sample_media set)")
     p.add_argument("--force", action="store_true",
                    help="write into OUT even if it already holds a runs.csv")
-    p.add_argument("--hidden", metavar="EFFECT[:k=v,...]", default=None,
-                   help="a lab made by the DEM with this kgsim effect switched on (throws at "
-                        "several rpm, bounces from 100-600 mm); nothing in the folder names it; "
-                        "'none' for the baseline model (see pipelines.render_lab.hidden)")
-    p.add_argument("--from-dem", action="store_true",
-                   help="simulate the tests in the DEM (kgsim.experiments) and render them; "
-                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem)")
-    p.add_argument("--quick", action="store_true",
-                   help="with --from-dem: quick sizes (a few runs, about a minute each)")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="with --from-dem: JSON file of contact parameters (default: the "
-                        "paper's calibrated set)")
 
 
 def parse_tests(text: str) -> tuple:
@@ -63,24 +52,22 @@ def build_runs(args) -> list:
                             small=args.small)
 
 
-def run(args) -> int:
+def out_folder(args):
+    """``OUT`` as a Path, checked: a folder (or missing) without a runs.csv unless --force."""
     from pathlib import Path
-
-    from kgvision.synth import write_lab
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder; give a folder to write the lab into")
     if (out / "runs.csv").exists() and not args.force:
         raise UserError(f"{out / 'runs.csv'}: already exists; pass --force to overwrite the lab")
-    if getattr(args, "hidden", None) is not None:
-        from pipelines.render_lab.hidden import run_cli
-        return run_cli(args, out)
-    if getattr(args, "from_dem", False):
-        from pipelines.render_lab.from_dem import run_cli as run_dem
-        return run_dem(args, out)
-    if getattr(args, "quick", False) or getattr(args, "params", None):
-        raise UserError("--quick and --params go with --from-dem")
+    return out
+
+
+def run(args) -> int:
+    from kgvision.synth import write_lab
+
+    out = out_folder(args)
     runs = build_runs(args)
     truth = write_lab(out, runs, seed=args.seed, progress=True)
     print(f"wrote {len(runs)} runs to {out} (runs.csv, media, truth.csv with "

@@ -21,7 +21,7 @@ import sys
 COMMANDS: dict[str, str] = {
     "check": "kgvision.cli_check",
     "measure": "kgvision.cli_measure",
-    "synth": "kgvision.cli_synth",
+    "synth": "pipelines.cli_synth",
     "bench": "kgsim.cli_bench",
     "rsm": "pipelines.cli_rsm",
     "calibrate": "pipelines.cli_calibrate",

@@ -369,12 +369,10 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     # view's silhouette as a lab photo shows it (filled below its top edge, as
     # kgvision.synth renders a DEM lab's pile photo; the disc image has see-through gaps and
     # overhangs that moved the flank fit by +-5 deg per view and 2.7 deg on the mean)
-    from pipelines.render_lab.from_dem import DemPileProfile
-    photo = [DemPileProfile.from_profile(px, ph, config.mm_per_px, l, r)
+    photo = [silhouette_angles(px, ph, config.mm_per_px, (l, r))
              for (a, l, r), (px, ph) in zip(per_view, profiles)]
-    prov["photo_angles_deg"] = [(p_.angle_left_deg, p_.angle_right_deg) for p_ in photo]
-    prov["angle_views_mean_deg"] = float(np.mean([0.5 * (p_.angle_left_deg + p_.angle_right_deg)
-                                                  for p_ in photo]))
+    prov["photo_angles_deg"] = photo
+    prov["angle_views_mean_deg"] = float(np.mean([0.5 * (l_ + r_) for l_, r_ in photo]))
     prov["angle_views_mean_disc_deg"] = float(np.mean(0.5 * (pv[:, 1] + pv[:, 2])))
     prov["front_view"] = {"angle_left_deg": rec.angle_left_deg,
                           "angle_right_deg": rec.angle_right_deg, "angle_deg": rec.angle_deg}
@@ -386,6 +384,30 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
                        angle_right_deg_u=u * math.sqrt(2) if len(pv) > 1 else rec.angle_right_deg_u,
                        angle_ci95_deg=(ang - 1.96 * u, ang + 1.96 * u),
                        profile_x=x_mm, profile_h=h_mm)
+
+
+def silhouette_angles(x_mm, h_mm, mm_per_px: float, fallback=(math.nan, math.nan)):
+    """``(left, right)`` flank angles (deg) that the lab's pile code
+    (``kgvision.measure.pile.measure_pile``) measures on a photo of the height profile
+    ``h_mm(x_mm)`` filled below its top edge, dark on a light board over a plate band, at
+    ``mm_per_px``: the truth of a rendered pile photo (``pipelines.render_lab``); ``fallback``
+    (as floats) where that photo does not measure."""
+    from kgvision.measure.pile import measure_pile
+    x = np.asarray(x_mm, float)
+    h = np.asarray(h_mm, float)
+    s = mm_per_px
+    xs = np.arange(x.min() - 40, x.max() + 40, s)
+    hh = np.interp(xs, x, h, left=0.0, right=0.0)
+    H = int((hh.max() + 30) / s)
+    band = int(10 / s)
+    rows = np.arange(H)[:, None]
+    img = np.full((H + band, len(xs)), 205, np.uint8)
+    img[:H][(H - 0.5 - rows) * s < hh[None, :]] = 55
+    img[H:] = 70
+    m = measure_pile(img, polarity=-1)
+    if not m:
+        return float(fallback[0]), float(fallback[1])
+    return float(m.angle_left_deg), float(m.angle_right_deg)
 
 
 def _on_pile(pos, c: PileConfig) -> np.ndarray:

@@ -129,43 +129,9 @@ def throw_table(n: int | None = None, quick: bool = False, seed: int = 0) -> dic
     return {"rows": rows}
 
 
-def demlab(out_dir, quick: bool = True, seed: int = 0, tests=("bounce", "slope", "pile", "throw")) -> dict:
-    """Write a DEM lab (pipelines.render_lab.from_dem), check it, measure it with kgvision and compare
-    the measurements with the DEM's truth."""
-    import pandas as pd
-    from kgvision.io import check_lab
-    from kgvision.lab import measure_lab
-    from pipelines.render_lab.from_dem import write_dem_lab
-    t0 = time.perf_counter()
-    truth = write_dem_lab(out_dir, tests, quick=quick, seed=seed)
-    t_write = time.perf_counter() - t0
-    problems = check_lab(out_dir)
-    res = measure_lab(out_dir)
-    meas = res.table()
-    cols = ["H1_mm", "e", "angle_deg", "angle_left_deg", "angle_right_deg", "distance_mm", "mu"]
-    m = meas.merge(truth, on="run_id", suffixes=("_meas", "_true"))
-    rows = []
-    for _, r in m.iterrows():
-        row = {"run_id": r["run_id"], "test": r["test"]}
-        for c in cols:
-            if f"{c}_true" in r and pd.notna(r.get(f"{c}_true")) and f"{c}_meas" in r:
-                row[c] = (float(r[f"{c}_meas"]), float(r[f"{c}_true"]),
-                          float(r[f"{c}_meas"] - r[f"{c}_true"]))
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    for f in res.failures:
-        print(json.dumps({"failed": f.run_id, "why": f.message}))
-    out = {"problems": [str(p) for p in problems], "n_runs": len(truth),
-           "n_measured": len(res.records), "failures": [str(f) for f in res.failures],
-           "rows": rows, "write_s": t_write}
-    print(f"check: {len(problems)} problems; measured {len(res.records)} of {len(truth)}")
-    return out
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kgsim.experiments.sweeps")
-    ap.add_argument("what", choices=("bounce", "slope", "pile", "throw", "demlab"))
-    ap.add_argument("--tests", default="bounce,slope,pile,throw")
+    ap.add_argument("what", choices=("bounce", "slope", "pile", "throw"))
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--rolling", default="cdt")
     ap.add_argument("--orientation", default="random")
@@ -190,10 +156,8 @@ def main(argv=None) -> int:
         if img is not None:
             import cv2
             cv2.imwrite(str(out / f"pile_{a.rolling}_{res['n_stalks']}_s{a.seed}.png"), img)
-    elif a.what == "throw":
-        res = throw_table(a.n, a.quick, a.seed)
     else:
-        res = demlab(out / "lab", a.quick, a.seed, tuple(a.tests.split(",")))
+        res = throw_table(a.n, a.quick, a.seed)
     tag = f"{a.what}" + (f"_{a.rolling}_{a.n}" if a.what == "pile" else "") + \
         (f"_{a.orientation}" if a.what == "bounce" else "")
     (out / f"{tag}.json").write_text(json.dumps(res, indent=1, default=str))

@@ -22,10 +22,9 @@ def save(scene, path) -> None:
     tmp.replace(path)
 
 
-def load(path):
-    from kgsim.materials import MaterialSet
-    from kgsim.scene import Scene, wall_from_dict
-    from kgsim.shapes import Template
+def read(path) -> tuple[dict, dict]:
+    """``(meta, arrays)`` of a checkpoint file (``Scene.load_checkpoint`` builds the scene from
+    them: this module knows the file, not the scene, so the two do not import each other)."""
     path = Path(path)
     try:
         z = np.load(path, allow_pickle=False)
@@ -34,14 +33,4 @@ def load(path):
         raise UserError(f"{path}: not a kgsim checkpoint ({exc})") from None
     if meta.get("format") != FORMAT:
         raise UserError(f"{path}: checkpoint format '{meta.get('format')}', expected '{FORMAT}'")
-    s = meta["settings"]
-    sc = Scene(MaterialSet.from_dict(meta["materials"]), dt=s["dt"], dt_fraction=s["dt_fraction"], skin=s["skin"],
-               overlap_limit=s["overlap_limit"], vmax=s["vmax"], gravity=None, allow_unsafe_dt=s["allow_unsafe_dt"],
-               ke_limit=s.get("ke_limit"), threads=s.get("threads", 1))
-    sc.effects = {k: list(v) for k, v in meta["effects"].items()}
-    sc.templates = [Template(name=t["name"], centers=np.array(t["centers"]).reshape(-1, 3), radii=np.array(t["radii"]),
-                             mass_per_density=t["volume"], inertia_per_density=np.array(t["inertia"]),
-                             material=t["material"], ratio=t["ratio"], solid=t["solid"]) for t in meta["templates"]]
-    sc.walls = [wall_from_dict(w) for w in meta["walls"]]
-    sc.a = {k[2:]: z[k].copy() for k in z.files if k.startswith("a_")}
-    return sc
+    return meta, {k[2:]: z[k].copy() for k in z.files if k.startswith("a_")}

@@ -27,6 +27,7 @@ from pipelines import doe, rsm, sweep
 from pipelines.campaign.lab import LabSummary, format_condition
 from pipelines.campaign.spec import RunSpec
 
+from ._runs import _run, _value
 from .result import CalibrationResult, ParamEstimate
 
 CONFIRM_SEED_OFFSET = 1000     # confirmation runs use other seeds than the design runs
@@ -44,17 +45,6 @@ class _Ctx:
     warnings: list
     confirmation: list
     ident: dict
-
-
-def _run(ctx: _Ctx, specs, desc):
-    res = ctx.runner.run(specs, desc=desc)
-    ctx.keys.update(ctx.runner.sim.key(s) for s in specs)
-    return res
-
-
-def _value(res: dict, obs: str) -> float:
-    v = res.get(obs, math.nan)
-    return float(v) if res.get("_status", "ok") == "ok" and v is not None else math.nan
 
 
 def _confirm(ctx, step, idx, params, conditions_list):

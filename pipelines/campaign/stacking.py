@@ -319,7 +319,7 @@ def _confirm_replicates(ctx, step, idx, fits, targets, lab_vals, obs, zopt, codi
     filling's; the replicates measure the level over fillings), then a new round there. The
     last round's set is the calibrated set.
     Returns (runs table, rounds table, per-target offset replicates - surface, z)."""
-    from pipelines.calibrate.sequential import _run
+    from pipelines.calibrate._runs import _run
     tol = float(step.get("tolerance_deg", 0.5))
     n_rep = max(int(step.get("confirm_seeds", 4)), 2)
     rounds = int(step.get("refine_rounds", 1))
@@ -502,7 +502,7 @@ def space_filling_step(ctx, step, idx, params, estimates):
                                                   for j, c in enumerate(codings)}},
                         int(s), ctx.options) for z, s in zip(Zs, ss)]
 
-    from pipelines.calibrate.sequential import _run, _value
+    from pipelines.calibrate._runs import _run, _value
     res = _run(ctx, specs_for(Z, seeds), f"{idx} {step['name']} design")
     observables = list(FLANKS) + list(SIM_ONLY)
 

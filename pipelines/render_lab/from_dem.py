@@ -33,7 +33,7 @@ ALL_TESTS = ("bounce", "slope", "pile", "throw")
 # surface cannot pin a restitution, so the quick lab films several (docs/virtual_tests.md)
 QUICK_BOUNCE_TRIALS = {"steel": 6, "stalk": 24}
 QUICK_SLOPE_TRIALS = 3      # slope videos of the quick lab (placement by hand varies)
-TILT_RANGE_DEG = 35.0       # in-plane release tilts drawn in +/- this (pipelines.cli_calibrate)
+TILT_RANGE_DEG = 35.0       # in-plane release tilts drawn in +/- this (pipelines.lab_bench)
 
 
 def _conditions(quick: bool):
@@ -204,21 +204,14 @@ class DemPileProfile:
 
     @classmethod
     def from_profile(cls, x, h, s, left_deg, right_deg) -> "DemPileProfile":
-        from kgvision.measure.pile import measure_pile
+        """The profile ``(x, h)`` (mm) with the angles the lab's pile code measures on a photo
+        of it at ``s`` mm/px (``kgsim.experiments.pile.silhouette_angles``); the given angles
+        where that photo does not measure."""
+        from kgsim.experiments.pile import silhouette_angles
         x = np.asarray(x, float)
         h = np.asarray(h, float)
-        xs = np.arange(x.min() - 40, x.max() + 40, s)
-        hh = np.interp(xs, x, h, left=0.0, right=0.0)
-        H = int((hh.max() + 30) / s)
-        band = int(10 / s)
-        rows = np.arange(H)[:, None]
-        img = np.full((H + band, len(xs)), 205, np.uint8)
-        img[:H][(H - 0.5 - rows) * s < hh[None, :]] = 55
-        img[H:] = 70
-        m = measure_pile(img, polarity=-1)
-        if not m:
-            return cls(x, h, float(left_deg), float(right_deg))
-        return cls(x, h, float(m.angle_left_deg), float(m.angle_right_deg))
+        left, right = silhouette_angles(x, h, s, (left_deg, right_deg))
+        return cls(x, h, left, right)
 
 
 def _dem_pile_camera(prof: "DemPileProfile"):
@@ -319,20 +312,3 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
     import json
     (out / "dem_params.json").write_text(json.dumps(meta, indent=2))
     return truth
-
-
-def run_cli(args, out) -> int:
-    """``kg synth OUT --from-dem [--tests ...] [--quick] [--params FILE] [--seed N]``."""
-    from kgvision.errors import UserError
-    tests = tuple(t.strip() for t in str(args.tests).split(",") if t.strip())
-    bad = [t for t in tests if t not in ALL_TESTS]
-    if bad or not tests:
-        raise UserError(f"--tests: unknown test(s) {', '.join(bad) or '(none given)'}; "
-                        f"expected a comma-separated subset of {', '.join(ALL_TESTS)}")
-    quick = bool(getattr(args, "quick", False))
-    repeats = 1 if quick else int(getattr(args, "runs_per_condition", 1) or 1)
-    truth = write_dem_lab(out, tests, quick=quick, params=getattr(args, "params", None),
-                          seed=args.seed, repeats=repeats)
-    print(f"wrote {len(truth)} DEM runs to {out} (runs.csv, media, truth.csv with the DEM's "
-          f"values, dem_params.json with the parameters)")
-    return 0

@@ -199,21 +199,3 @@ def write_hidden_lab(out_dir, hidden: str | HiddenSpec | None, tests=("throw", "
     truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
     truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     return truth, spec
-
-
-def run_cli(args, out: Path) -> int:
-    """``kg synth OUT --hidden EFFECT[:k=v,...] [--tests throw,bounce] [--small]``."""
-    tests = tuple(t.strip() for t in args.tests.split(",") if t.strip())
-    if set(tests) >= {"bounce", "pile", "throw", "slope"}:
-        tests = ("throw", "bounce")                # the default --tests: what a hidden lab holds
-    k = args.runs_per_condition
-    if k < 1:
-        raise UserError(f"--runs-per-condition: expected a positive integer, got {k}")
-    kw = ({"throws_per_rpm": 2, "bounces_per_height": 1} if args.small else
-          {"throws_per_rpm": k, "bounces_per_height": k})
-    if args.small and {"throw", "bounce"} <= set(tests):
-        kw["heights"] = (100, 350, 600)             # both tests in about a megabyte
-    truth, spec = write_hidden_lab(out, args.hidden, tests, seed=args.seed, **kw)
-    print(f"wrote {len(truth)} runs to {out} (runs.csv, media, truth.csv); the hidden effect "
-          f"({spec.label()}) is not named in the folder")
-    return 0

@@ -7,7 +7,7 @@ renders every section it can, says which are missing, and writes the report's ta
 """
 from ._artifacts import ArtifactError, Artifacts
 from ._report import Report, SectionResult, build_report, save_report, write_report
-from ._sections import SECTIONS
+from .sections import SECTIONS
 
 __all__ = ["write_report", "build_report", "save_report", "Report", "SectionResult", "Artifacts",
            "ArtifactError", "SECTIONS"]

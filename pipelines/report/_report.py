@@ -10,7 +10,7 @@ from kgvision.errors import UserError
 
 from ._artifacts import ArtifactError, Artifacts
 from ._html import CSS, Doc, esc, note
-from ._sections import SECTIONS, Ctx, Missing
+from .sections import SECTIONS, Ctx, Missing
 
 
 @dataclass

@@ -128,7 +128,7 @@ def _launch_speed(dist_mm, ang_deg):
 
 
 def _summary(meas) -> pd.DataFrame:
-    from pipelines.report._sections import _summarise
+    from pipelines.report.sections.bench import _summarise
 
     return pd.concat([_summarise(meas, t) for t in ("bounce", "slope", "pile", "throw")],
                      ignore_index=True)
@@ -346,7 +346,7 @@ def _trajectories(p, meas, rng, sim: bool) -> pd.DataFrame:
 
 # ---------------------------------------------------------------- compare and diagnose
 def _compare(out: Path, meas, rng):
-    from pipelines.report._sections import cond_label, CONDITIONS
+    from pipelines.report.sections._common import cond_label, CONDITIONS
 
     rows = []
     s = _summary(meas)

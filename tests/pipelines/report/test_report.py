@@ -82,7 +82,7 @@ def example(built):
 def no_figures(monkeypatch):
     """Tests of messages and tables need not render figures: a 1x1 PNG stands in."""
     import matplotlib.pyplot as plt
-    from pipelines.report import _sections
+    from pipelines.report.sections import _common as _sections
 
     ok, png = cv2.imencode(".png", np.zeros((1, 1, 3), np.uint8))
 

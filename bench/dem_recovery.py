@@ -55,7 +55,7 @@ def main(argv=None) -> int:
 
     import pipelines.render_lab.from_dem as FD
     from kgsim.experiments import Params
-    from pipelines import cli_calibrate as C
+    from pipelines import calibration as C
 
     out = Path(a.out)
     lab, cal = out / "lab", out / "cal"

@@ -67,7 +67,7 @@ def dem_lab_piles(truth: dict, k: int, out: Path, workers: int) -> dict:
     from pipelines.campaign.runner import Runner
     from pipelines.campaign.spec import RunSpec
     from pipelines.campaign.store import ResultStore
-    from pipelines.cli_calibrate import LabDEMBench
+    from pipelines.lab_bench import LabDEMBench
     specs = [RunSpec("pile", {}, dict(truth), 5000 + i, {"quick": True}) for i in range(k)]
     with Runner(LabDEMBench(), ResultStore(out / "runs.sqlite"), workers=workers,
                 progress=False) as r:
@@ -83,7 +83,8 @@ def dem_lab_piles(truth: dict, k: int, out: Path, workers: int) -> dict:
 
 def main(argv=None):
     from pipelines.campaign import load_campaign, run_campaign
-    from pipelines.cli_calibrate import LabDEMBench, default_campaign
+    from pipelines.calibration import default_campaign
+    from pipelines.lab_bench import LabDEMBench
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("lab", nargs="?", default=str(ROOT / "sample_media" / "dem"))
     ap.add_argument("-o", "--out", default="/tmp/kgcal_pile_confirmation")

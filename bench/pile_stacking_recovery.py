@@ -23,7 +23,8 @@ from kgsim.experiments import Params, simulate
 from pipelines.render_lab.from_dem import DemPileProfile
 from pipelines.campaign import load_campaign, run_campaign
 from pipelines.campaign.stacking import pile_row
-from pipelines.cli_calibrate import LabDEMBench, default_campaign
+from pipelines.calibration import default_campaign
+from pipelines.lab_bench import LabDEMBench
 
 TRUTH = Params()
 FACTORS = ("stalk_stalk_csf", "stalk_stalk_crf", "stalk_steel_crf")

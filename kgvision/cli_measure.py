@@ -25,35 +25,11 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    import sys
     from pathlib import Path
 
-    import pandas as pd
-
-    from kgvision.lab import measure_lab
-    from kgvision.overlay import write_overlay
+    from kgvision.lab import print_measured, write_measurements
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ov = out / "overlays"
-
-    def on_run(run, rec, details):
-        if not args.no_overlays:
-            write_overlay(ov / f"{run.run_id}.png", run, rec, details)
-
-    res = measure_lab(args.lab, progress=not args.no_progress, on_run=on_run)
-    res.table().to_csv(out / "measurements.csv", index=False)
-    res.trajectories().to_csv(out / "trajectories.csv", index=False)
-    res.summary().to_csv(out / "summary.csv", index=False)
-    fails = pd.DataFrame([{"run_id": f.run_id, "message": f.message} for f in res.failures],
-                         columns=["run_id", "message"])
-    fails.to_csv(out / "failures.csv", index=False)
-    n = len(res.records) + len(res.failures)
-    print(f"measured {len(res.records)} of {n} runs -> {out}/measurements.csv")
-    if res.failures:
-        print(f"{len(res.failures)} run(s) could not be measured (see {out}/failures.csv):",
-              file=sys.stderr)
-        for f in res.failures:
-            print(f"  {f.run_id}: {f.message}", file=sys.stderr)
-        return 1
-    return 0
+    res = write_measurements(args.lab, out, overlays=not args.no_overlays,
+                             progress=not args.no_progress)
+    return print_measured(res, out)

@@ -141,10 +141,14 @@ def _fmt(v):
     return str(v)
 
 
-def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
+def _fps(run: kio.Run, info: kio.MediaInfo) -> float:
+    """The frame rate: runs.csv's ``fps``, else the video container's (NaN if neither)."""
     fps = run.num("fps")
-    if not math.isfinite(fps):
-        fps = info.fps
+    return fps if math.isfinite(fps) else info.fps
+
+
+def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
+    fps = _fps(run, info)
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate: fps blank and the video container has none "
                                   "(runs.csv column 'fps')", run.run_id)
@@ -223,9 +227,7 @@ def _slope(run, info, details):
     if math.isfinite(ang):
         return M.slope_from_angle(ang, run_id=run.run_id, conditions=run_conditions(run),
                                   provenance={"media": str(run.media)})
-    fps = run.num("fps")
-    if not math.isfinite(fps):
-        fps = info.fps
+    fps = _fps(run, info)
     if not math.isfinite(fps):
         return MeasurementFailure("no frame rate for the tilting-plate video "
                                   "(runs.csv column 'fps')", run.run_id)
@@ -279,3 +281,42 @@ def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
         if keep_details:
             res.details[run.run_id] = det
     return res
+
+
+def write_measurements(lab_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
+                       overlays: bool = True, progress: bool = False) -> MeasureResult:
+    """Measure a lab folder (``measure_lab``) and write what ``kg measure`` writes into
+    ``out_dir`` (created): ``measurements.csv``, ``trajectories.csv``, ``summary.csv``,
+    ``failures.csv`` and, with ``overlays``, ``overlays/<run_id>.png`` (what was detected,
+    drawn on the media). Returns the result; its ``.failures`` are the runs that could not be
+    measured."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def draw(run, rec, details):
+        from kgvision.overlay import write_overlay
+        write_overlay(out / "overlays" / f"{run.run_id}.png", run, rec, details)
+
+    res = measure_lab(lab_dir, progress=progress, on_run=draw if overlays else None)
+    res.table().to_csv(out / "measurements.csv", index=False)
+    res.trajectories().to_csv(out / "trajectories.csv", index=False)
+    res.summary().to_csv(out / "summary.csv", index=False)
+    fails = pd.DataFrame([{"run_id": f.run_id, "message": f.message} for f in res.failures],
+                         columns=["run_id", "message"])
+    fails.to_csv(out / "failures.csv", index=False)
+    return res
+
+
+def print_measured(res: MeasureResult, out_dir) -> int:
+    """Print how many runs were measured into ``out_dir`` and, on stderr, each failed run with
+    its reason; returns ``kg measure``'s exit status (0 all measured, 1 some failed)."""
+    import sys
+    n = len(res.records) + len(res.failures)
+    print(f"measured {len(res.records)} of {n} runs -> {out_dir}/measurements.csv")
+    if res.failures:
+        print(f"{len(res.failures)} run(s) could not be measured (see {out_dir}/failures.csv):",
+              file=sys.stderr)
+        for f in res.failures:
+            print(f"  {f.run_id}: {f.message}", file=sys.stderr)
+        return 1
+    return 0

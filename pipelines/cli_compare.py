@@ -1,23 +1,9 @@
 """``kg compare LAB --params calibration.json -o OUT``: the model beside the measurement.
 
-Measures the lab folder (or reuses OUT/measurements.csv written from the same folder), predicts
-every measured observable with the model (``pipelines.models.LabModel``: throws replayed from
-their measured launch states, bounces through the DEM impact at each surface and release
-height, with the effects of the calibration file switched on), and writes
-
-* OUT/compare.csv: test, condition, quantity, measured_mean, measured_u, predicted,
-  predicted_u, error, rel_error, z, flag (|z| above the two-sided critical value);
-* OUT/trends.csv: residuals regressed on each condition (statsmodels WLS) with statements;
-* OUT/figures/: parity plot, residuals against each condition, throw trajectory overlays
-  (measured points against the model's flight from the same measured launch state, the gap
-  shaded), bounce height-time series;
-* the ledger (OUT/ledger.csv, or ``--ledger FILE``): this model version's errors per test and
-  condition, beside every earlier version compared against the lab;
-* OUT/report.html (``pipelines.report``).
+Parses the options, calls ``pipelines.comparison.compare_folder`` (what it measures,
+predicts and writes is described there) and prints the table's summary and the ledger.
 """
 from __future__ import annotations
-
-from pathlib import Path
 
 HELP = "compare the model with a lab folder: table, flags, residual trends, plots, ledger"
 EXAMPLE = """\
@@ -26,12 +12,17 @@ kg compare LAB --params calibration_with_drag.json -o out/drag     # a second ve
                                                                     # ledger shows both"""
 
 
-def add_arguments(p) -> None:
-    p.add_argument("lab", metavar="LAB", help="lab folder (runs.csv + media)")
+def add_model_arguments(p, lab_help: str = "lab folder (runs.csv + media)") -> None:
+    """LAB, --params and -o: what kg compare and kg diagnose both take."""
+    p.add_argument("lab", metavar="LAB", help=lab_help)
     p.add_argument("--params", required=True, metavar="FILE",
                    help="calibration.json: {\"parameters\": {name: {\"value\": x}}, "
                         "\"effects\": {name: {param: value}}} or a flat {name: value}")
     p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+
+
+def add_arguments(p) -> None:
+    add_model_arguments(p)
     p.add_argument("--effects", action="append", default=[], metavar="FILE",
                    help="a Python file with a user effect the calibration file switches on")
     p.add_argument("--ledger", default=None, metavar="FILE",
@@ -42,242 +33,11 @@ def add_arguments(p) -> None:
     p.add_argument("--no-report", action="store_true", help="do not write OUT/report.html")
 
 
-def compare_lab(table, traj, base, *, alpha=0.01):
-    """(CompareResult, observed, model, predictions) of measured tables against ``base``."""
-    from kgvision.errors import UserError
-
-    from pipelines.compare import compare
-    from pipelines.effects_library import fixed_params
-    from pipelines.models import lab_model
-
-    observed, model = lab_model((table, traj), base, fixed_effect_params=fixed_params())
-    if observed.empty:
-        raise UserError("the lab folder has no throw or bounce run that could be measured; "
-                        "kg compare predicts throws (trajectories) and bounces (e per height)")
-    pred = model({}, None, {})
-    return compare(observed, pred, alpha=alpha), observed, model, pred
-
-
 def run(args) -> int:
-    import shutil
+    from pipelines.comparison import compare_folder, summary_lines
 
-    from kgvision.errors import UserError
-
-    from pipelines import ledger as L
-    from pipelines.cli_diagnose import load_user_effects
-    from pipelines.models import load_calibration, measure_or_reuse
-
-    if not 0 < args.alpha < 1:
-        raise UserError(f"--alpha: expected a level in (0, 1), got {args.alpha}")
-    out = Path(args.out)
-    load_user_effects(args.effects)
-    base, effects, values = load_calibration(args.params)
-    table, traj = measure_or_reuse(args.lab, out)
-    res, observed, model, pred = compare_lab(table, traj, base, alpha=args.alpha)
-    for rid, fl in model.excluded:
-        print(f"  left out {rid}: the vision marks its e unreliable ({fl})")
-    out.mkdir(parents=True, exist_ok=True)
-    res.table.to_csv(out / "compare.csv", index=False)
-    res.trends.to_csv(out / "trends.csv", index=False)
-    figs = out / "figures"
-    if figs.exists():
-        shutil.rmtree(figs)
-    write_figures(figs, res, model, traj)
-    rows = L.rows_for(res.table, values, effects, lab=str(Path(args.lab)), label=args.label)
-    led = L.append(Path(args.ledger) if args.ledger else out / "ledger.csv", rows)
-    if args.ledger:                    # the report reads OUT/ledger.csv
-        led.to_csv(out / "ledger.csv", index=False)
-    ledger_plot(led, figs / "ledger.png")
-    t = res.table
-    print(f"{len(t)} observables, {int(t['flag'].sum())} flagged "
-          f"(|z| > critical value at alpha = {args.alpha}); version {rows['version'].iloc[0]}")
-    tr = res.trends
-    if not tr.empty and {"significant", "statement"} <= set(tr.columns):
-        for s in tr[tr["significant"].astype(bool)]["statement"].head(6):
-            print("  " + s)
-    print(L.summary(led).to_string(index=False))
-    if not args.no_report:
-        from pipelines.report import write_report
-        print(f"report: {write_report(out)}")
+    c = compare_folder(args.lab, args.params, args.out, effect_files=args.effects,
+                       ledger=args.ledger, label=args.label, alpha=args.alpha,
+                       report=not args.no_report)
+    print("\n".join(summary_lines(c, args.alpha)))
     return 0
-
-
-# ------------------------------------------------------------------ figures
-
-def write_figures(folder: Path, res, model, traj) -> list[Path]:
-    """Parity, residual-vs-condition, throw overlays and bounce series PNGs in ``folder``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    folder.mkdir(parents=True, exist_ok=True)
-    out = [parity_plot(res.table, folder / "parity.png")]
-    out += residual_plots(res.table, folder)
-    if model.throws:
-        out.append(throw_overlays(model, traj, folder / "throw_overlays.png"))
-    if model.bounce:
-        out.append(bounce_series(model, traj, folder / "bounce_series.png"))
-    return out
-
-
-def ledger_plot(led, path):
-    """RMS relative error per model version, in the order the versions were compared: the
-    mean over conditions per test and over all tests, with the version's label."""
-    import matplotlib.pyplot as plt
-
-    from pipelines.ledger import summary
-
-    sm = summary(led)
-    fig, ax = plt.subplots(figsize=(5.5, 3.2))
-    x = range(len(sm))
-    for test, g in led.groupby("test"):
-        m = g.groupby("version", sort=False)["error"].mean().reindex(sm["version"])
-        ax.plot(x, 100 * m.to_numpy(float), "o-", lw=1, ms=4, label=f"{test}")
-    ax.plot(x, 100 * sm["error"].to_numpy(float), "s-", color="k", lw=2, label="all tests")
-    ax.set_xticks(list(x))
-    ax.set_xticklabels([f"{v}\n{lab}" for v, lab in zip(sm["version"], sm["label"])],
-                       fontsize=7)
-    ax.set_ylabel("RMS relative error, %")
-    ax.set_ylim(bottom=0)
-    ax.set_title("ledger: error per model version", fontsize=9)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def parity_plot(t, path, title="Model against measurement"):
-    """Predicted against measured per quantity family, scaled to the measured value, with
-    one-standard-uncertainty bars; flagged observables in red."""
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    fam = t["quantity"].str.replace(r"_at_\d+mm", "_at_x", regex=True)
-    groups = list(dict.fromkeys(fam))
-    fig, axes = plt.subplots(1, len(groups), figsize=(3.2 * len(groups), 3.2), squeeze=False)
-    for ax, g in zip(axes[0], groups):
-        d = t[fam == g]
-        m, p = d["measured_mean"].to_numpy(float), d["predicted"].to_numpy(float)
-        for flag, col in ((False, "tab:blue"), (True, "tab:red")):
-            s = d["flag"].to_numpy(bool) == flag
-            ax.errorbar(m[s], p[s], xerr=d["measured_u"].to_numpy(float)[s],
-                        yerr=d["predicted_u"].fillna(0).to_numpy(float)[s], fmt="o", ms=3,
-                        color=col, lw=0.8, label="flagged" if flag else "within u")
-        lo, hi = np.nanmin([m.min(), np.nanmin(p)]), np.nanmax([m.max(), np.nanmax(p)])
-        ax.plot([lo, hi], [lo, hi], "k-", lw=0.6)
-        ax.set_title(g, fontsize=9)
-        ax.set_xlabel("measured")
-        ax.set_ylabel("predicted")
-    axes[0][0].legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def residual_plots(t, folder):
-    """z-score of each observable against each numeric condition variable."""
-    import matplotlib.pyplot as plt
-    import pandas as pd
-
-    from pipelines.compare import parse_condition
-
-    conds = pd.DataFrame([parse_condition(c) for c in t["condition"]], index=t.index)
-    paths = []
-    for var in conds.columns:
-        x = pd.to_numeric(conds[var], errors="coerce")
-        if x.notna().sum() < 2:
-            continue
-        fig, ax = plt.subplots(figsize=(5, 3.2))
-        fam = t["quantity"].str.replace(r"_at_\d+mm", "_at_x", regex=True)
-        for g in dict.fromkeys(fam):
-            s = (fam == g) & x.notna()
-            ax.plot(x[s], t["z"][s], "o", ms=3, label=g)
-        ax.axhline(0, color="k", lw=0.6)
-        ax.set_xlabel(var)
-        ax.set_ylabel("z = (model - lab) / u")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        p = folder / f"residual_vs_{var}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
-    return paths
-
-
-def throw_overlays(model, traj, path, n_max=8):
-    """Measured points against the model's flight from the same measured launch state; the gap
-    between them shaded."""
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from pipelines.models import _effects_list, flight
-
-    obs = model.throws[:n_max]
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    effects = _effects_list(model.base, None, {})
-    for i, o in enumerate(obs):
-        g = traj[traj["run_id"] == o.run_id]
-        c = f"C{i % 10}"
-        ax.plot(g["x_mm"], g["y_mm"], "o", ms=2.5, color=c, label=f"{o.run_id} lab")
-        tr = flight(effects, o.x0, o.y0, o.vx, o.vy, t0=o.t0, z_end_mm=-o.drop_mm)
-        ax.plot(tr[:, 1], tr[:, 2], "-", color=c, lw=1)
-        xm = g["x_mm"].to_numpy(float)
-        ym = g["y_mm"].to_numpy(float)
-        ok = (xm >= tr[0, 1]) & (xm <= tr[-1, 1])
-        ax.fill_between(xm[ok], ym[ok], np.interp(xm[ok], tr[:, 1], tr[:, 2]), color=c,
-                        alpha=0.25, lw=0)
-    ax.axhline(-obs[0].drop_mm if obs else 0, color="k", lw=0.6, ls=":")
-    ax.set_xlabel("x from the outlet, mm")
-    ax.set_ylabel("y, mm")
-    ax.set_title("throws: lab points, model flight from the measured launch (gap shaded)",
-                 fontsize=9)
-    ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def bounce_series(model, traj, path):
-    """Measured height-time series of each bounce beside the model's fall and rebound (free
-    flight to the first touch, then the rise to the DEM's rebound apex)."""
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from pipelines.models import _effects_list, bounce_e
-
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    p = model.params_for({})
-    effects = _effects_list(p, None, {})
-    b = traj[traj["test"] == "bounce"]
-    for i, c in enumerate(model.bounce):
-        col = f"C{i % 10}"
-        runs = [r for r in b["run_id"].unique()
-                if f"_{c.surface}_" in r and f"_{c.H0_mm:g}_" in r]
-        for r in runs[:1]:
-            g = b[b["run_id"] == r]
-            h = g["height_mm"].to_numpy(float)
-            t = g["t_s"].to_numpy(float)
-            ax.plot(t, h, ".", ms=2, color=col, label=f"lab {c.surface} {c.H0_mm:g} mm")
-            e, H1 = bounce_e(c, p, effects)
-            # model: fall from the release to the touch, rise to H1 (free flight, g only),
-            # the touch placed where the lab's height first reaches the surface
-            near = np.flatnonzero(h < 0.02 * c.H0_mm + 1.0)
-            if not len(near):
-                continue
-            tc = t[int(near[0])]
-            tf = np.linspace(tc - np.sqrt(2 * c.H0_mm / 1000 / 9.81), tc, 50)
-            v1 = np.sqrt(2 * 9.81 * H1 / 1000)
-            tr = np.linspace(tc, tc + 2 * v1 / 9.81, 50)
-            ax.plot(np.r_[tf, tr], np.r_[c.H0_mm - 0.5 * 9.81 * (tf - tf[0]) ** 2 * 1000,
-                                         (v1 * (tr - tc) - 0.5 * 9.81 * (tr - tc) ** 2) * 1000],
-                    "-", color=col, lw=1)
-    ax.set_xlabel("t, s")
-    ax.set_ylabel("height, mm")
-    ax.set_title("bounces: lab (points) and model (lines)", fontsize=9)
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path

@@ -1,30 +1,11 @@
 """``kg demo -o OUT``: the whole job on the embedded sample lab, for a newcomer.
 
-measure -> calibrate (quick campaign) -> verify (the campaign's throw step) -> compare ->
-diagnose -> report, on ``sample_media/dem/`` (or ``--lab``), printing each stage and, at the
-end, the report's path and the six parameters beside the truth the lab was made with.
-
-``sample_media/dem/`` was made by the DEM itself (``kg synth --from-dem --quick``,
-``pipelines.render_lab.from_dem``) with a known parameter set (its ``dem_params.json``, neither the
-paper's calibrated set nor the campaign's start values), so the demo can show how far the quick
-campaign lands from the truth, and every virtual test runs in the same DEM (``--simulator dem``,
-the default). A lab made by the vision synth (``--lab sample_media``) has true heights, angles
-and distances but no true contact parameters; the parameters are then shown beside the paper's
-calibrated set, and the output says so.
-
-``--tiny`` runs the same plumbing on a two-run subset (one steel bounce, one slope video) in
-about half a minute: the test suite's check of the demo.
+Parses the options and calls ``pipelines.demo.run_demo`` (the stages, the sample and
+``--tiny`` are described there), which prints each stage as it runs.
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import shutil
-import sys
-import time
-from pathlib import Path
-
-from kgvision.errors import UserError
 
 HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, compare, "
         "diagnose, report")
@@ -32,10 +13,6 @@ EXAMPLE = """\
 kg demo -o out/demo                       # the DEM-made sample, every test in the DEM
 kg demo -o out/demo --tiny                # the plumbing on two runs, about half a minute
 kg demo -o out/vis --lab sample_media --simulator mixed   # the vision-synth sample"""
-
-TINY_RUNS = ("dem_bounce_steel_350_1", "dem_slope_transverse_1")
-# files of a synthetic lab that name the parameters it was made with (cli_calibrate.truth_params)
-TRUTH_FILES = ("dem_params.json", "truth_params.json")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -55,240 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def sample_media(dem: bool = True) -> Path:
-    """The embedded sample lab (beside the package in a source checkout): the DEM-made
-    ``sample_media/dem/`` (known contact parameters), or with ``dem=False`` the vision synth's
-    ``sample_media/``."""
-    import pipelines
-    root = Path(pipelines.__file__).resolve().parent.parent
-    lab = root / "sample_media" / ("dem" if dem else "")
-    if not (lab / "runs.csv").is_file():
-        raise UserError(f"{lab}: the sample lab is not there (kg demo needs a source checkout "
-                        "installed with pip install -e .); give a lab folder with --lab")
-    return lab
-
-
-def tiny_runs(lab: Path) -> tuple:
-    """The two runs of ``--tiny``: ``TINY_RUNS`` when the lab has them (the embedded sample),
-    else the lab's first steel bounce and first slope run (``--lab LAB --tiny``)."""
-    with (lab / "runs.csv").open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    ids = [r.get("run_id", "") for r in rows]
-    if all(r in ids for r in TINY_RUNS):
-        return TINY_RUNS
-    steel = [r["run_id"] for r in rows
-             if r.get("test") == "bounce" and r.get("surface") == "steel"]
-    slope = [r["run_id"] for r in rows if r.get("test") == "slope"]
-    if not steel or not slope:
-        raise UserError(f"{lab / 'runs.csv'}: --tiny needs a bounce run on steel and a slope "
-                        f"run (the lab has {'no steel bounce' if not steel else 'no slope run'})")
-    return (steel[0], slope[0])
-
-
-def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
-    """A lab folder holding only ``run_ids`` of ``lab`` (runs.csv rows, media, truth rows, and
-    the file naming the parameters a synthetic lab was made with)."""
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in TRUTH_FILES:
-        if (lab / name).is_file():
-            shutil.copyfile(lab / name, dest / name)
-    for name in ("runs.csv", "truth.csv"):
-        src = lab / name
-        if not src.is_file():
-            continue
-        with src.open(newline="") as f:
-            rows = list(csv.reader(f))
-        keep = [rows[0]] + [r for r in rows[1:] if r and r[0] in run_ids]
-        if name == "runs.csv":
-            if len(keep) - 1 != len(run_ids):
-                raise UserError(f"{src}: --tiny needs the runs {', '.join(run_ids)}")
-            media = rows[0].index("media")
-            for r in keep[1:]:
-                s, d = lab / r[media], dest / r[media]
-                d.parent.mkdir(parents=True, exist_ok=True)
-                (shutil.copytree(s, d, dirs_exist_ok=True) if s.is_dir()
-                 else shutil.copyfile(s, d))
-        with (dest / name).open("w", newline="") as f:
-            csv.writer(f).writerows(keep)
-    return dest
-
-
-def _subcommand(name: str, argv: list[str]):
-    """Run ``kg NAME argv`` in this process; None when that command is not installed."""
-    from pipelines import cli
-    if cli._load(name) is None:
-        return None
-    args = cli.build_parser().parse_args([name, *argv])
-    return int(args._module.run(args) or 0)
-
-
-_T0 = [time.perf_counter()]
-_SIMULATOR_SAYS = {
-    "dem": "every virtual test (slope, bounces, pile, throws) runs in kgsim's DEM",
-    "mixed": "slope and bounces in the DEM; pile and throw by the analytic stand-in "
-             "(pipelines.campaign.analytic), not the DEM",
-    "analytic": "every run by the analytic stand-in (the paper's fitted equations), not the DEM",
-}
-
-
-def _stage(i: int, n: int, text: str) -> float:
-    print(f"\n=== [{i}/{n}] {text}   (at {time.perf_counter() - _T0[0]:.0f} s)", flush=True)
-    return time.perf_counter()
-
-
 def run(args) -> int:
-    from pipelines import cli_calibrate as C
-    from pipelines.paper import CALIBRATED
-    from pipelines.report import write_report
+    from pipelines.demo import run_demo
 
-    t_all = _T0[0] = time.perf_counter()
-    out = Path(args.out)
-    lab = Path(args.lab) if args.lab else sample_media()
-    if not (lab / "runs.csv").is_file():
-        raise UserError(f"{lab}: not a lab folder (no runs.csv)")
-    if args.tiny:
-        lab = tiny_lab(lab, out / "tiny_lab", tiny_runs(lab))
-    times = {}
-    n = 6
-    print(f"kg demo: lab {lab} -> {out}")
-
-    t = _stage(1, n, f"measure {lab}")
-    m = C.measure_into(lab, out, None, not args.no_progress)
-    times["measure"] = time.perf_counter() - t
-
-    t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
-                     "stacking; simulator " + args.simulator + ")")
-    print(_SIMULATOR_SAYS[args.simulator], flush=True)
-    campaign = None
-    if args.tiny:
-        # the plumbing, not the accuracy: three sweep levels (a quadratic's minimum) and one
-        # confirmation run per condition
-        import tomllib
-        campaign = tomllib.loads(C.default_campaign().read_text())
-        campaign["quick"].update(sweep_levels=3, confirm_repeats=1)
-    result, info = C.calibrate_lab(lab, out, quick=True, workers=args.workers,
-                                   simulator=args.simulator, progress=not args.no_progress,
-                                   report=False, campaign=campaign)
-    times["calibrate"] = time.perf_counter() - t
-
-    t = _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "
-                     "against the bench, the paper's Table 9)")
-    ver = out / "verification.csv"
-    if ver.is_file():
-        import pandas as pd
-        v = pd.read_csv(ver)
-        with pd.option_context("display.width", 120, "display.max_columns", 20):
-            print(v[["step", "condition", "quantity", "bench", "simulation",
-                     "rel_error_pct"]].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
-    else:
-        print("no confirmation runs")
-    times["verify"] = time.perf_counter() - t
-
-    t = _stage(4, n, "compare model and measurement")
-    state = {"lab": lab}
-    _model_stage("compare", lab, out, state)
-    times["compare"] = time.perf_counter() - t
-
-    t = _stage(5, n, "diagnose: which physical effect is missing")
-    _model_stage("diagnose", lab, out, state)
-    times["diagnose"] = time.perf_counter() - t
-
-    t = _stage(6, n, "report")
-    C.update_provenance(out, command="kg demo" + (" --tiny" if args.tiny else ""),
-                        run_times_s={k: round(v, 1) for k, v in times.items()})
-    rep = write_report(out)
-    times["report"] = time.perf_counter() - t
-
-    truth = (info.get("truth") or {}).get("parameters")
-    print(f"\nreport: {rep}")
-    if truth:
-        print(f"the six parameters beside the truth the lab was made with "
-              f"({info['truth']['source']}):")
-    else:
-        print("the six parameters beside the paper's calibrated set: this lab was made by the "
-              "vision synth (kgvision.synth), which renders motions, not contacts, so it has no "
-              "true contact parameters")
-    print(C.parameter_table(result, truth, None if truth else dict(CALIBRATED)))
-    for line in pinned_lines(result, truth):
-        print(line)
-    nsim = result.provenance.get("n_simulations", {})
-    print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
-    for w in result.warnings:
-        if "not in the lab left out" not in w:
-            print(f"note: {w}")
-    print(f"total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
+    run_demo(args.out, lab=args.lab, tiny=args.tiny, simulator=args.simulator,
+             workers=args.workers, progress=not args.no_progress)
     return 0
-
-
-def pinned_lines(result, truth: dict | None) -> list[str]:
-    """Which parameters the data pin down (a step of the campaign inverted or optimised them
-    from the lab's numbers) and which keep a start value or come out unidentified; with a
-    truth, which truths lie inside their 95 % intervals."""
-    import math
-    pars = result.parameters
-    pinned = [n for n, p in pars.items() if p.pinned_by_data]
-    loose = [n for n, p in pars.items() if not p.pinned_by_data]
-    out = [f"pinned down by the data: {', '.join(pinned) or 'none'}",
-           f"not pinned (start value, or the data do not identify it): "
-           f"{', '.join(loose) or 'none'}"]
-    if truth:
-        inside, outside = [], []
-        for n in pinned:
-            lo, hi = pars[n].interval
-            if n in truth and math.isfinite(lo) and math.isfinite(hi):
-                (inside if lo <= truth[n] <= hi else outside).append(n)
-        out.append("truth inside the 95 % interval of a pinned parameter: "
-                   f"{', '.join(inside) or 'none'}"
-                   + (f"; outside: {', '.join(outside)}" if outside else ""))
-    return out
-
-
-def strobe_runs(lab: Path) -> list[str]:
-    """Throw runs filmed as one multi-exposure photo (``fps`` blank: no frame times)."""
-    with (lab / "runs.csv").open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return [r["run_id"] for r in rows
-            if r.get("test") == "throw" and not (r.get("fps") or "").strip()]
-
-
-def _model_stage(name: str, lab: Path, out: Path, state: dict):
-    """``kg compare`` / ``kg diagnose`` on the lab; if the command fails and the lab has
-    strobe-photo throws (points without times, which the flight replay cannot use), once more
-    on the lab without them, saying so."""
-    def argv(L):
-        return [str(L), "--params", str(out / "calibration.json"), "-o", str(out),
-                "--no-report"]
-    rc = _safe(_subcommand, name, argv(state["lab"]))
-    if rc is None:
-        print(f"kg {name} is not installed in this version; section skipped")
-    elif rc == 3 and state["lab"] == lab:
-        strobe = strobe_runs(lab)
-        if strobe:
-            with (lab / "runs.csv").open(newline="") as f:
-                ids = [r["run_id"] for r in csv.DictReader(f) if r["run_id"] not in strobe]
-            state["lab"] = tiny_lab(lab, out / "lab_without_strobe", tuple(ids))
-            print(f"retrying kg {name} without the strobe-photo throw(s) {', '.join(strobe)} "
-                  f"(points without frame times): lab {state['lab']}")
-            rc = _safe(_subcommand, name, argv(state["lab"]))
-    if rc not in (0, None):
-        print(f"kg {name}: section skipped; the report shows it as missing")
-    return rc
-
-
-def _safe(fn, *a):
-    """A later stage that fails (a bug or a lab it cannot use) must not lose the report: print
-    the error and go on; the report shows that section as missing."""
-    try:
-        return fn(*a)
-    except SystemExit as exc:         # argparse: the command's options changed
-        print(f"skipped: the command's options did not parse (exit {exc.code})")
-        return 2
-    except UserError as exc:
-        print(f"skipped: {exc}")
-        return 2
-    except Exception as exc:          # noqa: BLE001 - a bug in a later stage: keep the report
-        import traceback
-        tb = traceback.extract_tb(exc.__traceback__)[-1]
-        print(f"kg {a[0]} failed ({type(exc).__name__}: {exc}; at "
-              f"{Path(tb.filename).name}:{tb.lineno})")
-        return 3

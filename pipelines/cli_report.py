@@ -22,20 +22,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from kgvision.errors import UserError
-
-    from .report import build_report, save_report
+    from pipelines.api import report
 
     out: Path = args.out
-    if args.example:
-        from .report.example import write_example_out
-
-        write_example_out(out)
-    if not out.is_dir():
-        raise UserError(f"{out}: no such folder (expected the output folder of kg measure, "
-                        "calibrate, compare or diagnose)")
-    rep = build_report(out)
-    path = save_report(rep)
+    rep = report(out, example=args.example)
+    path = out / "report.html"
     seen = set()
     for s in rep.sections:
         if s.status == "missing":

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from pipelines import cli
-from pipelines import cli_calibrate as C
+from pipelines import calibration as C
 from pipelines.campaign import load_campaign
 from pipelines.campaign.lab import summarize_measurements
 

@@ -3,7 +3,7 @@ import pytest
 
 from kgvision.errors import UserError
 from pipelines.campaign.spec import RunSpec, as_simulator
-from pipelines.cli_calibrate import make_simulator, parse_effects
+from pipelines.calibration import make_simulator, parse_effects
 
 
 def test_effect_options_enter_the_runs_and_their_keys():

@@ -13,8 +13,8 @@ import json
 import pandas as pd
 
 from pipelines import cli
-from pipelines.cli_calibrate import PARAMETER_NAMES
-from pipelines.cli_demo import TINY_RUNS, sample_media, tiny_lab, tiny_runs
+from pipelines.calibration import PARAMETER_NAMES
+from pipelines.demo import TINY_RUNS, sample_media, tiny_lab, tiny_runs
 
 
 def test_sample_is_dem_made_with_known_parameters():
@@ -26,7 +26,7 @@ def test_sample_is_dem_made_with_known_parameters():
     # neither the paper's calibrated set nor the campaign's start values
     import tomllib
 
-    from pipelines.cli_calibrate import default_campaign
+    from pipelines.calibration import default_campaign
     from pipelines.paper import CALIBRATED
     camp = tomllib.loads(default_campaign().read_text())["parameters"]
     assert all(asked[n] != CALIBRATED[n] for n in PARAMETER_NAMES)

@@ -45,7 +45,7 @@ class FakePile:
 def _campaign():
     camp = load_campaign(None)      # the paper's file for parameters; keep only stacking
     raw = dict(camp.raw)
-    from pipelines.cli_calibrate import default_campaign
+    from pipelines.calibration import default_campaign
     dem = load_campaign(default_campaign()).raw
     raw["steps"] = [s for s in dem["steps"] if s["name"] == "stacking"]
     raw["parameters"] = dem["parameters"]

@@ -18,7 +18,7 @@ import pytest
 
 from kgsim.effects import EFFECTS
 from kgsim.experiments import Params
-from pipelines.cli_diagnose import run_diagnosis
+from pipelines.diagnosis import run_diagnosis
 from pipelines.effects_library import LIBRARY
 from pipelines.models import measure_or_reuse
 
@@ -129,7 +129,8 @@ def test_folders_do_not_name_their_effect():
 
 
 def test_compare_on_bounces_finds_the_trend_and_draws_the_series(measured, tmp_path):
-    from pipelines.cli_compare import compare_lab, write_figures
+    from pipelines.comparison import compare_lab
+    from pipelines.comparison_figures import write_figures
     table, traj = measured("hidden_2")
     res, observed, model, pred = compare_lab(table, traj, Params())
     t = res.table

@@ -86,12 +86,7 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 if not rec:
                     continue
                 pv = rec.provenance
-                motion = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
-                                      np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
-                                      t_release_s=0.0, t_contact_s=rec.t_contact_s,
-                                      t_apex_s=rec.t_apex_s)
-                # pad 30 ms at rest before the release (the camera runs before the drop)
-                motion = _pad_before(motion, 0.03)
+                motion = bounce_motion_of(rec)
                 shape = StalkShape(24.0, pv["diameter_mm"])
                 runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=h,
                                       shape=shape, motion=motion, media="avi"))
@@ -224,6 +219,17 @@ def _dem_pile_camera(prof: "DemPileProfile"):
     width = int(np.ceil(2 * (half + 15.0) / c.mm_per_px))
     return PileCamera(width_px=width, x_center_px=width / 2.0, plate_halfwidth_mm=half,
                       n_protruding=0)
+
+
+def bounce_motion_of(rec) -> BounceMotion:
+    """The motion a camera films of a simulated bounce (``BounceRecord`` with the centroid
+    path in its provenance), padded with 30 ms at rest before the release: the camera runs
+    before the drop."""
+    pv = rec.provenance
+    motion = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]), np.asarray(pv["z_mm"]),
+                          np.asarray(rec.orientation_deg), t_release_s=0.0,
+                          t_contact_s=rec.t_contact_s, t_apex_s=rec.t_apex_s)
+    return _pad_before(motion, 0.03)
 
 
 def _pad_before(m: BounceMotion, pad_s: float) -> BounceMotion:

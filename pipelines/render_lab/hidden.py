@@ -29,9 +29,9 @@ import pandas as pd
 
 from kgvision.errors import UserError
 
-from kgvision.synth import (BounceCamera, BounceMotion, BounceRun, Motion, StalkShape,
+from kgvision.synth import (BounceCamera, BounceRun, Motion, StalkShape,
                             ThrowCamera, ThrowRun, write_lab)
-from .from_dem import _pad_before, landing_crossing
+from .from_dem import bounce_motion_of, landing_crossing
 
 # the bench's launch law: the stalk leaves the rim of a 100 mm throwing plate at a fraction
 # eta of the rim speed (chosen so the paper's 400-700 rpm give 2-3.7 m/s, the speeds
@@ -150,11 +150,7 @@ def hidden_runs(spec: HiddenSpec, tests=("throw", "bounce"), seed: int = 0, para
                     if not rec:
                         continue
                     pv = rec.provenance
-                    m = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
-                                     np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
-                                     t_release_s=0.0, t_contact_s=rec.t_contact_s,
-                                     t_apex_s=rec.t_apex_s)
-                    m = _pad_before(m, 0.03)
+                    m = bounce_motion_of(rec)
                     cam = _bounce_camera(h, rng)
                     runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=float(h),
                                           shape=StalkShape(24.0, pv["diameter_mm"]), motion=m,

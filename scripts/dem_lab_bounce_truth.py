@@ -7,8 +7,8 @@ the definition now in force (docs/lab_format.md, bounce conventions). Prints old
 per run; ``--write`` replaces the bounce rows of truth.csv (the other tests' rows are kept as
 they are). Last line: how many rows changed and by how much at most.
 
-    python3 bench/dem_lab_bounce_truth.py sample_media/dem            # report only
-    python3 bench/dem_lab_bounce_truth.py sample_media/dem --write
+    python3 scripts/dem_lab_bounce_truth.py sample_media/dem            # report only
+    python3 scripts/dem_lab_bounce_truth.py sample_media/dem --write
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ this re-simulates the pile exactly as ``regenerate.sh`` does (``kg synth --from-
 the pile's photos and its rows of runs.csv and truth.csv; the bounce, slope and throw runs are
 left as they are.
 
-    taskset -c 1 env NUMBA_NUM_THREADS=1 python3 bench/pile_sample_refresh.py [--lab sample_media/dem]
+    taskset -c 1 env NUMBA_NUM_THREADS=1 python3 scripts/pile_sample_refresh.py [--lab sample_media/dem]
 
 Last line: the number of pile photos and the mean of their true angles.
 """

@@ -169,3 +169,26 @@ def test_the_checks_find_what_they_forbid(tmp_path):
     assert edges["pipelines.e"] == {"kgvision.a", "kgsim"}
     assert cycles(edges) == [["kgsim.b", "kgsim.c", "kgsim.d", "kgsim.b"]]
 
+
+
+def test_commands_are_thin():
+    # a command module parses, calls one library function and prints: at most 200 lines, and
+    # no class of its own that a library module would have to import from it
+    mods = _modules()
+    cli = {m for m in mods if m.rpartition(".")[2].startswith("cli")}
+    assert {"pipelines.cli_calibrate", "kgvision.cli_measure", "pipelines.cli_demo"} <= cli
+    long = [f"{m}: {n} lines" for m in sorted(cli)
+            if (n := len(mods[m][0].read_text(encoding="utf-8").splitlines())) > 200]
+    assert long == [], "command modules over 200 lines: " + ", ".join(long)
+    classes = {m: {n.name for n in ast.parse(mods[m][0].read_text(encoding="utf-8")).body
+                   if isinstance(n, ast.ClassDef)} for m in cli}
+    used = []
+    for m in mods:
+        if m in cli:
+            continue
+        tree = ast.parse(mods[m][0].read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module in classes:
+                used += [f"{m} uses {node.module}.{a.name}" for a in node.names
+                         if a.name in classes[node.module]]
+    assert used == [], "classes of command modules used elsewhere: " + ", ".join(used)

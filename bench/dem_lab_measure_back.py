@@ -1,6 +1,6 @@
 """A DEM lab measured back: write it, check it, measure it, compare with the DEM's truth.
 
-    python -m pipelines.render_lab.measure_back [--quick] [--seed N] [--tests bounce,slope,...]
+    python3 bench/dem_lab_measure_back.py [--quick] [--seed N] [--tests bounce,slope,...]
 
 (= ``kg synth OUT --from-dem``, then ``kg check`` and ``kg measure``). Prints one JSON row per
 run (measured, true, difference) and ends with one summary line; the result is also written as
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import pandas as pd
 from kgvision.io import check_lab
 from kgvision.lab import measure_lab
 
-from .from_dem import write_dem_lab
+from pipelines.render_lab.from_dem import write_dem_lab
 
 
 def demlab(out_dir, quick: bool = True, seed: int = 0, tests=("bounce", "slope", "pile", "throw")) -> dict:
@@ -51,7 +52,7 @@ def demlab(out_dir, quick: bool = True, seed: int = 0, tests=("bounce", "slope",
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipelines.render_lab.measure_back")
+    ap = argparse.ArgumentParser(prog="bench/dem_lab_measure_back.py")
     ap.add_argument("--tests", default="bounce,slope,pile,throw")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
@@ -59,10 +60,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    from kgsim.sysload import busy_cpu_s
+    b0, c0, t0 = busy_cpu_s(), sum(os.times()[:4]), time.perf_counter()
     res = demlab(out / "lab", a.quick, a.seed, tuple(a.tests.split(",")))
     (out / "demlab.json").write_text(json.dumps(res, indent=1, default=str))
-    print(f"demlab: done in {time.perf_counter() - t0:.1f} s")
+    own = sum(os.times()[:4]) - c0
+    print(f"demlab: {res['n_measured']} of {res['n_runs']} runs measured, done in "
+          f"{time.perf_counter() - t0:.1f} s (other processes used "
+          f"{max(0.0, busy_cpu_s() - b0 - own):.0f} CPU s)")
     return 0
 
 

@@ -1,9 +1,9 @@
 """Acceptance sweeps of the virtual bench tests beside the paper's tables (scripts, not tests).
 
-    python -m kgsim.experiments.sweeps bounce [--repeats N]   # Table 3 (stalk-steel CR sweep)
-    python -m kgsim.experiments.sweeps slope                  # Table 2 / Eq. 2 (CSF sweep)
-    python -m kgsim.experiments.sweeps pile [--rolling cdt] [--n 200] [--quick]
-    python -m kgsim.experiments.sweeps throw [--n 24] [--quick] # Table 9
+    python3 bench/virtual_sweeps.py bounce [--repeats N]   # Table 3 (stalk-steel CR sweep)
+    python3 bench/virtual_sweeps.py slope                  # Table 2 / Eq. 2 (CSF sweep)
+    python3 bench/virtual_sweeps.py pile [--rolling cdt] [--n 200] [--quick]
+    python3 bench/virtual_sweeps.py throw [--n 24] [--quick] # Table 9
 
 Each prints a table and ends with one summary line; results are also written as JSON to
 ``--out`` (default ``out/virtual_tests``).
@@ -13,15 +13,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from . import simulate
-from ._params import Params
-from .bounce import BounceConfig, run_bounce
-from .pile import PileConfig, QUICK, run_pile
+from kgsim.experiments import simulate
+from kgsim.experiments._params import Params
+from kgsim.experiments.bounce import BounceConfig, run_bounce
+from kgsim.experiments.pile import PileConfig, QUICK, run_pile
 
 # the paper's numbers (pipelines/data/paper_tables.json; repeated: kgsim must not import
 # pipelines)
@@ -130,7 +131,7 @@ def throw_table(n: int | None = None, quick: bool = False, seed: int = 0) -> dic
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m kgsim.experiments.sweeps")
+    ap = argparse.ArgumentParser(prog="bench/virtual_sweeps.py")
     ap.add_argument("what", choices=("bounce", "slope", "pile", "throw"))
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--rolling", default="cdt")
@@ -142,7 +143,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    from kgsim.sysload import busy_cpu_s
+    b0, c0, t0 = busy_cpu_s(), sum(os.times()[:4]), time.perf_counter()
     if a.what == "bounce":
         res = bounce_table(a.repeats, orientation=a.orientation)
     elif a.what == "slope":
@@ -161,7 +163,9 @@ def main(argv=None) -> int:
     tag = f"{a.what}" + (f"_{a.rolling}_{a.n}" if a.what == "pile" else "") + \
         (f"_{a.orientation}" if a.what == "bounce" else "")
     (out / f"{tag}.json").write_text(json.dumps(res, indent=1, default=str))
-    print(f"{a.what}: done in {time.perf_counter() - t0:.1f} s")
+    own = sum(os.times()[:4]) - c0
+    print(f"{a.what}: done in {time.perf_counter() - t0:.1f} s (other processes used "
+          f"{max(0.0, busy_cpu_s() - b0 - own):.0f} CPU s)")
     return 0
 
 

@@ -31,19 +31,8 @@ from kgvision.errors import UserError
 from . import facts
 from .calset import CalibratedSet, check_value
 from .header import commented, fmt, header_lines, merge_estimates, read_machine_line
+from .liggghts_common import SEEDS, TILTS, model_words
 
-# LIGGGHTS wants prime seeds > 10000, all different (templates, distributions, insertions)
-SEEDS = (15485863, 32452843, 49979687, 67867967, 86028121)
-SEEDS_DIST = (15485867, 32452867, 49979693, 67867979, 86028157)
-SEED_INSERT = (104395301, 122949823, 141650939)
-TILTS = tuple(range(0, 91, 15))          # release tilts with a ready release file
-G = 9.81
-
-
-def model_words(rolling: str) -> str:
-    """The LIGGGHTS ``model ...`` words of kgsim's contact model."""
-    roll = {"cdt": " rolling_friction cdt", "epsd": " rolling_friction epsd", "none": ""}[rolling]
-    return "model hertz tangential history" + roll
 
 
 def _pair(cs: CalibratedSet, kind: str) -> str:
@@ -117,12 +106,6 @@ def _release_file(q, com) -> str:
     return ("variable QW equal {}\nvariable QX equal {}\nvariable QY equal {}\n"
             "variable QZ equal {}\nvariable X0 equal {}\nvariable Y0 equal {}\n"
             "variable Z0 equal {}\n").format(*(fmt(v) for v in (*q, *com)))
-
-
-def slope_z0(pair: facts.Body) -> float:
-    """Height of the pinned pair's centre of mass lying flat on z = 0 with a 1e-5 m overlap
-    (kgsim.experiments.slope.run_slope)."""
-    return -float(np.min(pair.centers[:, 2] - pair.radii)) - 1e-5
 
 
 def export_liggghts(cs: CalibratedSet, out_dir) -> list[Path]:

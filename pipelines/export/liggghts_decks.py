@@ -15,7 +15,7 @@ import numpy as np
 from . import facts
 from .calset import CalibratedSet
 from .header import fmt
-from .liggghts import G, SEEDS, SEEDS_DIST, SEED_INSERT, model_words, slope_z0
+from .liggghts_common import G, SEEDS, SEEDS_DIST, SEED_INSERT, model_words, slope_z0
 
 
 # ----------------------------------------------------------------------------- STL

@@ -1,9 +1,9 @@
 """Acceptance sweeps of the virtual bench tests beside the paper's tables (scripts, not tests).
 
-    python -m kgsim.experiments.sweeps bounce [--repeats N]   # Table 3 (stalk-steel CR sweep)
-    python -m kgsim.experiments.sweeps slope                  # Table 2 / Eq. 2 (CSF sweep)
-    python -m kgsim.experiments.sweeps pile [--rolling cdt] [--n 200] [--quick]
-    python -m kgsim.experiments.sweeps throw [--n 24] [--quick] # Table 9
+    python3 bench/virtual_sweeps.py bounce [--repeats N]   # Table 3 (stalk-steel CR sweep)
+    python3 bench/virtual_sweeps.py slope                  # Table 2 / Eq. 2 (CSF sweep)
+    python3 bench/virtual_sweeps.py pile [--rolling cdt] [--n 200] [--quick]
+    python3 bench/virtual_sweeps.py throw [--n 24] [--quick] # Table 9
 
 Each prints a table and ends with one summary line; results are also written as JSON to
 ``--out`` (default ``out/virtual_tests``).
@@ -13,15 +13,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from . import simulate
-from ._params import Params
-from .bounce import BounceConfig, run_bounce
-from .pile import PileConfig, QUICK, run_pile
+from kgsim.experiments import simulate
+from kgsim.experiments._params import Params
+from kgsim.experiments.bounce import BounceConfig, run_bounce
+from kgsim.experiments.pile import PileConfig, QUICK, run_pile
 
 # the paper's numbers (pipelines/data/paper_tables.json; repeated: kgsim must not import
 # pipelines)
@@ -129,43 +130,9 @@ def throw_table(n: int | None = None, quick: bool = False, seed: int = 0) -> dic
     return {"rows": rows}
 
 
-def demlab(out_dir, quick: bool = True, seed: int = 0, tests=("bounce", "slope", "pile", "throw")) -> dict:
-    """Write a DEM lab (kgvision.synth.from_dem), check it, measure it with kgvision and compare
-    the measurements with the DEM's truth."""
-    import pandas as pd
-    from kgvision.io import check_lab
-    from kgvision.lab import measure_lab
-    from kgvision.synth.from_dem import write_dem_lab
-    t0 = time.perf_counter()
-    truth = write_dem_lab(out_dir, tests, quick=quick, seed=seed)
-    t_write = time.perf_counter() - t0
-    problems = check_lab(out_dir)
-    res = measure_lab(out_dir)
-    meas = res.table()
-    cols = ["H1_mm", "e", "angle_deg", "angle_left_deg", "angle_right_deg", "distance_mm", "mu"]
-    m = meas.merge(truth, on="run_id", suffixes=("_meas", "_true"))
-    rows = []
-    for _, r in m.iterrows():
-        row = {"run_id": r["run_id"], "test": r["test"]}
-        for c in cols:
-            if f"{c}_true" in r and pd.notna(r.get(f"{c}_true")) and f"{c}_meas" in r:
-                row[c] = (float(r[f"{c}_meas"]), float(r[f"{c}_true"]),
-                          float(r[f"{c}_meas"] - r[f"{c}_true"]))
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    for f in res.failures:
-        print(json.dumps({"failed": f.run_id, "why": f.message}))
-    out = {"problems": [str(p) for p in problems], "n_runs": len(truth),
-           "n_measured": len(res.records), "failures": [str(f) for f in res.failures],
-           "rows": rows, "write_s": t_write}
-    print(f"check: {len(problems)} problems; measured {len(res.records)} of {len(truth)}")
-    return out
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m kgsim.experiments.sweeps")
-    ap.add_argument("what", choices=("bounce", "slope", "pile", "throw", "demlab"))
-    ap.add_argument("--tests", default="bounce,slope,pile,throw")
+    ap = argparse.ArgumentParser(prog="bench/virtual_sweeps.py")
+    ap.add_argument("what", choices=("bounce", "slope", "pile", "throw"))
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--rolling", default="cdt")
     ap.add_argument("--orientation", default="random")
@@ -176,7 +143,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    from kgsim.sysload import busy_cpu_s
+    b0, c0, t0 = busy_cpu_s(), sum(os.times()[:4]), time.perf_counter()
     if a.what == "bounce":
         res = bounce_table(a.repeats, orientation=a.orientation)
     elif a.what == "slope":
@@ -190,14 +158,14 @@ def main(argv=None) -> int:
         if img is not None:
             import cv2
             cv2.imwrite(str(out / f"pile_{a.rolling}_{res['n_stalks']}_s{a.seed}.png"), img)
-    elif a.what == "throw":
-        res = throw_table(a.n, a.quick, a.seed)
     else:
-        res = demlab(out / "lab", a.quick, a.seed, tuple(a.tests.split(",")))
+        res = throw_table(a.n, a.quick, a.seed)
     tag = f"{a.what}" + (f"_{a.rolling}_{a.n}" if a.what == "pile" else "") + \
         (f"_{a.orientation}" if a.what == "bounce" else "")
     (out / f"{tag}.json").write_text(json.dumps(res, indent=1, default=str))
-    print(f"{a.what}: done in {time.perf_counter() - t0:.1f} s")
+    own = sum(os.times()[:4]) - c0
+    print(f"{a.what}: done in {time.perf_counter() - t0:.1f} s (other processes used "
+          f"{max(0.0, busy_cpu_s() - b0 - own):.0f} CPU s)")
     return 0
 
 

@@ -29,11 +29,9 @@ import pandas as pd
 
 from kgvision.errors import UserError
 
-from ._bounce import BounceCamera
-from ._lab import BounceRun, ThrowRun, write_lab
-from ._motion import BounceMotion, Motion, StalkShape
-from ._throw import ThrowCamera
-from .from_dem import _pad_before, landing_crossing
+from kgvision.synth import (BounceCamera, BounceRun, Motion, StalkShape,
+                            ThrowCamera, ThrowRun, write_lab)
+from .from_dem import bounce_motion_of, landing_crossing
 
 # the bench's launch law: the stalk leaves the rim of a 100 mm throwing plate at a fraction
 # eta of the rim speed (chosen so the paper's 400-700 rpm give 2-3.7 m/s, the speeds
@@ -152,11 +150,7 @@ def hidden_runs(spec: HiddenSpec, tests=("throw", "bounce"), seed: int = 0, para
                     if not rec:
                         continue
                     pv = rec.provenance
-                    m = BounceMotion(np.asarray(rec.t_s), np.asarray(pv["x_mm"]),
-                                     np.asarray(pv["z_mm"]), np.asarray(rec.orientation_deg),
-                                     t_release_s=0.0, t_contact_s=rec.t_contact_s,
-                                     t_apex_s=rec.t_apex_s)
-                    m = _pad_before(m, 0.03)
+                    m = bounce_motion_of(rec)
                     cam = _bounce_camera(h, rng)
                     runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=float(h),
                                           shape=StalkShape(24.0, pv["diameter_mm"]), motion=m,
@@ -201,21 +195,3 @@ def write_hidden_lab(out_dir, hidden: str | HiddenSpec | None, tests=("throw", "
     truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
     truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     return truth, spec
-
-
-def run_cli(args, out: Path) -> int:
-    """``kg synth OUT --hidden EFFECT[:k=v,...] [--tests throw,bounce] [--small]``."""
-    tests = tuple(t.strip() for t in args.tests.split(",") if t.strip())
-    if set(tests) >= {"bounce", "pile", "throw", "slope"}:
-        tests = ("throw", "bounce")                # the default --tests: what a hidden lab holds
-    k = args.runs_per_condition
-    if k < 1:
-        raise UserError(f"--runs-per-condition: expected a positive integer, got {k}")
-    kw = ({"throws_per_rpm": 2, "bounces_per_height": 1} if args.small else
-          {"throws_per_rpm": k, "bounces_per_height": k})
-    if args.small and {"throw", "bounce"} <= set(tests):
-        kw["heights"] = (100, 350, 600)             # both tests in about a megabyte
-    truth, spec = write_hidden_lab(out, args.hidden, tests, seed=args.seed, **kw)
-    print(f"wrote {len(truth)} runs to {out} (runs.csv, media, truth.csv); the hidden effect "
-          f"({spec.label()}) is not named in the folder")
-    return 0

@@ -49,8 +49,9 @@ def script(cs: CalibratedSet) -> str:
     pc = PileConfig()
     return f'''# Yade (2023.02a, Debian package "yade") script of the calibrated King Grass stalk model.
 #
-#   yade -n -x kgcal_yade.py bounce [TILT_DEG]     one medium stalk dropped from 350 mm on steel
-#   yade -n -x kgcal_yade.py stacking [N]          N stalks poured through the funnel onto steel
+#   yade -n -x kgcal_yade.py bounce [TILT_DEG [OUT [DT]]]  one medium stalk dropped from 350 mm on
+#                                   steel; OUT: its trajectory (t x y z qw qx qy qz) at 5 kHz
+#   yade -n -x kgcal_yade.py stacking [N [SECONDS]]   N stalks poured through the funnel onto steel
 #
 # Materials and contact: Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys,
 # Law2_ScGeom_MindlinPhys_Mindlin); restitution en = es and friction angle atan(mu) per material
@@ -73,20 +74,43 @@ steel = O.materials.append(FrictMat(young={fmt(steel.youngs_modulus)}, poisson={
                                     density={fmt(steel.density)},
                                     frictionAngle=math.atan(CAL["stalk_steel_csf"]), label="steel"))
 
+# the mass that damps a contact of a clump's sphere: "body" (kgsim, LIGGGHTS) or "sphere"
+# (Yade's own: the member sphere's 4/3 pi r^3 rho)
+DAMPING_MASS = "body"
+
 TEMPLATES = {{}}
 {tpl}
 
 def add_stalk(name, pos, quat=None):
-    """One clump of template `name` with its centre at `pos`; mass and inertia of the real solid."""
+    """One clump of template `name` with its centre at `pos`, the template's frame turned by
+    `quat`; returns (clump id, q_c), where state.ori * q_c is the template frame's orientation.
+
+    Yade puts a clump's axes on the principal axes of its spheres' own inertia (sorted, and
+    arbitrary within a degenerate plane; Clump::updateProperties), so the real solid's
+    principal inertia is expressed in that frame before it is set."""
     t = TEMPLATES[name]
     q = quat or Quaternion((1, 0, 0), 0)
     sph = [utils.sphere(Vector3(*pos) + q * Vector3(x, y, z), r, material=stalk)
            for x, y, z, r in t["spheres"]]
-    cid, _ = O.bodies.appendClumped(sph)
-    b = O.bodies[cid]
-    b.state.mass = t["mass"]
-    b.state.inertia = Vector3(*t["inertia"])
-    return cid
+    cid, members = O.bodies.appendClumped(sph)
+    s = O.bodies[cid].state
+    qc = s.ori.conjugate() * q                      # template frame -> clump frame
+    R = qc.toRotationMatrix()
+    Ix, Iy, Iz = t["inertia"]
+    I = R * Matrix3(Ix, 0, 0, 0, Iy, 0, 0, 0, Iz) * R.transpose()
+    off = max(abs(I[i, j]) for i in range(3) for j in range(3) if i != j)
+    if off > 1e-6 * (Ix + Iy + Iz):
+        print("warning: %s: the spheres' principal axes are not the solid's (off-diagonal "
+              "%.3g of %.3g kg m^2); the diagonal is used" % (name, off, Ix + Iy + Iz))
+    s.mass = t["mass"]
+    s.inertia = Vector3(I[0, 0], I[1, 1], I[2, 2])
+    if DAMPING_MASS == "body":
+        # Law2_ScGeom_MindlinPhys_Mindlin damps with the mass of the member sphere in contact
+        # (its own 4/3 pi r^3 rho); kgsim and LIGGGHTS use the whole body's. A member's mass
+        # enters nothing else (NewtonIntegrator moves members with their clump).
+        for i in members:
+            O.bodies[i].state.mass = t["mass"]
+    return cid, qc
 
 
 def engines(dt):
@@ -95,6 +119,7 @@ def engines(dt):
         ForceResetter(),
         InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb()]),
         InteractionLoop(
+            # hertzian=True: the wall's radius is 1e8 that of the sphere, so R* = r (a plane)
             [Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom(hertzian=True), Ig2_Facet_Sphere_ScGeom()],
             [Ip2_FrictMat_FrictMat_MindlinPhys(
                 en=mm(CAL["stalk_stalk_cr"], CAL["stalk_steel_cr"]),
@@ -106,25 +131,45 @@ def engines(dt):
     O.dt = dt
 
 
-def bounce(tilt_deg=0.0, H0=0.35):
-    """kgsim BounceConfig(H0_mm=350, orientation=(tilt, 0)): lowest point H0 above the plate."""
+_REC = []
+
+
+def _record(cid, qc):
+    s = O.bodies[cid].state
+    o = s.ori * qc                                  # minieigen: o[0..3] = x, y, z, w
+    _REC.append((O.time, s.pos[0], s.pos[1], s.pos[2], o[3], o[0], o[1], o[2]))
+
+
+def bounce(tilt_deg=0.0, out=None, H0=0.35, dt={fmt(dt)}):
+    """kgsim BounceConfig(H0_mm=350, orientation=(tilt, 0)): lowest point H0 above the plate.
+    `out`: write t, centre of mass x y z [m] and the template frame's quaternion (w x y z) at
+    5 kHz (kgsim's sampling), the LIGGGHTS deck's columns, for the lab's analysis
+    (kgsim.experiments.bounce.lab_analysis, bench/export_check.py --yade)."""
     O.bodies.append(utils.wall(0.0, axis=2, sense=1, material=steel))
     q = Quaternion((0, 1, 0), -math.radians(tilt_deg))
     lowest = min((q * Vector3(x, y, z))[2] - r for x, y, z, r in TEMPLATES["medium"]["spheres"])
-    cid = add_stalk("medium", (0.0, 0.0, H0 - lowest), q)
-    engines({fmt(dt)})          # kgsim's bounce step: 0.02 of the Rayleigh time
+    cid, qc = add_stalk("medium", (0.0, 0.0, H0 - lowest), q)
+    engines(dt)          # default: kgsim's bounce step, 0.02 of the Rayleigh time
+    del _REC[:]
+    _record(cid, qc)
+    O.engines = O.engines + [PyRunner(iterPeriod=max(1, round(2e-4 / dt)),
+                                      command="_record(%d, Quaternion(%r, %r, %r, %r))"
+                                      % (cid, qc[3], qc[0], qc[1], qc[2]))]
     t_fall = math.sqrt(2 * H0 / 9.81)
-    z = []
-    while O.time < t_fall + 0.40:
-        O.run(64, True)
-        z.append((O.time, O.bodies[cid].state.pos[2]))
-    zc = min(z, key=lambda p: p[1])
-    apex = max(p[1] for p in z if p[0] > zc[0])
+    O.run(int(math.ceil((t_fall + 0.40) / dt)), True)
+    if out:
+        with open(out, "w") as f:
+            f.write("# t_s x_m y_m z_m qw qx qy qz (body centre of mass, quaternion body to world)\\n")
+            for row in _REC:
+                f.write(" ".join("%.10g" % v for v in row) + "\\n")
+    zc = min(_REC, key=lambda p: p[3])
+    apex = max(p[3] for p in _REC if p[0] > zc[0])
     print("bounce tilt %g deg: centroid apex after the first contact %.2f mm above the lowest "
-          "centroid (kgsim/lab definition: bench/export_check.py)" % (tilt_deg, 1000 * (apex - zc[1])))
+          "centroid (the lab's H1 needs its analysis: bench/export_check.py --yade)"
+          % (tilt_deg, 1000 * (apex - zc[3])))
 
 
-def stacking(n={pc.n_stalks}):
+def stacking(n={pc.n_stalks}, seconds=6.0):
     """A pour through the funnel (kgsim PileConfig: top {pc.funnel_top_diameter_mm:g} mm, outlet {pc.funnel_outlet_diameter_mm:g} mm, height {pc.funnel_height_mm:g} mm,
     outlet {pc.outlet_above_plate_mm:g} mm above the plate) as 2 x 36 facets, without a gate (the LIGGGHTS deck has one);
     stalks of the 6:15:3:7 mix start on a loose lattice above the funnel, seeded orientations."""
@@ -146,18 +191,23 @@ def stacking(n={pc.n_stalks}):
                        rng.uniform(0, 2 * math.pi))
         add_stalk(rng.choice(mix), (x, y, zt + 0.03 + lay * step), q)
     engines({fmt(dt_pile)})     # kgsim's step: 0.15 of the Rayleigh time of the 2.25 mm sphere
-    O.run(int(6.0 / O.dt), True)
-    print("stacking: %d stalks poured; measure the repose angle from the side view" % n)
+    O.run(int(seconds / O.dt), True)
+    zs = [b.state.pos[2] for b in O.bodies if b.isClump]
+    print("stacking: %d stalks, %.3f s simulated (%d steps); centres of mass from %.1f to %.1f mm "
+          "above the plate; measure the repose angle from the side view"
+          % (n, O.time, O.iter, 1000 * min(zs), 1000 * max(zs)))
 
 
 if __name__ == "__main__":
-    what = sys.argv[1] if len(sys.argv) > 1 else "bounce"
+    a = sys.argv[1:]
+    what = a[0] if a else "bounce"
     if what == "bounce":
-        bounce(float(sys.argv[2]) if len(sys.argv) > 2 else 0.0)
+        bounce(float(a[1]) if len(a) > 1 else 0.0, a[2] if len(a) > 2 else None,
+               dt=float(a[3]) if len(a) > 3 else {fmt(dt)})
     elif what == "stacking":
-        stacking(int(sys.argv[2]) if len(sys.argv) > 2 else {pc.n_stalks})
+        stacking(int(a[1]) if len(a) > 1 else {pc.n_stalks}, float(a[2]) if len(a) > 2 else 6.0)
     else:
-        sys.exit("usage: yade -n -x kgcal_yade.py bounce [TILT_DEG] | stacking [N]")
+        sys.exit("usage: yade -n -x kgcal_yade.py bounce [TILT_DEG [OUT [DT]]] | stacking [N [SECONDS]]")
 '''
 
 

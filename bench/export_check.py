@@ -21,9 +21,17 @@ then
 ``--models`` adds kgsim runs of the same bounces with rolling friction ``none`` and ``epsd``:
 how much the rolling-friction model moves the result (docs/export.md).
 
-Needs ``liggghts`` on PATH (Debian: ``apt-get install -y liggghts``); without it the script
-says so and exits 0.  The last line is the figure: the worst relative difference of H1, the
-slope onset difference, and the CPU seconds other processes used meanwhile (kgsim.sysload).
+``--yade`` adds the exported Yade script (``kg export --to yade``, ``yade -n -x kgcal_yade.py
+bounce TILT OUT DT``) at the same tilts and step, through the same lab analysis, beside kgsim
+with the calibration's rolling model and with rolling friction ``none`` (Yade's Hertz-Mindlin
+law has none). ``--no-liggghts`` leaves the LIGGGHTS part out.
+
+Needs ``liggghts`` on PATH (Debian: ``apt-get install -y liggghts``) and, for ``--yade``,
+``yade`` (Debian: ``apt-get install -y yade``); a part whose program is missing says so and is
+left out, and with nothing left the script exits 0.  The last line is the figure: the worst
+relative difference of H1, the slope onset difference (and with ``--yade`` Yade's worst H1
+difference from kgsim without rolling friction), and the CPU seconds other processes used
+meanwhile (kgsim.sysload).
 """
 from __future__ import annotations
 
@@ -140,6 +148,54 @@ def slope_pair(folder: Path, params, seed: int, models: bool = False) -> dict:
             "lig_s": wall, "kg_s": kw, "start": cfg.start_deg, "rate": cfg.tilt_rate_deg_s}
 
 
+def run_yade(script: Path, args: list) -> float:
+    """``yade -n -x script args...`` in the script's folder; returns its wall seconds."""
+    cmd = ["yade", "-n", "-x", script.name] + [str(a) for a in args]
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=script.parent, capture_output=True, text=True,
+                       env=dict(os.environ, OMP_NUM_THREADS="1"))
+    if p.returncode != 0 or "Traceback" in p.stdout + p.stderr:
+        raise SystemExit(f"yade {script.name} {args} failed (rc {p.returncode}): "
+                         f"{(p.stdout + p.stderr)[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def yade_rows(cs, params, tilts, folder: Path, rows=None) -> list[dict]:
+    """The exported Yade bounce at each tilt and kgsim's (its rolling model and ``none``)."""
+    from kgsim.experiments.bounce import BounceConfig, lab_analysis, run_bounce
+    from pipelines.export import export
+    from pipelines.export.facts import bench_dt
+    sub = folder / "yade"
+    script = export(cs, "yade", sub)[0]
+    dt = bench_dt("bounce")
+    known = {r["tilt"]: r for r in rows or []}
+    out = []
+    for tilt in tilts:
+        tag = sub / f"yade_b{int(tilt)}.dat"
+        wall = run_yade(script, ["bounce", repr(float(tilt)), tag.name, repr(dt)])
+        t, x, _, z, ang = body_series(tag)
+        y = lab_analysis(t, x, z, ang)
+        if "error" in y:
+            raise SystemExit(f"Yade bounce at tilt {tilt}: {y['error']}")
+        cfg = BounceConfig(H0_mm=350.0, orientation=(float(tilt), 0.0))
+        kg = known.get(tilt, {}).get("kg_H1")
+        if kg is None:
+            rec = run_bounce(cfg, params)
+            if not rec:
+                raise SystemExit(f"kgsim bounce at tilt {tilt}: {rec.message}")
+            kg = rec.H1_mm
+        kn = known.get(tilt, {}).get("kg_H1_none")
+        if kn is None:
+            rec = run_bounce(cfg, params.replace(rolling_model="none"))
+            if not rec:
+                raise SystemExit(f"kgsim bounce (rolling none) at tilt {tilt}: {rec.message}")
+            kn = rec.H1_mm
+        out.append({"tilt": tilt, "yade_H1": y["H1_mm"], "yade_e": y["e"], "kg_H1": kg,
+                    "kg_H1_none": kn, "rel": (y["H1_mm"] - kg) / kg,
+                    "rel_none": (y["H1_mm"] - kn) / kn, "yade_s": wall})
+    return out
+
+
 def smoke(folder: Path) -> list[str]:
     """The stacking and throwing decks, a few hundred steps each with few stalks: they run."""
     import re
@@ -164,11 +220,23 @@ def main(argv=None) -> int:
     ap.add_argument("--dt-fraction", type=float, default=None,
                     help="bounce time step as a fraction of the Rayleigh time, in both codes "
                          "(default: kgsim's BounceConfig.dt_fraction, 0.02)")
+    ap.add_argument("--yade", action="store_true",
+                    help="also the exported Yade script's bounces (needs yade)")
+    ap.add_argument("--no-liggghts", action="store_true", help="leave the LIGGGHTS part out")
     ap.add_argument("--keep", help="write the decks and outputs here instead of a temp folder")
     a = ap.parse_args(argv)
-    if shutil.which("liggghts") is None:
-        print("export_check: skipped: 'liggghts' is not installed (Debian: apt-get install -y "
-              "liggghts); nothing was compared")
+    do_lig = not a.no_liggghts
+    if do_lig and shutil.which("liggghts") is None:
+        print("export_check: LIGGGHTS part skipped: 'liggghts' is not installed (Debian: "
+              "apt-get install -y liggghts)")
+        do_lig = False
+    do_yade = a.yade
+    if do_yade and shutil.which("yade") is None:
+        print("export_check: Yade part skipped: 'yade' is not installed (Debian: apt-get "
+              "install -y yade)")
+        do_yade = False
+    if not (do_lig or do_yade):
+        print("export_check: skipped: nothing to run; nothing was compared")
         return 0
     from pipelines.export import export, read_calibration
     from pipelines.export.liggghts import TILTS
@@ -179,9 +247,45 @@ def main(argv=None) -> int:
     params = cs.to_params()
     b0, c0 = busy_cpu_s(), os.times()
     folder = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="kg_export_check_"))
-    export(cs, "liggghts", folder)
+    folder.mkdir(parents=True, exist_ok=True)
     print(f"calibration {a.calibration} (sha256 {cs.sha256[:12]}), rolling {cs.rolling_model}; "
-          f"decks in {folder}")
+          f"files in {folder}")
+    figure = []
+    ok = True
+    rows = []
+    if do_lig:
+        ok_lig, rows, fig = liggghts_part(a, cs, params, folder)
+        ok = ok and ok_lig
+        figure.append(fig)
+    if do_yade:
+        if a.dt_fraction is not None:
+            print("\n(--dt-fraction applies to LIGGGHTS and kgsim only; Yade runs at kgsim's "
+                  "default bounce step)")
+            rows = []
+        yr = yade_rows(cs, params, a.tilts, folder, rows)
+        print(f"\nYade (Hertz-Mindlin, no rolling friction) steel bounce from 350 mm, lab "
+              f"analysis (H1 mm): beside kgsim with rolling {cs.rolling_model} and with none")
+        print(f"{'tilt deg':>8} {'H1 Yade':>9} {'e Yade':>7} {'H1 kgsim':>9} {'diff %':>7} "
+              f"{'H1 kgsim none':>14} {'diff %':>7} {'wall s Yade':>11}")
+        for r in yr:
+            print(f"{r['tilt']:>8g} {r['yade_H1']:>9.3f} {r['yade_e']:>7.4f} {r['kg_H1']:>9.3f} "
+                  f"{100 * r['rel']:>+7.2f} {r['kg_H1_none']:>14.3f} "
+                  f"{100 * r['rel_none']:>+7.2f} {r['yade_s']:>11.1f}")
+        w = max(yr, key=lambda r: abs(r["rel_none"]))
+        figure.append(f"yade_worst_H1_rel_diff_vs_kgsim_none={100 * w['rel_none']:+.2f}% "
+                      f"(tilt {w['tilt']:g}; no target: docs/export.md)")
+    c1 = os.times()
+    own = (c1.user - c0.user + c1.system - c0.system + c1.children_user - c0.children_user
+           + c1.children_system - c0.children_system)
+    other = max(0.0, busy_cpu_s() - b0 - own)
+    print(f"\nexport_check {' '.join(figure)} own_cpu_s={own:.1f} other_cpu_s={other:.1f}")
+    return 0 if ok else 1
+
+
+def liggghts_part(a, cs, params, folder: Path):
+    """The LIGGGHTS decks against kgsim: (passed, bounce rows, figure text)."""
+    from pipelines.export import export
+    export(cs, "liggghts", folder)
     rows = [bounce_pair(folder, params, t, a.models, a.dt_fraction) for t in a.tilts]
     print("\nsteel bounce from 350 mm (lab analysis of the centroid; H1 = rebound height)")
     print(f"{'tilt deg':>8} {'H1 LIGGGHTS mm':>15} {'H1 kgsim mm':>12} {'diff %':>7} "
@@ -219,16 +323,12 @@ def main(argv=None) -> int:
     print("\nsmoke runs (the decks run; no comparison):")
     for line in smoke(folder):
         print("  " + line)
-    c1 = os.times()
-    own = (c1.user - c0.user + c1.system - c0.system + c1.children_user - c0.children_user
-           + c1.children_system - c0.children_system)
-    other = max(0.0, busy_cpu_s() - b0 - own)
     worst = max(abs(r["rel"]) for r in rows)
     ok = worst <= 0.03 and abs(s["lig"] - s["kg"]) <= 0.5
-    print(f"\nexport_check worst_bounce_H1_rel_diff={100 * worst:.3f}% (target 3 %) "
-          f"slope_onset_diff_deg={s['lig'] - s['kg']:+.3f} (target 0.5) "
-          f"{'PASS' if ok else 'FAIL'} own_cpu_s={own:.1f} other_cpu_s={other:.1f}")
-    return 0 if ok else 1
+    fig = (f"worst_bounce_H1_rel_diff={100 * worst:.3f}% (target 3 %) "
+           f"slope_onset_diff_deg={s['lig'] - s['kg']:+.3f} (target 0.5) "
+           f"{'PASS' if ok else 'FAIL'}")
+    return ok, rows, fig
 
 
 if __name__ == "__main__":

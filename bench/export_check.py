@@ -196,6 +196,19 @@ def yade_rows(cs, params, tilts, folder: Path, rows=None) -> list[dict]:
     return out
 
 
+def yade_smoke(folder: Path) -> str:
+    """The exported Yade stacking bench, 20 stalks for 0.01 s: it runs (no comparison)."""
+    import re
+    script = folder / "yade" / "kgcal_yade.py"
+    cmd = ["yade", "-n", "-x", script.name, "stacking", "20", "0.01"]
+    p = subprocess.run(cmd, cwd=script.parent, capture_output=True, text=True,
+                       env=dict(os.environ, OMP_NUM_THREADS="1"))
+    m = re.search(r"stacking: (\d+) stalks, (\S+) s simulated \((\d+) steps\)", p.stdout)
+    if p.returncode != 0 or m is None:
+        raise SystemExit(f"yade stacking failed (rc {p.returncode}): {(p.stdout + p.stderr)[-2000:]}")
+    return f"kgcal_yade.py stacking 20 0.01: {m[1]} stalks, {m[3]} steps ({m[2]} s)"
+
+
 def smoke(folder: Path) -> list[str]:
     """The stacking and throwing decks, a few hundred steps each with few stalks: they run."""
     import re
@@ -271,6 +284,7 @@ def main(argv=None) -> int:
             print(f"{r['tilt']:>8g} {r['yade_H1']:>9.3f} {r['yade_e']:>7.4f} {r['kg_H1']:>9.3f} "
                   f"{100 * r['rel']:>+7.2f} {r['kg_H1_none']:>14.3f} "
                   f"{100 * r['rel_none']:>+7.2f} {r['yade_s']:>11.1f}")
+        print("  smoke run (it runs; no comparison): " + yade_smoke(folder))
         w = max(yr, key=lambda r: abs(r["rel_none"]))
         figure.append(f"yade_worst_H1_rel_diff_vs_kgsim_none={100 * w['rel_none']:+.2f}% "
                       f"(tilt {w['tilt']:g}; no target: docs/export.md)")

@@ -81,6 +81,9 @@ DAMPING_MASS = "body"
 TEMPLATES = {{}}
 {tpl}
 
+_WARNED = set()
+
+
 def add_stalk(name, pos, quat=None):
     """One clump of template `name` with its centre at `pos`, the template's frame turned by
     `quat`; returns (clump id, q_c), where state.ori * q_c is the template frame's orientation.
@@ -99,7 +102,8 @@ def add_stalk(name, pos, quat=None):
     Ix, Iy, Iz = t["inertia"]
     I = R * Matrix3(Ix, 0, 0, 0, Iy, 0, 0, 0, Iz) * R.transpose()
     off = max(abs(I[i, j]) for i in range(3) for j in range(3) if i != j)
-    if off > 1e-6 * (Ix + Iy + Iz):
+    if off > 1e-6 * (Ix + Iy + Iz) and name not in _WARNED:
+        _WARNED.add(name)
         print("warning: %s: the spheres' principal axes are not the solid's (off-diagonal "
               "%.3g of %.3g kg m^2); the diagonal is used" % (name, off, Ix + Iy + Iz))
     s.mass = t["mass"]

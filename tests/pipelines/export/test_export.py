@@ -157,6 +157,57 @@ def test_yade_script_parses_and_holds_the_values(out):
     assert "Law2_ScGeom_MindlinPhys_Mindlin" in src and "appendClumped" in src
 
 
+def _yade_assign(tree, name):
+    return next(n for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                and getattr(n.targets[0], "id", "") == name)
+
+
+def test_yade_templates_match_kgsim_and_damp_with_the_body_mass(out):
+    from kgsim.experiments.bounce import BounceConfig
+    from kgsim.materials import STALK
+    from kgsim.scene import rayleigh_time
+    from kgsim.shapes import paper_templates
+    src = (out / "yade" / "kgcal_yade.py").read_text()
+    tree = ast.parse(src)
+    tpl = {}
+    for n in ast.walk(tree):        # TEMPLATES['name'] = dict(mass=..., inertia=..., spheres=...)
+        if (isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Subscript)
+                and getattr(n.targets[0].value, "id", "") == "TEMPLATES"):
+            tpl[ast.literal_eval(n.targets[0].slice)] = {
+                k.arg: ast.literal_eval(k.value) for k in n.value.keywords}
+    kg = paper_templates()
+    assert sorted(tpl) == sorted(["small", "medium", "large", "semi"])
+    for name, t in tpl.items():
+        ref = kg[name]
+        assert t["mass"] == pytest.approx(ref.mass(STALK.density), rel=1e-12)
+        assert t["inertia"] == pytest.approx(tuple(ref.inertia(STALK.density)), rel=1e-12)
+        sph = np.array(t["spheres"])
+        assert np.allclose(sph[:, :3], ref.centers) and np.allclose(sph[:, 3], ref.radii)
+    # the bounce's stalk: its spheres' own inertia has the solid's principal axes, so Yade's
+    # clump frame (the spheres' principal axes) differs from the template's only by a turn
+    # that keeps the diagonal (add_stalk rotates the solid's tensor into it)
+    sph = np.array(tpl["medium"]["spheres"])
+    c, r = sph[:, :3], sph[:, 3]
+    m = r ** 3
+    c0 = c - (m[:, None] * c).sum(0) / m.sum()
+    I = sum(mi * ((0.4 * ri * ri + ci @ ci) * np.eye(3) - np.outer(ci, ci))
+            for mi, ci, ri in zip(m, c0, r))
+    assert np.abs(I - np.diag(np.diag(I))).max() < 1e-12 * np.trace(I)
+    assert np.linalg.norm((m[:, None] * c).sum(0) / m.sum()) < 1e-12
+    # contacts of a clump's spheres are damped with the body's mass, as kgsim and LIGGGHTS do
+    assert ast.literal_eval(_yade_assign(tree, "DAMPING_MASS").value) == "body"
+    assert "O.bodies[i].state.mass = t[\"mass\"]" in src
+    assert "Ig2_Wall_Sphere_ScGeom(hertzian=True)" in src
+    # the bounce runs at kgsim's step: 0.02 of the Rayleigh time of the 4.5 mm sphere
+    bounce = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)
+                  and n.name == "bounce")
+    dt = ast.literal_eval(bounce.args.defaults[-1])
+    tr = rayleigh_time(float(kg["medium"].radii.min()), STALK.density, STALK.shear_modulus,
+                       STALK.poisson)
+    assert dt == pytest.approx(BounceConfig().dt_fraction * tr, rel=1e-12)
+    assert [a.arg for a in bounce.args.args] == ["tilt_deg", "out", "H0", "dt"]
+
+
 @pytest.mark.parametrize("target,src", [("liggghts", "materials.in"),
                                         ("edem", "interactions.csv")])
 def test_import_then_export_round_trips(out, tmp_path, target, src):

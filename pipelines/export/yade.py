@@ -2,15 +2,18 @@
 
 The contact law is Yade's Hertz-Mindlin (``Ip2_FrictMat_FrictMat_MindlinPhys`` +
 ``Law2_ScGeom_MindlinPhys_Mindlin``), the normal and tangential restitution given per material
-pair with ``MatchMaker`` (the pattern of the project's Yade pour reference). Yade's Hertz-Mindlin
-law has no CDT rolling friction: the script runs without rolling resistance, and
-docs/export.md gives the change this makes to kgsim's own results (measured with
-``bench/export_check.py --models``).
+pair with ``MatchMaker``, the plate a Hertzian wall (R* = r). Yade 2023 has no CDT rolling
+friction on that law (``includeMoment`` is an elastic-plastic spring with one stiffness for all
+contacts; ``ViscElMat.mR`` is CDT on a linear contact): the script runs without rolling
+resistance. Yade's law also forbids a tensile normal force and maps ``en`` to its damping by
+Thornton et al. (2013); docs/export.md gives what both change (``bench/export_check.py --yade``).
 
-Clumps: ``O.bodies.appendClumped`` puts the clump at the centroid of its spheres and gives it the
-spheres' mass; the script then sets the real solid's mass and principal inertia (kgsim.shapes).
-For the symmetric fillings (small, medium, large) the spheres' centroid is the solid's centre of
-mass; the offset of the semi-cylinder's is written into the script.
+Clumps: ``O.bodies.appendClumped`` puts the clump at the centroid of its spheres, with its axes
+on the spheres' principal axes; the script sets the real solid's mass and principal inertia
+(kgsim.shapes) in that frame, and gives each member sphere the body's mass, because Yade damps a
+contact with the member's mass where kgsim and LIGGGHTS use the body's. For the medium and large
+fillings the spheres' centroid is the solid's centre of mass; the offset of the others is
+written into the script.
 """
 from __future__ import annotations
 
@@ -56,7 +59,10 @@ def script(cs: CalibratedSet) -> str:
 # Materials and contact: Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys,
 # Law2_ScGeom_MindlinPhys_Mindlin); restitution en = es and friction angle atan(mu) per material
 # pair (MatchMaker).  Rolling friction: Yade's Hertz-Mindlin law has none (kgsim:
-# {cs.rolling_model}); docs/export.md gives how much that changes kgsim's own results.
+# {cs.rolling_model}).  Measured against kgsim (kgcal docs/export.md): the tilted bounces follow
+# kgsim without rolling friction to 1-3 %, not the calibrated {cs.rolling_model}; the flat bounce
+# rebounds 14 % higher, because Yade forbids a tensile normal force (one contact rebounds with en
+# in both codes, a stalk landing on several spheres at once does not).
 import math, random, sys
 from yade import utils
 

@@ -59,7 +59,7 @@ def script(cs: CalibratedSet) -> str:
 # Materials and contact: Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys,
 # Law2_ScGeom_MindlinPhys_Mindlin); restitution en = es and friction angle atan(mu) per material
 # pair (MatchMaker).  Rolling friction: Yade's Hertz-Mindlin law has none (kgsim:
-# {cs.rolling_model}).  Measured against kgsim (kgcal docs/export.md): the tilted bounces follow
+# {cs.rolling_model}).  Measured for kg demo's set against kgsim (kgcal docs/export.md): the tilted bounces follow
 # kgsim without rolling friction to 1-3 %, not the calibrated {cs.rolling_model}; the flat bounce
 # rebounds 14 % higher, because Yade forbids a tensile normal force (one contact rebounds with en
 # in both codes, a stalk landing on several spheres at once does not).

@@ -11,8 +11,8 @@ Thornton et al. (2013); docs/export.md gives what both change (``bench/export_ch
 Clumps: ``O.bodies.appendClumped`` puts the clump at the centroid of its spheres, with its axes
 on the spheres' principal axes; the script sets the real solid's mass and principal inertia
 (kgsim.shapes) in that frame, and gives each member sphere the body's mass, because Yade damps a
-contact with the member's mass where kgsim and LIGGGHTS use the body's. For the medium and large
-fillings the spheres' centroid is the solid's centre of mass; the offset of the others is
+contact with the member's mass where kgsim and LIGGGHTS use the body's. For the medium
+filling the spheres' centroid is the solid's centre of mass; the offset of the others is
 written into the script.
 """
 from __future__ import annotations

@@ -8,6 +8,15 @@ summary. A run that fails to measure counts as a miss of its test's targets.
 
     python3 bench/vision_accuracy.py                   # 20 trials per test
     python3 bench/vision_accuracy.py --trials 5 --tests pile,throw --keep /tmp/acc
+    python3 bench/vision_accuracy.py --realistic --seeds 3   # kgvision.synth.realistic
+
+``--realistic`` renders bounce trials with the realistic renderer instead (perspective camera,
+lens distortion, shading and shadow, hand or tweezers at release, the release cut by the top
+of the view, paper with 1/10/50 mm lines, rolling shutter, H.264 or MJPG, a 12-bit cine), for
+each camera set-up of ``kgvision.synth.realistic.SETUPS`` and several seeds, measures each
+run as ``kg measure`` does and prints, per set-up, what was measured or refused (with the
+reason) and the median and worst errors of e, H1 and the scale. Targets (issue 13): e within
+0.03 at 30 fps and 0.015 at 400 fps or more, H1 within 1.5 mm at 400 fps or more.
 """
 from __future__ import annotations
 
@@ -94,6 +103,91 @@ def errors(meas: pd.DataFrame, truth: pd.DataFrame, test: str, q: str, kind: str
     return err
 
 
+def _e_target(fps: float) -> float:
+    return 0.015 if fps >= 400 else 0.03
+
+
+def realistic_main(args) -> int:
+    """The realistic renderer's table (module docstring)."""
+    from kgsim.sysload import busy_cpu_s
+    from kgvision.errors import UserError
+    from kgvision.io import read_manifest
+    from kgvision.lab import measure_run
+    from kgvision.synth import realistic as RS
+
+    setups = args.setups.split(",") if args.setups else list(RS.SETUPS)
+    cpu0, own0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
+    tmp = None
+    if args.keep:
+        lab = Path(args.keep)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="kg_real_")
+        lab = Path(tmp.name)
+    trials = [RS.setup_trial(name, f"{name}_s{k}", np.random.default_rng([args.seed, 13, i, k]))
+              for i, name in enumerate(setups) for k in range(args.seeds)]
+    if not (args.reuse and (lab / "truth.csv").exists()):
+        RS.write_realistic_lab(lab, trials, seed=args.seed)
+    truth = pd.read_csv(lab / "truth.csv").set_index("run_id")
+    t1 = time.perf_counter()
+    rows = []
+    for run in read_manifest(lab):
+        tr = truth.loc[run.run_id]
+        try:
+            rec, _ = measure_run(run)
+        except UserError as exc:          # the media refused as a whole (corrupt, unreadable)
+            rec = exc
+        setup = run.run_id.rsplit("_s", 1)[0]
+        row = {"setup": setup, "run_id": run.run_id, "fps": tr.fps, "codec": tr.codec,
+               "e_true": tr.e, "H1_true": tr.H1_mm, "mmpx_true": tr.mm_per_px}
+        if isinstance(rec, Exception) or not rec:
+            row.update(status="refused", reason=str(getattr(rec, "message", rec)))
+        else:
+            flags = ";".join(getattr(rec, "flags", ()) or ())
+            row.update(status="flagged" if flags else "measured", reason=flags,
+                       de=abs(rec.e - tr.e), dH1=abs(rec.H1_mm - tr.H1_mm),
+                       dscale=100 * abs(rec.mm_per_px - tr.mm_per_px) / tr.mm_per_px)
+        rows.append(row)
+    t2 = time.perf_counter()
+    df = pd.DataFrame(rows)
+    for c in ("de", "dH1", "dscale"):
+        if c not in df.columns:
+            df[c] = np.nan
+    print(f"# realistic renderer: {len(trials)} bounce runs ({len(setups)} set-ups x "
+          f"{args.seeds} seeds) rendered in {t1 - t0:.0f} s, measured in {t2 - t1:.0f} s")
+    for r in df.itertuples():
+        what = (f"|de| {r.de:.4f}  |dH1| {r.dH1:.2f} mm  scale {r.dscale:.2f} %"
+                if r.status != "refused" else "")
+        print(f"#   {r.run_id:28s} {r.fps:6.0f} fps {r.codec:6s} e_true {r.e_true:.3f}  "
+              f"{r.status:8s} {what} {r.reason}")
+    table = []
+    ok_e = 0
+    for setup, g in df.groupby("setup", sort=False):
+        w = g[g.status != "refused"]
+        ok = w[w.de <= w.fps.map(_e_target)]
+        ok_e += len(ok)
+        table.append({"setup": setup, "fps": int(g.fps.iloc[0]), "n": len(g),
+                      "measured": int((g.status == "measured").sum()),
+                      "flagged": int((g.status == "flagged").sum()),
+                      "refused": int((g.status == "refused").sum()),
+                      "e med": w.de.median(), "e worst": w.de.max(),
+                      "H1 med mm": w.dH1.median(), "H1 worst mm": w.dH1.max(),
+                      "scale med %": w.dscale.median(), "scale worst %": w.dscale.max(),
+                      "e in target": f"{len(ok)}/{len(g)}"})
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
+        print(pd.DataFrame(table).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if args.save:
+        df.to_csv(args.save, index=False)
+    if tmp is not None:
+        tmp.cleanup()
+    other = busy_cpu_s() - cpu0 - (time.process_time() - own0)
+    print(f"vision_accuracy --realistic: e within target in {ok_e}/{len(df)} runs "
+          f"({int((df.status == 'refused').sum())} refused, "
+          f"{int((df.status == 'flagged').sum())} flagged) over {len(setups)} set-ups x "
+          f"{args.seeds} seeds; other processes used {other:.0f} CPU s in "
+          f"{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=20)
@@ -103,7 +197,14 @@ def main(argv=None) -> int:
     ap.add_argument("--save", default=None, help="write measured and true values to this CSV")
     ap.add_argument("--reuse", action="store_true",
                     help="with --keep: measure the lab already there instead of rendering")
+    ap.add_argument("--realistic", action="store_true",
+                    help="bounce runs of the realistic renderer (kgvision.synth.realistic)")
+    ap.add_argument("--seeds", type=int, default=3, help="with --realistic: runs per set-up")
+    ap.add_argument("--setups", default=None,
+                    help="with --realistic: comma-separated set-ups (default: all)")
     args = ap.parse_args(argv)
+    if args.realistic:
+        return realistic_main(args)
     tests = tuple(args.tests.split(","))
     from kgvision.lab import measure_lab
 

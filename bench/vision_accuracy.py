@@ -25,6 +25,7 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -125,17 +126,37 @@ def realistic_main(args) -> int:
         lab = Path(tmp.name)
     trials = [RS.setup_trial(name, f"{name}_s{k}", np.random.default_rng([args.seed, 13, i, k]))
               for i, name in enumerate(setups) for k in range(args.seeds)]
+    piles = [RS.pile_trial(f"pile_s{k}", np.random.default_rng([args.seed, 17, k]))
+             for k in range(args.piles)]
+    if args.paper_lines:
+        keep = {float(v) for v in args.paper_lines.split(",")}
+        lines = tuple(L for L in RS.PAPER_LINES if L[0] in keep)
+        trials = [replace(t, scene=replace(t.scene, paper_lines=lines)) for t in trials]
     if not (args.reuse and (lab / "truth.csv").exists()):
-        RS.write_realistic_lab(lab, trials, seed=args.seed)
+        RS.write_realistic_lab(lab, trials + piles, seed=args.seed)
     truth = pd.read_csv(lab / "truth.csv").set_index("run_id")
     t1 = time.perf_counter()
     rows = []
+    pile_rows = []
     for run in read_manifest(lab):
         tr = truth.loc[run.run_id]
         try:
             rec, _ = measure_run(run)
         except UserError as exc:          # the media refused as a whole (corrupt, unreadable)
             rec = exc
+        if run.test == "pile":
+            row = {"run_id": run.run_id, "left_true": tr.angle_left_deg,
+                   "right_true": tr.angle_right_deg}
+            if isinstance(rec, Exception) or not rec:
+                row.update(status="refused", reason=str(getattr(rec, "message", rec)))
+            else:
+                row.update(status="flagged" if rec.flags else "measured",
+                           reason=";".join(rec.flags),
+                           dleft=abs(rec.angle_left_deg - tr.angle_left_deg),
+                           dright=abs(rec.angle_right_deg - tr.angle_right_deg),
+                           dmean=abs(rec.angle_deg - tr.angle_deg))
+            pile_rows.append(row)
+            continue
         setup = run.run_id.rsplit("_s", 1)[0]
         row = {"setup": setup, "run_id": run.run_id, "fps": tr.fps, "codec": tr.codec,
                "e_true": tr.e, "H1_true": tr.H1_mm, "mmpx_true": tr.mm_per_px}
@@ -175,6 +196,28 @@ def realistic_main(args) -> int:
                       "e in target": f"{len(ok)}/{len(g)}"})
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(pd.DataFrame(table).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    n_pile_ok = 0
+    if pile_rows:
+        pdf = pd.DataFrame(pile_rows)
+        for c in ("dleft", "dright", "dmean"):
+            if c not in pdf.columns:
+                pdf[c] = np.nan
+        for r in pdf.itertuples():
+            what = (f"|dleft| {r.dleft:.2f}  |dright| {r.dright:.2f}  |dmean| {r.dmean:.2f} deg"
+                    if r.status != "refused" else "")
+            print(f"#   {r.run_id:28s} left {r.left_true:.2f} right {r.right_true:.2f} deg  "
+                  f"{r.status:8s} {what} {r.reason}")
+        w = pdf[pdf.status != "refused"]
+        n_pile_ok = int((w.dmean <= 1.0).sum())
+        print(pd.DataFrame([{
+            "test": "pile photo", "n": len(pdf),
+            "measured": int((pdf.status == "measured").sum()),
+            "flagged": int((pdf.status == "flagged").sum()),
+            "refused": int((pdf.status == "refused").sum()),
+            "angle med deg": w.dmean.median(), "angle worst deg": w.dmean.max(),
+            "flank worst deg": np.nanmax([w.dleft.max(), w.dright.max()]) if len(w) else np.nan,
+            "in 1 deg": f"{n_pile_ok}/{len(pdf)}"}]).to_string(
+                index=False, float_format=lambda v: f"{v:.4g}"))
     if args.save:
         df.to_csv(args.save, index=False)
     if tmp is not None:
@@ -183,7 +226,8 @@ def realistic_main(args) -> int:
     print(f"vision_accuracy --realistic: e within target in {ok_e}/{len(df)} runs "
           f"({int((df.status == 'refused').sum())} refused, "
           f"{int((df.status == 'flagged').sum())} flagged) over {len(setups)} set-ups x "
-          f"{args.seeds} seeds; other processes used {other:.0f} CPU s in "
+          f"{args.seeds} seeds; pile angle within 1 deg in {n_pile_ok}/{len(piles)} photos; "
+          f"other processes used {other:.0f} CPU s in "
           f"{time.perf_counter() - t0:.0f} s")
     return 0
 
@@ -200,6 +244,11 @@ def main(argv=None) -> int:
     ap.add_argument("--realistic", action="store_true",
                     help="bounce runs of the realistic renderer (kgvision.synth.realistic)")
     ap.add_argument("--seeds", type=int, default=3, help="with --realistic: runs per set-up")
+    ap.add_argument("--piles", type=int, default=3,
+                    help="with --realistic: pile photos of the realistic renderer")
+    ap.add_argument("--paper-lines", default=None,
+                    help="with --realistic: the paper's line pitches in mm (default 1,10,50; "
+                         "1,10 leaves out the bold 50 mm lines)")
     ap.add_argument("--setups", default=None,
                     help="with --realistic: comma-separated set-ups (default: all)")
     args = ap.parse_args(argv)

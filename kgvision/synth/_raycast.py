@@ -146,3 +146,69 @@ def shadow(P, y0, y1, x0, x1, centres, r, light, penumbra):
                     best = s
             out[i - y0, j - x0] = best
     return out
+
+
+@njit(cache=True)
+def _pile_height(x, z, xa, hc, top_h, s_left, s_right):
+    r = math.sqrt((x - xa) ** 2 + z * z)
+    s = s_left if x < xa else s_right
+    return min(max(hc - s * r, 0.0), top_h)
+
+
+@njit(cache=True)
+def cast_pile(rays, o, xa, hc, top_h, s_left, s_right, r_max, z_max, step, light, ambient):
+    """A heap on the plane Y = 0: two half-cones of slopes ``s_left`` (X < xa) and
+    ``s_right`` about the vertical axis through (xa, 0, 0), apex height ``hc``, cut flat at
+    ``top_h``. Rays (H, W, 3) from ``o`` are marched in ``step`` mm through the heap's box
+    and refined by bisection; returns the shading (H, W) (NaN: no hit) and the hit points."""
+    H, W = rays.shape[0], rays.shape[1]
+    lum = np.full((H, W), np.nan, np.float32)
+    pts = np.zeros((H, W, 3), np.float32)
+    for i in range(H):
+        for j in range(W):
+            d = rays[i, j]
+            # the box |X - xa| <= r_max, 0 <= Y <= top_h, |Z| <= z_max: slab intersection
+            t0, t1 = 0.0, 1e9
+            for ax, lo, hi in ((0, xa - r_max, xa + r_max), (1, -1e-6, top_h + 1e-6),
+                               (2, -z_max, z_max)):
+                if abs(d[ax]) < 1e-12:
+                    if o[ax] < lo or o[ax] > hi:
+                        t0, t1 = 1.0, 0.0
+                else:
+                    ta, tb = (lo - o[ax]) / d[ax], (hi - o[ax]) / d[ax]
+                    if ta > tb:
+                        ta, tb = tb, ta
+                    t0, t1 = max(t0, ta), min(t1, tb)
+            if t0 >= t1:
+                continue
+            t = t0
+            prev = t
+            hit = False
+            while t <= t1:
+                x, y, z = o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]
+                if y <= _pile_height(x, z, xa, hc, top_h, s_left, s_right) and y >= 0:
+                    hit = True
+                    break
+                prev = t
+                t += step
+            if not hit:
+                continue
+            a, b = prev, t
+            for _ in range(30):
+                m = 0.5 * (a + b)
+                x, y, z = o[0] + m * d[0], o[1] + m * d[1], o[2] + m * d[2]
+                if y <= _pile_height(x, z, xa, hc, top_h, s_left, s_right):
+                    b = m
+                else:
+                    a = m
+            x, y, z = o[0] + b * d[0], o[1] + b * d[1], o[2] + b * d[2]
+            e = 0.05
+            gx = (_pile_height(x + e, z, xa, hc, top_h, s_left, s_right) -
+                  _pile_height(x - e, z, xa, hc, top_h, s_left, s_right)) / (2 * e)
+            gz = (_pile_height(x, z + e, xa, hc, top_h, s_left, s_right) -
+                  _pile_height(x, z - e, xa, hc, top_h, s_left, s_right)) / (2 * e)
+            n = math.sqrt(gx * gx + 1.0 + gz * gz)
+            nl = (-gx * light[0] + light[1] - gz * light[2]) / n
+            lum[i, j] = ambient + (1.0 - ambient) * max(nl, 0.0)
+            pts[i, j, 0], pts[i, j, 1], pts[i, j, 2] = x, y, z
+    return lum, pts

@@ -163,6 +163,11 @@ def look_at_camera(width_px: int, height_px: int, focal_px: float, distance_mm: 
 
 # ------------------------------------------------------------------------------ scene
 
+# the line hierarchy of printed coordinate paper: (pitch mm, width mm, ink density)
+PAPER_LINES = ((1.0, 0.10, 0.35), (10.0, 0.30, 0.70), (50.0, 0.80, 0.95))
+
+
+
 @dataclass(frozen=True)
 class Scene:
     """What is in front of the camera (world mm)."""
@@ -174,6 +179,7 @@ class Scene:
     grid_offset_mm: float = 0.0       # the paper lies this far behind the drop plane
     grid_rotation_deg: float = 0.8
     grid_phase_mm: tuple = (3.3, 7.1)
+    paper_lines: tuple = PAPER_LINES  # (pitch mm, width mm, ink density) per line class
     plate_front_mm: float = 120.0     # plate from the paper to this Z (toward the camera)
     plate_thick_mm: float = 12.0
     light_dir: tuple = (-0.35, 0.75, 0.56)   # toward the lamp: up, left and in front
@@ -215,13 +221,9 @@ def _line_cover(d_mm, width_mm, fp_mm):
     return np.clip((hi - lo) / fp_mm, 0, 1)
 
 
-# the line hierarchy of printed coordinate paper: (pitch mm, width mm, ink density)
-PAPER_LINES = ((1.0, 0.10, 0.35), (10.0, 0.30, 0.70), (50.0, 0.80, 0.95))
-
-
-def _paper_ink(u_mm, v_mm, fp_mm):
+def _paper_ink(u_mm, v_mm, fp_mm, lines=PAPER_LINES):
     ink = np.zeros_like(u_mm, dtype=np.float32)
-    for pitch, width, dens in PAPER_LINES:
+    for pitch, width, dens in lines:
         for c in (u_mm, v_mm):
             d = np.abs(c - pitch * np.round(c / pitch))
             ink = np.maximum(ink, (dens * _line_cover(d, width, fp_mm)).astype(np.float32))
@@ -266,7 +268,7 @@ class _Background:
         X, Y = P[..., 0] + scene.grid_phase_mm[0], P[..., 1] + scene.grid_phase_mm[1]
         uu_mm = X * math.cos(a) + Y * math.sin(a)
         vv_mm = -X * math.sin(a) + Y * math.cos(a)
-        ink = _paper_ink(uu_mm, vv_mm, np.maximum(fp, 1e-3))
+        ink = _paper_ink(uu_mm, vv_mm, np.maximum(fp, 1e-3), scene.paper_lines)
         tex = cv2.GaussianBlur(rng.normal(0, 1, (h, w)).astype(np.float32), (0, 0), 1.2) * 0.02
         paper = PAPER_BGR * (1 + tex[..., None])
         paper = paper * (1 - ink[..., None]) + INK_BGR * ink[..., None]
@@ -673,22 +675,137 @@ def trial_truth(tr: RealisticBounce, motion: BounceMotion, cam: PinholeCamera,
         codec)
 
 
+# ------------------------------------------------------------------------------ pile photo
+
+@dataclass(frozen=True)
+class RealisticPile:
+    """A front photo of a pile on the plate through the same camera model: a heap of two
+    half-cones (``angle_left_deg`` for X < apex, ``angle_right_deg`` beyond) about a vertical
+    axis in the plane Z = 0, apex height ``height_mm``, cut flat ``top_radius_mm`` from the
+    axis, Lambert-shaded with a fibre texture, in front of coordinate paper on the wall
+    ``grid_offset_mm`` behind it. The camera looks from ``pitch_deg`` above (a photographer
+    stands), ``yaw_deg`` to the side. ``cut`` > 0 writes the JPEG cut to that fraction of its
+    bytes (a photo truncated in transfer: its lower part decodes grey)."""
+
+    run_id: str
+    angle_left_deg: float = 26.0
+    angle_right_deg: float = 26.0
+    height_mm: float = 75.0
+    top_radius_mm: float = 15.0
+    x_apex_mm: float = 0.0
+    grid_offset_mm: float = 250.0
+    camera_distance_mm: float = 700.0
+    yaw_deg: float = 2.0
+    pitch_deg: float = 4.0
+    roll_deg: float = 0.5
+    dist: tuple = (-0.08, 0.03, 0.0, 0.0, 0.0)
+    width_px: int = 600
+    height_px: int = 400
+    jpeg_quality: int = 90
+    noise_sigma: float = 0.01
+    cut: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    test = "pile"
+
+
+def pile_camera(pl: RealisticPile, oversample: int = 1) -> PinholeCamera:
+    """The photo's camera: the pile's foot spans about 70 % of the width; ``oversample``
+    k gives the same camera with k x k pixels per pixel (pixel (u, v) of the photo is the
+    mean of the k x k block centred at (k u + (k - 1) / 2, k v + (k - 1) / 2))."""
+    s_min = math.tan(math.radians(min(pl.angle_left_deg, pl.angle_right_deg)))
+    foot = pl.height_mm / s_min
+    f = 0.7 * pl.width_px * pl.camera_distance_mm / (2 * foot)
+    cam = look_at_camera(pl.width_px, pl.height_px, f, pl.camera_distance_mm,
+                         (pl.x_apex_mm, 0.3 * pl.height_mm, 0.0), pl.yaw_deg, pl.pitch_deg,
+                         pl.roll_deg, pl.dist)
+    k = oversample
+    if k == 1:
+        return cam
+    return replace(cam, width_px=k * cam.width_px, height_px=k * cam.height_px, fx=k * cam.fx,
+                   fy=k * cam.fy, cx=k * cam.cx + (k - 1) / 2, cy=k * cam.cy + (k - 1) / 2)
+
+
+def render_pile_photo(pl: RealisticPile, rng, oversample: int = 2) -> np.ndarray:
+    """The photo, uint8 BGR."""
+    from ._raycast import cast_pile
+    cam = pile_camera(pl, oversample)
+    sl, sr = (math.tan(math.radians(a)) for a in (pl.angle_left_deg, pl.angle_right_deg))
+    r_max = pl.height_mm / min(sl, sr) + 1
+    # the plate reaches a little past the pile's foot toward the camera
+    sc = Scene(obj="ball", holder="none", grid_offset_mm=pl.grid_offset_mm,
+               plate_front_mm=r_max + 20.0, plate_thick_mm=15.0,
+               grid_rotation_deg=float(rng.normal(0, 0.8)),
+               grid_phase_mm=(float(rng.uniform(0, 50)), float(rng.uniform(0, 50))))
+    bg = _Background(cam, sc, rng)
+    top_h = pl.height_mm - 0.5 * (sl + sr) * pl.top_radius_mm
+    L = _unit(sc.light_dir)
+    lum, _ = cast_pile(bg.rays.astype(np.float64), np.asarray(cam.centre, float),
+                       pl.x_apex_mm, pl.height_mm, top_h, sl, sr, r_max, r_max, 0.25,
+                       np.asarray(L, float), 0.35)
+    h, w = lum.shape
+    tex = cv2.GaussianBlur(rng.normal(0, 1, (h, w)).astype(np.float32), (0, 0), 1.5) * 0.35
+    hit = np.isfinite(lum)
+    col = STALK_BGR * (np.nan_to_num(lum) * (1 + tex))[..., None]
+    img = np.where(hit[..., None], col, bg.img)
+    if oversample > 1:
+        img = cv2.resize(img, (pl.width_px, pl.height_px), interpolation=cv2.INTER_AREA)
+    img = cv2.GaussianBlur(img, (0, 0), 0.5)
+    sig = np.sqrt(pl.noise_sigma ** 2 * (0.3 + 0.7 * np.clip(img, 0, 1)))
+    img = img + rng.standard_normal(img.shape, dtype=np.float32) * sig
+    return np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _write_pile(pl: RealisticPile, out: Path, rng):
+    fn = out / "pile" / f"{pl.run_id}.jpg"
+    fn.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(fn), render_pile_photo(pl, rng), [cv2.IMWRITE_JPEG_QUALITY,
+                                                     pl.jpeg_quality])
+    if pl.cut > 0:
+        raw = fn.read_bytes()
+        fn.write_bytes(raw[:int(len(raw) * pl.cut)])
+    truth = {"run_id": pl.run_id, "angle_left_deg": pl.angle_left_deg,
+             "angle_right_deg": pl.angle_right_deg,
+             "angle_deg": 0.5 * (pl.angle_left_deg + pl.angle_right_deg)}
+    return fn, truth
+
+
+def pile_trial(run_id: str, rng) -> RealisticPile:
+    """A pile photo with its free values drawn from ``rng`` (angles 22-32 deg, the camera
+    0.5-3 deg above the plate and up to 4 deg to the side)."""
+    return RealisticPile(run_id, float(rng.uniform(22, 32)), float(rng.uniform(22, 32)),
+                         float(rng.uniform(65, 85)), float(rng.uniform(8, 20)),
+                         float(rng.normal(0, 8)), 250.0, float(rng.uniform(600, 800)),
+                         float(rng.choice([-1, 1]) * rng.uniform(0.5, 4)),
+                         float(rng.uniform(0.5, 3)), float(rng.normal(0, 0.7)),
+                         (float(rng.uniform(-0.12, 0.0)), 0.03, 0.0, 0.0, 0.0))
+
+
 def _rng(seed: int, run_id: str):
     return np.random.default_rng([int(seed), zlib.crc32(run_id.encode()), 7])
 
 
-def write_realistic_lab(out_dir, trials: list[RealisticBounce], seed: int = 0,
-                        give_fps: bool = False) -> list[RealisticTruth]:
+def write_realistic_lab(out_dir, trials: list, seed: int = 0,
+                        give_fps: bool = False) -> list:
     """Render ``trials`` into a lab folder (docs/lab_format.md): ``runs.csv`` (bounce rows
     with ``surface`` steel, ``grid_mm`` 10, the nominal ``release_height_mm``; ``fps`` only
     for frame folders unless ``give_fps``; ``camera_distance_mm`` and ``grid_offset_mm``),
     media under ``bounce/``, and ``truth.csv`` (H0_mm, H1_mm, e and the other
-    ``RealisticTruth`` fields). Returns the truths."""
+    ``RealisticTruth`` fields). ``RealisticPile`` trials among them are written as pile
+    photos under ``pile/`` (truth: angle_left_deg, angle_right_deg, angle_deg). Returns the
+    truths (``RealisticTruth``, or a dict for a pile)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows, truths = [], []
+    pile_truths = []
     for tr in trials:
         rng = _rng(seed, tr.run_id)
+        if isinstance(tr, RealisticPile):
+            fn, t = _write_pile(tr, out, rng)
+            pile_truths.append(t)
+            rows.append({"run_id": tr.run_id, "test": "pile",
+                         "media": Path(os.path.relpath(fn, out)).as_posix(), **tr.extra})
+            continue
         motion = trial_motion(tr)
         cam = tr.camera or frame_bounce(tr, motion)
         frames = render_realistic(tr, rng, cam, motion)
@@ -703,9 +820,9 @@ def write_realistic_lab(out_dir, trials: list[RealisticBounce], seed: int = 0,
                      "camera_distance_mm": round(tr.camera_distance_mm, 1),
                      "grid_offset_mm": tr.scene.grid_offset_mm, **tr.extra})
     pd.DataFrame(rows).to_csv(out / "runs.csv", index=False)
-    pd.DataFrame([t.row() for t in truths]).to_csv(out / "truth.csv", index=False,
-                                                   float_format="%.6f")
-    return truths
+    pd.DataFrame([t.row() for t in truths] + pile_truths).to_csv(
+        out / "truth.csv", index=False, float_format="%.6f")
+    return truths + pile_truths
 
 
 # ------------------------------------------------------------------------------ set-ups

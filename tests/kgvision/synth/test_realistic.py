@@ -115,3 +115,38 @@ def test_small_lab_folder(tmp_path, media):
     # the first frames (held) are alike but for noise; the stalk has moved by the end
     assert np.abs(fr[0].astype(int) - fr[1]).mean() < 3
     assert np.abs(fr[0].astype(int) - fr[-1]).max() > 60
+
+
+def _flank_angles(img):
+    """Left and right flank angles (deg) of the green pile in a photo: a straight line
+    through the silhouette's outermost pixels per row, 20-80 % of its height."""
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    mask = (hsv[..., 0] > 25) & (hsv[..., 0] < 50) & (hsv[..., 1] > 90)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    top, base = rows.min(), rows.max()
+    out = []
+    for side in (0, 1):
+        ys, xs = [], []
+        for y in range(int(top + 0.2 * (base - top)), int(top + 0.8 * (base - top))):
+            c = np.nonzero(mask[y])[0]
+            ys.append(y)
+            xs.append(c.min() if side == 0 else c.max())
+        slope = np.polyfit(ys, xs, 1)[0]               # px of x per px of y
+        out.append(math.degrees(math.atan(1 / abs(slope))))
+    return out
+
+
+def test_pile_photo_flanks_and_a_cut_photo(tmp_path):
+    """A pile seen square at its foot's height, without distortion: the silhouette's flanks
+    are the cones' angles within 0.6 deg (the outline of a cone seen from 700 mm is not
+    quite its meridian); the same photo cut short is refused by kg check as truncated."""
+    pl = RS.RealisticPile("p1", angle_left_deg=24.0, angle_right_deg=30.0, height_mm=70.0,
+                          yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0, dist=(0, 0, 0, 0, 0),
+                          width_px=240, height_px=160, noise_sigma=0.0)
+    img = RS.render_pile_photo(pl, np.random.default_rng(2))
+    left, right = _flank_angles(img)
+    assert left == pytest.approx(24.0, abs=0.6) and right == pytest.approx(30.0, abs=0.6)
+    truths = RS.write_realistic_lab(tmp_path, [replace(pl, cut=0.6)], seed=1)
+    assert truths[0]["angle_deg"] == pytest.approx(27.0)
+    (p,) = check_lab(tmp_path)
+    assert p.column == "media" and "p1.jpg" in p.message and "truncated" in p.message

@@ -164,26 +164,26 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
         samples, idx = kio.sample_frames(run.media, n=21, start=int(idx[a]), stop=stop,
                                          return_index=True)
         bg = M.background_model(samples)
-    # the paper's grid is behind the stalk, above the plate: its scale from the background
-    sc = M.find_grid_scale(bg.image, run.num("grid_mm"))
-    if not sc:
+    # the scale: mm_per_px, a scale bar, or the coordinate paper behind the object (from
+    # the background); none: gravity at the frame rate gives it (kgvision.measure.scale)
+    sc = M.resolve_scale(run.num, bg.image)
+    if sc is not None and not sc:
         return MeasurementFailure(f"pixel scale: {sc.message}", run.run_id)
-    track = M.track_frames(kio.iter_frames(run.media), bg)
-    # a stalk that stays near one place in most samples is in the median: track again
+    s_known = sc.mm_per_px if sc is not None else math.nan
+    track = M.track_objects(kio.iter_frames(run.media), bg, fps, s_known)
+    # an object that stays near one place in most samples is in the median: track again
     # against the background without it (kgvision.measure.bounce.clean_background)
     bg2 = M.clean_background(samples, idx, track, bg)
     if bg2 is not None:
         bg = bg2
-        track = M.track_frames(kio.iter_frames(run.media), bg)
-    rec = M.analyse_track(track, fps, sc.mm_per_px, sc.mm_per_px_u, run.run_id,
-                          run_conditions(run), {"media": str(run.media), "fps": fps,
-                                             "grid_pitch_px": sc.pitch_px,
-                                             "grid_rotation_deg": sc.rotation_deg})
+        track = M.track_objects(kio.iter_frames(run.media), bg, fps, s_known)
     details["background"] = bg.image
     details["track"] = track.arrays()
-    if rec and sc.flags:
-        rec = rec.replace(flags=rec.flags + sc.flags)
-    return rec
+    details["rejected"] = track.rejected
+    prov = {"media": str(run.media), "fps": fps}
+    if sc is not None and sc.grid is not None:
+        prov |= {"grid_pitch_px": sc.grid.pitch_px, "grid_rotation_deg": sc.grid.rotation_deg}
+    return M.analyse_run(track, fps, sc, run.run_id, run_conditions(run), prov)
 
 
 def _pile(run, info, details):

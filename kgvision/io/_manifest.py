@@ -15,14 +15,16 @@ MANIFEST = "runs.csv"
 REQUIRED = ("run_id", "test", "media")
 # per-test columns of the contract; numeric ones are parsed to float
 NUMERIC = ("fps", "grid_mm", "release_height_mm", "angle_deg", "rpm", "mm_per_px",
-           "outlet_x_px", "outlet_y_px", "floor_y_px")
+           "outlet_x_px", "outlet_y_px", "floor_y_px", "scale_x1_px", "scale_y1_px",
+           "scale_x2_px", "scale_y2_px", "scale_mm", "camera_distance_mm", "grid_offset_mm")
 TEXT_CHOICES = {
     "surface": ("steel", "stalk"),
     "orientation": ("transverse", "longitudinal", "oblique"),
 }
 # columns a test cannot be measured without (blank allowed where the contract says so)
 NEEDED = {
-    "bounce": ("grid_mm",),
+    # bounce: the scale from mm_per_px, a scale bar, grid_mm or else gravity (e needs none)
+    "bounce": (),
     "slope": (),
     "pile": (),
     "throw": ("mm_per_px", "outlet_x_px", "outlet_y_px", "floor_y_px"),

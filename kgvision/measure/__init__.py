@@ -10,15 +10,16 @@ exception.
 * throw: ``detect_in_frames``, ``link``, ``detect_in_photo``, ``measure_throw(points_px, ...)``;
 * slope: ``slope_from_angle(angle_deg)``, ``measure_slope_video(frames, fps) -> SlopeRecord``.
 """
-from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_track,
+from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_run, analyse_track,
                                      background_model, clean_background, measure_bounce, motion_window,
-                                     track_frames)
+                                     track_frames, track_objects)
 from kgvision.measure.pile import measure_pile
-from kgvision.measure.scale import GridScale, find_grid_scale
+from kgvision.measure.scale import GridScale, Scale, find_grid_scale, resolve_scale
 from kgvision.measure.slope import measure_slope_video, slope_from_angle
 from kgvision.measure.throw import detect_in_frames, detect_in_photo, link, measure_throw
 
-__all__ = ["Background", "BounceTracker", "Track", "analyse_track", "background_model",
+__all__ = ["Background", "BounceTracker", "Track", "analyse_run", "analyse_track",
+           "background_model", "track_objects", "Scale", "resolve_scale",
            "clean_background",
            "measure_bounce", "motion_window", "track_frames", "measure_pile", "GridScale",
            "find_grid_scale",

@@ -206,7 +206,7 @@ class BounceTracker:
         self.noise = max(_mad_sigma(f - g * self.bgs), 0.5)
         self._set_threshold(max(self.bg.threshold, self.k_sigma * self.noise), self.noise)
 
-    def _detect(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> Detection:
+    def _mask(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int):
         sub = frame[y0:y1, x0:x1]
         ref = self.bgi[y0:y1, x0:x1]
         if self.gain != 1.0:
@@ -218,9 +218,9 @@ class BounceTracker:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.open_k)
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self.close_k)
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n < 2:
-            return Detection(False)
-        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        return diff, n, lab, stats
+
+    def _moments(self, diff, lab, stats, k: int, x0: int, y0: int) -> Detection:
         area = stats[k, cv2.CC_STAT_AREA]
         if area < self.min_area:
             return Detection(False)
@@ -229,7 +229,7 @@ class BounceTracker:
         # weight inside: sub-pixel moments
         p = 3
         cx0, cy0 = max(bx - p, 0), max(by - p, 0)
-        cx1, cy1 = min(bx + bw + p, sub.shape[1]), min(by + bh + p, sub.shape[0])
+        cx1, cy1 = min(bx + bw + p, diff.shape[1]), min(by + bh + p, diff.shape[0])
         blob = (lab[cy0:cy1, cx0:cx1] == k).astype(np.uint8)
         ring = cv2.dilate(blob, self.close_k)
         d = diff[cy0:cy1, cx0:cx1].astype(np.float32)
@@ -246,6 +246,41 @@ class BounceTracker:
         gx0, gy0 = x0 + bx, y0 + by
         border = gx0 <= 0 or gy0 <= 0 or gx0 + bw >= self.w or gy0 + bh >= self.h
         return Detection(True, x, y, float(m["m00"]), ang, math.sqrt(12 * lam1), border)
+
+    def _detect(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> Detection:
+        diff, n, lab, stats = self._mask(frame, x0, y0, x1, y1)
+        if n < 2:
+            return Detection(False)
+        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        return self._moments(diff, lab, stats, k, x0, y0)
+
+    def detect_all(self, frame: np.ndarray, frame_no: int, max_blobs: int = 12) -> list:
+        """Every blob of the frame (the ``max_blobs`` largest) with the same sub-pixel
+        moments as the single-object detector and its mean signed contrast, for the
+        physics-based choice of the track (``kgvision.measure._tracks``)."""
+        from kgvision.measure._tracks import Blob
+        if frame.ndim == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        self._normalise(frame)
+        diff, n, lab, stats = self._mask(frame, 0, 0, self.w, self.h)
+        if n < 2:
+            return []
+        order = 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA])[:max_blobs]
+        out = []
+        ref = self.bgi if self.gain == 1.0 else cv2.convertScaleAbs(self.bgi, alpha=self.gain)
+        for k in order:
+            if stats[k, cv2.CC_STAT_AREA] < self.min_area:
+                break
+            det = self._moments(diff, lab, stats, int(k), 0, 0)
+            if not det.found:
+                continue
+            bx, by, bw, bh = (int(v) for v in stats[k, :4])
+            m = lab[by:by + bh, bx:bx + bw] == k
+            signed = (frame[by:by + bh, bx:bx + bw][m].astype(np.float32)
+                      - ref[by:by + bh, bx:bx + bw][m].astype(np.float32))
+            out.append(Blob(frame_no, det.x, det.y, det.area, det.length_px, det.angle_deg,
+                            det.at_border, float(signed.mean())))
+        return out
 
     def update(self, frame: np.ndarray) -> Detection:
         if frame.ndim == 3:
@@ -287,8 +322,13 @@ class Track:
     found: list = field(default_factory=list)
     border: list = field(default_factory=list)
     length: list = field(default_factory=list)
+    # frames that repeat the previous one (no new exposure: left out of every fit)
+    repeat: list = field(default_factory=list)
+    # the tracks that moved but were not the object, with the reason (for the overlay)
+    rejected: list = field(default_factory=list)
 
-    def add(self, d: Detection):
+    def add(self, d: Detection, repeat: bool = False):
+        self.repeat.append(repeat)
         self.x.append(d.x)
         self.y.append(d.y)
         self.angle.append(d.angle_deg)
@@ -349,11 +389,57 @@ def clean_background(samples: np.ndarray, frame_index, track: Track, bg: Backgro
 
 
 def track_frames(frames, bg: Background) -> Track:
-    """Run the tracker over an iterable of frames (streamed)."""
+    """Run the single-object tracker over an iterable of frames (streamed): the largest
+    blob of each frame (``track_objects`` chooses among several by their physics)."""
     tr = BounceTracker(bg)
     track = Track()
     for f in frames:
         track.add(tr.update(f))
+    return track
+
+
+def track_objects(frames, bg: Background, fps: float = math.nan,
+                  mm_per_px: float = math.nan, partial_area: float = 0.5) -> Track:
+    """The object's track among everything that moves, chosen by its physics
+    (``kgvision.measure._tracks``: free flight of one curvature, gravity's once the scale
+    is known), streamed. Frames that repeat the previous one are marked ``repeat``; a
+    frame where the object touches the image border or covers less than ``partial_area`` of
+    its median area (partly hidden by a hand, cut by the view) counts as not whole
+    (``border``), so no fit uses it. ``Track.rejected`` lists the other tracks
+    (positions and the reason), for the overlay."""
+    from kgvision.measure import _tracks as T
+    det = BounceTracker(bg)
+    per_frame = []
+    repeats = []
+    prev = None
+    n = 0
+    for i, f in enumerate(frames):
+        g = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if f.ndim == 3 else f
+        rep = T.is_repeat(g, prev, bg.threshold)
+        repeats.append(rep)
+        prev = g
+        n = i + 1
+        if rep:
+            continue
+        blobs = det.detect_all(g, i)
+        if blobs:
+            per_frame.append(blobs)
+    tracks = T.link(per_frame, shape=bg.image.shape[:2])
+    best, rejected = T.choose_track(tracks, fps, mm_per_px)
+    track = Track()
+    by_frame = {b.frame: b for b in best.blobs} if best is not None else {}
+    if by_frame:
+        med_area = float(np.median([b.area for b in best.blobs]))
+    for i in range(n):
+        b = by_frame.get(i)
+        if b is None:
+            track.add(Detection(False), repeats[i])
+            continue
+        part = b.area < partial_area * med_area
+        track.add(Detection(True, b.x, b.y, b.area, b.angle, b.length, b.border or part),
+                  repeats[i])
+    track.rejected = [([(b.x, b.y) for b in c.blobs], c.reason) for c in rejected
+                      if len(c.blobs) >= 3]
     return track
 
 
@@ -546,6 +632,12 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     thr1 = max(rebound_px, rebound_mm / mm_per_px)
     thr2 = max(second_px, second_mm / mm_per_px)
     x, y, ang, found, border = track.arrays()
+    n_all = len(y)
+    # frames that repeat the previous one hold no new exposure: the analysis runs on the
+    # others, at their own frame numbers (t below)
+    rep = np.asarray(track.repeat, bool) if len(track.repeat) == n_all else np.zeros(n_all, bool)
+    frame_no = np.flatnonzero(~rep)
+    x, y, ang, found, border = x[~rep], y[~rep], ang[~rep], found[~rep], border[~rep]
     n = len(y)
     ok = found & ~border
     if not found.any():
@@ -576,10 +668,20 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     # release: the first frame where the centroid has moved down 2 px from where it was held
     y_init = float(np.median(yv[:3]))
     moving = np.flatnonzero(yv[:j_c] > y_init + 2.0)
+    if j_c >= 3 and np.all(np.diff(yv[:3]) > 2.0):
+        # already falling in the first frames it is seen whole (released above the view or
+        # behind the hand): the fall starts there, the release is extrapolated
+        moving = np.arange(j_c)
     if len(moving) < 3:
-        return MeasurementFailure("no free fall seen before the first contact", run_id)
+        return MeasurementFailure(f"no free fall seen before the first contact: "
+                                  f"{len(moving)} frames of the fall show the object whole "
+                                  "(3 needed)", run_id)
     j_r = moving[0]
-    fall = idx[j_r:j_c - 1]        # drop the frames at the contact itself
+    # drop the frames at the contact itself: the lowest one and the one before it where
+    # that lies within 10 ms of it (a stalk's impact lasts up to 13 ms; at a phone's 30 fps
+    # the frame before is 33 ms earlier, in free flight, and one of only a few in the fall)
+    near = (frame_no[idx[j_c]] - frame_no[idx[j_c - 1]]) / fps < 0.010 if j_c >= 1 else True
+    fall = idx[j_r:j_c - 1] if near else idx[j_r:j_c]
     # rebound: from after the contact to before the second contact (next lowest point)
     after = np.flatnonzero(ok[i_c + 1:]) + i_c + 1
     if len(after) < 5:
@@ -612,16 +714,29 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     if len(seg) < 5:
         return MeasurementFailure(f"rebound too short to fit ({len(seg)} frames in flight)",
                                   run_id)
-    t = np.arange(n, dtype=float)
+    t = frame_no.astype(float)
     # free flight only: the frames in contact cut from the end of the fall and from both
     # ends of the rebound (a contact puts the centroid above the parabola by more than
     # flight_mm; an event of the stalk in mm, like the contact thresholds)
     tol = max(flight_px, flight_mm / mm_per_px)
+    # a real camera's centroid is noisier than the 0.5 mm (blur, compression, a rolling
+    # shutter): the tolerance is at least 3 sigma of the track's own noise, from the third
+    # differences of its whole frames (zero for a parabola; 20 sigma^2 for white noise)
+    noise_px = 0.0
+    if len(idx) >= 8:
+        d3 = np.diff(y[idx], 3)
+        noise_px = _mad_sigma(d3) / math.sqrt(20.0)
+        tol = max(tol, 3.0 * noise_px)
     n0 = len(fall) + len(seg)
     fall, a_fall = _trim_fall(t, y, fall, tol)
-    region = after[1:end]
+    far = len(after) > 0 and (frame_no[after[0]] - frame_no[i_c]) / fps >= 0.010
+    region = after[0:end] if far else after[1:end]
     seg = _rebound_flight(t, y, region, j_top - 1, a_fall, tol)
-    if len(seg) < 5 or len(fall) < 3:
+    if len(fall) < 3:
+        return MeasurementFailure(f"no free fall to fit: {len(fall)} frames of the fall "
+                                  "show the object whole and in free flight (3 needed)",
+                                  run_id)
+    if len(seg) < 5:
         return MeasurementFailure(f"no free flight after the first contact: {len(seg)} frames "
                                   f"of the rebound within {tol * mm_per_px:.2f} mm of a "
                                   "parabola (the stalk stays on the surface, rocking or "
@@ -633,7 +748,8 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     # apex must lie inside the fitted rebound, else the rebound is cut (left the frame or ended)
     ev = _events(p)
     flags = []
-    if not (t[seg[0]] - 1 <= ev[4] <= t[seg[-1]] + 1):
+    step = float(np.median(np.diff(t))) if n > 1 else 1.0
+    if not (t[seg[0]] - step <= ev[4] <= t[seg[-1]] + step):
         return MeasurementFailure("apex after the first bounce is not in the frames "
                                   "(recording ends or stalk leaves the frame)", run_id)
     if ev[0] < t[idx[0]] - 3:
@@ -664,7 +780,9 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     contact_s = float(t[seg[0]] - t[fall[-1]]) / fps
     if flight_fraction < min_flight_fraction or early_apex:
         flags.append("no_free_rebound")
-    if contact_s > max_contact_s:
+    # at a low frame rate the frames next to the contact are apart by more than an impact
+    # lasts: the limit is at least the 4.5 frame steps dropped around the contact
+    if contact_s > max(max_contact_s, 4.5 * step / fps):
         flags.append("long_contact")
     # Uncertainties (GUM, JCGM 100:2008, 5.1: first-order propagation, components in
     # quadrature). Heights in px are rows of the parabolas' vertices and crossing, which do
@@ -731,27 +849,34 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     g_meas = 2 * p[0] * fps ** 2 * s / 1000.0
     if abs(g_meas / G_MPS2 - 1) > 0.05:
         flags.append("gravity_mismatch")
-    if float(np.sqrt(np.mean(r ** 2))) > 1.0:
+    if float(np.sqrt(np.mean(r ** 2))) > max(1.0, 2.0 * noise_px):
         flags.append("poor_parabola_fit")
-    height = (ev[3] - y) * s
-    height[~found] = np.nan
-    angle = np.where(found, ang, np.nan)
+    height = np.full(n_all, np.nan)
+    height[frame_no] = np.where(found, (ev[3] - y) * s, np.nan)
+    angle = np.full(n_all, np.nan)
+    angle[frame_no] = np.where(found, ang, np.nan)
+    fall_f, seg_f = frame_no[fall], frame_no[seg]
     return BounceRecord(
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
         provenance=dict(provenance or {}) | {"g_fit_mps2": g_meas, "n_frames": n,
+                                              "curvature_u_rel": float(
+                                                  math.sqrt(max(cov[0, 0], 0.0)) / p[0]),
                                               "fit_rms_px": float(np.sqrt(np.mean(r ** 2))),
                                               "y_contact_px": ev[3], "y_release_px": ev[1],
                                               "y_apex_px": ev[5],
-                                              "frames_fit": (int(fall[0]), int(seg[-1])),
-                                              "frames_rebound": (int(seg[0]), int(seg[-1])),
-                                              "frames_fall": (int(fall[0]), int(fall[-1])),
+                                              "frames_fit": (int(fall_f[0]), int(seg_f[-1])),
+                                              "frames_rebound": (int(seg_f[0]),
+                                                                 int(seg_f[-1])),
+                                              "frames_fall": (int(fall_f[0]),
+                                                              int(fall_f[-1])),
+                                              "frames_repeated": int(rep.sum()),
                                               "contact_seen_s": contact_s,
                                               "frames_trimmed": int(n_trim),
                                               "flight_fraction": flight_fraction},
         H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,
         mm_per_px=s, mm_per_px_u=mm_per_px_u,
         t_release_s=ev[0] / fps, t_contact_s=ev[2] / fps, t_apex_s=ev[4] / fps,
-        t_s=t / fps, height_mm=height, orientation_deg=angle)
+        t_s=np.arange(n_all) / fps, height_mm=height, orientation_deg=angle)
 
 
 def measure_bounce(frames, background: Background, fps: float, mm_per_px: float,
@@ -760,3 +885,86 @@ def measure_bounce(frames, background: Background, fps: float, mm_per_px: float,
     """Track an iterable of frames against a background model and analyse the track."""
     track = track_frames(frames, background)
     return analyse_track(track, fps, mm_per_px, mm_per_px_u, run_id, conditions, provenance)
+
+
+# type B uncertainty of gravity where the scale comes from it: g at the lab is not known,
+# 9.78 to 9.83 m/s^2 over the Earth's latitudes and heights (a uniform spread of +-0.26 %,
+# Moritz 2000, Geodetic Reference System 1980, J. Geodesy 74:128), 0.15 % one sigma
+G_REL_U = 0.0015
+
+
+def scale_from_flight(track: Track, fps: float) -> tuple[float, float]:
+    """A first scale (mm/px) from the curvature of the track's free flight at the frame
+    rate (``_tracks.free_flight``): ``g / (2 a fps^2)``; NaN where nothing flies."""
+    from kgvision.measure._tracks import free_flight
+    x, y, _a, found, border = track.arrays()
+    rep = np.asarray(track.repeat, bool) if len(track.repeat) == len(y) else \
+        np.zeros(len(y), bool)
+    ok = found & ~border & ~rep
+    t = np.flatnonzero(ok).astype(float)
+    if len(t) < 5:
+        return math.nan, math.nan
+    mask, a0 = free_flight(t, x[ok], y[ok])
+    if not (math.isfinite(a0) and a0 > 0 and mask.sum() >= 5):
+        return math.nan, math.nan
+    return G_MPS2 * 1000.0 / (2.0 * a0 * fps * fps), a0
+
+
+def analyse_run(track: Track, fps: float, scale=None, run_id: str = "",
+                conditions: dict | None = None, provenance: dict | None = None,
+                g_tol: float = 0.05) -> BounceRecord | MeasurementFailure:
+    """``analyse_track`` at the run's scale (``kgvision.measure.scale.Scale``), or at the
+    scale gravity gives at the frame rate where there is none; the free fall's curvature
+    checks a given scale (within ``g_tol``): a grid whose line hierarchy allows another
+    reading (``Scale.alternatives``) takes the one gravity confirms, and a scale that
+    gravity rules out fails the run with what was seen (the numbers it would have written
+    would be heights of another size)."""
+    prov = dict(provenance or {})
+    if scale is None:
+        s0, _a0 = scale_from_flight(track, fps)
+        if not math.isfinite(s0):
+            return MeasurementFailure(
+                "no scale anywhere: runs.csv gives no mm_per_px, no scale bar (scale_x1_px, "
+                "scale_y1_px, scale_x2_px, scale_y2_px, scale_mm) and no grid_mm, and no "
+                f"free flight is seen to take the scale from gravity at {fps:g} fps", run_id)
+        rec = analyse_track(track, fps, s0, 0.0, run_id, conditions, prov)
+        if not rec:
+            return rec
+        s = s0 * G_MPS2 / rec.provenance["g_fit_mps2"]
+        rec = analyse_track(track, fps, s, 0.0, run_id, conditions, prov)
+        if not rec:
+            return rec
+        s = s * G_MPS2 / rec.provenance["g_fit_mps2"]
+        # scale = g / (2 a fps^2): the curvature's fit uncertainty and gravity's (the
+        # container's frame rate is taken as exact: a camera's clock is good to 1e-4)
+        u_rel = math.hypot(rec.provenance["curvature_u_rel"], G_REL_U)
+        f = s / rec.mm_per_px
+        flags = tuple(q for q in rec.flags if q != "gravity_mismatch") + ("scale_from_gravity",)
+        return rec.replace(
+            H0_mm=rec.H0_mm * f, H1_mm=rec.H1_mm * f,
+            H0_mm_u=math.hypot(rec.H0_mm_u * f, rec.H0_mm * f * u_rel),
+            H1_mm_u=math.hypot(rec.H1_mm_u * f, rec.H1_mm * f * u_rel),
+            mm_per_px=s, mm_per_px_u=s * u_rel, flags=flags,
+            height_mm=rec.height_mm * f,
+            provenance=rec.provenance | {"scale_source": "gravity", "g_fit_mps2": G_MPS2})
+    rec = analyse_track(track, fps, scale.mm_per_px, scale.mm_per_px_u, run_id, conditions,
+                        prov | {"scale_source": scale.source})
+    if not rec:
+        return rec
+    g = rec.provenance["g_fit_mps2"]
+    if abs(g / G_MPS2 - 1) <= g_tol:
+        return rec.replace(flags=rec.flags + tuple(scale.flags))
+    for alt in scale.alternatives:
+        if abs(g * alt / scale.mm_per_px / G_MPS2 - 1) <= g_tol:
+            r2 = analyse_track(track, fps, alt, scale.mm_per_px_u * alt / scale.mm_per_px,
+                               run_id, conditions, prov | {"scale_source": scale.source})
+            if r2 and abs(r2.provenance["g_fit_mps2"] / G_MPS2 - 1) <= g_tol:
+                return r2.replace(flags=r2.flags + tuple(scale.flags)
+                                  + ("grid_family_from_gravity",))
+    s_g = scale.mm_per_px * G_MPS2 / g
+    return MeasurementFailure(
+        f"gravity rules the scale out: the free fall's curvature gives g = {g:.2f} m/s2 at "
+        f"{scale.mm_per_px:.4g} mm/px ({scale.source}) and {fps:g} fps, {100 * (g / G_MPS2 - 1):+.0f} % "
+        f"off 9.81 (tolerance {100 * g_tol:.0f} %); gravity says {s_g:.4g} mm/px. Check "
+        "grid_mm (the pitch of the finest lines), mm_per_px or fps", run_id,
+        {"record": rec})

@@ -26,6 +26,9 @@ class GridScale:
     mm_per_px: float
     mm_per_px_u: float
     flags: tuple = ()
+    # pitches (px) of every line family the paper shows, coarsest first when it has a
+    # hierarchy (bold lines over fine ones); ``pitch_px`` is the finest's
+    families: tuple = ()
 
 
 def _dtft_mag(img: np.ndarray, xs: np.ndarray, ys: np.ndarray, f: np.ndarray) -> float:
@@ -117,7 +120,7 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
     ys = np.arange(h, dtype=np.float64)
     xs = np.arange(w, dtype=np.float64)
     step = 0.5 / max(h, w)
-    pitches, angles = [], []
+    pitches, angles, fs = [], [], []
     for f0 in (f1, f2):
         # refine on a harmonic when present: its frequency error divides by the order
         f, mag1 = _refine(imgw, xs, ys, f0, step)
@@ -130,6 +133,7 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
             fm, _ = _refine(imgw, xs, ys, order * f, step)
             f = fm / order
         fn = np.hypot(*f)
+        fs.append(f)
         pitches.append(1.0 / fn)
         angles.append(math.degrees(math.atan2(f[1], f[0])))
     # spread of the pitch over image quarters: the uncertainty of one pitch estimate
@@ -141,6 +145,15 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
             fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], f1, step * 2)
             quarter.append(1.0 / np.hypot(*fq))
     pitch = float(np.mean(pitches))
+    # a line hierarchy (bold lines every 5 or 10 fine ones): the period found is the bold
+    # lines'; grid_mm is the pitch of the finest family resolved (``_hierarchy``)
+    chains = [_hierarchy(imgw, xs, ys, f, min_pitch_px) for f in fs]
+    chain = min(chains, key=lambda c: c[-1])     # both directions must show the family
+    m = chain[-1]
+    period = pitch
+    pitch /= m
+    quarter = [q / m for q in quarter]
+    pitches = [p / m for p in pitches]
     flags = []
     if abs(pitches[0] - pitches[1]) > 0.01 * pitch:
         flags.append("grid_not_square")
@@ -149,4 +162,100 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
     rot = ((angles[0] + 45.0) % 90.0) - 45.0
     mpp = grid_mm / pitch
     return GridScale(pitch_px=pitch, pitch_px_u=u, rotation_deg=rot, mm_per_px=mpp,
-                     mm_per_px_u=mpp * u / pitch, flags=tuple(flags))
+                     mm_per_px_u=mpp * u / pitch, flags=tuple(flags),
+                     families=tuple(period / k for k in chain))
+
+
+def _hierarchy(imgw, xs, ys, f0, min_pitch_px: float) -> tuple:
+    """How many lines of each family one period ``1/|f0|`` holds: (1,) for paper of one
+    line family, (1, 5) for bold lines every 50 mm over 10 mm lines, (1, 2, 10) for a
+    1-5-10 mm hierarchy; the last is the finest family.
+
+    The period's Fourier series has harmonics k f0; lines of a finer family every m-th of
+    the period add to the harmonics k = m, 2m, 3m, ... only (Gonzalez & Woods, sec. 4.11:
+    a periodic pattern's spectrum is its period's harmonics), so those stand out: over
+    their neighbours k +- 1 (median ratio above 1.5; the bold lines' excess alone has a
+    smooth envelope) and over the harmonics of the coarser family that are not theirs."""
+    fn = float(np.hypot(*f0))
+    kmax = int(min(30, 0.42 / fn))
+    chain = [1]
+    if kmax < 4:
+        return tuple(chain)
+    mag = np.array([_dtft_mag(imgw, xs, ys, k * np.asarray(f0)) for k in range(1, kmax + 1)])
+    for m in (2, 4, 5, 10, 20):
+        best = chain[-1]
+        if m % best or fn * m > 1.0 / min_pitch_px:
+            continue
+        mult = np.arange(m, kmax + 1, m)
+        r = [mag[k - 1] / max(mag[k - 2], mag[k], 1e-12) for k in mult if k + 1 <= kmax]
+        if len(r) < 2 or float(np.median(r)) <= 1.5:
+            continue
+        coarse = [k for k in range(best, kmax + 1, best) if k % m and k > 1]
+        if coarse and np.mean(mag[mult - 1]) <= 1.5 * np.mean(mag[np.array(coarse) - 1]):
+            continue
+        chain.append(m)
+    return tuple(chain)
+
+
+@dataclass(frozen=True)
+class Scale:
+    """The pixel scale of a run in the drop plane, where it came from, and the other
+    readings a grid's line hierarchy allows (for the gravity check to choose among)."""
+
+    mm_per_px: float
+    mm_per_px_u: float
+    source: str                 # "mm_per_px", "scale_bar", "grid", "gravity"
+    flags: tuple = ()
+    grid: GridScale | None = None
+    alternatives: tuple = ()    # mm/px if grid_mm belonged to another line family
+
+
+SCALE_BAR = ("scale_x1_px", "scale_y1_px", "scale_x2_px", "scale_y2_px", "scale_mm")
+
+
+def parallax_factor(camera_distance_mm: float, grid_offset_mm: float) -> float:
+    """Scale of the drop plane over the scale of the paper behind it.
+
+    Pinhole camera (Hartley & Zisserman, Multiple View Geometry, 2nd ed., sec. 6.1): a
+    length L at distance Z from the centre of projection spans f L / Z pixels, so one pixel
+    covers Z / f mm there. The paper lies ``grid_offset_mm`` behind the drop plane, at
+    Z = d + offset, the drop plane at Z = d: mm per pixel in the drop plane is the paper's
+    times d / (d + offset) (pixels per mm: times (d + offset) / d). 1 for blank cells."""
+    d, off = camera_distance_mm, grid_offset_mm
+    if not (math.isfinite(d) and math.isfinite(off)) or off == 0:
+        return 1.0
+    return d / (d + off)
+
+
+def resolve_scale(num, image: np.ndarray | None = None) -> Scale | MeasurementFailure | None:
+    """The scale a run's runs.csv and background give, in order of directness:
+    ``mm_per_px`` (stated), a scale bar (two pixel points and the length between them,
+    ``scale_x1_px, scale_y1_px, scale_x2_px, scale_y2_px, scale_mm``), coordinate paper
+    (``grid_mm``, pitch from the image). None when there is none (then gravity at the
+    known frame rate gives it, ``kgvision.measure.bounce``). ``num(name)`` reads a
+    numeric column (NaN when blank). A scale bar or paper behind the drop plane is
+    corrected by ``parallax_factor(camera_distance_mm, grid_offset_mm)``."""
+    k = parallax_factor(num("camera_distance_mm"), num("grid_offset_mm"))
+    flags = ("parallax_corrected",) if k != 1.0 else ()
+    s = num("mm_per_px")
+    if math.isfinite(s) and s > 0:
+        return Scale(s, 0.0, "mm_per_px")
+    bar = [num(c) for c in SCALE_BAR]
+    if all(math.isfinite(v) for v in bar):
+        L = math.hypot(bar[2] - bar[0], bar[3] - bar[1])
+        if L < 10 or bar[4] <= 0:
+            return MeasurementFailure(f"scale bar too short: its two points are {L:.1f} px "
+                                      f"apart for {bar[4]:g} mm (columns "
+                                      f"{', '.join(SCALE_BAR)})")
+        s = bar[4] / L * k
+        # each end read to +-0.5 px (uniform: 0.29 px standard uncertainty), two ends
+        u = s * math.sqrt(2) * 0.5 / math.sqrt(3) / L
+        return Scale(s, u, "scale_bar", flags)
+    g = num("grid_mm")
+    if math.isfinite(g) and g > 0 and image is not None:
+        sc = find_grid_scale(image, g)
+        if not sc:
+            return sc
+        alts = tuple(g / p * k for p in sc.families if abs(p - sc.pitch_px) > 0.01 * p)
+        return Scale(sc.mm_per_px * k, sc.mm_per_px_u * k, "grid", sc.flags + flags, sc, alts)
+    return None

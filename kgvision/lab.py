@@ -213,7 +213,7 @@ def _throw(run, info, details):
     bg = M.background_model(samples, k_sigma=8.9, min_threshold=15.0)
     details["image"] = bg.image
     dets = M.detect_in_frames(kio.iter_frames(run.media), bg.image, bg.threshold)
-    tr = M.link(dets)
+    tr, details["rejected"] = M.choose_path(dets, fps, s, bg.image.shape[:2])
     return M.measure_throw(tr[:, 1:], s, outlet, floor, tr[:, 0] / fps, run.run_id,
                            run_conditions(run), prov | {"fps": fps})
 
@@ -248,6 +248,8 @@ def measure_run(run: kio.Run, keep_details: bool = False):
         rec = _MEASURE[run.test](run, info, details)
     except (ValueError, np.linalg.LinAlgError) as exc:   # a degenerate fit: this run only
         rec = MeasurementFailure(f"measurement failed: {exc}", run.run_id)
+    # a value physics rules out is a failure with its reason, never a measurement
+    rec = M.gate(rec)
     if not rec and rec.run_id is None:
         rec = MeasurementFailure(rec.message, run.run_id, rec.details)
     return rec, (details if keep_details else {})

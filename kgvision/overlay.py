@@ -43,17 +43,45 @@ def _below(img, lines) -> np.ndarray:
     hide what was detected (the throw's outlet and first points, the pile's top)."""
     scale = max(img.shape[1] / 1100.0, 0.4)
     (_, th), base = cv2.getTextSize("Hg", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    cw = cv2.getTextSize("abcdefghij", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] / 10
+    lines = [part for s in lines for part in _wrap(s, max(int(img.shape[1] / cw) - 4, 20))]
     panel = np.full((len(lines) * (th + base + 6) + 12, img.shape[1], 3), 30, np.uint8)
     _text(panel, lines)
     return np.vstack([img, panel])
+
+
+def _wrap(text: str, width: int) -> list:
+    words, out, cur = text.split(), [], ""
+    for wd in words:
+        if cur and len(cur) + len(wd) + 1 > width:
+            out.append(cur)
+            cur = "   "
+        cur = (cur + " " + wd) if cur.strip() else cur + wd
+    return out + [cur] if cur.strip() else out or [""]
 
 
 def _pt(x, y):
     return int(round(x)), int(round(y))
 
 
+def _draw_rejected(img, details, max_tracks: int = 6) -> list:
+    """The tracks that moved but were not taken (a hand, a shadow, a reflection), in
+    magenta, numbered; returns the legend lines with each one's reason."""
+    lines = []
+    rej = sorted(details.get("rejected") or [], key=lambda r: -len(r[0]))[:max_tracks]
+    for k, (pts, reason) in enumerate(rej, start=1):
+        p = np.round(np.asarray(pts, float)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [p], False, MAGENTA, 1, cv2.LINE_AA)
+        x0, y0 = p[0, 0]
+        cv2.putText(img, f"r{k}", (int(x0) + 4, int(y0) - 4), cv2.FONT_HERSHEY_SIMPLEX,
+                    max(img.shape[1] / 1400.0, 0.4), MAGENTA, 1, cv2.LINE_AA)
+        lines.append(f"r{k} rejected: {reason}")
+    return lines
+
+
 def draw_bounce(rec, details) -> np.ndarray:
     img = _bgr(details.get("background"))
+    rejected = _draw_rejected(img, details)
     x, y, _ang, found, _border = details["track"]
     pv = rec.provenance
     # frames in the fit (fall and first rebound) in cyan, the others (held, later bounces,
@@ -84,7 +112,8 @@ def draw_bounce(rec, details) -> np.ndarray:
                 "lines: centroid rows (not the plate)",
                 "cyan: frames fitted, grey: not used"]
           + ([";".join(rec.flags)] if rec.flags else []))
-    return np.hstack([img, panel])
+    out = np.hstack([img, panel])
+    return _below(out, rejected) if rejected else out
 
 
 def draw_pile(rec, details) -> np.ndarray:
@@ -116,6 +145,7 @@ def draw_pile(rec, details) -> np.ndarray:
 
 def draw_throw(rec, details) -> np.ndarray:
     img = _bgr(details.get("image"))
+    rejected = _draw_rejected(img, details)
     c = rec.conditions
     s = float(c["mm_per_px"])
     ox, oy, fy = float(c["outlet_x_px"]), float(c["outlet_y_px"]), float(c["floor_y_px"])
@@ -137,7 +167,7 @@ def draw_throw(rec, details) -> np.ndarray:
                         f"distance {rec.distance_mm:.1f} +- {rec.distance_mm_u:.1f} mm",
                 *extra, "yellow: detections; green: fitted curve, outlet (+);",
                 "red x: landing-level crossing; magenta: landing level"]
-          + ([";".join(rec.flags)] if rec.flags else []))
+          + ([";".join(rec.flags)] if rec.flags else []) + rejected)
 
 
 def draw_slope(rec, details) -> np.ndarray:
@@ -167,11 +197,23 @@ def draw_slope(rec, details) -> np.ndarray:
     return img
 
 
-def draw_failure(run, failure) -> np.ndarray:
-    try:
-        img = _bgr(kio.read_image(run.media, gray=False))
-    except Exception:   # noqa: BLE001 - unreadable media still gets a picture of the failure
-        img = _bgr(None)
+def draw_failure(run, failure, details=None) -> np.ndarray:
+    rec = (failure.details or {}).get("record")
+    img = None
+    if rec is not None and details:
+        # a record the plausibility gate refused: what was measured, with the reason
+        try:
+            img = _DRAW[run.test](rec, details)
+        except (KeyError, TypeError, ValueError):
+            img = None
+    if img is None:
+        try:
+            img = _bgr(kio.read_image(run.media, gray=False))
+        except Exception:   # noqa: BLE001 - unreadable media still gets a picture of it
+            img = _bgr(None)
+        if details and details.get("rejected") and img.ndim == 3:
+            legend = _draw_rejected(img, details)
+            img = _below(img, legend)
     cv2.rectangle(img, (0, 0), (img.shape[1] - 1, img.shape[0] - 1), RED, 4)
     msg = failure.message
     words, lines, cur = msg.split(), [], ""
@@ -191,7 +233,7 @@ _DRAW = {"bounce": draw_bounce, "pile": draw_pile, "throw": draw_throw, "slope":
 def draw_overlay(run, result, details) -> np.ndarray:
     """The overlay image (BGR) of one run's record or failure."""
     if not result:
-        return draw_failure(run, result)
+        return draw_failure(run, result, details)
     if run.test == "slope" and "image" not in details:
         details = dict(details, image=kio.read_image(run.media, gray=False))
     return _DRAW[run.test](result, details)

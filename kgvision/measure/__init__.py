@@ -14,9 +14,11 @@ from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_r
                                      background_model, clean_background, measure_bounce, motion_window,
                                      track_frames, track_objects)
 from kgvision.measure.pile import measure_pile
+from kgvision.measure.plausible import gate
 from kgvision.measure.scale import GridScale, Scale, find_grid_scale, resolve_scale
 from kgvision.measure.slope import measure_slope_video, slope_from_angle
-from kgvision.measure.throw import detect_in_frames, detect_in_photo, link, measure_throw
+from kgvision.measure.throw import (choose_path, detect_in_frames, detect_in_photo, link,
+                                    measure_throw)
 
 __all__ = ["Background", "BounceTracker", "Track", "analyse_run", "analyse_track",
            "background_model", "track_objects", "Scale", "resolve_scale",
@@ -24,4 +26,4 @@ __all__ = ["Background", "BounceTracker", "Track", "analyse_run", "analyse_track
            "measure_bounce", "motion_window", "track_frames", "measure_pile", "GridScale",
            "find_grid_scale",
            "measure_slope_video", "slope_from_angle", "detect_in_frames", "detect_in_photo",
-           "link", "measure_throw"]
+           "link", "measure_throw", "choose_path", "gate"]

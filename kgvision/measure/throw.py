@@ -81,6 +81,27 @@ def link(detections, max_jump: float = 80.0):
     return np.array(pts, float).reshape(-1, 3)
 
 
+def choose_path(detections, fps: float = math.nan, mm_per_px: float = math.nan,
+                shape=(0, 0)):
+    """The thrown object's path among every moving blob, chosen by its physics
+    (``kgvision.measure._tracks``: free flight, a parabola of gravity's curvature at the
+    known scale and frame rate), not the largest blob (the thrower's hand is larger).
+    Returns (points (frame, x, y), rejected [(positions, reason)])."""
+    from kgvision.measure import _tracks as T
+    per_frame = []
+    for i, blobs in enumerate(detections):
+        bl = [T.Blob(i, b[0], b[1], b[2], float(math.hypot(b[3][2], b[3][3])), math.nan,
+                     False, 0.0) for b in blobs]
+        if bl:
+            per_frame.append(bl)
+    tracks = T.link(per_frame, shape=shape)
+    best, rejected = T.choose_track(tracks, fps, mm_per_px, min_samples=4)
+    rej = [([(b.x, b.y) for b in c.blobs], c.reason) for c in rejected if len(c.blobs) >= 3]
+    if best is None:
+        return np.zeros((0, 3)), rej
+    return np.array([(b.frame, b.x, b.y) for b in best.blobs], float), rej
+
+
 def detect_in_photo(image: np.ndarray, min_area: int = 10,
                     exclude_below_px: float | None = None):
     """Stalk images in one multi-exposure photo: (x, y) px ordered along the path."""

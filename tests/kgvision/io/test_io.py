@@ -78,8 +78,9 @@ def test_misspelt_column(lab):
            "run_id,test,media,surface,fps,grid_mn,release_height_mm")
     msgs = [str(p) for p in check_lab(lab)]
     assert any("unknown column 'grid_mn'" in m and "did you mean 'grid_mm'" in m for m in msgs)
-    # and the bounce run misses its grid_mm
-    assert any("row 1" in m and "column 'grid_mm'" in m for m in msgs)
+    # grid_mm is optional (the scale may come from mm_per_px, a scale bar or gravity):
+    # the misspelling is the only problem
+    assert len(msgs) == 1
 
 
 def test_unknown_test(lab):

@@ -84,7 +84,7 @@ def link(frames_blobs, max_gap: int = 2, size_gate: float = 3.0,
     """Tracks from per-frame blob lists: a minimum-cost assignment of the blobs of each frame
     to the tracks' constant-velocity predictions. A blob farther than the gate from every
     prediction starts a track; a track unseen for more than ``max_gap`` frames ends.
-    Gate: ``size_gate`` sizes plus the predicted step (a fast object blurs and moves far),
+    Gate: ``size_gate`` sizes plus twice the predicted step (a bounce reverses it),
     at first (no velocity yet) ``first_gate_frac`` of the image's larger side."""
     tracks: list[list[Blob]] = []
     active: list[int] = []
@@ -106,7 +106,9 @@ def link(frames_blobs, max_gap: int = 2, size_gate: float = 3.0,
                 dt = last.frame - tr[-2].frame
                 vx, vy = (last.x - tr[-2].x) / dt, (last.y - tr[-2].y) / dt
                 px, py = last.x + vx * gap, last.y + vy * gap
-                gate = size_gate * max(last.length, 4.0) + 0.5 * math.hypot(vx, vy) * gap
+                # a bounce reverses the velocity: the object lands up to (1 + e) steps away
+                # from the constant-velocity prediction
+                gate = size_gate * max(last.length, 4.0) + 2.0 * math.hypot(vx, vy) * gap
             else:
                 px, py = last.x, last.y
                 gate = max(first_gate_frac * big, size_gate * max(last.length, 4.0))
@@ -154,8 +156,12 @@ def _window_fits(t, x, y, w: int, tol_px: float):
         # object's centroid by a fraction of its step
         step_px = float(np.median(np.hypot(np.diff(xx), np.diff(yy))))
         tol = max(tol_px, 0.05 * step_px)
+        # and gravity must bend the path beyond the noise over the window (a held or
+        # resting object is a "parabola" of any curvature within its noise)
+        half = 0.5 * (tt[-1] - tt[0])
         ok = (math.sqrt(float(np.mean(ry ** 2))) <= tol
-              and math.sqrt(float(np.mean(rx ** 2))) <= max(tol, 0.02 * abs(cx[0]) * w))
+              and math.sqrt(float(np.mean(rx ** 2))) <= max(tol, 0.02 * abs(cx[0]) * w)
+              and cy[0] * half * half >= tol)
         out.append((s, float(cy[0]), ok))
     return out
 
@@ -193,17 +199,22 @@ def free_flight(t, x, y, tol_px: float = 1.0, a_expected: float = math.nan,
 
 
 def _in_step(c: "Candidate", best: "Candidate") -> bool:
-    """A track that moves with the chosen one: seen in the same frames, its velocity
-    correlated with the object's (a shadow or a reflection of it)."""
+    """A track that moves with the chosen one: a shadow on the wall or a reflection is a
+    projection of the object, so over the frames both are seen its row is a straight,
+    increasing function of the object's row (y2 = a + k y1, k > 0, R^2 > 0.95), while the
+    object travels more than its size."""
     fb = {b.frame: b for b in best.blobs}
     common = [(b, fb[b.frame]) for b in c.blobs if b.frame in fb]
     if len(common) < 5:
         return False
-    vy1 = np.diff([p[0].y for p in common])
-    vy2 = np.diff([p[1].y for p in common])
-    if np.std(vy1) == 0 or np.std(vy2) == 0:
+    y2 = np.array([p[0].y for p in common])
+    y1 = np.array([p[1].y for p in common])
+    size = float(np.nanmedian([p[1].length for p in common]))
+    if np.ptp(y1) < 2 * max(size, 4.0) or np.std(y2) == 0:
         return False
-    return float(np.corrcoef(vy1, vy2)[0, 1]) > 0.8
+    k, a = np.polyfit(y1, y2, 1)
+    r2 = float(np.corrcoef(y1, y2)[0, 1]) ** 2
+    return k > 0.2 and r2 > 0.95
 
 
 def choose_track(tracks, fps: float = math.nan, mm_per_px: float = math.nan,

@@ -644,6 +644,10 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         return MeasurementFailure("stalk never found: no object differs from the background "
                                   "in any frame", run_id)
     idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return MeasurementFailure(f"object never whole in view: in all {int(found.sum())} "
+                                  "frames it is seen it touches the image border or is "
+                                  "partly hidden (less than half its usual area)", run_id)
     if len(idx) < 8:
         return MeasurementFailure(f"stalk leaves the frame: seen whole in only {len(idx)} "
                                   "frames", run_id)

@@ -29,6 +29,8 @@ NEEDED = {
     "pile": (),
     "throw": ("mm_per_px", "outlet_x_px", "outlet_y_px", "floor_y_px"),
 }
+SCALE_BAR = ("scale_x1_px", "scale_y1_px", "scale_x2_px", "scale_y2_px", "scale_mm")
+PARALLAX = ("camera_distance_mm", "grid_offset_mm")
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 
 
@@ -134,7 +136,8 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                                             column=name))
                     ok = False
                     continue
-                if name in ("fps", "grid_mm", "mm_per_px") and v <= 0:
+                if name in ("fps", "grid_mm", "mm_per_px", "scale_mm",
+                            "camera_distance_mm") and v <= 0:
                     problems.append(Problem(fname, f"{v:g} must be positive", row=r, column=name))
                     ok = False
                     continue
@@ -148,6 +151,22 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                 values[name] = text
             else:
                 values[name] = text
+        # a scale bar is its two points and its length, all or none; a parallax correction
+        # needs both distances (docs/lab_format.md)
+        bar = [c for c in SCALE_BAR if c in header]
+        given = [c for c in bar if raw.get(c, "") != ""]
+        if given and len(given) < len(SCALE_BAR):
+            missing = [c for c in SCALE_BAR if c not in given]
+            problems.append(Problem(fname, "a scale bar needs all of "
+                                           f"{', '.join(SCALE_BAR)}; blank or missing: "
+                                           f"{', '.join(missing)}", row=r, column=missing[0]))
+            ok = False
+        par = [c for c in PARALLAX if raw.get(c, "") != ""]
+        if len(par) == 1:
+            other = [c for c in PARALLAX if c not in par][0]
+            problems.append(Problem(fname, f"{par[0]} given without {other} (the parallax "
+                                           "correction needs both)", row=r, column=other))
+            ok = False
         if test in NEEDED:
             for col in NEEDED[test]:
                 if col not in header:

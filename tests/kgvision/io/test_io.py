@@ -184,3 +184,25 @@ def test_fps_missing_for_slope_video_frame_folder(lab):
     assert (p.row, p.column) == (1, "fps") and "frame folder" in p.message
     _write(lab, ["s2,slope,b2,,,,,21.5,transverse,,,,,"])      # instrument angle: no fps needed
     assert check_lab(lab) == []
+
+
+def test_scale_columns_optional_and_checked(lab):
+    # grid_mm blank: the scale comes from mm_per_px, a scale bar or gravity (e needs none)
+    h = "run_id,test,media,surface,fps,grid_mm,mm_per_px,scale_x1_px,scale_y1_px," \
+        "scale_x2_px,scale_y2_px,scale_mm,camera_distance_mm,grid_offset_mm"
+    _write(lab, ["b1,bounce,b1.avi,steel,,,,,,,,,,",
+                 "b2,bounce,b2,steel,500,,0.5,,,,,,,",
+                 "b3,bounce,b1.avi,steel,,,,10,20,10,620,300,1000,40"], h)
+    assert check_lab(lab) == []
+    runs = read_manifest(lab)
+    assert runs[2].num("scale_mm") == 300 and runs[2].num("grid_offset_mm") == 40
+    _write(lab, ["b1,bounce,b1.avi,steel,,,,10,20,,620,300,,",
+                 "b2,bounce,b1.avi,steel,,,,,,,,,1000,",
+                 "b3,bounce,b1.avi,steel,,,,10,20,10,620,-3,,"], h)
+    msgs = [str(p) for p in check_lab(lab)]
+    assert any("row 1" in m and "a scale bar needs all of" in m and
+               "column 'scale_x2_px'" in m for m in msgs), msgs
+    assert any("row 2" in m and "camera_distance_mm given without grid_offset_mm" in m
+               for m in msgs), msgs
+    assert any("row 3" in m and "column 'scale_mm'" in m and "must be positive" in m
+               for m in msgs), msgs

@@ -263,3 +263,40 @@ def test_gate_refuses_a_throw_landing_behind_the_outlet():
                       provenance={"x_landing_mm": 500.0, "g_fit_mps2": 12.5})
     out = gate(rec)
     assert not out and "g = 12.50" in out.message
+
+
+def test_throw_path_chosen_by_physics_not_the_hand(draw):
+    # the thrower's hand (larger, brighter than the stalk) swings up and out of the view
+    from kgvision.measure import choose_path, detect_in_frames, measure_throw
+    frames, truth = draw.throw_scene(v=3.0, ang=15.0, seed=4)
+    for i, f in enumerate(frames[:25]):
+        y = 200 - 6 * i
+        cv2.rectangle(f, (60 + 3 * i, y), (110 + 3 * i, y + 30), 250, -1)
+    bg = np.median(np.stack(frames), axis=0).astype(np.uint8)
+    path, rejected = choose_path(detect_in_frames(frames, bg, 15.0), 100.0, 2.0, bg.shape)
+    assert len(path) >= 20
+    rec = measure_throw(path[:, 1:], 2.0, (40.0, 100.0), 280.0, path[:, 0] / 100.0)
+    assert abs(rec.distance_mm / truth["distance_mm"] - 1) < 0.005
+    assert any("hand" in r or "curvature gives g" in r for _, r in rejected), rejected
+
+
+def test_lab_fails_the_impossible_run_and_measures_the_others(tmp_path, draw):
+    from kgvision.lab import measure_lab
+    from kgvision.overlay import draw_overlay
+    img = draw.pile_image()
+    cut = img.copy()
+    cut[200:] = 128
+    cv2.imwrite(str(tmp_path / "good.png"), img)
+    cv2.imwrite(str(tmp_path / "cut.png"), cut)
+    (tmp_path / "runs.csv").write_text("run_id,test,media\ngood,pile,good.png\n"
+                                       "cut,pile,cut.png\n")
+    res = measure_lab(tmp_path, keep_details=True)
+    assert [r.run_id for r in res.records] == ["good"]
+    assert [f.run_id for f in res.failures] == ["cut"]
+    assert "implausible pile" in res.failures[0].message
+    tab = res.table().set_index("run_id")
+    assert np.isnan(tab.loc["cut", "angle_deg"]) and tab.loc["cut", "flags"] == "failed"
+    # the overlay draws what was measured, with the reason
+    run = next(r for r in res.runs if r.run_id == "cut")
+    ov = draw_overlay(run, res.failures[0], res.details["cut"])
+    assert ov.shape[0] > cut.shape[0] and ov.shape[1] >= cut.shape[1]

@@ -170,8 +170,8 @@ def free_flight(t, x, y, tol_px: float = 1.0, a_expected: float = math.nan,
                 a_tol: float = 0.25):
     """Samples of a track in free flight of one curvature: (mask, curvature px/frame^2).
 
-    Windows of ``w`` samples (w = max(5, n / 12): long enough that gravity bends the path
-    beyond the noise at any frame rate) whose row is a parabola and column a line; their
+    Windows of ``w`` samples (w = max(5, n / 12), doubled until gravity bends the path
+    beyond the noise within one) whose row is a parabola and column a line; their
     curvatures must agree within ``a_tol`` of the median (one object, one g). With the
     expected curvature (scale and frame rate known) the windows must also agree with it.
     """
@@ -179,8 +179,15 @@ def free_flight(t, x, y, tol_px: float = 1.0, a_expected: float = math.nan,
     mask = np.zeros(n, bool)
     if n < 5:
         return mask, math.nan
+    # the shortest windows in which gravity bends the path beyond the noise: at a high
+    # frame rate or a fine scale a few frames are a straight line, so the window doubles
+    # until some window shows free flight
     w = max(5, n // 12)
-    fits = [f for f in _window_fits(t, x, y, w, tol_px) if f[2] and f[1] > 0]
+    while True:
+        fits = [f for f in _window_fits(t, x, y, w, tol_px) if f[2] and f[1] > 0]
+        if fits or w >= n:
+            break
+        w = min(2 * w, n)
     if not fits:
         return mask, math.nan
     a = np.array([f[1] for f in fits])

@@ -137,6 +137,46 @@ def link(frames_blobs, max_gap: int = 2, size_gate: float = 3.0,
     return tracks
 
 
+def join_through_border(tracks, tol_px: float = 1.0, k: int = 8):
+    """Tracks that left the view and came back: an object thrown above the top edge (its
+    apex out of view) or out of a side is two tracks, one ending and one starting at the
+    border. They are one flight when a single free-flight path (row a parabola with
+    downward curvature, column a line in time) fits the last ``k`` samples of the first and
+    the first ``k`` of the second within the noise (``_window_fits``' tolerance)."""
+    tracks = [list(t) for t in tracks]
+    changed = True
+    while changed:
+        changed = False
+        ends = [i for i, t in enumerate(tracks) if len(t) >= 4 and t[-1].border]
+        starts = [j for j, t in enumerate(tracks) if len(t) >= 4 and t[0].border]
+        best = None
+        for i in ends:
+            A = tracks[i]
+            for j in starts:
+                B = tracks[j]
+                if j == i or B[0].frame <= A[-1].frame + 1:
+                    continue
+                pts = A[-k:] + B[:k]
+                t = np.array([b.frame for b in pts], float)
+                x = np.array([b.x for b in pts])
+                y = np.array([b.y for b in pts])
+                tc = t - t.mean()
+                cy = np.polyfit(tc, y, 2)
+                cx = np.polyfit(tc, x, 1)
+                ry = math.sqrt(float(np.mean((y - np.polyval(cy, tc)) ** 2)))
+                rx = math.sqrt(float(np.mean((x - np.polyval(cx, tc)) ** 2)))
+                step = float(np.median(np.hypot(np.diff(x), np.diff(y))))
+                tol = max(tol_px, 0.05 * step, 2.0)   # the border cuts the blobs there
+                if cy[0] > 0 and ry <= tol and rx <= tol and (best is None or ry < best[0]):
+                    best = (ry, i, j)
+        if best is not None:
+            _, i, j = best
+            tracks[i] = tracks[i] + tracks[j]
+            del tracks[j]
+            changed = True
+    return tracks
+
+
 def _window_fits(t, x, y, w: int, tol_px: float):
     """Sliding windows of ``w`` samples: (start, curvature, ok) where the row is a parabola
     and the column a straight line within ``tol_px`` rms (free flight)."""

@@ -424,7 +424,7 @@ def track_objects(frames, bg: Background, fps: float = math.nan,
         blobs = det.detect_all(g, i)
         if blobs:
             per_frame.append(blobs)
-    tracks = T.link(per_frame, shape=bg.image.shape[:2])
+    tracks = T.join_through_border(T.link(per_frame, shape=bg.image.shape[:2]))
     best, rejected = T.choose_track(tracks, fps, mm_per_px)
     track = Track()
     by_frame = {b.frame: b for b in best.blobs} if best is not None else {}
@@ -710,11 +710,30 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         end = j_top + (int(still[0]) + 1 if len(still) else len(dn))
     gap = ~ok[i_c + 1:after[min(end, len(ya)) - 1] + 1]
     seg = after[2:end - 1] if end - 1 > 2 else after[:0]
-    if gap.sum() > 2 or (end == len(ya) and border[after[-1]:].any()):
+    # the apex above the view: the object left through the top edge on the way up and came
+    # back through it on the way down. Free flight is one parabola on both sides of the
+    # gap, so the rebound is fitted to the frames where it is whole and its apex
+    # extrapolated (flag apex_extrapolated)
+    apex_out = False
+    if gap.sum() > 2 and end - 1 > 2:
+        steps = np.diff(after[:end])
+        jg = int(np.argmax(steps))
+        if steps[jg] > 3 and 0 < jg < end - 1:
+            a0, a1 = after[jg], after[jg + 1]
+            size = np.asarray(track.length, float)[~rep]
+            near_top = max(2.0 * float(np.nanmedian(size[idx])), 10.0)
+            inside = ~ok[a0 + 1:a1]
+            others = int(gap.sum()) - int(inside.sum())
+            apex_out = bool(y[a0] < near_top and y[a1] < near_top and others <= 2)
+    if apex_out:
+        flags_apex = ("apex_extrapolated",)
+    elif gap.sum() > 2 or (end == len(ya) and border[after[-1]:].any()):
         # apex not seen whole (stalk left the frame at the top or the sides)
         j_ap = int(np.argmin(ya[:end]))
         if j_ap >= end - 2 or gap.sum() > 2:
             return MeasurementFailure("stalk leaves the frame during the rebound", run_id)
+    if not apex_out:
+        flags_apex = ()
     if len(seg) < 5:
         return MeasurementFailure(f"rebound too short to fit ({len(seg)} frames in flight)",
                                   run_id)
@@ -751,7 +770,7 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         return MeasurementFailure("fitted fall does not accelerate downwards", run_id)
     # apex must lie inside the fitted rebound, else the rebound is cut (left the frame or ended)
     ev = _events(p)
-    flags = []
+    flags = list(flags_apex)
     step = float(np.median(np.diff(t))) if n > 1 else 1.0
     if not (t[seg[0]] - step <= ev[4] <= t[seg[-1]] + step):
         return MeasurementFailure("apex after the first bounce is not in the frames "

@@ -300,3 +300,15 @@ def test_lab_fails_the_impossible_run_and_measures_the_others(tmp_path, draw):
     run = next(r for r in res.runs if r.run_id == "cut")
     ov = draw_overlay(run, res.failures[0], res.details["cut"])
     assert ov.shape[0] > cut.shape[0] and ov.shape[1] >= cut.shape[1]
+
+
+def test_release_and_apex_above_the_view():
+    # released 80 px above the top edge, rebounding above it again (e = 0.95): the fall
+    # and the rebound are fitted where the ball is whole, release and apex extrapolated
+    frames, truth = ball_frames(H0=400.0, e=0.95, y_contact=320.0, tail_s=0.0)
+    track = track_objects(iter(frames), _bg(frames), 200.0, 1.0)
+    rec = analyse_run(track, 200.0, Scale(1.0, 0.0, "mm_per_px"))
+    assert rec, rec
+    assert "release_not_seen" in rec.flags and "apex_extrapolated" in rec.flags
+    assert abs(rec.e - truth["e"]) < 0.005
+    assert abs(rec.H0_mm - truth["H0_mm"]) < 1.5 and abs(rec.H1_mm - truth["H1_mm"]) < 1.5

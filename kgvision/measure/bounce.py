@@ -38,6 +38,7 @@ class Background:
     image: np.ndarray        # uint8 median background (at the samples' median brightness)
     noise: float             # sensor noise sigma, grey levels (MAD of the sample residuals)
     threshold: float         # difference threshold for the stalk
+    shaky: bool = False      # the camera shook: frames are registered to the background
 
 
 # pixels sampled for the per-frame gain and noise estimates: a regular sparse grid of a few
@@ -112,6 +113,22 @@ def background_model(samples: np.ndarray, k_sigma: float = 5.0,
     if len(samples) <= 1:
         return Background(samples[0].copy(), 2.0, max(k_sigma * 2.0, min_threshold))
     n, h, w = samples.shape
+    shaky = False
+    if n >= 3:
+        # a shaking camera (a textured view whose samples are shifted against their
+        # median by more than a pixel): each sample registered onto the median (twice:
+        # the first median is blurred by the shake) before the median that is kept, and
+        # every frame registered when tracked (``track_objects``)
+        ref = np.median(samples, axis=0).astype(np.uint8)
+        if textured(ref):
+            for it in range(2):
+                reg = [register_to_background(s_, ref, 1.0 if it == 0 and not shaky
+                                              else 0.5) for s_ in samples]
+                if max(math.hypot(*q) for _, q in reg) == 0.0:
+                    break
+                shaky = True
+                samples = np.stack([r for r, _ in reg])
+                ref = np.median(samples, axis=0).astype(np.uint8)
     index = _sample_index((h, w))
     # gains against a first median of the sparse pixels only; then the median of the
     # normalised samples band by band (memory: a few rows of float32 per sample, not n frames)
@@ -126,7 +143,7 @@ def background_model(samples: np.ndarray, k_sigma: float = 5.0,
         sigma = max(_mad_sigma(sub - np.median(sub, axis=0)[None]), 0.5)
     else:
         sigma = 2.0
-    return Background(bg, sigma, max(k_sigma * sigma, min_threshold))
+    return Background(bg, sigma, max(k_sigma * sigma, min_threshold), shaky)
 
 
 def motion_window(samples: np.ndarray, threshold: float, min_area: int = 12):
@@ -326,6 +343,7 @@ class Track:
     repeat: list = field(default_factory=list)
     # the tracks that moved but were not the object, with the reason (for the overlay)
     rejected: list = field(default_factory=list)
+    shake_px: float = 0.0        # largest camera shift registered away (px)
 
     def add(self, d: Detection, repeat: bool = False):
         self.repeat.append(repeat)
@@ -385,7 +403,7 @@ def clean_background(samples: np.ndarray, frame_index, track: Track, bg: Backgro
     changed = cv2.absdiff(img, bg.image) > bg.threshold
     if int(changed.sum()) < min_area:
         return None
-    return Background(img, bg.noise, bg.threshold)
+    return Background(img, bg.noise, bg.threshold, bg.shaky)
 
 
 def track_frames(frames, bg: Background) -> Track:
@@ -411,6 +429,7 @@ def track_objects(frames, bg: Background, fps: float = math.nan,
     det = BounceTracker(bg)
     per_frame = []
     repeats = []
+    shifts = []
     prev = None
     n = 0
     for i, f in enumerate(frames):
@@ -421,6 +440,9 @@ def track_objects(frames, bg: Background, fps: float = math.nan,
         n = i + 1
         if rep:
             continue
+        if bg.shaky:
+            g, sh = register_to_background(g, bg.image)
+            shifts.append(sh)
         blobs = det.detect_all(g, i)
         if blobs:
             per_frame.append(blobs)
@@ -440,7 +462,42 @@ def track_objects(frames, bg: Background, fps: float = math.nan,
                   repeats[i])
     track.rejected = [([(b.x, b.y) for b in c.blobs], c.reason) for c in rejected
                       if len(c.blobs) >= 3]
+    track.shake_px = float(max((math.hypot(*q) for q in shifts), default=0.0))
     return track
+
+
+def textured(img: np.ndarray, min_ratio: float = 0.05) -> bool:
+    """Whether an image has structure in both directions to register on: the smaller
+    eigenvalue of its gradient structure tensor is at least ``min_ratio`` of the larger
+    (Shi & Tomasi 1994, Good features to track: a translation is determined where both
+    are large). A plain wall with a table edge is not: only its rows are fixed."""
+    g = img.astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    a, b, c = float((gx * gx).sum()), float((gx * gy).sum()), float((gy * gy).sum())
+    tr, det = a + c, a * c - b * b
+    disc = math.sqrt(max(tr * tr / 4 - det, 0.0))
+    lmax, lmin = tr / 2 + disc, tr / 2 - disc
+    return lmax > 0 and lmin / lmax >= min_ratio
+
+
+def register_to_background(gray: np.ndarray, bg: np.ndarray, min_shift_px: float = 0.5):
+    """The frame shifted onto the background where the camera shook: (frame, (dx, dy)).
+
+    The translation is the peak of the phase correlation (Kuglin & Hines 1975; OpenCV's
+    ``phaseCorrelate``, sub-pixel); the object covers little of the view and is absent
+    from the background, so the background's texture makes the peak. Below
+    ``min_shift_px`` the frame is returned as it is."""
+    if gray.shape != bg.shape or min(gray.shape) < 64:
+        return gray, (0.0, 0.0)
+    win = cv2.createHanningWindow(gray.shape[::-1], cv2.CV_32F)
+    (dx, dy), _ = cv2.phaseCorrelate(bg.astype(np.float32), gray.astype(np.float32), win)
+    if math.hypot(dx, dy) < min_shift_px:
+        return gray, (0.0, 0.0)
+    M = np.float32([[1, 0, -dx], [0, 1, -dy]])
+    out = cv2.warpAffine(gray, M, gray.shape[::-1], flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return out, (float(dx), float(dy))
 
 
 def _design(t1, t2):

@@ -23,12 +23,13 @@ def _disc(img, x, y, r, val):
 
 def ball_frames(H0=250.0, e=0.7, s=1.0, fps=200.0, h=360, w=240, y_contact=320.0, r=9.0,
                 hand=False, shadow=False, repeat=False, drift_px_s=0.0, x0=None, seed=0,
-                pre_s=0.03, tail_s=0.03, noise=2.0):
+                pre_s=0.03, tail_s=0.03, noise=2.0, shake_px=0.0):
     """A ball released from rest, falling H0 (mm) onto a table at row ``y_contact`` and
     rebounding with restitution e (again at each bounce). ``hand``: a dark hand holds it and
     leaves upwards after the release; ``shadow``: its shadow on the wall, darker, moving in
     step (scaled 0.7, 50 px to the right); ``repeat``: every frame written twice (a 30 fps
-    stream in a 60 fps container; frame times stay those of the container)."""
+    stream in a 60 fps container; frame times stay those of the container); ``shake_px``:
+    the camera shakes, the whole view shifted by up to that much each frame."""
     rng = np.random.default_rng(seed)
     g = G * 1000 / s
     h0 = H0 / s
@@ -38,6 +39,8 @@ def ball_frames(H0=250.0, e=0.7, s=1.0, fps=200.0, h=360, w=240, y_contact=320.0
     x0 = w / 2 - 30 if x0 is None else x0
     bg = np.full((h, w), 150, np.float32)
     bg[int(y_contact + r):] = 110                        # the table
+    if shake_px:                                         # texture to register on
+        bg += cv2.GaussianBlur(rng.normal(0, 25, (h, w)).astype(np.float32), (0, 0), 3)
     frames = []
     last = None
     for i in range(n):
@@ -68,6 +71,10 @@ def ball_frames(H0=250.0, e=0.7, s=1.0, fps=200.0, h=360, w=240, y_contact=320.0
             hx = xc - 20 - 600 * th
             cv2.rectangle(img, (int(hx - 25), int(hy - 25)), (int(hx + 35), int(hy + 14)),
                           55, -1)
+        if shake_px:
+            d = rng.uniform(-shake_px, shake_px, 2)
+            img = cv2.warpAffine(img, np.float32([[1, 0, d[0]], [0, 1, d[1]]]),
+                                 (w, h), borderMode=cv2.BORDER_REPLICATE)
         img += rng.normal(0, noise, img.shape).astype(np.float32)
         last = np.clip(img, 0, 255).astype(np.uint8)
         frames.append(last)
@@ -312,3 +319,16 @@ def test_release_and_apex_above_the_view():
     assert "release_not_seen" in rec.flags and "apex_extrapolated" in rec.flags
     assert abs(rec.e - truth["e"]) < 0.005
     assert abs(rec.H0_mm - truth["H0_mm"]) < 1.5 and abs(rec.H1_mm - truth["H1_mm"]) < 1.5
+
+
+def test_camera_shake_registered_away():
+    # a hand-held camera: the view jumps by up to 4 px each frame; registered to the
+    # background, the ball's path is a clean parabola again
+    frames, truth = ball_frames(shake_px=4.0, seed=3)
+    bg = background_model(np.stack(frames[::3]))
+    track = track_objects(iter(frames), bg, 200.0, 1.0)
+    assert track.shake_px > 2.0
+    rec = analyse_run(track, 200.0, Scale(1.0, 0.0, "mm_per_px"))
+    assert rec, rec
+    assert abs(rec.e - truth["e"]) < 0.005
+    assert abs(rec.H1_mm - truth["H1_mm"]) < 1.0

@@ -223,7 +223,8 @@ class BounceTracker:
         self.noise = max(_mad_sigma(f - g * self.bgs), 0.5)
         self._set_threshold(max(self.bg.threshold, self.k_sigma * self.noise), self.noise)
 
-    def _mask(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int):
+    def _mask(self, frame: np.ndarray, x0: int, y0: int, x1: int, y1: int,
+              centroids: bool = False):
         sub = frame[y0:y1, x0:x1]
         ref = self.bgi[y0:y1, x0:x1]
         if self.gain != 1.0:
@@ -234,7 +235,9 @@ class BounceTracker:
         # where the stalk's contrast is lowest and the silhouette would split in pieces
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.open_k)
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self.close_k)
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if centroids:
+            return diff, n, lab, stats, cents
         return diff, n, lab, stats
 
     def _moments(self, diff, lab, stats, k: int, x0: int, y0: int) -> Detection:
@@ -271,33 +274,77 @@ class BounceTracker:
         k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         return self._moments(diff, lab, stats, k, x0, y0)
 
-    def detect_all(self, frame: np.ndarray, frame_no: int, max_blobs: int = 12) -> list:
-        """Every blob of the frame (the ``max_blobs`` largest) with the same sub-pixel
-        moments as the single-object detector and its mean signed contrast, for the
-        physics-based choice of the track (``kgvision.measure._tracks``)."""
+    def _blobs_in(self, frame, x0, y0, x1, y1, frame_no, max_blobs: int = 12) -> list:
+        """Every blob of a region at full resolution (the ``max_blobs`` largest): sub-pixel
+        moments as in ``_detect``, the mean signed contrast against the background."""
         from kgvision.measure._tracks import Blob
-        if frame.ndim == 3:
-            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        self._normalise(frame)
-        diff, n, lab, stats = self._mask(frame, 0, 0, self.w, self.h)
-        if n < 2:
-            return []
-        order = 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA])[:max_blobs]
+        diff, n, lab, stats = self._mask(frame, x0, y0, x1, y1)
         out = []
-        ref = self.bgi if self.gain == 1.0 else cv2.convertScaleAbs(self.bgi, alpha=self.gain)
-        for k in order:
+        if n < 2:
+            return out
+        for k in 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA])[:max_blobs]:
             if stats[k, cv2.CC_STAT_AREA] < self.min_area:
                 break
-            det = self._moments(diff, lab, stats, int(k), 0, 0)
+            det = self._moments(diff, lab, stats, int(k), x0, y0)
             if not det.found:
                 continue
             bx, by, bw, bh = (int(v) for v in stats[k, :4])
             m = lab[by:by + bh, bx:bx + bw] == k
-            signed = (frame[by:by + bh, bx:bx + bw][m].astype(np.float32)
-                      - ref[by:by + bh, bx:bx + bw][m].astype(np.float32))
+            sub = frame[y0 + by:y0 + by + bh, x0 + bx:x0 + bx + bw][m].astype(np.float32)
+            ref = self.bgi[y0 + by:y0 + by + bh, x0 + bx:x0 + bx + bw][m].astype(np.float32)
+            # a blob cut by the region's edge (not the image's) is another box's whole blob
+            cut = (bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or \
+                (bx + bw >= x1 - x0 and x1 < self.w) or (by + bh >= y1 - y0 and y1 < self.h)
+            if cut:
+                continue
             out.append(Blob(frame_no, det.x, det.y, det.area, det.length_px, det.angle_deg,
-                            det.at_border, float(signed.mean())))
+                            det.at_border, float((sub - self.gain * ref).mean())))
         return out
+
+    def detect_all(self, frame: np.ndarray, frame_no: int, max_blobs: int = 12,
+                   pad: int = 12) -> list:
+        """Every blob of the frame (the ``max_blobs`` largest), each with the same sub-pixel
+        moments as the single-object detector and its mean signed contrast, for the
+        physics-based choice of the track (``kgvision.measure._tracks``).
+
+        The search runs on every second pixel of every second row (a quarter of the work:
+        the same threshold, the pixels' noise is unchanged by subsampling); each blob found
+        is then measured at full resolution in its bounding box grown by ``pad`` px."""
+        if frame.ndim == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        self._normalise(frame)
+        if min(self.h, self.w) < 128:
+            step = 1
+        else:
+            step = 2
+            if getattr(self, "_bg2", None) is None:
+                self._bg2 = np.ascontiguousarray(self.bgi[::2, ::2])
+            ref = self._bg2 if self.gain == 1.0 else cv2.convertScaleAbs(self._bg2,
+                                                                         alpha=self.gain)
+            d = cv2.absdiff(np.ascontiguousarray(frame[::2, ::2]), ref)
+            _, m = cv2.threshold(d, self.thr, 255, cv2.THRESH_BINARY)
+            m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+            n, _lab, st, cen = cv2.connectedComponentsWithStats(m, connectivity=8)
+            order = 1 + np.argsort(-st[1:, cv2.CC_STAT_AREA])[:max_blobs]
+            boxes = []
+            for k in order:
+                if st[k, cv2.CC_STAT_AREA] * 4 < self.min_area:
+                    break
+                bx, by, bw, bh = (int(v) for v in st[k, :4])
+                boxes.append((max(2 * bx - pad, 0), max(2 * by - pad, 0),
+                              min(2 * (bx + bw) + pad, self.w),
+                              min(2 * (by + bh) + pad, self.h),
+                              (2 * cen[k, 0] + 0.5, 2 * cen[k, 1] + 0.5)))
+        if step == 1:
+            return self._blobs_in(frame, 0, 0, self.w, self.h, frame_no, max_blobs)
+        out = []
+        for x0, y0, x1, y1, _c in boxes:
+            for b in self._blobs_in(frame, x0, y0, x1, y1, frame_no, max_blobs):
+                # two boxes that hold one blob give it twice
+                if not any(abs(b.x - o.x) < 0.5 and abs(b.y - o.y) < 0.5 for o in out):
+                    out.append(b)
+        out.sort(key=lambda b: -b.area)
+        return out[:max_blobs]
 
     def update(self, frame: np.ndarray) -> Detection:
         if frame.ndim == 3:
@@ -938,7 +985,7 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     fall_f, seg_f = frame_no[fall], frame_no[seg]
     return BounceRecord(
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
-        provenance=dict(provenance or {}) | {"g_fit_mps2": g_meas, "n_frames": n,
+        provenance=dict(provenance or {}) | {"g_fit_mps2": g_meas, "n_frames": n_all,
                                               "curvature_u_rel": float(
                                                   math.sqrt(max(cov[0, 0], 0.0)) / p[0]),
                                               "fit_rms_px": float(np.sqrt(np.mean(r ** 2))),

@@ -206,14 +206,13 @@ def _window_fits(t, x, y, w: int, tol_px: float):
     return out
 
 
-def free_flight(t, x, y, tol_px: float = 1.0, a_expected: float = math.nan,
-                a_tol: float = 0.25):
+def free_flight(t, x, y, tol_px: float = 1.0, a_tol: float = 0.25):
     """Samples of a track in free flight of one curvature: (mask, curvature px/frame^2).
 
     Windows of ``w`` samples (w = max(5, n / 12), doubled until gravity bends the path
     beyond the noise within one) whose row is a parabola and column a line; their
-    curvatures must agree within ``a_tol`` of the median (one object, one g). With the
-    expected curvature (scale and frame rate known) the windows must also agree with it.
+    curvatures must agree within ``a_tol`` in log (one object, one g); gravity's
+    curvature at a known scale is compared by the caller (``choose_track``).
     """
     n = len(t)
     mask = np.zeros(n, bool)
@@ -236,9 +235,6 @@ def free_flight(t, x, y, tol_px: float = 1.0, a_expected: float = math.nan,
     best = max(range(len(la)), key=lambda i: int(np.sum(np.abs(la - la[i]) < a_tol)))
     agree = np.abs(la - la[best]) < a_tol
     a0 = float(np.exp(np.median(la[agree])))
-    if math.isfinite(a_expected) and a_expected > 0 and abs(math.log(a0 / a_expected)) > a_tol:
-        # no flight at gravity's curvature: keep what there is, the caller names it
-        pass
     for f, ok in zip(fits, agree):
         if ok:
             mask[f[0]:f[0] + w] = True

@@ -120,7 +120,7 @@ def background_model(samples: np.ndarray, k_sigma: float = 5.0,
         # the first median is blurred by the shake) before the median that is kept, and
         # every frame registered when tracked (``track_objects``)
         ref = np.median(samples, axis=0).astype(np.uint8)
-        if textured(ref):
+        if textured(ref) and max(math.hypot(*_crop_shift(s_, ref)) for s_ in samples) >= 1.0:
             for it in range(2):
                 reg = [register_to_background(s_, ref, 1.0 if it == 0 and not shaky
                                               else 0.5) for s_ in samples]
@@ -534,6 +534,20 @@ def textured(img: np.ndarray, min_ratio: float = 0.05) -> bool:
     disc = math.sqrt(max(tr * tr / 4 - det, 0.0))
     lmax, lmin = tr / 2 + disc, tr / 2 - disc
     return lmax > 0 and lmin / lmax >= min_ratio
+
+
+def _crop_shift(gray: np.ndarray, bg: np.ndarray, size: int = 256):
+    """The phase-correlation shift of the central ``size`` square: whether a sample is
+    shifted at all, at a fraction of the full frame's cost."""
+    h, w = gray.shape[:2]
+    if min(h, w) < 64:
+        return 0.0, 0.0
+    y0, x0 = max((h - size) // 2, 0), max((w - size) // 2, 0)
+    a = gray[y0:y0 + size, x0:x0 + size].astype(np.float32)
+    b = bg[y0:y0 + size, x0:x0 + size].astype(np.float32)
+    win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
+    (dx, dy), _ = cv2.phaseCorrelate(b, a, win)
+    return float(dx), float(dy)
 
 
 def register_to_background(gray: np.ndarray, bg: np.ndarray, min_shift_px: float = 0.5):

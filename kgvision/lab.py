@@ -245,9 +245,11 @@ _MEASURE = {"bounce": _bounce, "pile": _pile, "throw": _throw, "slope": _slope}
 def measure_run(run: kio.Run, keep_details: bool = False):
     """Measure one run; returns (record or MeasurementFailure, details for the overlay)."""
     details: dict = {}
-    info = kio.media_info(run.media)
     try:
+        info = kio.media_info(run.media)
         rec = _MEASURE[run.test](run, info, details)
+    except kio.MediaError as exc:      # a frame that fails to decode part-way: this run only
+        rec = MeasurementFailure(f"media cannot be read: {exc}", run.run_id)
     except (ValueError, np.linalg.LinAlgError) as exc:   # a degenerate fit: this run only
         rec = MeasurementFailure(f"measurement failed: {exc}", run.run_id)
     # a value physics rules out is a failure with its reason, never a measurement

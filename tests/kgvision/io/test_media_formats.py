@@ -323,3 +323,18 @@ def test_copy_of_good_files_still_reads(tmp_path):
     for f in (DATA / "h264_12f_30fps.mp4", DATA / "h264_12f_60fps.mov"):
         shutil.copy(f, tmp_path / f.name)
         assert media_info(tmp_path / f.name).n_frames == 12
+
+
+def test_a_cut_video_fails_its_run_only(tmp_path):
+    """A video that cannot be decoded fails that run with the file's name; measuring goes on."""
+    from kgvision.errors import MeasurementFailure
+    from kgvision.io import Run
+    from kgvision.lab import measure_run
+    raw = (DATA / "h264_12f_30fps.mp4").read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(raw[:len(raw) * 2 // 3])
+    run = Run("b1", "bounce", cut, 1, {"surface": "steel", "release_height_mm": 350.0})
+    rec, _ = measure_run(run)
+    assert isinstance(rec, MeasurementFailure) and rec.run_id == "b1"
+    assert "media cannot be read" in rec.message and "cut.mp4" in rec.message
+    assert "cut short" in rec.message

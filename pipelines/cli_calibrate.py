@@ -183,6 +183,16 @@ class LabDEMBench:
         return float(np.random.default_rng([int(seed), 7]).uniform(-TILT_RANGE_DEG,
                                                                     TILT_RANGE_DEG))
 
+    def key_context(self, spec) -> dict:
+        """What the run key needs beyond the spec (pipelines.campaign.fingerprint)."""
+        if spec.test in self.analytic_tests:
+            return {}
+        from pipelines.campaign.fingerprint import dem_context
+        cond, tilt = dict(spec.conditions), self.tilt_for(spec.conditions, spec.seed)
+        if spec.test == "bounce" and tilt is not None:
+            cond["orientation"] = (tilt, 0.0)
+        return dem_context(spec.test, cond, spec.params, bool(spec.options.get("quick")))
+
     def __call__(self, spec):
         if spec.test in self.analytic_tests:
             from pipelines.campaign.analytic import AnalyticBench
@@ -335,7 +345,9 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
             old = json.loads(stamp.read_text())
         except (json.JSONDecodeError, OSError):
             old = {}
-        if old.get("runs_sha1") == sha1 and old.get("lab") == str(lab.resolve()):
+        from pipelines.campaign.fingerprint import vision_fingerprint
+        if old.get("runs_sha1") == sha1 and old.get("lab") == str(lab.resolve()) \
+                and old.get("kgvision_src") == vision_fingerprint():   # same measuring code
             print(f"[measure] reusing {out / 'measurements.csv'} (same runs.csv as before)")
             return {"how": "reused from a previous run", "seconds": time.perf_counter() - t0}
     from kgvision import cli_measure
@@ -343,8 +355,9 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
     rc = cli_measure.run(argparse.Namespace(lab=str(lab), out=str(out),
                                             no_overlays=not overlays,
                                             no_progress=not progress))
+    from pipelines.campaign.fingerprint import vision_fingerprint
     stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_sha1": sha1,
-                                 "runs_csv_sha256": digest}))
+                                 "runs_csv_sha256": digest, "kgvision_src": vision_fingerprint()}))
     sec = time.perf_counter() - t0
     print(f"[measure] done in {sec:.0f} s" + (" (some runs failed; see failures.csv)"
                                               if rc else ""))

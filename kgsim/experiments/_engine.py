@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import math
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -44,9 +45,23 @@ def templates_signature(names) -> str:
     return h.hexdigest()[:16]
 
 
+@lru_cache(maxsize=1)
 def engine_version() -> str:
+    """The engine's version for cache keys: kgsim's version plus the sha256 of every source
+    and data file of the package (relative path and bytes, in sorted order), so an edit of
+    any kernel, contact law, template or bench invalidates the cached fillings and the
+    campaign's stored runs (a hand-kept version string is not bumped for every change, and a
+    stale cache then gives another answer than a fresh machine)."""
     import kgsim
-    return getattr(kgsim, "__version__", "0")
+    root = Path(kgsim.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*")):
+        if not f.is_file() or "__pycache__" in f.parts or f.suffix in (".pyc", ".nbi", ".nbc"):
+            continue
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes())
+        h.update(b"\0")
+    return f"{getattr(kgsim, '__version__', '0')}+src.{h.hexdigest()[:16]}"
 
 
 def materials_for(params: Params):

@@ -134,24 +134,21 @@ def funnel_mesh(c: PileConfig, z_outlet: float | None = None):
 
 
 def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
-    return {"what": "pile-fill", "version": FILL_VERSION, "n": c.n_stalks, "mix": [list(m) for m in c.mix],
+    """Everything the filled funnel depends on: every config field the filling reads (the
+    walls, the time step, the Verlet skin: a different skin rebuilds the neighbour lists at
+    other steps, which reorders the force sums and, the filling being chaotic, changes the
+    state), the seed, the filling's parameters, the templates' geometry and the engine's
+    source (``_engine.engine_version``)."""
+    return {"what": "pile-fill", "version": FILL_VERSION, "n": c.n_stalks,
+            "mix": [list(m) for m in c.mix],
             "funnel": [c.funnel_top_diameter_mm, c.funnel_outlet_diameter_mm,
                        c.funnel_height_mm, c.outlet_above_plate_mm],
             "settle": c.fill_settle_s, "seed": seed, "params": fill_params.to_dict(),
             "templates": E.templates_signature([m[0] for m in c.mix]),
-            "engine": E.engine_version()} | _soft_key(c)
-
-
-def _soft_key(c: PileConfig) -> dict:
-    # only non-default numerics enter the key (paper-scale fillings stay valid)
-    d = {}
-    if c.stiffness_scale != 1.0:
-        d["stiffness_scale"] = c.stiffness_scale
-    if c.dt_fraction != 0.15:
-        d["dt_fraction"] = c.dt_fraction
-    if c.lifting:
-        d["fill_outlet_mm"] = c.lift_from_mm
-    return d
+            "engine": E.engine_version(), "stiffness_scale": c.stiffness_scale,
+            "dt_fraction": c.dt_fraction, "skin_mm": c.skin_mm,
+            "plate_half_mm": c.plate_half_mm, "base_radius_mm": c.base_radius_mm,
+            "catch_depth_mm": c.catch_depth_mm, "fill_outlet_mm": c.start_outlet_z * 1000.0}
 
 
 def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cache_dir=None,

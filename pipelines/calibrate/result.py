@@ -37,13 +37,19 @@ class CalibrationResult:
     confirmation: list[dict] = field(default_factory=list)
     provenance: dict = field(default_factory=dict)
     others: dict = field(default_factory=dict)   # e.g. {"joint": CalibrationResult}
+    # this session's facts (times, paths, runs simulated or reused, scheduler): written to
+    # provenance.json, not calibration.json, which holds only what the inputs determine
+    session: dict = field(default_factory=dict)
+    simulations: int | None = None               # distinct virtual trials of the whole job
 
     def values(self) -> dict[str, float]:
         return {k: v.value for k, v in self.parameters.items()}
 
     def to_dict(self) -> dict:
-        return {"method": self.method,
-                "parameters": {n: self.parameters[n].to_dict() for n in PARAMETER_NAMES
+        d = {"method": self.method}
+        if self.simulations is not None:
+            d["simulations"] = int(self.simulations)
+        return d | {"parameters": {n: self.parameters[n].to_dict() for n in PARAMETER_NAMES
                                if n in self.parameters},
                 "n_simulations": int(self.n_simulations),
                 "warnings": list(self.warnings),
@@ -65,7 +71,9 @@ def _jsonable(obj):
 
 def write_calibration_json(result: CalibrationResult, path) -> Path:
     """Write ``calibration.json``: the six parameters (value, uncertainty, pinned_by_data,
-    interval), the warnings, the confirmation runs and the provenance."""
+    interval), the warnings, the confirmation runs and the provenance. Nothing in it depends
+    on the machine, the time, the folder or the store's state (``result.session`` goes to
+    provenance.json), so the same lab and options give the same bytes (docs/campaign.md)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     d = result.to_dict()

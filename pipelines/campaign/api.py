@@ -81,6 +81,19 @@ def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict,
     return warnings, flags, keys
 
 
+def merge_provenance(out: Path, **entries) -> Path:
+    """Merge ``entries`` into ``OUT/provenance.json`` (a dict value replaces its key's)."""
+    import json
+    f = Path(out) / "provenance.json"
+    try:
+        d = json.loads(f.read_text()) if f.is_file() else {}
+    except (json.JSONDecodeError, OSError):
+        d = {}
+    d.update(entries)
+    f.write_text(json.dumps(d, indent=1, default=str))
+    return f
+
+
 def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler=None,
                  quick: bool = False, *, workers: int | None = None, progress: bool = True,
                  calibrators: list[str] | None = None, options: dict | None = None):
@@ -160,20 +173,29 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
         tables["calibrator_comparison"] = pd.DataFrame(rows)
     main.tables = tables
     write_tables(tables, out / "tables")
+    # calibration.json: only what the lab, the campaign and the code determine (the same
+    # bytes on every machine of one CPU kind, cold or warm, any workers or scheduler)
+    main.simulations = len(runner.used)
     main.provenance = {
-        "campaign_file": camp.source, "campaign_sha256": camp.sha256, "campaign": camp.name,
-        "quick": quick, "base_seed": camp.seed,
+        "campaign_file": Path(str(camp.source)).name, "campaign_sha256": camp.sha256,
+        "campaign": camp.name, "quick": quick, "base_seed": camp.seed,
         "seeds": "design repeat r: base+r; confirmation: base+1000+r; joint: base+5000+i; "
                  "screening: base+9000+i",
         "simulator_version": sim.version, "effects": list(sim.effects),
-        "run_options": opts, "scheduler": None if scheduler is None else str(scheduler),
+        "run_options": opts,
         "n_simulations": {c: r.n_simulations for c, r in results.items()}
         | {"screening": len(screen_keys)},
+        "simulations": main.simulations,
+        "kgcal_version": __version__, "calibrators": which}
+    # this session's facts: provenance.json
+    main.session = {
+        "campaign_file": str(camp.source), "scheduler": None if scheduler is None
+        else str(scheduler), "workers": runner.workers,
         "n_simulated_this_session": stats.simulated, "n_reused_from_store": stats.reused,
-        "n_failed": stats.failed, "run_time_s": round(time.perf_counter() - t0, 3),
-        "started_at": started, "kgcal_version": __version__, "store": str(out / STORE_NAME),
-        "calibrators": which}
+        "n_failed_this_session": stats.failed, "run_time_s": round(time.perf_counter() - t0, 3),
+        "started_at": started, "store": str(out / STORE_NAME)}
     for r in main.others.values():
-        r.provenance = main.provenance
+        r.provenance, r.session = main.provenance, main.session
+    merge_provenance(out, campaign_session=main.session)
     write_calibration_json(main, out / "calibration.json")
     return main

@@ -35,6 +35,12 @@ class DEMBench:
         return (f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
                 ":bounce=freeflight")
 
+    def key_context(self, spec: RunSpec) -> dict:
+        """Engine source, bench configuration and templates of this run (run key)."""
+        from .fingerprint import dem_context
+        return dem_context(spec.test, spec.conditions, spec.params,
+                           bool(spec.options.get("quick", False)))
+
     def __call__(self, spec: RunSpec):
         from kgsim.experiments import Params, simulate
         params = Params.from_dict({**spec.params, "rolling_model": self.rolling_model,

@@ -15,19 +15,36 @@ import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
-from .spec import RunSpec, Simulator, as_simulator
+from .spec import RunSpec, Simulator, as_simulator, canonical_spec
 from .store import ResultStore
 
 
+# failures of the machine, not of the trial: out of memory, a full disk, a lost file or
+# connection, a worker that cannot import. Stored, they would make the answer depend on the
+# machine and its load (a rerun elsewhere simulates the run), so they are never stored: the
+# campaign stops and a rerun resumes and tries the run again.
+ENVIRONMENT_ERRORS = (MemoryError, OSError, ImportError, EOFError)
+
+
+class RunEnvironmentError(RuntimeError):
+    """A run failed for a reason of the machine (``ENVIRONMENT_ERRORS``), not of the trial."""
+
+
 def _execute(sim: Simulator, spec: RunSpec):
-    """Worker side: run one spec; a simulator exception is a failed run, not a crash."""
+    """Worker side: run one spec; a simulator exception is a failed run, not a crash.
+    Returns (result, error or None, wall seconds, environment failure?)."""
     t0 = time.perf_counter()
+    env = False
     try:
         result = as_result(sim(spec))
         err = None
     except Exception as exc:  # noqa: BLE001 - the failure is stored with its message
-        result, err = {}, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
-    return result, err, time.perf_counter() - t0
+        env = isinstance(exc, ENVIRONMENT_ERRORS)
+        # the message only (no traceback: its file paths differ between machines)
+        result, err = {}, f"{type(exc).__name__}: {exc}"
+        if env:
+            err += "\n" + traceback.format_exc(limit=3)
+    return result, err, time.perf_counter() - t0, env
 
 
 def as_result(out) -> dict:
@@ -71,6 +88,7 @@ class Runner:
         self.mp_context = mp_context
         self.retry_failed = retry_failed
         self.stats = RunStats()
+        self.used: set[str] = set()     # keys of every run asked for (the virtual trials used)
         self._pool = None
         self._client = None
         self._own_client = False
@@ -109,7 +127,10 @@ class Runner:
     # -- running ---------------------------------------------------------------------------
     def run(self, specs: list[RunSpec], desc: str = "runs") -> list[dict]:
         """Results of ``specs`` in their order (a finished run is taken from the store)."""
+        # the simulator gets the spec as its key sees it (spec.canonical_spec)
+        specs = [canonical_spec(s) for s in specs]
         keys = [self.sim.key(s) for s in specs]
+        self.used.update(keys)
         unique = dict(zip(keys, specs))
         done = self.store.get_many(unique)
         if self.retry_failed:
@@ -125,8 +146,12 @@ class Runner:
                 from tqdm import tqdm
                 bar = tqdm(total=len(unique), initial=len(done), desc=desc, unit="run",
                            dynamic_ncols=True, leave=False)
+            env_errors = []
             try:
-                for key, spec, (result, err, wall) in self._iter_results(todo):
+                for key, spec, (result, err, wall, env) in self._iter_results(todo):
+                    if env:          # not the trial's failure: not stored (ENVIRONMENT_ERRORS)
+                        env_errors.append((spec, err))
+                        continue
                     self.store.put(key, spec, result, status="failed" if err else "ok",
                                    error=err, wall_s=wall)
                     self.stats.simulated += 1
@@ -137,6 +162,12 @@ class Runner:
             finally:
                 if bar is not None:
                     bar.close()
+            if env_errors:
+                spec, err = env_errors[0]
+                raise RunEnvironmentError(
+                    f"{len(env_errors)} {desc} run(s) failed for a reason of the machine, not "
+                    f"of the trial (first: {spec.test} seed {spec.seed}: {err.splitlines()[0]});"
+                    " they are not stored, a rerun resumes and tries them again")
         return [done[k] for k in keys]
 
     def _iter_results(self, todo: dict[str, RunSpec]):

@@ -62,10 +62,15 @@ class RunSpec:
                    int(d.get("seed", 0)), dict(d.get("options", {})))
 
 
-def run_key(spec: RunSpec, version: str = "", effects: tuple | list = ()) -> str:
-    """sha256 of the canonical JSON of the run's inputs, the model version and the effects."""
+def run_key(spec: RunSpec, version: str = "", effects: tuple | list = (),
+            context: dict | None = None) -> str:
+    """sha256 of the canonical JSON of the run's inputs, the model version, the effects and
+    the simulator's ``context`` for this spec (what the result depends on beyond the spec:
+    engine source, bench configuration, templates; ``fingerprint.dem_context``)."""
     payload = {"spec": spec.to_dict(), "version": str(version),
                "effects": sorted(str(e) for e in effects)}
+    if context:
+        payload["context"] = context
     return hashlib.sha256(canonical_json(payload).encode()).hexdigest()
 
 
@@ -78,9 +83,11 @@ class Simulator:
     fn: Callable[[RunSpec], dict]
     version: str = "unversioned"
     effects: tuple = ()
+    context: Callable[[RunSpec], dict] | None = None    # spec -> what else the result needs
 
     def key(self, spec: RunSpec) -> str:
-        return run_key(spec, self.version, self.effects)
+        return run_key(spec, self.version, self.effects,
+                       self.context(spec) if self.context is not None else None)
 
     def __call__(self, spec: RunSpec) -> dict:
         return self.fn(spec)
@@ -94,4 +101,11 @@ def as_simulator(sim) -> Simulator:
     if not callable(sim):
         raise TypeError(f"simulator must be callable, got {type(sim).__name__}")
     return Simulator(sim, str(getattr(sim, "version", "unversioned")),
-                     tuple(getattr(sim, "effects", ())))
+                     tuple(getattr(sim, "effects", ())), getattr(sim, "key_context", None))
+
+
+def canonical_spec(spec: RunSpec) -> RunSpec:
+    """The spec as its key sees it (floats to 12 significant digits, 350.0 -> 350): what a
+    simulator is given, so that a stored result is a function of its key alone (two specs
+    differing below the key's rounding would otherwise store whichever ran first)."""
+    return RunSpec.from_dict(spec.to_dict())

@@ -114,12 +114,13 @@ class ResultStore:
         return {k for (k,) in self._con.execute("SELECT key FROM runs")}
 
     def table(self):
-        """All runs as a DataFrame (spec fields and result values flattened)."""
+        """All runs as a DataFrame (spec fields and result values flattened), ordered by test
+        and run key (not by the time they finished, which depends on the machine)."""
         import pandas as pd
         rows = []
         for key, spec, result, status, error, wall_s, fin, session in self._con.execute(
                 "SELECT key, spec, result, status, error, wall_s, finished_at, session"
-                " FROM runs ORDER BY finished_at"):
+                " FROM runs ORDER BY test, key"):     # not by time: the same table everywhere
             s = json.loads(spec)
             row = {"key": key, "test": s["test"], "seed": s["seed"], "status": status,
                    "error": error, "wall_s": wall_s, "finished_at": fin, "session": session}

@@ -81,18 +81,22 @@ def test_steel_restitution_recovered_from_dem_lab(dem_lab, tmp_path, capsys):
     row = ver[ver["step"] == "bounce_steel"].iloc[0]
     assert abs(row["simulation"] - row["bench"]) / row["bench"] < 0.05
     assert (out / "runs.sqlite").is_file() and (out / "report.html").is_file()
-    n1 = cal["provenance"]["n_simulated_this_session"]
-    assert n1 > 0
+    # this session's counts are in provenance.json, not in calibration.json (which holds
+    # only what the inputs determine)
+    assert "n_simulated_this_session" not in cal["provenance"]
+    n1 = json.loads((out / "provenance.json").read_text())["campaign_session"][
+        "n_simulated_this_session"]
+    assert n1 > 0 and cal["simulations"] >= cal["n_simulations"]
+    first = (out / "calibration.json").read_bytes()
 
     # a rerun into the same folder reuses the measurement and every stored run
     assert cli.main(["calibrate", str(dem_lab), "-o", str(out), "--quick", "--workers", "0",
                      "--no-progress", "--no-report"]) == 0
     assert "reusing" in capsys.readouterr().out
-    cal2 = json.loads((out / "calibration.json").read_text())
-    assert cal2["provenance"]["n_simulated_this_session"] == 0
-    assert cal2["provenance"]["n_reused_from_store"] >= n1
-    assert cal2["parameters"]["stalk_steel_cr"]["value"] == pytest.approx(cr["value"],
-                                                                          abs=1e-12)
+    sess = json.loads((out / "provenance.json").read_text())["campaign_session"]
+    assert sess["n_simulated_this_session"] == 0 and sess["n_reused_from_store"] >= n1
+    # warm: the same file to the byte
+    assert (out / "calibration.json").read_bytes() == first
 
 
 # ------------------------------------------------------------------ fast parts

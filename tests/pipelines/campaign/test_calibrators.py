@@ -67,7 +67,7 @@ def test_sequential_recovers_the_swept_parameters(both):
         assert set(d["parameters"][n]) >= {"value", "uncertainty", "pinned_by_data", "interval"}
     prov = d["provenance"]
     assert len(prov["campaign_sha256"]) == 64 and prov["n_simulations"]["sequential"] == 128
-    assert prov["n_simulations"]["screening"] == 9 and prov["run_time_s"] > 0
+    assert prov["n_simulations"]["screening"] == 9 and both[0].session["run_time_s"] > 0
     assert (out / "tables" / "4_stacking_anova.csv").is_file()
     assert (out / "tables" / "1_slope_fit.csv").is_file()
 

@@ -42,11 +42,11 @@ def reference(tmp_path_factory):
                        progress=False)
     with ResultStore(out / "runs.sqlite") as st:
         keys = st.keys()
-    return _params(out), keys, res
+    return _params(out), keys, res, out
 
 
 def test_killed_campaign_resumes_without_repeating(tmp_path, reference):
-    ref_params, ref_keys, _ = reference
+    ref_params, ref_keys, _, _ = reference
     out, log1, log2 = tmp_path / "out", tmp_path / "calls1.log", tmp_path / "calls2.log"
     proc = subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(log1), "0.1", "2"],
                             start_new_session=True, stdout=subprocess.DEVNULL,
@@ -95,7 +95,7 @@ class _InterruptAfter:
 
 
 def test_ctrl_c_keeps_finished_runs(tmp_path, reference):
-    ref_params, ref_keys, _ = reference
+    ref_params, ref_keys, _, _ = reference
     sim = _InterruptAfter(25)
     with pytest.raises(KeyboardInterrupt):
         run_campaign(synthetic_lab(), sim, None, tmp_path, quick=True, workers=0,
@@ -110,15 +110,20 @@ def test_ctrl_c_keeps_finished_runs(tmp_path, reference):
 
 def test_dask_local_cluster_gives_the_local_pool_result(tmp_path, reference):
     from distributed import LocalCluster
-    ref_params, ref_keys, ref = reference
+    ref_params, ref_keys, ref, ref_out = reference
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                       protocol="tcp", dashboard_address=None) as cluster:
         res = run_campaign(synthetic_lab(), AnalyticBench(), None, tmp_path, quick=True,
                            scheduler=cluster.scheduler_address, progress=False)
     assert _params(tmp_path) == pytest.approx(ref_params, rel=1e-12, abs=1e-12)
-    assert res.provenance["scheduler"] == cluster.scheduler_address
+    # the same calibration.json, to the byte, as the local pool's in another folder
+    assert (tmp_path / "calibration.json").read_bytes() == \
+        (ref_out / "calibration.json").read_bytes()
+    assert res.session["scheduler"] == cluster.scheduler_address
     assert cluster.scheduler_address.startswith("tcp://")
-    assert res.provenance["n_simulated_this_session"] == len(ref_keys)
+    assert res.session["n_simulated_this_session"] == len(ref_keys)
+    prov = json.loads((tmp_path / "provenance.json").read_text())["campaign_session"]
+    assert prov["scheduler"] == cluster.scheduler_address
     with ResultStore(tmp_path / "runs.sqlite") as st:
         assert st.keys() == ref_keys
 
@@ -127,7 +132,7 @@ def test_quick_campaign_meets_the_issue_tolerances(reference):
     """--quick: both restitutions and stalk-steel static friction within 0.03 of the truth,
     the pile angle reproduced within 0.5 deg by the calibrated set."""
     from pipelines.paper import CALIBRATED
-    _, keys, res = reference
+    _, keys, res, _ = reference
     for n in ("stalk_steel_csf", "stalk_steel_cr", "stalk_stalk_cr"):
         assert abs(res.parameters[n].value - CALIBRATED[n]) < 0.03
     pile = [c for c in res.confirmation if c["test"] == "pile"][0]

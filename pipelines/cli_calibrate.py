@@ -90,7 +90,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run the simulations on a Dask cluster (tcp://host:port); default: "
                         "local processes")
     p.add_argument("--campaign", metavar="FILE", default=None,
-                   help="campaign file (TOML; default: pipelines/data/campaign_dem.toml, the "
+                   help="campaign file (TOML) or a packaged one by name (paper, dem, joint: "
+                        "GP surrogates of all tests, MCMC posterior); default: "
+                        "pipelines/data/campaign_dem.toml, the "
                         "paper's sequence with sweep ranges that bracket this DEM's responses)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core; 0: in this process)")
@@ -104,7 +106,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how simulated bounces drop the stalk: the lab's measured release tilts "
                         "(default), in-plane tilts within +/-35 deg, or random rotations")
     p.add_argument("--calibrators", default=None, metavar="LIST",
-                   help="sequential, joint or sequential,joint (default: the campaign's)")
+                   help="sequential, joint, gp or several, comma-separated (default: the campaign's)")
     p.add_argument("--effect", action="append", default=[], metavar="NAME[:k=v,...]",
                    help="switch a kgsim effect on in every virtual run, e.g. "
                         "quadratic_drag:cd=1.0 (what kg diagnose found missing); repeatable")
@@ -215,7 +217,8 @@ class LabDEMBench:
         if spec.test == "pile":     # plus what only the simulation knows (stacking step)
             from pipelines.campaign.stacking import pile_row
             return pile_row(rec)
-        return rec
+        from pipelines.campaign.dem import with_extras
+        return with_extras(rec)
 
 
 def parse_effects(specs, files=()) -> tuple:
@@ -667,6 +670,8 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
             print(f"[campaign] {int(unmeasurable.sum())} bounce drop(s) left out, H1 not "
                   f"measurable: " + ", ".join(meas_lab["run_id"][unmeasurable].astype(str)))
         meas_lab = meas_lab[~failed & ~unmeasurable]
+    from pipelines.campaign.observables import add_lab_extras    # rebound spin, from the series
+    meas_lab = add_lab_extras(meas_lab, traj)
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
     for k, v in confirm.items():      # --confirm-until / --confirm-seeds / --refine-rounds
@@ -699,7 +704,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     try:
         result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler,
                               quick=quick, workers=workers, progress=progress,
-                              calibrators=calibrators)
+                              calibrators=calibrators, log=print)
     except (UserError, KeyboardInterrupt):
         raise
     except Exception as exc:        # noqa: BLE001 - explain a campaign stopped by failed runs

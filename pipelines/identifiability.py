@@ -350,3 +350,150 @@ def assess_identifiability(simulator: Callable[[dict], Mapping[str, float] | flo
     table = pd.concat([design.reset_index(drop=True), res], axis=1)
     return analyze_identifiability(table, list(bounds), obs, bounds=bounds, model=model,
                                    noise=noise, **thresholds)
+
+
+# ---------------------------------------------------------------- before any run: the plan
+def _box_prior_sd(bounds: Mapping[str, tuple[float, float]], names) -> np.ndarray:
+    """One standard deviation of a uniform prior on each parameter's box (width / sqrt(12))."""
+    return np.array([(bounds[n][1] - bounds[n][0]) / np.sqrt(12.0) for n in names])
+
+
+@dataclass(frozen=True)
+class PlannedObservable:
+    """One observable a campaign can compare with the lab: its local sensitivities
+    (``gradient``: change per unit of each parameter) and the standard uncertainty ``sd`` of
+    the lab-versus-model difference it gives (lab mean and simulated scatter combined)."""
+
+    test: str
+    condition: str
+    observable: str
+    gradient: Mapping[str, float]
+    sd: float
+    in_lab: bool = True
+    source: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"{self.test}[{self.condition}] {self.observable}" if self.condition else \
+            f"{self.test} {self.observable}"
+
+
+@dataclass
+class IdentifiabilityPlan:
+    """What the planned observables can pin, computed from sensitivities alone (no run).
+
+    The information of observable ``o`` is ``g_o g_o^T / sd_o^2`` (Fisher information of a
+    Gaussian measurement, linearised: Bates and Watts 1988 sec. 2.1; the Cramer-Rao bound
+    ``C >= F^-1``); the box of each parameter enters as a Gaussian prior of its uniform
+    variance ``width^2 / 12``, so a parameter no observable sees keeps its box. A parameter is
+    *pinned* when ``1.96 sqrt(C_jj) <= halfwidth`` with ``C = (F + P_0)^-1``. The smallest
+    set of observables that pins every parameter is found by enumerating subsets by size;
+    among the smallest ones the D-optimal (largest ``log det(F + P_0)``; Atkinson, Donev and
+    Tobias, *Optimum Experimental Designs, with SAS*, 2007, ch. 10) is reported.
+    """
+
+    parameters: tuple
+    halfwidth: float
+    observables: list               # PlannedObservable, lab ones first
+    pins_alone: dict                # name -> [parameters it pins with the box prior only]
+    sd_lab: dict                    # parameter -> posterior sd from all the lab's observables
+    pinned_lab: list                # parameters the lab's observables pin together
+    correlation_lab: pd.DataFrame
+    minimal_set: list | None        # smallest set (any candidate) pinning all; None: none does
+    minimal_set_lab: list | None    # ... among the lab's observables only
+    unpinnable: list                # parameters no candidate set pins
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        def f(v):
+            return None if v is None or not np.isfinite(v) else float(round(v, 10))
+        return {"method": "Fisher information of the planned observables with a box prior "
+                          "(Cramer-Rao), before any run",
+                "halfwidth_95": self.halfwidth, "sensitivities": self.source,
+                "observables": [{"name": o.name, "in_lab": o.in_lab, "sd": f(o.sd),
+                                 "pins_alone": self.pins_alone[o.name]}
+                                for o in self.observables],
+                "lab_posterior_sd": {p: f(v) for p, v in self.sd_lab.items()},
+                "pinned_by_lab_observables": list(self.pinned_lab),
+                "smallest_set_pinning_all": self.minimal_set,
+                "smallest_lab_set_pinning_all": self.minimal_set_lab,
+                "not_pinned_by_any_candidate": list(self.unpinnable)}
+
+    def lines(self) -> list[str]:
+        out = [f"identifiability before any run (sensitivities: {self.source}; pinned: 95 % "
+               f"half-width <= {self.halfwidth:g}):"]
+        for o in self.observables:
+            if o.in_lab:
+                p = self.pins_alone[o.name]
+                out.append(f"  {o.name} (u {o.sd:.3g}) pins {', '.join(p) if p else 'nothing alone'}")
+        out.append("  the lab's observables together pin "
+                   + (", ".join(self.pinned_lab) if self.pinned_lab else "nothing")
+                   + "; posterior sd " + ", ".join(f"{p} {v:.3f}" for p, v in self.sd_lab.items()))
+        if self.minimal_set_lab:
+            out.append("  smallest set of the lab's observables that pins all six: "
+                       + "; ".join(self.minimal_set_lab))
+        if self.minimal_set:
+            out.append("  smallest set of all the benches' observables that pins all six: "
+                       + "; ".join(self.minimal_set))
+        elif self.unpinnable:
+            out.append("  no set of the benches' observables pins "
+                       + ", ".join(self.unpinnable) + " (not at this many trials)")
+        return out
+
+
+def _posterior(G: np.ndarray, sd: np.ndarray, prior_sd: np.ndarray):
+    F = (G / sd[:, None]).T @ (G / sd[:, None]) if len(G) else np.zeros((G.shape[1],) * 2)
+    A = F + np.diag(1.0 / prior_sd ** 2)
+    C = np.linalg.inv(A)
+    return C, float(np.linalg.slogdet(A)[1])
+
+
+def plan_identifiability(observables: Sequence[PlannedObservable],
+                         bounds: Mapping[str, tuple[float, float]], *,
+                         halfwidth: float = 0.03, max_set: int = 8,
+                         source: str = "") -> IdentifiabilityPlan:
+    """The identifiability plan of ``observables`` over the parameters of ``bounds`` (see
+    :class:`IdentifiabilityPlan`)."""
+    names = tuple(bounds)
+    obs = sorted(observables, key=lambda o: (not o.in_lab, o.test, o.condition, o.observable))
+    G = np.array([[float(o.gradient.get(p, 0.0)) for p in names] for o in obs]).reshape(
+        len(obs), len(names))
+    sd = np.array([float(o.sd) for o in obs])
+    if np.any(~(sd > 0)):
+        bad = [o.name for o, s in zip(obs, sd) if not s > 0]
+        raise ValueError(f"planned observables need a positive sd: {bad}")
+    p0 = _box_prior_sd(bounds, names)
+
+    def pinned(idx):
+        C, _ = _posterior(G[list(idx)], sd[list(idx)], p0)
+        return [p for j, p in enumerate(names) if 1.96 * np.sqrt(C[j, j]) <= halfwidth], C
+
+    pins_alone = {o.name: pinned([i])[0] for i, o in enumerate(obs)}
+    lab_idx = [i for i, o in enumerate(obs) if o.in_lab]
+    pl, C = pinned(lab_idx)
+    s = np.sqrt(np.diag(C))
+    corr = pd.DataFrame(C / np.outer(s, s), index=names, columns=names)
+
+    def smallest(pool):
+        for size in range(1, min(len(pool), max_set) + 1):
+            best = None
+            for sub in itertools.combinations(pool, size):
+                ok, _ = pinned(sub)
+                if len(ok) == len(names):
+                    ld = _posterior(G[list(sub)], sd[list(sub)], p0)[1]
+                    if best is None or ld > best[0]:
+                        best = (ld, sub)
+            if best is not None:
+                return [obs[i].name for i in best[1]]
+        return None
+
+    # only observables that see something can help; at most 8 in a set (2^n subsets)
+    useful = [i for i in range(len(obs)) if np.any(G[i] != 0)]
+    all_pinned, _ = pinned(useful)
+    return IdentifiabilityPlan(
+        parameters=names, halfwidth=halfwidth, observables=obs, pins_alone=pins_alone,
+        sd_lab={p: float(v) for p, v in zip(names, s)}, pinned_lab=pl, correlation_lab=corr,
+        minimal_set=smallest(useful) if len(all_pinned) == len(names) else None,
+        minimal_set_lab=smallest([i for i in useful if obs[i].in_lab])
+        if len(pl) == len(names) else None,
+        unpinnable=[p for p in names if p not in all_pinned], source=source)

@@ -41,6 +41,7 @@ class CalibrationResult:
     # provenance.json, not calibration.json, which holds only what the inputs determine
     session: dict = field(default_factory=dict)
     simulations: int | None = None               # distinct virtual trials of the whole job
+    identifiability: dict | None = None          # the plan before any run (campaign.plan)
 
     def values(self) -> dict[str, float]:
         return {k: v.value for k, v in self.parameters.items()}
@@ -54,7 +55,8 @@ class CalibrationResult:
                 "n_simulations": int(self.n_simulations),
                 "warnings": list(self.warnings),
                 "confirmation": _jsonable(self.confirmation),
-                "provenance": _jsonable(self.provenance)}
+                "provenance": _jsonable(self.provenance)} | (
+            {"identifiability": _jsonable(self.identifiability)} if self.identifiability else {})
 
 
 def _jsonable(obj):

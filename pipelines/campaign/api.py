@@ -18,6 +18,7 @@ from .spec import RunSpec, as_simulator
 from .store import ResultStore
 
 STORE_NAME = "runs.sqlite"
+CALIBRATORS = ("sequential", "joint", "gp")
 SCREEN_SEED_OFFSET = 9000
 
 
@@ -96,7 +97,8 @@ def merge_provenance(out: Path, **entries) -> Path:
 
 def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler=None,
                  quick: bool = False, *, workers: int | None = None, progress: bool = True,
-                 calibrators: list[str] | None = None, options: dict | None = None):
+                 calibrators: list[str] | None = None, options: dict | None = None,
+                 log=None):
     """Run a calibration campaign and write ``OUT/calibration.json``, the tables, the store.
 
     Parameters
@@ -114,8 +116,12 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
     quick : bool
         Apply the campaign's ``[quick]`` overrides; the runs get ``options["quick"] = True``.
     calibrators : list, optional
-        ``["sequential"]``, ``["joint"]`` or both (default: the campaign's ``calibrators``);
+        ``["sequential"]``, ``["joint"]``, ``["gp"]`` (Gaussian-process surrogates and MCMC,
+        ``pipelines.calibrate.surrogate``) or several (default: the campaign's ``calibrators``);
         the first one's values go to ``calibration.json``'s ``parameters``.
+    log : callable, optional
+        Receives the lines of the identifiability plan, computed before any run
+        (``pipelines.campaign.plan.plan_for_lab``; also in ``calibration.json``).
 
     Returns
     -------
@@ -136,12 +142,16 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
     if quick:
         opts["quick"] = True
     which = list(calibrators or camp.calibrators)
-    bad = [c for c in which if c not in ("sequential", "joint")]
+    bad = [c for c in which if c not in CALIBRATORS]
     if bad or not which:
         from kgvision.errors import UserError
-        raise UserError(f"{camp.source}: calibrators must be 'sequential' and/or 'joint', "
-                        f"got {which}")
+        raise UserError(f"{camp.source}: calibrators must be some of "
+                        f"{', '.join(CALIBRATORS)}, got {which}")
     lab.to_frame().to_csv(out / "lab_summary.csv", index=False)
+    from .plan import plan_for_lab
+    plan = plan_for_lab(lab, camp.bounds())
+    for line in plan.lines():
+        (log or (lambda s: None))(f"[identifiability] {line}")
     with ResultStore(out / STORE_NAME, session=started) as store, \
             Runner(sim, store, scheduler=scheduler, workers=workers, progress=progress) as runner:
         tables: dict = {}
@@ -150,6 +160,9 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
         for c in which:
             if c == "sequential":
                 r = calibrate_sequential(lab, runner, camp, opts, ident_flags=flags)
+            elif c == "gp":
+                from pipelines.calibrate.surrogate import calibrate_gp
+                r = calibrate_gp(lab, runner, camp, opts)
             else:
                 r = calibrate_joint(lab, runner, camp, opts)
             r.warnings[:0] = warn
@@ -171,7 +184,13 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
         rows.append({"parameter": "n_simulations",
                      **{f"{c}_value": r.n_simulations for c, r in results.items()}})
         tables["calibrator_comparison"] = pd.DataFrame(rows)
+    tables["identifiability_plan"] = pd.DataFrame(
+        [{"observable": o.name, "in_lab": o.in_lab, "sd": o.sd,
+          "pins_alone": ";".join(plan.pins_alone[o.name]),
+          **{f"d_{p}": o.gradient.get(p, 0.0) for p in plan.parameters}}
+         for o in plan.observables])
     main.tables = tables
+    main.identifiability = plan.to_dict()
     write_tables(tables, out / "tables")
     # calibration.json: only what the lab, the campaign and the code determine (the same
     # bytes on every machine of one CPU kind, cold or warm, any workers or scheduler)

@@ -66,6 +66,18 @@ def default_campaign_path():
     return resources.files("pipelines").joinpath("data/campaign_paper.toml")
 
 
+# packaged campaigns by name (``kg calibrate --campaign joint``)
+NAMED = {"paper": "campaign_paper.toml", "dem": "campaign_dem.toml",
+         "joint": "campaign_joint.toml"}
+
+
+def named_campaign(name: str):
+    """The packaged campaign file of ``name`` (see ``NAMED``), or None."""
+    if name in NAMED:
+        return resources.files("pipelines").joinpath("data/" + NAMED[name])
+    return None
+
+
 def sweep_levels(step: dict) -> np.ndarray:
     lv = step["levels"]
     if isinstance(lv, dict):
@@ -141,6 +153,8 @@ def _apply_quick(raw: dict) -> dict:
     for k, v in q.items():
         if k.startswith("joint_"):
             joint[k[len("joint_"):]] = v
+        if k.startswith("gp_"):          # the gp calibrator's [gp] keys
+            out.setdefault("gp", {})[k[len("gp_"):]] = v
     for s in out["steps"]:
         if isinstance(s.get("quick"), dict):     # a step's own [quick] overrides
             s.update(copy.deepcopy(s.pop("quick")))
@@ -173,7 +187,9 @@ def load_campaign(path=None, quick: bool = False) -> Campaign:
         import json
         data = json.dumps(raw, sort_keys=True, default=str).encode()
     else:
-        p = default_campaign_path() if path is None else Path(path)
+        named = named_campaign(path) if isinstance(path, str) and not Path(path).exists() \
+            else None
+        p = default_campaign_path() if path is None else (named or Path(path))
         src = str(p)
         try:
             data = p.read_bytes()

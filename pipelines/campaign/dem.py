@@ -51,4 +51,15 @@ class DEMBench:
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
         not_measurable(rec)
-        return rec
+        return with_extras(rec)
+
+
+def with_extras(rec):
+    """A record's flat row plus the extra observables of its test
+    (``pipelines.campaign.observables``; the lab side computes them the same way)."""
+    from .observables import bounce_extras
+    from .runner import as_result
+    row = as_result(rec)
+    if getattr(rec, "test", "") == "bounce":
+        row.update(bounce_extras(rec))
+    return row

@@ -24,6 +24,9 @@ import pandas as pd
 from kgvision.errors import UserError
 
 REQUIRED = ("test", "observable", "condition", "mean", "std", "n")
+# observables beyond the records' measured values, computed from the trials' series by
+# pipelines.campaign.observables on both sides (lab: trajectories.csv; simulation: the record)
+EXTRA_OBSERVABLES = {"bounce": ("rebound_spin_deg_s",)}
 
 
 def _value(v: str):
@@ -211,7 +214,7 @@ def summarize_measurements(df: pd.DataFrame, group_by: dict | None = None,
         for key, g in groups:
             key = key if isinstance(key, tuple) else (key,)
             cond = {c: _value(str(v)) for c, v in zip(cols, key)}
-            for obs in TRUTH_COLUMNS[test]:
+            for obs in tuple(TRUTH_COLUMNS[test]) + EXTRA_OBSERVABLES.get(test, ()):
                 if obs not in g.columns:
                     continue
                 y = pd.to_numeric(g[obs], errors="coerce")

@@ -1,0 +1,459 @@
+"""Joint calibration of all six parameters with Gaussian-process surrogates (``--calibrators
+gp``, the packaged campaign ``joint``), fitted as runs arrive.
+
+1. **Design.** Each virtual test family (``[tests.*]`` of the campaign: slope, bounce on
+   steel, bounce on stalks, pile, throw) starts from a Latin hypercube over only the
+   parameters that test feels (``pipelines.calibrate.joint._families``), with the lab's
+   conditions (release height, rpm) as extra inputs cycled over the lab's levels.
+2. **Surrogates.** One Gaussian process per family and observable (:class:`GP`): a linear
+   mean (universal kriging) plus a squared-exponential kernel with one length scale per input
+   (automatic relevance determination) and a nugget for the run-to-run scatter, its
+   hyperparameters by maximum marginal likelihood (Rasmussen and Williams, *Gaussian
+   Processes for Machine Learning*, 2006, eq. 2.30 and sec. 2.7 for the explicit basis).
+3. **Posterior.** ``log p(theta | lab) = -1/2 sum_j (m_j(theta) - y_j)^2 / s_j^2(theta) -
+   sum_j log s_j(theta)`` over every lab mean ``y_j`` of a family, ``s_j^2 = u_j^2 +
+   v_j(theta)`` (the lab mean's uncertainty and the surrogate's latent variance: Kennedy and
+   O'Hagan 2001, J. R. Stat. Soc. B 63:425, without a discrepancy term), a uniform prior on
+   the campaign's box; sampled by the affine-invariant ensemble sampler (Goodman and Weare
+   2010; ``emcee``, Foreman-Mackey et al. 2013, PASP 125:306), seeded from the campaign's seed.
+4. **Sequential design.** Each round adds, per family, the posterior sample where the
+   surrogate's variance relative to the lab's (``sum_j v_j(theta) / u_j^2``) is largest: the
+   point where a run shrinks the posterior most (the maximum-variance acquisition of
+   Jarvenpaa et al. 2019, Bayesian Analysis 14:595, on the surrogate's share of the
+   likelihood's variance). A family whose surrogate variance is below ``stop_ratio`` of the
+   lab's everywhere on the posterior gets no new run; the campaign stops there or at
+   ``max_simulations``.
+5. **Result.** Posterior mean, sd, the 2.5 / 97.5 % quantiles as the 95 % interval, the
+   correlation matrix (``gp_correlation.csv``); a parameter is pinned when its posterior sd
+   is at most ``pinned_sd`` (0.03 by default: the 95 % interval is then about +-0.06);
+   the runs at the posterior mean at every lab condition are the confirmation.
+
+The campaign's ``[gp]`` table: ``initial_points`` ("auto": 2 d + 2 per family of d inputs),
+``rounds``, ``points_per_round``, ``max_simulations``, ``walkers``, ``steps``, ``burn``,
+``stop_ratio``, ``pinned_sd``, ``sim_observables`` ({lab observable: simulated one}).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from scipy.linalg import cho_factor, cho_solve
+from scipy.optimize import least_squares, minimize
+from scipy.stats import qmc
+
+from kgvision.errors import UserError
+from pipelines.campaign.lab import LabSummary, format_condition
+from pipelines.campaign.spec import RunSpec
+
+from .joint import _families
+from .result import CalibrationResult, ParamEstimate
+
+SEED_OFFSET = 7000          # run seeds: campaign seed + 7000 + i
+
+
+class GP:
+    """Gaussian process regression with a linear mean, ARD squared-exponential kernel and a
+    nugget, fitted by maximum marginal likelihood (inputs in [0, 1], outputs standardised).
+
+    ``predict(Z)`` returns the mean and the variance of the latent function (without the
+    nugget: the variance of the model's expected value, not of one more run)."""
+
+    def __init__(self, Z, y, start=None):
+        Z = np.atleast_2d(np.asarray(Z, float))
+        y = np.asarray(y, float)
+        ok = np.isfinite(y)
+        if ok.sum() < Z.shape[1] + 2:
+            raise ValueError(f"a GP in {Z.shape[1]} inputs needs at least {Z.shape[1] + 2} "
+                             f"finished runs, has {int(ok.sum())}")
+        self.Z, y = Z[ok], y[ok]
+        self.mu, self.sc = float(y.mean()), float(y.std()) or 1.0
+        self.y = (y - self.mu) / self.sc
+        d = Z.shape[1]
+        best = None
+        # deterministic starts: length scales 0.3 and 1 with nuggets 1e-2 and 1e-4, or the
+        # previous round's hyperparameters (``start``: a refit after one more run)
+        x0s = [np.r_[np.full(d, np.log(ell)), 0.0, np.log(nug)]
+               for ell, nug in ((0.3, 1e-2), (1.0, 1e-4))]
+        if start is not None and len(start) == d + 2:
+            x0s = [np.asarray(start, float), x0s[0]]
+        bnds = ([(np.log(0.05), np.log(20.0))] * d
+                + [(np.log(1e-3), np.log(1e2)), (np.log(1e-8), np.log(1.0))])
+        for x0 in x0s:
+            r = minimize(self._nll, x0, method="L-BFGS-B", bounds=bnds)
+            if best is None or r.fun < best.fun:
+                best = r
+        self.theta = best.x
+        self._factor(self.theta)
+
+    def _k(self, A, B, theta):
+        d = A.shape[1]
+        ell, s2 = np.exp(theta[:d]), np.exp(theta[d])
+        D = (A[:, None, :] - B[None, :, :]) / ell
+        return s2 * np.exp(-0.5 * np.sum(D * D, axis=2))
+
+    @staticmethod
+    def _H(Z):
+        return np.hstack([np.ones((len(Z), 1)), Z])
+
+    def _nll(self, theta):
+        """Negative log marginal likelihood with the linear mean's coefficients integrated
+        out under a flat prior (Rasmussen and Williams 2006, eq. 2.43)."""
+        n = len(self.y)
+        K = self._k(self.Z, self.Z, theta) + (np.exp(theta[-1]) + 1e-10) * np.eye(n)
+        try:
+            cf = cho_factor(K, lower=True)
+        except np.linalg.LinAlgError:
+            return 1e10
+        H = self._H(self.Z)
+        Ki_y, Ki_H = cho_solve(cf, self.y), cho_solve(cf, H)
+        A = H.T @ Ki_H
+        try:
+            ca = cho_factor(A, lower=True)
+        except np.linalg.LinAlgError:
+            return 1e10
+        b = H.T @ Ki_y
+        quad = self.y @ Ki_y - b @ cho_solve(ca, b)
+        logdet = 2 * np.sum(np.log(np.diag(cf[0]))) + 2 * np.sum(np.log(np.diag(ca[0])))
+        return float(0.5 * quad + 0.5 * logdet + 0.5 * (n - H.shape[1]) * np.log(2 * np.pi))
+
+    def _factor(self, theta):
+        n = len(self.y)
+        self.nugget = float(np.exp(theta[-1]))
+        K = self._k(self.Z, self.Z, theta) + (self.nugget + 1e-10) * np.eye(n)
+        self.cf = cho_factor(K, lower=True)
+        H = self._H(self.Z)
+        self.Ki_H = cho_solve(self.cf, H)
+        self.A = H.T @ self.Ki_H
+        self.ca = cho_factor(self.A, lower=True)
+        self.beta = cho_solve(self.ca, H.T @ cho_solve(self.cf, self.y))
+        self.alpha = cho_solve(self.cf, self.y - H @ self.beta)
+
+    def predict(self, Zs):
+        Zs = np.atleast_2d(np.asarray(Zs, float))
+        Ks = self._k(Zs, self.Z, self.theta)
+        Hs = self._H(Zs)
+        m = Hs @ self.beta + Ks @ self.alpha
+        V = cho_solve(self.cf, Ks.T)
+        R = Hs.T - self.Ki_H.T @ Ks.T       # (basis) x (points), eq. 2.42
+        var = (np.exp(self.theta[Zs.shape[1]]) - np.sum(Ks * V.T, axis=1)
+               + np.sum(R * cho_solve(self.ca, R), axis=0))
+        return self.mu + self.sc * m, self.sc ** 2 * np.clip(var, 0.0, None)
+
+    @property
+    def noise_sd(self) -> float:
+        return self.sc * math.sqrt(self.nugget)
+
+
+def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> CalibrationResult:
+    """All six parameters at once from every lab value a ``[tests.*]`` family covers (see the
+    module docstring)."""
+    import emcee
+    lab = LabSummary.coerce(lab)
+    opts = dict(options or {})
+    cfg = dict(campaign.raw.get("gp", {}))
+    names = list(campaign.parameters)
+    bounds = campaign.bounds()
+    lo = np.array([bounds[n][0] for n in names])
+    span = np.array([bounds[n][1] for n in names]) - lo
+    start = (np.array([campaign.start()[n] for n in names]) - lo) / span
+    simobs = dict(cfg.get("sim_observables", {}))
+    max_sims = int(cfg.get("max_simulations", 100))
+    rounds = int(cfg.get("rounds", 8))
+    per_round = int(cfg.get("points_per_round", 1))
+    walkers = int(cfg.get("walkers", 32))
+    steps, burn = int(cfg.get("steps", 400)), int(cfg.get("burn", 200))
+    stop_ratio = float(cfg.get("stop_ratio", 0.1))
+    pinned_sd = float(cfg.get("pinned_sd", 0.03))
+    seed0 = campaign.seed + SEED_OFFSET
+    fams = _families(campaign, lab)
+    if not fams:
+        raise UserError(f"{lab.source}: no lab value matches a [tests.*] entry of "
+                        f"{campaign.source}")
+    keys: set = set()
+    n_spec = [0]
+    warnings: list[str] = []
+
+    def cond_norm(f, C):
+        C = np.asarray(C, float).reshape(len(C), len(f.cond_inputs))
+        if not f.cond_inputs:
+            return C
+        lv = np.asarray(f.cond_levels, float).reshape(len(f.cond_levels), -1)
+        c0, cs = lv.min(axis=0), np.where(np.ptp(lv, axis=0) > 0, np.ptp(lv, axis=0), 1.0)
+        return (C - c0) / cs
+
+    def run_points(f, P, conds, tag):
+        specs = []
+        for p, c in zip(P, conds):
+            params = dict(zip(names, (lo + span * np.clip(p, 0, 1)).tolist()))
+            cd = {**f.conditions, **dict(zip(f.cond_inputs, c))}
+            specs.append(RunSpec(f.test, cd, params, seed0 + n_spec[0], opts))
+            n_spec[0] += 1
+        res = runner.run(specs, desc=f"gp {f.name} {tag}")
+        keys.update(runner.sim.key(s) for s in specs)
+        pidx = [names.index(q) for q in f.params]
+        for s, r, p, c in zip(specs, res, P, conds):
+            f.X.append(list(np.clip(p, 0, 1)[pidx]) + list(c))
+            ok = r.get("_status", "ok") == "ok"
+            f.Y.append({o: float(r.get(simobs.get(o, o), math.nan)) if ok else math.nan
+                        for o in f.observables})
+            f.seeds.append(s.seed)
+        return res
+
+    # 1. initial designs
+    for k, f in enumerate(fams):
+        d = len(f.params) + len(f.cond_inputs)
+        n0 = cfg.get("initial_points", "auto")
+        n0 = 2 * d + 2 if n0 == "auto" else int(n0)
+        U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
+                               seed=seed0 + k).random(n0)
+        P = np.tile(start, (n0, 1))
+        P[:, [names.index(q) for q in f.params]] = U
+        run_points(f, P, [f.cond_levels[i % len(f.cond_levels)] for i in range(n0)], "design")
+
+    # lab targets per family and observable: normalised conditions, means, u^2
+    _tcache: dict = {}
+
+    def targets(f, o):
+        if (f.name, o) not in _tcache:
+            _tcache[(f.name, o)] = _targets(f, o)
+        return _tcache[(f.name, o)]
+
+    def _targets(f, o):
+        tg = [v for v in f.targets if v.observable == o]
+        C = cond_norm(f, [[float(v.conditions[k]) for k in f.cond_inputs] for v in tg])
+        # the surrogate's resolution: 1 % of the observable's spread over the runs, a floor
+        # under a lab uncertainty of zero (a noise-free observable would make the likelihood
+        # as sharp as the surrogate's interpolation error, and the posterior follow it)
+        y = np.array([yy[o] for yy in f.Y], float)
+        res = 0.01 * float(np.nanstd(y)) if np.isfinite(y).sum() > 1 else 0.0
+        return tg, C, np.array([v.mean for v in tg]), np.array([max(v.u ** 2 + res ** 2, 1e-24)
+                                                                for v in tg])
+
+    hyper: dict = {}
+
+    def fit_all():
+        _tcache.clear()
+        gps = {}
+        for f in fams:
+            X = np.array(f.X, float)
+            Zp = X[:, :len(f.params)]
+            Z = np.hstack([Zp, cond_norm(f, X[:, len(f.params):])])
+            for o in f.observables:
+                y = np.array([yy[o] for yy in f.Y])
+                try:
+                    gps[(f.name, o)] = g = GP(Z, y, hyper.get((f.name, o)))
+                    hyper[(f.name, o)] = g.theta
+                except ValueError as exc:
+                    raise UserError(f"gp calibrator: {f.name} {o}: {exc}; raise [gp] "
+                                    "initial_points") from None
+        return gps
+
+    def terms(gps, TH):
+        """Per (family, observable): surrogate mean and variance at the lab conditions for
+        every row of TH (walkers x 6, normalised)."""
+        out = []
+        for f in fams:
+            pidx = [names.index(q) for q in f.params]
+            for o in f.observables:
+                tg, C, ys, u2 = targets(f, o)
+                g = gps[(f.name, o)]
+                nw, nt = len(TH), len(tg)
+                Z = np.hstack([np.repeat(TH[:, pidx], nt, axis=0), np.tile(C, (nw, 1))])
+                m, v = g.predict(Z)
+                out.append((f, o, tg, m.reshape(nw, nt), v.reshape(nw, nt), ys, u2))
+        return out
+
+    def log_prob(gps):
+        def lp(TH):
+            TH = np.atleast_2d(TH)
+            inside = np.all((TH >= 0) & (TH <= 1), axis=1)
+            total = np.zeros(len(TH))
+            for _, _, _, m, v, ys, u2 in terms(gps, np.clip(TH, 0, 1)):
+                s2 = u2[None, :] + v           # u2 holds the surrogate's resolution floor
+                total += np.sum(-0.5 * (m - ys[None, :]) ** 2 / s2 - 0.5 * np.log(s2), axis=1)
+            return np.where(inside, total, -np.inf)
+        return lp
+
+    def sample(gps, rnd):
+        lp = log_prob(gps)
+        # the walkers start around the maximum a posteriori (least squares on the
+        # standardised residuals from the best points of a space-filling set), spread by its
+        # Laplace covariance (J^T J)^-1 (Bates and Watts 1988, sec. 2.3): a start close to the
+        # posterior, so a short burn-in suffices
+        cand = qmc.Sobol(len(names), seed=seed0 + rnd).random(1024)
+        top = cand[np.argsort(-lp(cand), kind="stable")[:4]]
+
+        def resid(x):
+            return np.concatenate([((m - ys[None, :]) / np.sqrt(u2[None, :] + v))[0]
+                                   for _, _, _, m, v, ys, u2 in terms(gps, x[None, :])])
+        fits = [least_squares(resid, x0, bounds=(0.0, 1.0), method="trf") for x0 in top]
+        best = min(fits, key=lambda r: r.cost)
+        J = best.jac
+        cov = np.linalg.pinv(J.T @ J + np.eye(len(names)) * 12.0)   # + the box prior
+        rng = np.random.default_rng(seed0 + 100 * rnd)
+        ball = rng.multivariate_normal(np.zeros(len(names)), cov, size=walkers,
+                                       method="eigh")
+        p0 = np.clip(best.x + ball, 0.0, 1.0)
+        sampler = emcee.EnsembleSampler(walkers, len(names), lp, vectorize=True)
+        # the moves' random numbers from the campaign's seed (the same chain everywhere)
+        sampler.random_state = np.random.RandomState(seed0 + rnd).get_state()
+        sampler.run_mcmc(p0, steps, progress=False)
+        return sampler.get_chain(discard=burn, flat=True, thin=2), sampler
+
+    def summary(S):
+        val = lo + span * S.mean(axis=0)
+        sd = span * S.std(axis=0, ddof=1)
+        q = lo + span * np.quantile(S, [0.025, 0.975], axis=0)
+        return val, sd, q
+
+    trace = []
+    gps = fit_all()
+    S, sampler = sample(gps, 0)
+    for rnd in range(1, rounds + 1):
+        val, sd, _ = summary(S)
+        trace.append({"round": rnd - 1, "n_simulations": len(keys),
+                      **{n: float(v) for n, v in zip(names, val)},
+                      **{f"{n}_sd": float(s) for n, s in zip(names, sd)}})
+        if len(keys) >= max_sims:
+            break
+        # acquisition on a thinned set of posterior samples
+        cand = S[:: max(1, len(S) // 256)]
+        added = 0
+        for f in fams:
+            if len(keys) + per_round > max_sims:
+                break
+            score = np.zeros(len(cand))
+            for ff, o, tg, m, v, ys, u2 in terms(gps, cand):
+                if ff is f:
+                    score += np.sum(v / u2[None, :], axis=1)
+            if score.max() < stop_ratio:
+                continue
+            order = np.argsort(-score, kind="stable")[:per_round]
+            conds = [f.cond_levels[(len(f.X) + i) % len(f.cond_levels)]
+                     for i in range(per_round)]
+            run_points(f, cand[order], conds, f"round {rnd}")
+            added += per_round
+        if not added:
+            break
+        gps = fit_all()
+        S, sampler = sample(gps, rnd)
+    val, sd, q = summary(S)
+    trace.append({"round": len(trace), "n_simulations": len(keys),
+                  **{n: float(v) for n, v in zip(names, val)},
+                  **{f"{n}_sd": float(s) for n, s in zip(names, sd)}})
+    acc = float(np.mean(sampler.acceptance_fraction))
+    if not 0.1 < acc < 0.9:
+        warnings.append(f"gp: the sampler's acceptance fraction is {acc:.2f} (expected 0.2 to "
+                        "0.5): the posterior may be poorly explored")
+
+    # confirmation: the posterior mean at every lab condition
+    theta = (val - lo) / span
+    conf_rows = []
+    for f in fams:
+        n_before = len(f.X)
+        run_points(f, np.tile(theta, (len(f.cond_levels), 1)), f.cond_levels, "confirm")
+        for X, Y in zip(f.X[n_before:], f.Y[n_before:]):
+            c = dict(zip(f.cond_inputs, X[len(f.params):]))
+            for v in f.targets:
+                if all(math.isclose(float(v.conditions[k]), c[k]) for k in f.cond_inputs):
+                    y = Y[v.observable]
+                    conf_rows.append({
+                        "step": "gp", "test": f.test, "observable": v.observable,
+                        "condition": format_condition(v.conditions), "sim_mean": y,
+                        "n_sim": 1, "lab_mean": v.mean, "lab_u": v.u,
+                        "rel_error_pct": 100 * abs(y - v.mean) / abs(v.mean)
+                        if v.mean else math.nan})
+
+    cov = np.cov(S.T) * np.outer(span, span)
+    corr = cov / np.outer(np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov)))
+    est = {}
+    for i, n in enumerate(names):
+        est[n] = ParamEstimate(float(val[i]), float(sd[i]), bool(sd[i] <= pinned_sd),
+                               (float(q[0, i]), float(q[1, i])), "gp")
+    unpinned = [n for n in names if not est[n].pinned_by_data]
+    if unpinned:
+        warnings.append(f"gp: the lab data do not pin down {', '.join(unpinned)} (posterior "
+                        f"sd above {pinned_sd:g}): their values are one of many that "
+                        "reproduce the measurements")
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if abs(corr[i, j]) > 0.8:
+                warnings.append(f"gp: {names[i]} and {names[j]} are correlated in the "
+                                f"posterior ({corr[i, j]:+.2f}): the data constrain a "
+                                "combination of them")
+    pinned_by, by_rows = pinned_by_table(terms(gps, theta[None, :]), gps, theta, names, span,
+                                         pinned_sd)
+    for n in names:
+        if est[n].pinned_by_data:
+            warnings.append(f"gp: {n} = {est[n].value:.3f} +- {est[n].uncertainty:.3f} pinned "
+                            f"by {pinned_by[n]}")
+    fit_rows = []
+    for f, o, tg, m, v, ys, u2 in terms(gps, theta[None, :]):
+        g = gps[(f.name, o)]
+        for j, t in enumerate(tg):
+            fit_rows.append({"family": f.name, "test": f.test, "observable": o,
+                             "condition": format_condition(t.conditions), "lab_mean": t.mean,
+                             "lab_u": t.u, "surrogate": float(m[0, j]),
+                             "surrogate_sd": math.sqrt(float(v[0, j])),
+                             "run_scatter_sd": g.noise_sd, "n_runs": len(f.X)})
+    runs = [{"family": f.name, "seed": s_, **dict(zip(f.params + f.cond_inputs, X)), **Y}
+            for f in fams for X, Y, s_ in zip(f.X, f.Y, f.seeds)]
+    thin = S[:: max(1, len(S) // 1000)]
+    tables = {"gp_runs": pd.DataFrame(runs), "gp_fit": pd.DataFrame(fit_rows),
+              "gp_trace": pd.DataFrame(trace),
+              "gp_posterior": pd.DataFrame(lo + span * thin, columns=names),
+              "gp_correlation": pd.DataFrame(corr, index=names, columns=names)
+              .reset_index(names="parameter"),
+              "gp_confirm": pd.DataFrame(conf_rows), "gp_pinned_by": pd.DataFrame(by_rows)}
+    return CalibrationResult("gp", est, len(keys), tables, warnings, conf_rows)
+
+
+def pinned_by_table(term_list, gps, theta, names, span, pinned_sd, h: float = 1e-3):
+    """Which observables pin which parameter at the estimate: the Fisher information of
+    each (family, observable), ``g g^T / s^2`` with the surrogate's gradient ``g`` (central
+    differences) and ``s^2 = u^2 + v``; an observable *pins alone* the parameters whose sd
+    from its information and the box prior (width^2 / 12) is at most ``pinned_sd``; a
+    parameter pinned only jointly names the observables with the largest shares of its
+    information. Returns ({parameter: text}, rows)."""
+    k = len(names)
+    p0 = np.diag(12.0 / np.ones(k))            # box prior in normalised units
+    infos = []
+    for f, o, tg, m, v, ys, u2 in term_list:
+        pidx = [names.index(q) for q in f.params]
+        C_ = np.array([[float(t.conditions[c]) for c in f.cond_inputs] for t in tg])
+        F = np.zeros((k, k))
+        for j in range(len(tg)):
+            g = np.zeros(k)
+            for a, i in enumerate(pidx):
+                zp, zm = theta[pidx].copy(), theta[pidx].copy()
+                zp[a] += h
+                zm[a] -= h
+                cn = _cond_row(f, C_[j]) if f.cond_inputs else np.zeros(0)
+                mp = gps[(f.name, o)].predict(np.r_[zp, cn][None, :])[0][0]
+                mm = gps[(f.name, o)].predict(np.r_[zm, cn][None, :])[0][0]
+                g[i] = (mp - mm) / (2 * h)
+            F += np.outer(g, g) / (u2[j] + v[0, j])
+        infos.append((f"{f.name} {o}", F))
+    total = sum(F for _, F in infos)
+    rows, text = [], {}
+    for name, F in infos:
+        sd = np.sqrt(np.diag(np.linalg.inv(F + p0))) * span
+        share = np.diag(F) / np.maximum(np.diag(total), 1e-300)
+        rows.append({"observable": name, **{f"sd_alone_{n}": float(s) for n, s in zip(names, sd)},
+                     **{f"share_{n}": float(x) for n, x in zip(names, share)}})
+    for i, n in enumerate(names):
+        alone = [r["observable"] for r in rows if r[f"sd_alone_{n}"] <= pinned_sd]
+        if alone:
+            text[n] = " / ".join(alone) + (" alone" if len(alone) == 1 else " (each alone)")
+        else:
+            top = sorted(rows, key=lambda r: -r[f"share_{n}"])[:2]
+            text[n] = "jointly: " + " and ".join(f"{r['observable']} ({100 * r[f'share_{n}']:.0f} %)"
+                                               for r in top if r[f"share_{n}"] > 0)
+    return text, rows
+
+
+def _cond_row(f, c):
+    lv = np.asarray(f.cond_levels, float).reshape(len(f.cond_levels), -1)
+    c0, cs = lv.min(axis=0), np.where(np.ptp(lv, axis=0) > 0, np.ptp(lv, axis=0), 1.0)
+    return (np.asarray(c, float) - c0) / cs

@@ -1,0 +1,75 @@
+"""Identifiability before any run: which parameters each planned observable pins, and the
+smallest set of observables that pins all of them (Fisher information with a box prior)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipelines.campaign.lab import LabSummary
+from pipelines.campaign.plan import plan_for_lab
+from pipelines.identifiability import PlannedObservable, plan_identifiability
+
+B = {"a": (0.0, 1.0), "b": (0.0, 1.0), "c": (0.0, 1.0)}
+
+
+def _o(name, grad, sd, in_lab=True):
+    return PlannedObservable("t", name, "y", grad, sd, in_lab)
+
+
+def test_plan_pins_what_the_information_allows():
+    obs = [_o("1", {"a": 10.0}, 0.1),                      # a alone: sd 0.01 -> pinned
+           _o("2", {"b": 10.0, "c": 10.0}, 0.1),          # b + c only: one equation
+           _o("3", {"b": 20.0, "c": 20.0}, 0.2),          # collinear with 2: no new equation
+           _o("4", {"b": 10.0, "c": -10.0}, 0.1, False)]  # not measured: separates b and c
+    plan = plan_identifiability(obs, B, halfwidth=0.03)
+    assert plan.pins_alone["t[1] y"] == ["a"]
+    assert plan.pins_alone["t[2] y"] == []
+    # the lab's three observables pin a only; b and c are perfectly anti-correlated
+    assert plan.pinned_lab == ["a"]
+    assert plan.correlation_lab.loc["b", "c"] == pytest.approx(-1.0, abs=0.01)
+    # Cramer-Rao: a's posterior sd is sd / gradient, shrunk slightly by the box prior
+    assert plan.sd_lab["a"] == pytest.approx(1 / math.sqrt(100 / 0.01 + 12), rel=1e-9)
+    assert plan.minimal_set_lab is None
+    # the smallest set of all candidates: 1 (for a), 4 and one of 2/3 (the better: 2 ties
+    # 3 in information, 2 is listed first)
+    assert plan.minimal_set == ["t[1] y", "t[2] y", "t[4] y"]
+    assert plan.unpinnable == []
+    d = plan.to_dict()
+    assert d["smallest_set_pinning_all"] == plan.minimal_set
+    assert any("pins a" in line for line in plan.lines())
+
+
+def test_a_parameter_nothing_sees_keeps_its_box():
+    plan = plan_identifiability([_o("1", {"a": 10.0}, 0.1)], B)
+    assert plan.unpinnable == ["b", "c"] and plan.minimal_set is None
+    assert plan.sd_lab["b"] == pytest.approx(1 / math.sqrt(12), rel=1e-9)
+    with pytest.raises(ValueError, match="positive sd"):
+        plan_identifiability([_o("1", {"a": 1.0}, 0.0)], B)
+
+
+def test_plan_for_lab_matches_conditions_and_scales_with_release_height():
+    table = pd.DataFrame([
+        {"test": "bounce", "condition": "release_height_mm=350;surface=steel",
+         "observable": "H1_mm", "parameter": "stalk_steel_cr", "per_unit": 200.0,
+         "noise_sd": 5.0, "n_runs": 7, "source": "test"},
+        {"test": "slope", "condition": "orientation=transverse", "observable": "angle_deg",
+         "parameter": "stalk_steel_csf", "per_unit": 50.0, "noise_sd": 0.0, "n_runs": 7,
+         "source": "test"}])
+    lab = LabSummary.coerce(pd.DataFrame([
+        {"test": "bounce", "observable": "H1_mm", "condition": "surface=steel;release_height_mm=700",
+         "mean": 150.0, "std": 6.0, "n": 4}]))
+    bounds = {"stalk_steel_cr": (0.3, 0.95), "stalk_steel_csf": (0.2, 0.7)}
+    plan = plan_for_lab(lab, bounds, table=table)
+    lab_obs = [o for o in plan.observables if o.in_lab]
+    assert len(lab_obs) == 1
+    o = lab_obs[0]
+    assert o.gradient["stalk_steel_cr"] == pytest.approx(400.0)        # 700 / 350 x 200
+    # the lab mean's u (6 / sqrt 4 = 3) and the model's at 4 trials (10 / sqrt 4 = 5)
+    assert o.sd == pytest.approx(math.hypot(3.0, 5.0))
+    assert plan.pinned_lab == ["stalk_steel_cr"]
+    # the slope is not in the lab: planned at 3 trials with the vision's scatter
+    assert plan.minimal_set == ["bounce[release_height_mm=700;surface=steel] H1_mm",
+                                "slope[orientation=transverse] angle_deg"]

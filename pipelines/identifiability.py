@@ -403,6 +403,7 @@ class IdentifiabilityPlan:
     minimal_set_lab: list | None    # ... among the lab's observables only
     unpinnable: list                # parameters no candidate set pins
     source: str = ""
+    trials_factor: float | None = None   # x the planned trials of every candidate to pin all
 
     def to_dict(self) -> dict:
         def f(v):
@@ -417,7 +418,8 @@ class IdentifiabilityPlan:
                 "pinned_by_lab_observables": list(self.pinned_lab),
                 "smallest_set_pinning_all": self.minimal_set,
                 "smallest_lab_set_pinning_all": self.minimal_set_lab,
-                "not_pinned_by_any_candidate": list(self.unpinnable)}
+                "not_pinned_by_any_candidate": list(self.unpinnable),
+                "trials_factor_to_pin_all": self.trials_factor}
 
     def lines(self) -> list[str]:
         out = [f"identifiability before any run (sensitivities: {self.source}; pinned: 95 % "
@@ -437,7 +439,10 @@ class IdentifiabilityPlan:
                        + "; ".join(self.minimal_set))
         elif self.unpinnable:
             out.append("  no set of the benches' observables pins "
-                       + ", ".join(self.unpinnable) + " (not at this many trials)")
+                       + ", ".join(self.unpinnable) + " at these trial counts"
+                       + (f"; all of them together would at {self.trials_factor:g} times as "
+                          "many trials" if self.trials_factor else
+                          "; no number of trials would (a parameter no observable sees)"))
         return out
 
 
@@ -490,10 +495,20 @@ def plan_identifiability(observables: Sequence[PlannedObservable],
     # only observables that see something can help; at most 8 in a set (2^n subsets)
     useful = [i for i in range(len(obs)) if np.any(G[i] != 0)]
     all_pinned, _ = pinned(useful)
+    factor = None
+    if len(all_pinned) < len(names) and useful:
+        # the information grows with the number of trials: the smallest factor (powers of 2
+        # up to 1024) at which every candidate together pins all
+        for k in 2.0 ** np.arange(1, 11):
+            C, _ = _posterior(G[useful], sd[useful] / np.sqrt(k), p0)
+            if np.all(1.96 * np.sqrt(np.diag(C)) <= halfwidth):
+                factor = float(k)
+                break
     return IdentifiabilityPlan(
         parameters=names, halfwidth=halfwidth, observables=obs, pins_alone=pins_alone,
         sd_lab={p: float(v) for p, v in zip(names, s)}, pinned_lab=pl, correlation_lab=corr,
         minimal_set=smallest(useful) if len(all_pinned) == len(names) else None,
         minimal_set_lab=smallest([i for i in useful if obs[i].in_lab])
         if len(pl) == len(names) else None,
-        unpinnable=[p for p in names if p not in all_pinned], source=source)
+        unpinnable=[p for p in names if p not in all_pinned], source=source,
+        trials_factor=factor)

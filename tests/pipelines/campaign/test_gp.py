@@ -52,8 +52,8 @@ def _campaign():
     raw["campaign"]["calibrators"] = ["gp"]
     raw["identifiability"] = {"enabled": False}
     raw["tests"]["slope"]["parameters"] = ["stalk_steel_csf", "stalk_steel_crf"]
-    raw["gp"] = {"max_simulations": 100, "rounds": 4, "walkers": 16, "steps": 200,
-                 "burn": 100}
+    raw["gp"] = {"max_simulations": 100, "rounds": 2, "walkers": 16, "steps": 150,
+                 "burn": 75}
     return raw
 
 

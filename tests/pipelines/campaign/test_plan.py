@@ -73,3 +73,35 @@ def test_plan_for_lab_matches_conditions_and_scales_with_release_height():
     # the slope is not in the lab: planned at 3 trials with the vision's scatter
     assert plan.minimal_set == ["bounce[release_height_mm=700;surface=steel] H1_mm",
                                 "slope[orientation=transverse] angle_deg"]
+
+
+def test_plan_says_how_many_more_trials_would_pin_all():
+    # b and c separated by observable 4 but each only to sd 0.1 / 10 * ... : too wide at
+    # these trials; 4x the trials halve every sd
+    obs = [_o("1", {"a": 10.0}, 0.1), _o("2", {"b": 1.0, "c": 1.0}, 0.02),
+           _o("4", {"b": 1.0, "c": -1.0}, 0.02)]
+    plan = plan_identifiability(obs, B, halfwidth=0.03)
+    # sd of b from 2 and 4: 0.02 / sqrt(2) = 0.0141 -> 1.96 sd = 0.028: pinned at x1
+    assert plan.unpinnable == [] and plan.trials_factor is None
+    obs[1] = _o("2", {"b": 1.0, "c": 1.0}, 0.05)
+    obs[2] = _o("4", {"b": 1.0, "c": -1.0}, 0.05)
+    plan = plan_identifiability(obs, B, halfwidth=0.03)
+    # sd 0.05 / sqrt(2 k) <= 0.03 / 1.96 -> k >= 5.3 (the box prior helps a little): 8
+    assert plan.unpinnable == ["b", "c"] and plan.trials_factor == 8.0
+    assert any("8 times as many trials" in line for line in plan.lines())
+
+
+def test_rebound_spin_from_a_height_and_angle_series():
+    from pipelines.campaign.observables import spin_from_series
+    t = np.arange(0, 0.6, 0.001)
+    tc = 0.25
+    h = np.where(t < tc, 350 - 0.5 * 9810 * t ** 2 * (350 / (0.5 * 9810 * tc ** 2)), 0.0)
+    up = t >= tc
+    v0 = 1.0                                    # m/s up after the contact
+    h[up] = 1000 * (v0 * (t[up] - tc) - 0.5 * 9.81 * (t[up] - tc) ** 2)
+    h = np.maximum(h, 0.0)
+    # the axis turns at 400 deg/s in flight, reported modulo 180 (an axis)
+    ang = np.where(t < tc, 20.0, 20.0 + 400.0 * (t - tc))
+    ang = (ang + 90.0) % 180.0 - 90.0
+    assert spin_from_series(t, h, ang) == pytest.approx(400.0, rel=1e-6)
+    assert math.isnan(spin_from_series(t, np.full_like(t, 5.0), ang))   # no rebound

@@ -6,8 +6,8 @@ simulator's version and effects (``spec.run_key``) and, for the DEM, the engine'
 (``kgsim.experiments._engine.engine_version``: a hash of every kgsim source and data file),
 the resolved bench configuration of the trial (``kgsim.experiments.config_for``: the stalk
 template, the time step fraction, the Verlet skin, the sizes), the templates' geometry and
-the code that turns the simulated trial into the lab's record (``kgvision.measure``,
-``kgvision.records``, ``pipelines.campaign.dem``, ``stacking.pile_row``). A hand-kept version
+the code that turns the simulated trial into the lab's record (all of ``kgvision``,
+``pipelines.campaign.dem``, ``pipelines.campaign.observables``, ``stacking.pile_row``). A hand-kept version
 string misses the edits nobody bumps it for, and a stale store or scene cache then gives
 another answer than a fresh machine (the cause of two ``kg demo`` runs of one commit
 disagreeing).
@@ -42,8 +42,10 @@ def measurement_fingerprint() -> str:
     from pipelines.campaign import dem, stacking
     kv = Path(kgvision.__file__).resolve().parent
     h = hashlib.sha256()
-    for part in (files_digest(kv / "measure"), files_digest(kv / "records.py"),
-                 files_digest(Path(dem.__file__)), inspect.getsource(stacking.pile_row),
+    # the whole of kgvision: its measuring code calls helpers across the package
+    from pipelines.campaign import observables
+    for part in (files_digest(kv), files_digest(Path(dem.__file__)),
+                 files_digest(Path(observables.__file__)), inspect.getsource(stacking.pile_row),
                  inspect.getsource(stacking.height_ratio)):
         h.update(part.encode() + b"\0")
     return h.hexdigest()[:16]

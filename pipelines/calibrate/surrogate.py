@@ -30,7 +30,8 @@ gp``, the packaged campaign ``joint``), fitted as runs arrive.
 
 The campaign's ``[gp]`` table: ``initial_points`` ("auto": 2 d + 2 per family of d inputs),
 ``rounds``, ``points_per_round``, ``max_simulations``, ``walkers``, ``steps``, ``burn``,
-``stop_ratio``, ``pinned_sd``, ``sim_observables`` ({lab observable: simulated one}).
+``stop_ratio``, ``pinned_sd``; a ``[tests.NAME]`` family may map a lab observable to the
+simulated one it is compared with (``sim_observables``).
 """
 from __future__ import annotations
 
@@ -157,7 +158,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     lo = np.array([bounds[n][0] for n in names])
     span = np.array([bounds[n][1] for n in names]) - lo
     start = (np.array([campaign.start()[n] for n in names]) - lo) / span
-    simobs = dict(cfg.get("sim_observables", {}))
+    # per family: {lab observable: simulated one} ([tests.NAME] sim_observables)
+    simobs = {n: dict(t.get("sim_observables", {})) for n, t in campaign.tests.items()}
     max_sims = int(cfg.get("max_simulations", 100))
     rounds = int(cfg.get("rounds", 8))
     per_round = int(cfg.get("points_per_round", 1))
@@ -195,7 +197,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         for s, r, p, c in zip(specs, res, P, conds):
             f.X.append(list(np.clip(p, 0, 1)[pidx]) + list(c))
             ok = r.get("_status", "ok") == "ok"
-            f.Y.append({o: float(r.get(simobs.get(o, o), math.nan)) if ok else math.nan
+            so = simobs.get(f.name, {})
+            f.Y.append({o: float(r.get(so.get(o, o), math.nan)) if ok else math.nan
                         for o in f.observables})
             f.seeds.append(s.seed)
         return res
@@ -231,6 +234,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                                                                 for v in tg])
 
     hyper: dict = {}
+    dropped: set = set()
 
     def fit_all():
         _tcache.clear()
@@ -241,6 +245,13 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             Z = np.hstack([Zp, cond_norm(f, X[:, len(f.params):])])
             for o in f.observables:
                 y = np.array([yy[o] for yy in f.Y])
+                if not np.isfinite(y).any():
+                    # the simulator does not return it (e.g. an analytic stand-in): left out
+                    if (f.name, o) not in dropped:
+                        dropped.add((f.name, o))
+                        warnings.append(f"gp: no {f.name} run returned {o}; the lab's {o} "
+                                        "is left out")
+                    continue
                 try:
                     gps[(f.name, o)] = g = GP(Z, y, hyper.get((f.name, o)))
                     hyper[(f.name, o)] = g.theta
@@ -256,6 +267,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         for f in fams:
             pidx = [names.index(q) for q in f.params]
             for o in f.observables:
+                if (f.name, o) not in gps:
+                    continue
                 tg, C, ys, u2 = targets(f, o)
                 g = gps[(f.name, o)]
                 nw, nt = len(TH), len(tg)

@@ -51,6 +51,11 @@ from .joint import _families
 from .result import CalibrationResult, ParamEstimate
 
 SEED_OFFSET = 7000          # run seeds: campaign seed + 7000 + i
+# a lab summary's values that restate another (e = sqrt(H1/H0), mu = tan(angle), the pile's
+# flanks are repeats of its mean angle) or set the condition (H0): counting them beside the
+# one they restate would count the same data twice; a [tests.NAME] family's ``observables``
+# list overrides this
+RESTATED = ("e", "mu", "H0_mm", "angle_left_deg", "angle_right_deg")
 
 
 class GP:
@@ -172,6 +177,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     if not fams:
         raise UserError(f"{lab.source}: no lab value matches a [tests.*] entry of "
                         f"{campaign.source}")
+    for f in fams:
+        want = campaign.tests.get(f.name, {}).get("observables")
+        keep = [o for o in f.observables if (o in want if want else o not in RESTATED)]
+        f.observables = keep or f.observables
+        f.targets = [v for v in f.targets if v.observable in f.observables]
     keys: set = set()
     n_spec = [0]
     warnings: list[str] = []

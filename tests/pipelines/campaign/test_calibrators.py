@@ -113,3 +113,17 @@ def test_beyond_the_paper_a_second_pile_observable_pins_the_stacking_set(tmp_pat
     assert abs(res.parameters["stalk_stalk_crf"].value - 0.072) < 0.015
     w = [x for x in res.warnings if "with angle_deg, discharge_time_s" in x]
     assert len(w) == 1 and "stalk_stalk_csf and stalk_steel_crf" in w[0]
+
+
+def test_joint_leaves_out_an_observable_the_simulator_lacks(tmp_path):
+    """A lab value (the rebound spin, from a lab's trajectories) that the analytic stand-in
+    does not return is left out with a note, not a crash; the rest still calibrates."""
+    import pandas as pd
+    lab = pd.concat([synthetic_lab(), pd.DataFrame([{
+        "test": "bounce", "observable": "rebound_spin_deg_s",
+        "condition": "release_height_mm=350;surface=steel", "mean": 1000.0, "std": 100.0,
+        "n": 5, "u_instr": 0.0}])], ignore_index=True)
+    r = run_campaign(lab, AnalyticBench(), None, tmp_path, quick=True, workers=0,
+                     progress=False, calibrators=["joint"])
+    assert any("rebound_spin_deg_s" in w and "left out" in w for w in r.warnings)
+    assert abs(r.parameters["stalk_steel_cr"].value - CALIBRATED["stalk_steel_cr"]) < 0.03

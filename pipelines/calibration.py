@@ -105,15 +105,18 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
             old = json.loads(stamp.read_text())
         except (json.JSONDecodeError, OSError):
             old = {}
-        if old.get("runs_sha1") == sha1 and old.get("lab") == str(lab.resolve()):
+        from pipelines.campaign.fingerprint import vision_fingerprint
+        if old.get("runs_sha1") == sha1 and old.get("lab") == str(lab.resolve()) \
+                and old.get("kgvision_src") == vision_fingerprint():   # same measuring code
             print(f"[measure] reusing {out / 'measurements.csv'} (same runs.csv as before)")
             return {"how": "reused from a previous run", "seconds": time.perf_counter() - t0}
     from kgvision.lab import print_measured, write_measurements
     print(f"[measure] measuring {lab} ...", flush=True)
     rc = print_measured(write_measurements(lab, out, overlays=overlays, progress=progress),
                         out)
+    from pipelines.campaign.fingerprint import vision_fingerprint
     stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_sha1": sha1,
-                                 "runs_csv_sha256": digest}))
+                                 "runs_csv_sha256": digest, "kgvision_src": vision_fingerprint()}))
     sec = time.perf_counter() - t0
     print(f"[measure] done in {sec:.0f} s" + (" (some runs failed; see failures.csv)"
                                               if rc else ""))
@@ -428,6 +431,8 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
             print(f"[campaign] {int(unmeasurable.sum())} bounce drop(s) left out, H1 not "
                   f"measurable: " + ", ".join(meas_lab["run_id"][unmeasurable].astype(str)))
         meas_lab = meas_lab[~failed & ~unmeasurable]
+    from pipelines.campaign.observables import add_lab_extras    # rebound spin, from the series
+    meas_lab = add_lab_extras(meas_lab, traj)
     summary = summarize_measurements(meas_lab, source=str(out / "measurements.csv"))
     camp = load_campaign(campaign if campaign is not None else default_campaign(), quick=quick)
     for k, v in confirm.items():      # --confirm-until / --confirm-seeds / --refine-rounds
@@ -460,7 +465,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     try:
         result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler,
                               quick=quick, workers=workers, progress=progress,
-                              calibrators=calibrators)
+                              calibrators=calibrators, log=print)
     except (UserError, KeyboardInterrupt):
         raise
     except Exception as exc:        # noqa: BLE001 - explain a campaign stopped by failed runs

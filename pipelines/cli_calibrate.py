@@ -33,7 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run the simulations on a Dask cluster (tcp://host:port); default: "
                         "local processes")
     p.add_argument("--campaign", metavar="FILE", default=None,
-                   help="campaign file (TOML; default: pipelines/data/campaign_dem.toml, the "
+                   help="campaign file (TOML) or a packaged one by name (paper, dem, joint: "
+                        "GP surrogates of all tests, MCMC posterior); default: "
+                        "pipelines/data/campaign_dem.toml, the "
                         "paper's sequence with sweep ranges that bracket this DEM's responses)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core; 0: in this process)")
@@ -47,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how simulated bounces drop the stalk: the lab's measured release tilts "
                         "(default), in-plane tilts within +/-35 deg, or random rotations")
     p.add_argument("--calibrators", default=None, metavar="LIST",
-                   help="sequential, joint or sequential,joint (default: the campaign's)")
+                   help="sequential, joint, gp or several, comma-separated (default: the campaign's)")
     p.add_argument("--effect", action="append", default=[], metavar="NAME[:k=v,...]",
                    help="switch a kgsim effect on in every virtual run, e.g. "
                         "quadratic_drag:cd=1.0 (what kg diagnose found missing); repeatable")

@@ -94,6 +94,16 @@ class LabDEMBench:
         return float(np.random.default_rng([int(seed), 7]).uniform(-TILT_RANGE_DEG,
                                                                     TILT_RANGE_DEG))
 
+    def key_context(self, spec) -> dict:
+        """What the run key needs beyond the spec (pipelines.campaign.fingerprint)."""
+        if spec.test in self.analytic_tests:
+            return {}
+        from pipelines.campaign.fingerprint import dem_context
+        cond, tilt = dict(spec.conditions), self.tilt_for(spec.conditions, spec.seed)
+        if spec.test == "bounce" and tilt is not None:
+            cond["orientation"] = (tilt, 0.0)
+        return dem_context(spec.test, cond, spec.params, bool(spec.options.get("quick")))
+
     def __call__(self, spec):
         if spec.test in self.analytic_tests:
             from pipelines.campaign.analytic import AnalyticBench
@@ -116,7 +126,8 @@ class LabDEMBench:
         if spec.test == "pile":     # plus what only the simulation knows (stacking step)
             from pipelines.campaign.stacking import pile_row
             return pile_row(rec)
-        return rec
+        from pipelines.campaign.dem import with_extras
+        return with_extras(rec)
 
 
 def parse_effects(specs, files=()) -> tuple:

@@ -35,6 +35,12 @@ class DEMBench:
         return (f"kgsim-{getattr(kgsim, '__version__', '0')}:rolling={self.rolling_model}"
                 ":bounce=freeflight")
 
+    def key_context(self, spec: RunSpec) -> dict:
+        """Engine source, bench configuration and templates of this run (run key)."""
+        from .fingerprint import dem_context
+        return dem_context(spec.test, spec.conditions, spec.params,
+                           bool(spec.options.get("quick", False)))
+
     def __call__(self, spec: RunSpec):
         from kgsim.experiments import Params, simulate
         params = Params.from_dict({**spec.params, "rolling_model": self.rolling_model,
@@ -45,4 +51,15 @@ class DEMBench:
         if not rec:
             raise RuntimeError(f"{spec.test} run could not be measured: {rec}")
         not_measurable(rec)
-        return rec
+        return with_extras(rec)
+
+
+def with_extras(rec):
+    """A record's flat row plus the extra observables of its test
+    (``pipelines.campaign.observables``; the lab side computes them the same way)."""
+    from .observables import bounce_extras
+    from .runner import as_result
+    row = as_result(rec)
+    if getattr(rec, "test", "") == "bounce":
+        row.update(bounce_extras(rec))
+    return row

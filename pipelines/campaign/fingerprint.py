@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 from functools import lru_cache
 from pathlib import Path
 
@@ -35,18 +34,27 @@ def files_digest(root: Path, pattern: str = "*.py") -> str:
     return h.hexdigest()
 
 
+def _function_sources(path: Path, names: tuple[str, ...]) -> list[str]:
+    """The source text of top-level functions of a module file, read without importing it
+    (``dem`` and ``stacking`` import this module: importing them here would make a circle)."""
+    import ast
+    text = path.read_text()
+    found = {n.name: ast.get_source_segment(text, n) for n in ast.parse(text).body
+             if isinstance(n, ast.FunctionDef)}
+    return [found[n] for n in names]
+
+
 @lru_cache(maxsize=1)
 def measurement_fingerprint() -> str:
     """Hash of the code that makes a simulated trial into the record the campaign stores."""
     import kgvision
-    from pipelines.campaign import dem, stacking
     kv = Path(kgvision.__file__).resolve().parent
+    here = Path(__file__).resolve().parent
     h = hashlib.sha256()
     # the whole of kgvision: its measuring code calls helpers across the package
-    from pipelines.campaign import observables
-    for part in (files_digest(kv), files_digest(Path(dem.__file__)),
-                 files_digest(Path(observables.__file__)), inspect.getsource(stacking.pile_row),
-                 inspect.getsource(stacking.height_ratio)):
+    for part in (files_digest(kv), files_digest(here / "dem.py"),
+                 files_digest(here / "observables.py"),
+                 *_function_sources(here / "stacking.py", ("pile_row", "height_ratio"))):
         h.update(part.encode() + b"\0")
     return h.hexdigest()[:16]
 

@@ -32,7 +32,7 @@ from kgsim.shapes import Template
 ARGS = ["b_pos", "b_q", "b_vel", "b_L", "b_omega", "b_mass", "b_inertia", "b_force", "b_torque", "b_flags",
         "s_body", "s_off", "s_rad", "s_mat", "s_pos", "s_vel", "s_pos0",
         "nl_start", "nl_j", "nl_h", "o_start", "o_j", "o_h", "cell_head", "cell_next",
-        "w_kin", "w_mat", "pl_ref", "pl_cur", "pl_wall", "sp_h",
+        "w_kin", "w_mat", "pl_ref", "pl_cur", "pl_wall", "sp_h", "pl_mask",
         "fa_type", "fa_ref", "fa_cur", "fa_build", "fa_wall", "wl_start", "wl_f", "wl_h",
         "ow_start", "ow_f", "ow_h", "scr", "pp", "fbuf", "tbuf"]
 FAR = 1e300   # "position at the last build" of a new sphere/facet: forces a rebuild
@@ -127,12 +127,12 @@ class Scene:
             "cell_head": np.zeros(64, np.int64), "cell_next": np.zeros(0, np.int64),
             "w_kin": np.zeros((0, 12)), "w_mat": np.zeros(0, np.int64),
             "pl_ref": np.zeros((0, 6)), "pl_cur": np.zeros((0, 6)), "pl_wall": np.zeros(0, np.int64),
-            "sp_h": np.zeros((0, 0, H)),
+            "sp_h": np.zeros((0, 0, H)), "pl_mask": np.zeros(0, np.int64),
             "fa_type": np.zeros(0, np.int64), "fa_ref": np.zeros((0, 12)), "fa_cur": np.zeros((0, 12)),
             "fa_build": np.zeros((0, 12)), "fa_wall": np.zeros(0, np.int64),
             "wl_start": np.zeros(1, np.int64), "wl_f": np.zeros(64, np.int64), "wl_h": np.zeros((64, H)),
             "ow_start": np.zeros(1, np.int64), "ow_f": np.zeros(64, np.int64), "ow_h": np.zeros((64, H)),
-            "scr": np.zeros((1, 1, 5)), "pp": np.zeros((1, 1, 6)),
+            "scr": np.zeros((1, 1, 5)), "pp": np.zeros((1, 1, 7)),
             "fbuf": np.zeros((1, 0, 3)), "tbuf": np.zeros((1, 0, 3)),
             "ip": np.zeros(8, np.int64), "gp": np.zeros(8), "info": np.zeros(4), "EP": np.zeros(1),
         }
@@ -199,6 +199,7 @@ class Scene:
         for key in ("nl_start", "o_start", "wl_start", "ow_start"):
             a[key] = np.concatenate([a[key], np.full(nsn, a[key][-1])])
         a["sp_h"] = np.concatenate([a["sp_h"], np.zeros((nsn,) + a["sp_h"].shape[1:])])
+        a["pl_mask"] = np.concatenate([a["pl_mask"], np.full(nsn, -1, np.int64)])   # all planes until a rebuild
         if fixed:
             a["b_vel"][nb0:] = 0.0
             a["b_L"][nb0:] = 0.0
@@ -230,6 +231,7 @@ class Scene:
             sp = np.zeros((len(a["s_rad"]), a["pl_ref"].shape[0], K.H))
             sp[:, :a["sp_h"].shape[1]] = a["sp_h"]
             a["sp_h"] = sp
+            a["pl_mask"][:] = -1     # the new plane is a candidate of every sphere until a rebuild
         elif isinstance(wall, (Plate, Mesh)):
             if isinstance(wall, Plate):
                 c, u, v = (np.asarray(x, float) for x in (wall.center, wall.u, wall.v))
@@ -286,6 +288,10 @@ class Scene:
 
     def _prepare(self) -> None:
         a = self.a
+        if len(a.get("pl_mask", ())) != len(a["s_rad"]):
+            # a checkpoint written before the plane candidates: every plane is one until the
+            # next rebuild (the earlier engine's behaviour)
+            a["pl_mask"] = np.full(len(a["s_rad"]), -1, np.int64)
         tr = self.rayleigh_time()
         dt = self.dt_user if self.dt_user is not None else self.dt_fraction * tr
         if a["ip"][K.IP_STEP] > 0 and a["gp"][K.GP_DT] != 0.0:
@@ -308,16 +314,18 @@ class Scene:
         gp[K.GP_KEMAX] = self.ke_limit or 0.0
         gp[K.GP_ETAR] = self.materials.rolling_damping
         a["ip"][K.IP_ROLL] = ROLLING_MODELS[self.materials.rolling]
-        # pair table: E*, G*, beta, mu, mu_r, e
+        # pair table: E*, G*, beta, mu, mu_r, e, sqrt(4 G*/E*) (the ratio of tangential to normal
+        # damping, kgsim.contact.hertz_mindlin; IEEE sqrt, the value the kernel would compute)
         mats = list(self.materials.materials.values())
         nm = len(mats)
-        pp = np.zeros((nm, nm, 6))
+        pp = np.zeros((nm, nm, 7))
         for i, mi in enumerate(mats):
             for j, mj in enumerate(mats):
                 it = self.materials.pair(mi.name, mj.name)
                 Es, Gs = effective_moduli(mi.youngs_modulus, mi.poisson, mi.shear_modulus,
                                           mj.youngs_modulus, mj.poisson, mj.shear_modulus)
-                pp[i, j] = [Es, Gs, beta_edem(it.restitution), it.friction, it.rolling_friction, it.restitution]
+                pp[i, j] = [Es, Gs, beta_edem(it.restitution), it.friction, it.rolling_friction, it.restitution,
+                            math.sqrt(4.0 * Gs / Es)]
         a["pp"] = pp
         names = sorted(self.effects, key=lambda n: list(EFFECTS).index(n))
         a["EP"] = np.array([v for n in names for v in self.effects[n]] or [0.0])

@@ -31,3 +31,18 @@ def hertz_mindlin(Estar, Gstar, beta, Rstar, mstar, delta):
     gn = -2.0 * SQRT_5_6 * beta * math.sqrt(sn * mstar)
     gt = gn * math.sqrt(4.0 * Gstar / Estar)
     return (4.0 / 3.0) * Estar * sq * delta, sn, st, gn, gt
+
+
+@njit(cache=True, inline="always")
+def hertz_mindlin_rt(Estar, Gstar, beta, Rstar, mstar, delta, rt):
+    """hertz_mindlin with rt = sqrt(4 G* / E*) given (a property of the pair of materials, so
+    a caller with a table of them takes the root once per table entry, not per contact).
+    The same arithmetic: bit-identical results when rt is math.sqrt(4.0 * Gstar / Estar)."""
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    sq = math.sqrt(Rstar * delta)
+    sn = 2.0 * Estar * sq
+    st = 8.0 * Gstar * sq
+    gn = -2.0 * SQRT_5_6 * beta * math.sqrt(sn * mstar)
+    gt = gn * rt
+    return (4.0 / 3.0) * Estar * sq * delta, sn, st, gn, gt

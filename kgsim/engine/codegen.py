@@ -92,7 +92,7 @@ from numba import prange  # noqa: E402
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _forces_parallel(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
-                     s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h,
+                     s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
                      fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, fbuf, tbuf):
     # spheres split into fbuf.shape[0] fixed chunks, each with its own force buffer, summed in a
     # fixed order: the result does not depend on which thread ran which chunk
@@ -104,7 +104,7 @@ def _forces_parallel(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia,
         tbuf[c, :, :] = 0.0
         _forces(ep, ip, gp, info, min(ns, c * cs), min(ns, (c + 1) * cs), b_pos, b_vel, b_omega, b_mass,
                 b_inertia, fbuf[c], tbuf[c], b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin,
-                w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[c], pp)
+                w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[c], pp)
     for b in prange(b_force.shape[0]):
         for k in range(3):
             f = 0.0

@@ -162,6 +162,21 @@ def wall_motion(w_kin, w, t):
 
 
 @njit(cache=True)
+def wall_point_velocity_s(t, px, py, pz, ax, ay, az, om, lvx, lvy, lvz, t0, t1, cx, cy, cz):
+    """wall_point_velocity with the w_kin row as scalars (the same arithmetic), for hot loops."""
+    tau = min(max(t, t0), t1) - t0
+    if not (t >= t0 and t < t1):
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    dx, dy, dz = lvx * tau, lvy * tau, lvz * tau
+    wx, wy, wz = om * ax, om * ay, om * az
+    rx = cx - (px + dx)
+    ry = cy - (py + dy)
+    rz = cz - (pz + dz)
+    return (lvx + wy * rz - wz * ry, lvy + wz * rx - wx * rz,
+            lvz + wx * ry - wy * rx, wx, wy, wz)
+
+
+@njit(cache=True)
 def wall_point_velocity(w_kin, w, t, cx, cy, cz):
     th, dx, dy, dz, act = wall_motion(w_kin, w, t)
     if act == 0.0:
@@ -245,14 +260,20 @@ def closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
 
 @njit(cache=True)
 def closest_on_facet(fa_type, fa_cur, f, px, py, pz):
-    if fa_type[f] == 0:
-        return closest_on_triangle(px, py, pz, fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2],
-                                   fa_cur[f, 3], fa_cur[f, 4], fa_cur[f, 5],
-                                   fa_cur[f, 6], fa_cur[f, 7], fa_cur[f, 8])
+    return closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3], fa_cur[f, 4],
+                              fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7], fa_cur[f, 8], px, py, pz)
+
+
+@njit(cache=True)
+def closest_on_facet_s(typ, f0, f1, f2, f3, f4, f5, f6, f7, f8, px, py, pz):
+    """closest_on_facet with the facet row as scalars: the form for hot loops (an array
+    argument costs ~60 ns a call, NUMBA_NOTES pitfall 1)."""
+    if typ == 0:
+        return closest_on_triangle(px, py, pz, f0, f1, f2, f3, f4, f5, f6, f7, f8)
     # rectangle: centre c, half-edge vectors eu, ev; clamp the in-plane coordinates
-    cx, cy, cz = fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2]
-    ux, uy, uz = fa_cur[f, 3], fa_cur[f, 4], fa_cur[f, 5]
-    vx, vy, vz = fa_cur[f, 6], fa_cur[f, 7], fa_cur[f, 8]
+    cx, cy, cz = f0, f1, f2
+    ux, uy, uz = f3, f4, f5
+    vx, vy, vz = f6, f7, f8
     rx, ry, rz = px - cx, py - cy, pz - cz
     u = (rx * ux + ry * uy + rz * uz) / (ux * ux + uy * uy + uz * uz)
     v = (rx * vx + ry * vy + rz * vz) / (vx * vx + vy * vy + vz * vz)
@@ -345,62 +366,110 @@ def build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, 
         if nx * ny * nz <= ncap:
             break
         cs *= 1.26
-    for c in range(nx * ny * nz):
-        cell_head[c] = -1
-    for i in range(ns - 1, -1, -1):
+    # cells as a counting sort (a start offset per cell, the spheres of a cell in ascending
+    # order, their positions, radii and bodies copied in that order): the three cells of a row
+    # (ex = cx-1..cx+1) are one contiguous range and the search reads memory in order. The
+    # candidates come in the order the linked cell list gave (cells in z, y, x order, spheres
+    # ascending in each), so the list, and the force sums, are the same.
+    ncell = nx * ny * nz
+    cstart = np.zeros(ncell + 1, np.int64)
+    ccell = np.empty(ns, np.int64)
+    for i in range(ns):
         cx = int((s_pos[i, 0] - lox) / cs)
         cy = int((s_pos[i, 1] - loy) / cs)
         cz = int((s_pos[i, 2] - loz) / cs)
         c = (cz * ny + cy) * nx + cx
-        cell_next[i] = cell_head[c]
-        cell_head[c] = i
+        ccell[i] = c
+        cstart[c + 1] += 1
+    for c in range(ncell):
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:ncell].copy()
+    sx = np.empty(ns)
+    sy = np.empty(ns)
+    sz = np.empty(ns)
+    sr = np.empty(ns)
+    sb = np.empty(ns, np.int64)
+    for i in range(ns):
+        c = ccell[i]
+        q = fill[c]
+        fill[c] = q + 1
+        cell_next[q] = i
+        sx[q], sy[q], sz[q], sr[q], sb[q] = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
     cap = nl_j.shape[0]
-    # pass 1: count
-    total = 0
-    for sweep in range(2):
-        if sweep == 1:
-            if total > cap:
-                return -total
-            # keep the old list for the history transfer
-            for i in range(ns + 1):
-                o_start[i] = nl_start[i]
-            for k in range(nl_start[ns]):
-                o_j[k] = nl_j[k]
-                for h in range(nl_h.shape[1]):
-                    o_h[k, h] = nl_h[k, h]
-        n = 0
-        for i in range(ns):
-            if sweep == 1:
-                nl_start[i] = n
-            xi, yi, zi, ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
-            cx = int((xi - lox) / cs)
-            cy = int((yi - loy) / cs)
-            cz = int((zi - loz) / cs)
-            for ez in range(max(cz - 1, 0), min(cz + 2, nz)):
-                for ey in range(max(cy - 1, 0), min(cy + 2, ny)):
-                    for ex in range(max(cx - 1, 0), min(cx + 2, nx)):
-                        j = cell_head[(ez * ny + ey) * nx + ex]
-                        while j >= 0:
-                            if j > i and s_body[j] != bi:
-                                dx = s_pos[j, 0] - xi
-                                dy = s_pos[j, 1] - yi
-                                dz = s_pos[j, 2] - zi
-                                rc = ri + s_rad[j] + skin
-                                if dx * dx + dy * dy + dz * dz < rc * rc:
-                                    if sweep == 1:
-                                        nl_j[n] = j
+    # one sweep that counts and fills (a count-then-fill pair of sweeps searched the cells
+    # twice): the old list is kept for the history transfer first, and if the new list does
+    # not fit, the sweep goes on counting only and the old list is put back
+    nold = nl_start[ns]
+    for i in range(ns + 1):
+        o_start[i] = nl_start[i]
+    for k in range(nold):
+        o_j[k] = nl_j[k]
+        for h in range(nl_h.shape[1]):
+            o_h[k, h] = nl_h[k, h]
+    n = 0
+    for i in range(ns):
+        nl_start[i] = n
+        xi, yi, zi, ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
+        cx = int((xi - lox) / cs)
+        cy = int((yi - loy) / cs)
+        cz = int((zi - loz) / cs)
+        x0 = max(cx - 1, 0)
+        x1 = min(cx + 2, nx)
+        for ez in range(max(cz - 1, 0), min(cz + 2, nz)):
+            for ey in range(max(cy - 1, 0), min(cy + 2, ny)):
+                row = (ez * ny + ey) * nx
+                for q in range(cstart[row + x0], cstart[row + x1]):
+                    j = cell_next[q]
+                    if j > i and sb[q] != bi:
+                        dx = sx[q] - xi
+                        dy = sy[q] - yi
+                        dz = sz[q] - zi
+                        rc = ri + sr[q] + skin
+                        if dx * dx + dy * dy + dz * dz < rc * rc:
+                            if n < cap:
+                                nl_j[n] = j
+                                for h in range(nl_h.shape[1]):
+                                    nl_h[n, h] = 0.0
+                                for k in range(o_start[i], o_start[i + 1]):
+                                    if o_j[k] == j:
                                         for h in range(nl_h.shape[1]):
-                                            nl_h[n, h] = 0.0
-                                        for k in range(o_start[i], o_start[i + 1]):
-                                            if o_j[k] == j:
-                                                for h in range(nl_h.shape[1]):
-                                                    nl_h[n, h] = o_h[k, h]
-                                                break
-                                    n += 1
-                            j = cell_next[j]
-        total = n
-    nl_start[ns] = total
-    return total
+                                            nl_h[n, h] = o_h[k, h]
+                                        break
+                            n += 1
+    if n > cap:
+        for i in range(ns + 1):
+            nl_start[i] = o_start[i]
+        for k in range(nold):
+            nl_j[k] = o_j[k]
+            for h in range(nl_h.shape[1]):
+                nl_h[k, h] = o_h[k, h]
+        return -n
+    nl_start[ns] = n
+    return n
+
+
+@njit(cache=True)
+def build_plane_candidates(ns, s_pos, s_rad, skin, pl_cur, pl_wall, w_kin, sp_h, pl_mask):
+    """Bit p of pl_mask[i] = plane p is within r + skin of sphere i (either side), or moves.
+
+    Until the next rebuild a sphere moves less than skin / 2 (the rebuild criterion), so a
+    static plane that is no candidate cannot touch it: the force loop skips it. Its contact
+    history is zeroed here, which is what the force loop would have done at every step (the
+    plane is out of reach). Planes 63 and above are always tested (no bit)."""
+    npl = pl_cur.shape[0]
+    for i in range(ns):
+        px, py, pz, lim = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i] + skin
+        m = 0
+        for p in range(min(npl, 63)):
+            w = pl_wall[p]
+            moving = w_kin[w, 6] != 0.0 or w_kin[w, 7] != 0.0 or w_kin[w, 8] != 0.0 or w_kin[w, 9] != 0.0
+            d = (px - pl_cur[p, 0]) * pl_cur[p, 3] + (py - pl_cur[p, 1]) * pl_cur[p, 4] + (pz - pl_cur[p, 2]) * pl_cur[p, 5]
+            if moving or (d < lim and d > -lim):
+                m |= 1 << p
+            elif sp_h[i, p, 6] != 0.0:
+                for h in range(sp_h.shape[2]):
+                    sp_h[i, p, h] = 0.0
+        pl_mask[i] = m
 
 
 @njit(cache=True)

@@ -32,21 +32,21 @@ def _body_effects(ep, t, nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torq
 import math  # noqa: E402
 
 from kgsim.contact.normal import effective_radius, effective_mass  # noqa: E402
-from kgsim.contact.hertz_mindlin import hertz_mindlin  # noqa: E402
+from kgsim.contact.hertz_mindlin import hertz_mindlin_rt  # noqa: E402
 from kgsim.contact.tangential import tangential_force  # noqa: E402
 from kgsim.contact.rolling import cdt_torque, epsd_torque, epsd_stiffness, epsd_damping  # noqa: E402
 from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
-    half_kick, drift_rotate, update_omega, update_spheres, update_walls, wall_point_velocity,
-    closest_on_facet, max_displacement2, max_facet_displacement, build_pairs,
-    build_wall_candidates, check_bodies)
+    half_kick, drift_rotate, update_omega, update_spheres, update_walls, wall_point_velocity_s,
+    closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
+    build_wall_candidates, build_plane_candidates, check_bodies)
 
 
 @njit(cache=True, error_model="numpy")
 def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj, wall,
-             Es, Gs, beta0, e_in, mu, mur, roll, eta_r, dt, h0, h1, h2, h3, h4, h5, h6):
+             Es, Gs, beta0, e_in, mu, mur, roll, eta_r, dt, h0, h1, h2, h3, h4, h5, h6, rt):
     """Hertz-Mindlin force of one contact, scalars only. n points from i to j (or the wall),
     vr = velocity of i minus velocity of j at the contact point, wr = omega_i - omega_j;
     Rj = 0 and mj = 0 for a wall. Returns the force on i, the rolling torque on i and the new
@@ -59,8 +59,8 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
         h6 = max(abs(vn), 1e-300)                 # impact normal speed (for restitution effects)
     beta = _hook_beta(ep, beta0, e_in, h6, delta, Rs, ms, wall)
     # the same coefficients the fast path uses (kgsim.contact.hertz_mindlin: EDEM's normal and
-    # tangential stiffness and damping in one call)
-    Fn, Sn, St, gn, gt = hertz_mindlin(Es, Gs, beta, Rs, ms, delta)
+    # tangential stiffness and damping in one call; rt = sqrt(4 G*/E*) from the pair table)
+    Fn, Sn, St, gn, gt = hertz_mindlin_rt(Es, Gs, beta, Rs, ms, delta, rt)
     Ftot = Fn + gn * vn + _hook_normal(ep, delta, vn, Rs, Es, wall)
     vtx, vty, vtz = vrx - vn * nx, vry - vn * ny, vrz - vn * nz
     ftx, fty, ftz, h0, h1, h2, sl = tangential_force(nx, ny, nz, vtx, vty, vtz, h0, h1, h2, St, gt, mu, Ftot, dt)
@@ -80,33 +80,9 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
 
 
 @njit(cache=True, error_model="numpy")
-def _wall_contact(ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, ma, mb, pp,
-                  roll, eta_r, dt, b_pos, b_vel, b_omega, h0, h1, h2, h3, h4, h5, h6):
-    rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
-    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
-    vrx = b_vel[bi, 0] + wiy * riz - wiz * riy - vx
-    vry = b_vel[bi, 1] + wiz * rix - wix * riz - vy
-    vrz = b_vel[bi, 2] + wix * riy - wiy * rix - vz
-    return _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,
-                    pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 5], pp[ma, mb, 3], pp[ma, mb, 4],
-                    roll, eta_r, dt, h0, h1, h2, h3, h4, h5, h6)
-
-
-@njit(cache=True)
-def _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque):
-    rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
-    b_force[bi, 0] += Fx
-    b_force[bi, 1] += Fy
-    b_force[bi, 2] += Fz
-    b_torque[bi, 0] += riy * Fz - riz * Fy + tx
-    b_torque[bi, 1] += riz * Fx - rix * Fz + ty
-    b_torque[bi, 2] += rix * Fy - riy * Fx + tz
-
-
-@njit(cache=True, error_model="numpy")
 def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
             s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-            w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
+            w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
     """Contact forces of spheres i0..i1-1 (and their partners), added to b_force/b_torque."""
     t = gp[GP_TIME]
     dt = gp[GP_DT]
@@ -126,8 +102,9 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             rs = Ri + Rj
             d2 = dx * dx + dy * dy + dz * dz
             if d2 >= rs * rs:
-                for h in range(nl_h.shape[1]):
-                    nl_h[k, h] = 0.0
+                if nl_h[k, 6] != 0.0:   # slot 6 (impact speed) is > 0 in every contact
+                    for h in range(nl_h.shape[1]):
+                        nl_h[k, h] = 0.0
                 continue
             d = math.sqrt(d2)
             delta = rs - d
@@ -151,7 +128,8 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
              nl_h[k, 6]) = _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
                                     Ri, Rj, mbi, mbj, 0, pp[mi_, mj_, 0], pp[mi_, mj_, 1], pp[mi_, mj_, 2],
                                     pp[mi_, mj_, 5], pp[mi_, mj_, 3], pp[mi_, mj_, 4], roll, eta_r, dt,
-                                    nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5], nl_h[k, 6])
+                                    nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5], nl_h[k, 6],
+                                    pp[mi_, mj_, 6])
             b_force[bi, 0] += Fx
             b_force[bi, 1] += Fy
             b_force[bi, 2] += Fz
@@ -164,12 +142,24 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             b_torque[bj, 0] -= rjy * Fz - rjz * Fy + tx
             b_torque[bj, 1] -= rjz * Fx - rjx * Fz + ty
             b_torque[bj, 2] -= rjx * Fy - rjy * Fx + tz
-        # infinite planes (one-sided: the normal points into the particle side)
+        # infinite planes (one-sided: the normal points into the particle side). Walls and
+        # facets work on scalars only: _wall_contact/_add_wall_force/wall_point_velocity take
+        # arrays, and an array-argument call costs ~60 ns (NUMBA_NOTES pitfall 1), several per
+        # wall contact, while a settled bed has a floor contact for most spheres. The arithmetic
+        # is theirs, operation for operation (bit-identical results).
+        bpx, bpy, bpz = b_pos[bi, 0], b_pos[bi, 1], b_pos[bi, 2]
+        bvx, bvy, bvz = b_vel[bi, 0], b_vel[bi, 1], b_vel[bi, 2]
+        wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+        smi = s_mat[i]
+        msk = pl_mask[i]
         for p in range(pl_cur.shape[0]):
+            if p < 63 and (msk >> p) & 1 == 0:
+                continue     # out of reach until the next rebuild (build_plane_candidates)
             d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]
             if d >= Ri or d <= -Ri:
-                for h in range(sp_h.shape[2]):
-                    sp_h[i, p, h] = 0.0
+                if sp_h[i, p, 6] != 0.0:   # slot 6 (impact speed) is > 0 in every contact
+                    for h in range(sp_h.shape[2]):
+                        sp_h[i, p, h] = 0.0
                 continue
             delta = Ri - d
             if delta > ofrac * Ri and info[0] == 0:
@@ -178,20 +168,35 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             a = Ri - 0.5 * delta
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
             w = pl_wall[p]
-            vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
+            vx, vy, vz, wx, wy, wz = wall_point_velocity_s(
+                t, w_kin[w, 0], w_kin[w, 1], w_kin[w, 2], w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], w_kin[w, 6],
+                w_kin[w, 7], w_kin[w, 8], w_kin[w, 9], w_kin[w, 10], w_kin[w, 11], cx, cy, cz)
+            rix, riy, riz = cx - bpx, cy - bpy, cz - bpz
+            vrx = bvx + wiy * riz - wiz * riy - vx
+            vry = bvy + wiz * rix - wix * riz - vy
+            vrz = bvz + wix * riy - wiy * rix - vz
+            mb = w_mat[w]
             (Fx, Fy, Fz, tx, ty, tz, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2], sp_h[i, p, 3], sp_h[i, p, 4],
-             sp_h[i, p, 5], sp_h[i, p, 6]) = _wall_contact(
-                ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, s_mat[i], w_mat[w], pp,
-                roll, eta_r, dt, b_pos, b_vel, b_omega, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2],
-                sp_h[i, p, 3], sp_h[i, p, 4], sp_h[i, p, 5], sp_h[i, p, 6])
-            _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque)
+             sp_h[i, p, 5], sp_h[i, p, 6]) = _contact(
+                ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,
+                pp[smi, mb, 0], pp[smi, mb, 1], pp[smi, mb, 2], pp[smi, mb, 5], pp[smi, mb, 3], pp[smi, mb, 4],
+                roll, eta_r, dt, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2],
+                sp_h[i, p, 3], sp_h[i, p, 4], sp_h[i, p, 5], sp_h[i, p, 6], pp[smi, mb, 6])
+            b_force[bi, 0] += Fx
+            b_force[bi, 1] += Fy
+            b_force[bi, 2] += Fz
+            b_torque[bi, 0] += riy * Fz - riz * Fy + tx
+            b_torque[bi, 1] += riz * Fx - rix * Fz + ty
+            b_torque[bi, 2] += rix * Fy - riy * Fx + tz
         # facets (triangles, rectangles): two-sided; an edge/vertex contact that repeats the
         # normal of another contact with the same wall (a mesh seam) is dropped
         k0 = wl_start[i]
         k1 = wl_start[i + 1]
         for k in range(k0, k1):
             f = wl_f[k]
-            qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, xi, yi, zi)
+            qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
+                                                 fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
+                                                 fa_cur[f, 8], xi, yi, zi)
             dx, dy, dz = qx - xi, qy - yi, qz - zi
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             r = k - k0
@@ -212,8 +217,9 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         for k in range(k0, k1):
             r = k - k0
             if scr[r, 0] == 0.0:
-                for h in range(wl_h.shape[1]):
-                    wl_h[k, h] = 0.0
+                if wl_h[k, 6] != 0.0:
+                    for h in range(wl_h.shape[1]):
+                        wl_h[k, h] = 0.0
                 continue
             delta = scr[r, 1]
             if delta > ofrac * Ri and info[0] == 0:
@@ -222,21 +228,34 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             a = Ri - 0.5 * delta
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
             w = fa_wall[wl_f[k]]
-            vx, vy, vz, wx, wy, wz = wall_point_velocity(w_kin, w, t, cx, cy, cz)
+            vx, vy, vz, wx, wy, wz = wall_point_velocity_s(
+                t, w_kin[w, 0], w_kin[w, 1], w_kin[w, 2], w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], w_kin[w, 6],
+                w_kin[w, 7], w_kin[w, 8], w_kin[w, 9], w_kin[w, 10], w_kin[w, 11], cx, cy, cz)
+            rix, riy, riz = cx - bpx, cy - bpy, cz - bpz
+            vrx = bvx + wiy * riz - wiz * riy - vx
+            vry = bvy + wiz * rix - wix * riz - vy
+            vrz = bvz + wix * riy - wiy * rix - vz
+            mb = w_mat[w]
             (Fx, Fy, Fz, tx, ty, tz, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2], wl_h[k, 3], wl_h[k, 4],
-             wl_h[k, 5], wl_h[k, 6]) = _wall_contact(
-                ep, delta, nx, ny, nz, cx, cy, cz, bi, vx, vy, vz, wx, wy, wz, Ri, mi, s_mat[i], w_mat[w], pp,
-                roll, eta_r, dt, b_pos, b_vel, b_omega, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2],
-                wl_h[k, 3], wl_h[k, 4], wl_h[k, 5], wl_h[k, 6])
-            _add_wall_force(bi, cx, cy, cz, Fx, Fy, Fz, tx, ty, tz, b_pos, b_force, b_torque)
+             wl_h[k, 5], wl_h[k, 6]) = _contact(
+                ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,
+                pp[smi, mb, 0], pp[smi, mb, 1], pp[smi, mb, 2], pp[smi, mb, 5], pp[smi, mb, 3], pp[smi, mb, 4],
+                roll, eta_r, dt, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2],
+                wl_h[k, 3], wl_h[k, 4], wl_h[k, 5], wl_h[k, 6], pp[smi, mb, 6])
+            b_force[bi, 0] += Fx
+            b_force[bi, 1] += Fy
+            b_force[bi, 2] += Fz
+            b_torque[bi, 0] += riy * Fz - riz * Fy + tx
+            b_torque[bi, 1] += riz * Fx - rix * Fz + ty
+            b_torque[bi, 2] += rix * Fy - riy * Fx + tz
 
 
 @njit(cache=True, error_model="numpy")
 def _forces_serial(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
-                   s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h,
+                   s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
                    fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, fbuf, tbuf):
     _forces(ep, ip, gp, info, 0, s_pos.shape[0], b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
-            b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h,
+            b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
             fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[0], pp)
 
 
@@ -246,7 +265,8 @@ _forces_call = _forces_serial   # the threaded variant rebinds this (kgsim.engin
 @njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
                        nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
-                       wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, force):
+                       wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask,
+                       force):
     ns = s_pos.shape[0]
     skin = gp[GP_SKIN]
     ds = math.sqrt(max_displacement2(ns, s_pos, s_pos0))
@@ -263,6 +283,7 @@ def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_nex
     if m < 0:
         ip[IP_NWCAND] = -m
         return ST_GROW_WALL
+    build_plane_candidates(ns, s_pos, s_rad, skin, pl_cur, pl_wall, w_kin, sp_h, pl_mask)
     ip[IP_NPAIRS] = n
     ip[IP_NWCAND] = m
     ip[IP_NREBUILD] += 1
@@ -279,7 +300,7 @@ def run_steps(nsteps, EP, ip, gp, info,
               b_pos, b_q, b_vel, b_L, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
               s_body, s_off, s_rad, s_mat, s_pos, s_vel, s_pos0,
               nl_start, nl_j, nl_h, o_start, o_j, o_h, cell_head, cell_next,
-              w_kin, w_mat, pl_ref, pl_cur, pl_wall, sp_h,
+              w_kin, w_mat, pl_ref, pl_cur, pl_wall, sp_h, pl_mask,
               fa_type, fa_ref, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pp,
               fbuf, tbuf):
     """Advance nsteps steps of velocity Verlet. Returns (status, steps done); status ST_GROW_*
@@ -293,15 +314,15 @@ def run_steps(nsteps, EP, ip, gp, info,
         update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, True)
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True)
         if st != ST_DONE:
             return st, 0
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
         _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                      s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-                     w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp,
-                     fbuf, tbuf)
+                     w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr,
+                     pp, fbuf, tbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         ip[IP_INIT] = 1
     done = 0
@@ -316,15 +337,15 @@ def run_steps(nsteps, EP, ip, gp, info,
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, False)
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False)
         if st != ST_DONE:
             return st, done
         b_force[:, :] = 0.0
         b_torque[:, :] = 0.0
         _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                      s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-                     w_kin, w_mat, pl_cur, pl_wall, sp_h, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp,
-                     fbuf, tbuf)
+                     w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr,
+                     pp, fbuf, tbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
         # omega from the full-step L, consistent with the full-step velocities

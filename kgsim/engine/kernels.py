@@ -510,8 +510,18 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
                 dz = pz - bs[f, 2]
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                qx, qy, qz, reg = closest_on_facet(fa_type, fa_cur, f, px, py, pz)
                 lim = r + skin
+                # the distance to the facet's plane bounds the distance to the facet from
+                # below: a sphere farther than lim from the plane is no candidate (the margin
+                # keeps round-off from dropping one the exact test below would keep). The funnel's
+                # long triangles have large bounding spheres, so most spheres in the funnel
+                # pass the test above and end here.
+                dpl = (px - fa_cur[f, 0]) * fa_cur[f, 9] + (py - fa_cur[f, 1]) * fa_cur[f, 10] + (pz - fa_cur[f, 2]) * fa_cur[f, 11]
+                if abs(dpl) > lim * (1.0 + 1e-9):
+                    continue
+                qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
+                                                     fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
+                                                     fa_cur[f, 8], px, py, pz)
                 if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < lim * lim:
                     if sweep == 1:
                         wl_f[n] = f

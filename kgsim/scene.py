@@ -377,6 +377,8 @@ class Scene:
                 self._grow("wl_f", int(a["ip"][K.IP_NWCAND]))
             elif st == K.ST_HEALTH:
                 self._raise_health()
+        # sphere velocities (output only; the step loop places the centres alone)
+        self._place_spheres()
 
     def _raise_health(self):
         info = self.a["info"]

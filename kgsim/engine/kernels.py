@@ -150,6 +150,19 @@ def update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega):
         s_vel[i, 2] = b_vel[b, 2] + wx * ry - wy * rx
 
 
+@njit(cache=True)
+def place_spheres(ns, s_body, s_off, s_pos, b_pos, b_q):
+    """Sphere centres from their bodies (update_spheres without the velocities): the step
+    loop's form. No force reads a sphere velocity (contacts take the body's v + omega x r at
+    the contact point), so s_vel is filled once per run call (Scene._advance), for output."""
+    for i in range(ns):
+        b = s_body[i]
+        rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
+        s_pos[i, 0] = b_pos[b, 0] + rx
+        s_pos[i, 1] = b_pos[b, 1] + ry
+        s_pos[i, 2] = b_pos[b, 2] + rz
+
+
 # ---------------------------------------------------------------- walls
 # w_kin row: px py pz (axis point), ax ay az (unit axis), omega [rad/s], vx vy vz, t0, t1
 @njit(cache=True)

@@ -39,7 +39,7 @@ from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
-    half_kick, drift_rotate, update_omega, update_spheres, update_walls, wall_point_velocity_s,
+    half_kick, drift_rotate, update_omega, update_spheres, place_spheres, update_walls, wall_point_velocity_s,
     closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
     build_wall_candidates, build_plane_candidates, check_bodies)
 
@@ -333,7 +333,7 @@ def run_steps(nsteps, EP, ip, gp, info,
             # time index: state at step s is at time s*dt (no accumulated round-off)
             gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
             update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
-            update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
+            place_spheres(ns, s_body, s_off, s_pos, b_pos, b_q)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,

@@ -3,7 +3,7 @@
 ``fix multisphere`` on the clump benchmark, one core each, in one sitting.
 
     python3 bench/clump_vs_liggghts.py             # the three windows below, two passes
-    python3 bench/clump_vs_liggghts.py --quick     # bed and falling windows, 0.01 s, one pass
+    python3 bench/clump_vs_liggghts.py --quick     # bed (0.02 s) and falling (0.01 s) windows, one pass
 
 Windows (simulated time; the part before the window runs untimed in both codes):
 
@@ -49,7 +49,7 @@ WINDOWS = {  # name: (bodies, height, pre_time, sim_time)
     "box2000": (2000, 0.75, 0.3, 0.02),
     "fall2000": (2000, 0.75, 0.1, 0.02),
 }
-QUICK = {"bed200": (200, 0.15, 0.4, 0.01), "fall2000": (2000, 0.75, 0.1, 0.01)}
+QUICK = {"bed200": (200, 0.15, 0.4, 0.02), "fall2000": (2000, 0.75, 0.1, 0.01)}
 
 
 def busy_s() -> float:
@@ -127,14 +127,18 @@ def run_liggghts(cdir: Path, w, seed: int, logdir: str) -> dict:
     first = _kv([ln for ln in lines if ln.startswith("log=")][-1])
     res = _kv([ln for ln in lines if ln.startswith("liggghts_clumps")][-1])
     ns, steps = int(res["spheres"]), int(res["steps"])
-    return {"us": float(res["us_per_sphere_step"]), "cpu_us": 1e6 * float(res["own_cpu_s"]) / (ns * steps),
+    # own_cpu_s and window_wall_s span the timed run with its setup (~0.1 s, cpu_mark.sh); the
+    # CPU of the loop alone is taken as own CPU x Loop time / window wall
+    loop_frac = min(1.0, float(res["wall_s"]) / max(float(res["window_wall_s"]), 1e-9))
+    return {"us": float(res["us_per_sphere_step"]),
+            "cpu_us": 1e6 * float(res["own_cpu_s"]) * loop_frac / (ns * steps),
             "other": float(res["other_cpu_s"]), "contacts": int(first["contacts_end"]),
             "zcm": float(first["zcm_end"]), "spheres": ns, "steps": steps}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="bed200 and fall2000 only, 0.01 s windows, one pass")
+    ap.add_argument("--quick", action="store_true", help="bed200 (0.02 s) and fall2000 (0.01 s) only, one pass")
     ap.add_argument("--passes", type=int, default=None, help="alternations per window (default 2, quick 1)")
     ap.add_argument("--windows", nargs="+", choices=list(WINDOWS), default=None)
     ap.add_argument("--seed", type=int, default=1)

@@ -194,12 +194,19 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         k1 = wl_start[i + 1]
         for k in range(k0, k1):
             f = wl_f[k]
+            r = k - k0
+            # the distance to the facet's plane bounds the distance to the facet from below:
+            # farther than Ri from the plane (with a margin for round-off) is no contact, the
+            # closest-point test below would say so too
+            dpl = (xi - fa_cur[f, 0]) * fa_cur[f, 9] + (yi - fa_cur[f, 1]) * fa_cur[f, 10] + (zi - fa_cur[f, 2]) * fa_cur[f, 11]
+            if abs(dpl) > Ri * (1.0 + 1e-9):
+                scr[r, 0] = 0.0
+                continue
             qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
                                                  fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
                                                  fa_cur[f, 8], xi, yi, zi)
             dx, dy, dz = qx - xi, qy - yi, qz - zi
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            r = k - k0
             scr[r, 0] = 0.0
             if d < Ri and d > 1e-12 * Ri:
                 scr[r, 0] = 1.0 + reg

@@ -108,3 +108,35 @@ def test_plane_plate_and_mesh_floor_give_the_same_impact():
     assert abs(out[0][2] / 1.0 - 0.656) < 0.01          # it bounced
     for o in out[1:]:
         assert np.allclose(o, out[0], rtol=1e-9, atol=1e-12)
+
+
+def test_moving_plane_from_beyond_the_skin_reaches_a_resting_sphere():
+    # the sphere never moves before the hit, so no neighbour rebuild happens: a plane that
+    # starts 15 mm (many skins) away must still be tested every step because it moves
+    e, u = 0.6, 0.5
+    sc = Scene(one_pair_materials(e), dt=2e-6, gravity=(0, 0, 0))
+    sc.add_wall(Plane((0, 0, -0.02), (0, 0, 1), "steel", Motion.translation((0, 0, u))))
+    b = sc.add_body(sphere_template(0.0045), (0, 0, 0))
+    sc.run(0.036)
+    assert sc.velocities[b, 2] == pytest.approx((1 + e) * u, rel=0.01)
+
+
+def test_checkpoint_without_plane_candidates_continues_bit_for_bit(tmp_path):
+    # a checkpoint from before the per-sphere plane candidates tests every plane until the
+    # next rebuild; the run must not differ from one that kept its candidates
+    from kgsim.geometry import box_planes
+    sc = Scene(one_pair_materials(0.5, 0.4, 0.05))
+    for p in box_planes((-0.02, -0.02, 0.0), (0.02, 0.02, 0.1), open_top=True):
+        sc.add_wall(p)
+    rng = np.random.default_rng(3)
+    for k in range(12):
+        sc.add_body(sphere_template(0.0045), (rng.uniform(-0.012, 0.012), rng.uniform(-0.012, 0.012),
+                                              0.006 + 0.01 * k), velocity=rng.normal(0, 0.3, 3))
+    sc.run_steps(3000)
+    sc.save_checkpoint(tmp_path / "c.npz")
+    a, b = Scene.load_checkpoint(tmp_path / "c.npz"), Scene.load_checkpoint(tmp_path / "c.npz")
+    del b.a["pl_mask"]
+    a.run_steps(3000)
+    b.run_steps(3000)
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.angular_momenta, b.angular_momenta)
+    assert a.n_contacts() > 0 or np.any(a.positions[:, 2] < 0.006)   # the spheres landed

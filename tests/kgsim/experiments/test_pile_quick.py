@@ -57,15 +57,21 @@ def test_quick_photo_keeps_only_what_lies_below_the_outlet(quick_pile):
     assert top_mm <= QUICK.outlet_above_plate_mm + 1e-6
 
 
-def test_paper_scale_filling_key_is_unchanged_by_the_quick_levers():
-    k = _fill_key(PileConfig(), 0, Params())
-    assert not {"stiffness_scale", "dt_fraction", "fill_outlet_mm"} & set(k)
+def test_filling_key_holds_every_lever_that_changes_the_filling():
+    """A cached filling is reused only for the same filling: the key is the same for equal
+    configs and changes with each quick lever, the skin and the seed."""
+    assert _fill_key(PileConfig(), 0, Params()) == _fill_key(PileConfig(), 0, Params())
     kq = _fill_key(QUICK, 0, Params())
     assert kq["dt_fraction"] == QUICK.dt_fraction and kq["settle"] == QUICK.fill_settle_s
     lifted = dataclasses.replace(QUICK, lift_speed_mm_s=100.0, lift_from_mm=10.0,
                                  stiffness_scale=0.25)
     kl = _fill_key(lifted, 0, Params())
     assert kl["fill_outlet_mm"] == 10.0 and kl["stiffness_scale"] == 0.25
+    for change in ({"stiffness_scale": 0.25}, {"dt_fraction": QUICK.dt_fraction / 2},
+                   {"skin_mm": QUICK.skin_mm * 2}):
+        other = _fill_key(dataclasses.replace(QUICK, **change), 0, Params())
+        assert other != kq, change
+    assert _fill_key(QUICK, 1, Params()) != kq
 
 
 @pytest.mark.parametrize("kw,what", [({"stiffness_scale": 0.0}, "stiffness_scale"),

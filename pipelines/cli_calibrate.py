@@ -558,9 +558,11 @@ def write_verification(result, out: Path) -> None:
              "quantity": c.get("observable"), "bench": c.get("lab_mean"),
              "bench_u": c.get("lab_u"), "simulation": c.get("sim_mean"),
              "simulation_std": c.get("sim_std"), "n_sim": c.get("n_sim"),
-             "rel_error_pct": c.get("rel_error_pct")} for c in result.confirmation]
+             "rel_error_pct": c.get("rel_error_pct"), "bench_n": c.get("lab_n")}
+            for c in result.confirmation]
     if rows:
-        pd.DataFrame(rows).to_csv(out / "verification.csv", index=False)
+        from pipelines.verification import decide
+        decide(pd.DataFrame(rows)).to_csv(out / "verification.csv", index=False)
 
 
 def update_provenance(out: Path, **entries) -> None:

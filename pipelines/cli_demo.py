@@ -178,8 +178,11 @@ def run(args) -> int:
         import pandas as pd
         v = pd.read_csv(ver)
         with pd.option_context("display.width", 120, "display.max_columns", 20):
-            print(v[["step", "condition", "quantity", "bench", "simulation",
-                     "rel_error_pct"]].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+            print(v[[c for c in ("step", "condition", "quantity", "bench", "simulation",
+                     "rel_error_pct", "decision") if c in v.columns]].to_string(
+                index=False, float_format=lambda x: f"{x:.3g}"))
+        from pipelines.verification import summary
+        print(summary(v))
     else:
         print("no confirmation runs")
     times["verify"] = time.perf_counter() - t

@@ -113,7 +113,7 @@ class CompareResult:
 
 
 def compare(measured: pd.DataFrame, predicted: pd.DataFrame, *, alpha: float = 0.05,
-            u_floor_rel: float = 0.0) -> CompareResult:
+            u_floor_rel: float = 0.0, with_trends: bool = True) -> CompareResult:
     """Put measured observables beside predictions and flag significant differences.
 
     Parameters
@@ -124,6 +124,7 @@ def compare(measured: pd.DataFrame, predicted: pd.DataFrame, *, alpha: float = 0
     alpha : two-sided level of the flag.
     u_floor_rel : relative floor on the combined uncertainty, for quantities measured without
         any scatter estimate (one run, zero vision uncertainty).
+    with_trends : compute the residual trends (False: an empty ``trends``).
 
     Returns
     -------
@@ -152,7 +153,9 @@ def compare(measured: pd.DataFrame, predicted: pd.DataFrame, *, alpha: float = 0
     cols = KEY + ["measured_mean", "measured_u"] + (["n"] if "n" in t.columns else []) + \
         ["predicted", "predicted_u", "error", "rel_error", "z", "flag"]
     t = t[cols].reset_index(drop=True)
-    return CompareResult(table=t, trends=residual_trends(t, alpha=alpha))
+    # a fit calls compare hundreds of times and needs only the table
+    tr = residual_trends(t, alpha=alpha) if with_trends else pd.DataFrame()
+    return CompareResult(table=t, trends=tr)
 
 
 def quantity_unit(q: str) -> str:

@@ -4,27 +4,37 @@ The procedure (what ``kg diagnose`` runs):
 
 1. Re-fit the baseline's own parameters on the tests present, so that a mis-calibrated
    parameter (say a restitution) is not mistaken for a missing effect.
-2. Compare the re-fitted baseline with the lab (``pipelines.compare``). If the observables
-   flagged are no more than chance flags (binomial upper tail at the flag level) and the
-   chi-square goodness of fit is acceptable, nothing is missing.
-3. For each candidate effect, switch it on and re-fit its own parameters together with the
-   baseline parameters (which it may interact with) against the same observables.
-4. Rank candidates by the Bayesian information criterion. With known measurement variances the
-   Gaussian log-likelihood is ``-chi2/2 + const``, so ``BIC = chi2 + k ln n`` and
-   ``AIC = chi2 + 2k`` (Burnham & Anderson 2002, sec. 2.2 and 6.4). An extra parameter must earn
-   its place: a likelihood-ratio test, ``chi2_0 - chi2_1 ~ chi2(k1 - k0)`` under the baseline
-   (Wilks 1938), and the extra-sum-of-squares F test when the variance scale is unknown
-   (Seber & Wild 1989, sec. 5.3).
-5. A candidate *explains* the residual when it is significant (LR p < alpha), strongly
-   preferred by BIC (delta BIC < -6: "strong" on the scale of Kass & Raftery 1995), and leaves
-   a fit consistent with the uncertainties (goodness-of-fit p above ``gof_alpha``). When none
-   does, the verdict says so and describes the residual's pattern instead of forcing a pick.
+2. The error model (``pipelines.uncertainty``): each observable's variance is its measured u,
+   the launch state's covariance propagated through the replay (correlated over a throw), and
+   a model discrepancy per group of observables fitted by maximum likelihood with the model
+   (Kennedy & O'Hagan 2001). A verdict then rests on the evidence, not on a goodness-of-fit
+   p-value that one tight u can flip.
+3. The baseline is *consistent* when its residuals keep no structure the fitted error model
+   does not produce (the predictive check: the worst trend of the residuals against an offset,
+   each condition and the station along the flight) and the discrepancy is not itself strongly
+   supported (likelihood ratio against none below the 0.999 quantile of chi2 with one degree
+   per group). Then nothing is missing.
+4. Otherwise each candidate effect is switched on and its parameters re-fitted with the
+   baseline's (which it may interact with) and with the discrepancy. Candidates are ranked by
+   BIC = -2 log L + k ln n, k counting the discrepancy variances too (Schwarz 1978); a
+   difference below -10 is "very strong" evidence (Kass & Raftery 1995, sec. 3.2).
+5. Three verdicts (``status``): ``found`` when the best candidate has very strong evidence and
+   leaves residuals that pass the predictive check (a family candidate says how its fitted
+   shape departs from the library's fixed one); ``none_explains`` when the baseline's residual
+   is structured and no candidate both earns its evidence and removes the structure (the
+   verdict says what the residual looks like: which variable, sign, size); ``nothing_missing``
+   when the baseline is consistent, or its misfit is unstructured and no candidate improves
+   the evidence.
+
+The likelihood-ratio p (Wilks 1938) and the extra-sum-of-squares F p (Seber & Wild 1989,
+sec. 5.3) are still reported per candidate, for information.
 
 The model is an injected callable, so the same code diagnoses DEM virtual tests, flight-only
 throw replays or any user model:
 
 ``model(base_params: dict, effect: str | None, effect_params: dict) -> DataFrame`` with columns
-``test, condition, quantity, predicted`` (and optionally ``predicted_u``).
+``test, condition, quantity, predicted`` (and optionally ``predicted_u``); a model may also
+offer ``launch_covariance(condition, quantities)`` (see ``pipelines.uncertainty.blocks_for``).
 """
 from __future__ import annotations
 
@@ -43,13 +53,19 @@ ModelFn = Callable[[dict, "str | None", dict], pd.DataFrame]
 
 @dataclass(frozen=True)
 class Candidate:
-    """A candidate physical effect: its parameters with (start, low, high) and metadata."""
+    """A candidate physical effect: its parameters with (start, low, high) and metadata.
+
+    ``physics``: what kind of physics it is (drag, jet, restitution, ...): a family candidate
+    and the fixed-shape one it generalizes share it. ``shape``: for a family, a function of the
+    fitted parameters returning how the fitted shape departs from the library's (or "")."""
 
     name: str
     parameters: dict            # name -> (x0, lo, hi)
     description: str = ""
     tests: tuple = ()           # bench tests it can change
     interacts: tuple = ()       # baseline parameters re-tuned with it
+    physics: str = ""
+    shape: Callable | None = None
 
 
 @dataclass
@@ -57,24 +73,41 @@ class Fit:
     effect: str | None
     params: dict                # fitted baseline parameters
     effect_params: dict
-    chi2: float
-    k: int                      # number of fitted parameters
+    chi2: float                 # whitened sum of squares at the fitted discrepancy
+    k: int                      # number of fitted model parameters
     n: int                      # number of observables
     table: pd.DataFrame = field(repr=False)   # compare table at the fit
     nfev: int = 0
+    loglik: float = float("nan")
+    s2: np.ndarray = field(default=None, repr=False)     # discrepancy variance per group
+    groups: list = field(default_factory=list)
+    loglik_no_disc: float = float("nan")
+    check: object = None        # pipelines.uncertainty.Check
+    blocks: object = field(default=None, repr=False)
+
+    @property
+    def k_total(self) -> int:
+        return self.k + len(self.groups)
 
     @property
     def bic(self) -> float:
-        return self.chi2 + self.k * math.log(max(self.n, 1))
+        ll = self.loglik if math.isfinite(self.loglik) else -0.5 * self.chi2
+        return -2 * ll + self.k_total * math.log(max(self.n, 1))
 
     @property
     def aic(self) -> float:
-        return self.chi2 + 2 * self.k
+        ll = self.loglik if math.isfinite(self.loglik) else -0.5 * self.chi2
+        return -2 * ll + 2 * self.k_total
 
     @property
     def gof_p(self) -> float:
         dof = self.n - self.k
         return float(stats.chi2.sf(self.chi2, dof)) if dof > 0 else float("nan")
+
+    @property
+    def discrepancy_lr(self) -> float:
+        """2 (log L with the fitted discrepancy - log L without): the evidence for it."""
+        return 2 * (self.loglik - self.loglik_no_disc)
 
 
 def _residuals(table: pd.DataFrame) -> np.ndarray:
@@ -85,15 +118,20 @@ def _residuals(table: pd.DataFrame) -> np.ndarray:
 def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
               effect: str | None = None, effect_free: dict | None = None,
               *, max_nfev: int = 60, flag_alpha: float = 0.05,
-              scan_starts: bool = True) -> Fit:
-    """Least-squares fit of ``free`` baseline and ``effect_free`` effect parameters.
+              scan_starts: bool = True, s2_start=None) -> Fit:
+    """Maximum-likelihood fit of ``free`` baseline and ``effect_free`` effect parameters and
+    of the discrepancy variances (``pipelines.uncertainty``).
 
-    ``free`` and ``effect_free`` map a parameter name to ``(x0, lo, hi)``. The misfit is the
-    vector of z-scores of :func:`pipelines.compare.compare`; parameters are scaled to [0, 1] so
-    that finite-difference steps are comparable (scipy ``least_squares``, trust-region
-    reflective with bounds). ``diff_step`` is large (1 % of the range) because DEM predictions
-    are piecewise smooth at best.
+    ``free`` and ``effect_free`` map a parameter name to ``(x0, lo, hi)``. For given
+    discrepancy variances the misfit is the vector of whitened residuals (each throw's block
+    by its covariance's Cholesky factor); the fit alternates a least-squares pass in the
+    parameters (scaled to [0, 1] so that finite-difference steps are comparable; scipy
+    ``least_squares``, trust-region reflective with bounds) and the discrepancy's maximum
+    likelihood, twice. ``diff_step`` is large (1-5 % of the range) because DEM predictions are
+    piecewise smooth at best.
     """
+    from pipelines import uncertainty as U
+
     effect_free = effect_free or {}
     names = list(free) + list(effect_free)
     spec = {**free, **effect_free}
@@ -101,6 +139,7 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
     hi = np.array([spec[k][2] for k in names], float)
     x0 = np.array([(spec[k][0] - spec[k][1]) / (spec[k][2] - spec[k][1]) for k in names], float)
     calls = {"n": 0}
+    state = {"s2": None}
 
     def unpack(s):
         x = lo + np.clip(s, 0, 1) * (hi - lo)
@@ -113,21 +152,33 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
     def table_at(s):
         bp, ep = unpack(s)
         calls["n"] += 1
-        return compare(observed, model(bp, effect, ep), alpha=flag_alpha).table
+        return compare(observed, model(bp, effect, ep), alpha=flag_alpha,
+                       with_trends=False).table
+
+    def fun(s):
+        t = table_at(s)
+        b = U.blocks_for(t, model)
+        s2 = state["s2"]
+        if s2 is None or len(s2) != len(b.groups):
+            s2 = np.zeros(len(b.groups))
+        return U.whiten(t, b, s2)
 
     x0 = np.clip(x0, 0, 1)
+    t0 = table_at(x0)
+    b0 = U.blocks_for(t0, model)
+    state["s2"] = (np.zeros(len(b0.groups)) if s2_start is None or len(s2_start) !=
+                   len(b0.groups) else np.asarray(s2_start, float))
     # an effect parameter and the baseline parameters it interacts with can form a curved
     # valley in which a local least-squares fit stalls far from the minimum: start from the
     # best of a coarse scan of the effect's parameter over its range (each one alone)
     scan = (0.0, 0.05, 0.2, 0.4, 0.6, 0.8, 0.95, 1.0)
     eff_idx = [i for i, k in enumerate(names) if k in effect_free]
     base_idx = [i for i in range(len(names)) if i not in eff_idx]
-    fun = lambda s: _residuals(table_at(s))
     if eff_idx and scan_starts:
         best = (float(np.sum(fun(x0) ** 2)), x0)
         for i in eff_idx:
             for v in scan:
-                s = x0.copy()
+                s = best[1].copy()
                 s[i] = v
                 if base_idx:
                     # profile: the baseline parameters re-fitted (briefly) at this value
@@ -139,21 +190,32 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
                 if c < best[0]:
                     best = (c, s)
         x0 = best[1]
-    if names:
-        # two passes: coarse finite-difference steps (5 % of each range) carry the fit along a
-        # valley where a DEM response that is only piecewise smooth stalls 1 % steps; the
-        # second pass, from there with 1 % steps, polishes
-        r1 = optimize.least_squares(fun, x0, bounds=(0.0, 1.0), diff_step=5e-2,
-                                    max_nfev=max_nfev, x_scale=1.0)
-        r2 = optimize.least_squares(fun, r1.x, bounds=(0.0, 1.0), diff_step=1e-2,
-                                    max_nfev=max_nfev, x_scale=1.0)
-        s_best = r2.x if r2.cost <= r1.cost else r1.x
-    else:
-        s_best = np.zeros(0)
+    s_best = x0
+    for rnd in range(2):
+        if names:
+            # two passes: coarse finite-difference steps (5 % of each range) carry the fit
+            # along a valley where a DEM response that is only piecewise smooth stalls 1 %
+            # steps; the second pass, from there with 1 % steps, polishes
+            r1 = optimize.least_squares(fun, s_best, bounds=(0.0, 1.0), diff_step=5e-2,
+                                        max_nfev=max_nfev if rnd == 0 else max_nfev // 2,
+                                        x_scale=1.0)
+            r2 = optimize.least_squares(fun, r1.x, bounds=(0.0, 1.0), diff_step=1e-2,
+                                        max_nfev=max_nfev if rnd == 0 else max_nfev // 2,
+                                        x_scale=1.0)
+            s_best = r2.x if r2.cost <= r1.cost else r1.x
+        t = table_at(s_best)
+        b = U.blocks_for(t, model)
+        s2_old = state["s2"]
+        s2, ll = U.fit_discrepancy(t, b)
+        state["s2"] = s2
+        if not names or np.allclose(np.sqrt(s2), np.sqrt(s2_old), rtol=0.2, atol=1e-12):
+            break
     bp, ep = unpack(s_best)
-    t = table_at(s_best)
-    chi2 = float(np.sum(_residuals(t) ** 2))
-    return Fit(effect, bp, ep, chi2, len(names), len(t), t, calls["n"])
+    chi2 = float(np.sum(U.whiten(t, b, s2) ** 2))
+    ll0 = U.loglik(t, b, np.zeros(len(b.groups)))
+    check = U.predictive_check(t, b, s2)
+    return Fit(effect, bp, ep, chi2, len(names), len(t), t, calls["n"], ll, s2, list(b.groups),
+               ll0, check, b)
 
 
 def _put(s: np.ndarray, idx: list, vals) -> np.ndarray:
@@ -170,6 +232,9 @@ def rms_rel_error(table: pd.DataFrame, keys: pd.DataFrame) -> float:
     return float(np.sqrt(np.mean(sel["rel_error"].to_numpy(float) ** 2)))
 
 
+STATUSES = ("found", "none_explains", "nothing_missing")
+
+
 @dataclass
 class Diagnosis:
     ranked: list
@@ -178,6 +243,8 @@ class Diagnosis:
     baseline: dict
     failing: list
     trends: list
+    status: str = "nothing_missing"
+    summary: str = ""           # the verdict's first, plain sentence
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -198,50 +265,106 @@ def describe_pattern(table: pd.DataFrame, max_statements: int = 3) -> str:
         mean_rel = float(np.nanmean(g["rel_error"])) * 100
         parts.append(f"the model's {test} {q} is off by {mean_rel:+.1f} % on average over "
                      f"{len(g)} condition(s) without a trend")
-    return "; ".join(parts) if parts else "residuals are small and patternless"
+    return "; ".join(parts[:max_statements]) if parts else "residuals are small and patternless"
 
 
 def _p(p: float) -> str:
     return "< 1e-16" if p < 1e-16 else f"= {p:.2g}"
 
 
+def _error_model(f: Fit) -> dict:
+    from pipelines.uncertainty import per_test_u
+    return {"groups": per_test_u(f.table, f.blocks, f.s2),
+            "discrepancy_lr": f.discrepancy_lr,
+            "check": asdict(f.check) if f.check is not None else None}
+
+
+def misfit_size(f: Fit, ref: Fit | None = None) -> float:
+    """The model's misfit beyond the noise: the fitted discrepancy variances in units of each
+    group's variance without them (``ref``'s, default ``f``'s), summed over the observables:
+    sum_g n_g s2_g / u_g^2. Zero when the model is consistent with the data."""
+    from pipelines.uncertainty import per_test_u
+    ref = ref or f
+    us = {g["group"]: max(g["total_u"] ** 2 - g["discrepancy_sd"] ** 2, 1e-300)
+          for g in per_test_u(ref.table, ref.blocks, ref.s2)}
+    tot = 0.0
+    for g in per_test_u(f.table, f.blocks, f.s2):
+        if g["group"] in us:
+            tot += g["n"] * g["discrepancy_sd"] ** 2 / us[g["group"]]
+    return tot
+
+
+def _disc_within_noise(f: Fit, factor: float = 1.0) -> bool:
+    """Every group's fitted discrepancy sd at most ``factor`` times the group's median u
+    without it: an unstructured misfit no larger than the noise the data already carry
+    (media whose errors the vision understates), not a missing effect."""
+    from pipelines.uncertainty import per_test_u
+    for g in per_test_u(f.table, f.blocks, f.s2):
+        base_u = math.sqrt(max(g["total_u"] ** 2 - g["discrepancy_sd"] ** 2, 0.0))
+        if g["discrepancy_sd"] > factor * base_u:
+            return False
+    return True
+
+
 def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
              candidates: list[Candidate], *, alpha: float = 0.01, gof_alpha: float = 1e-3,
-             bic_strong: float = -6.0, max_nfev: int = 60, flag_alpha: float = 0.05,
+             bic_strong: float = -10.0, check_alpha: float = 0.01, disc_level: float = 0.999,
+             min_misfit_removed: float = 0.5,
+             max_nfev: int = 60, flag_alpha: float = 0.05,
              progress: Callable[[str], None] | None = None) -> Diagnosis:
-    """Rank candidate effects by how much of the re-fitted baseline's residual they remove.
+    """Diagnose the missing effect (see the module doc for the three verdicts).
 
-    Returns a :class:`Diagnosis` whose ``ranked`` entries are dicts with effect, parameters,
-    error_before, error_after (RMS relative error of the baseline's failing observables, the
-    same measure before and after), delta_bic, delta_aic, p_value (likelihood ratio),
-    p_value_f (extra-sum-of-squares F), gof_p and explains.
+    Returns a :class:`Diagnosis` with ``status`` and ``ranked`` entries (dicts with effect,
+    parameters, error_before, error_after (RMS relative error of the baseline's failing
+    observables, the same measure before and after), delta_bic, delta_aic, p_value
+    (likelihood ratio), p_value_f, gof_p, check_p (the predictive check), shape, explains).
+    ``gof_alpha`` is kept for the reported goodness of fit only; it decides nothing.
     """
     say = progress or (lambda s: None)
     say("re-fitting the baseline's own parameters on the tests present")
     base = fit_model(observed, model, base_params, free, None, None, max_nfev=max_nfev,
                      flag_alpha=flag_alpha)
     failing = base.table[base.table["flag"]]
+    ng = len(base.groups)
+    disc_crit = float(stats.chi2.ppf(disc_level, max(ng, 1)))
     baseline = {"params": base.params, "chi2": base.chi2, "n": base.n, "k": base.k,
-                "bic": base.bic, "gof_p": base.gof_p, "n_failing": int(len(failing))}
+                "bic": base.bic, "gof_p": base.gof_p, "n_failing": int(len(failing)),
+                "loglik": base.loglik, "error_model": _error_model(base),
+                "discrepancy_critical": disc_crit}
     trends = residual_trends(base.table).to_dict("records")
-    # flags expected by chance: each observable is flagged at level flag_alpha under the
-    # baseline, so the count is binomial(n, flag_alpha); a count that chance explains (upper
-    # tail p >= alpha) with an acceptable chi-square is no evidence of a missing effect
     p_flags = float(stats.binom.sf(len(failing) - 1, base.n, flag_alpha)) if len(failing) \
         else 1.0
     baseline["p_flags_by_chance"] = p_flags
-    if p_flags >= alpha and not (base.gof_p < gof_alpha):
+    consistent = base.check.p >= check_alpha
+    small_disc = base.discrepancy_lr < disc_crit
+    disc_words = "; ".join(f"{g['group']} {g['discrepancy_sd']:.3g}" for g in
+                           baseline["error_model"]["groups"] if g["discrepancy_sd"] > 0)
+
+    def nothing(reason: str) -> Diagnosis:
         within = ("every observable within its uncertainty" if failing.empty else
                   f"the observables within their uncertainties but {len(failing)} of "
-                  f"{base.n}, as many as chance flags (binomial p = {p_flags:.2g})")
-        return Diagnosis([], None,
-                         f"The re-fitted baseline model reproduces {within} "
-                         f"(chi2 = {base.chi2:.1f} for {base.n} observables, "
-                         f"goodness-of-fit p = {base.gof_p:.2g}): no missing effect.",
-                         baseline, failing[KEY].to_dict("records"), trends)
+                  f"{base.n}" + (f", as many as chance flags (binomial p = {p_flags:.2g})"
+                                 if p_flags >= alpha else ""))
+        summary = ("Nothing is missing: the re-fitted baseline model is consistent with the "
+                   "measurements.")
+        verdict = (f"{summary} It reproduces {within} ({reason}; predictive check p = "
+                   f"{base.check.p:.2g}, worst trend: {base.check.statement}"
+                   + (f"; fitted model discrepancy {disc_words}" if disc_words else "") +
+                   "): no missing effect.")
+        return Diagnosis(ranked, None, verdict, baseline, failing[KEY].to_dict("records"),
+                         trends, "nothing_missing", summary)
+
+    ranked: list = []
+    if consistent and small_disc:
+        return nothing(f"discrepancy likelihood ratio {base.discrepancy_lr:.1f} < "
+                       f"{disc_crit:.1f}")
+    from pipelines.uncertainty import launch_adjusted
+
     keys = failing if not failing.empty else base.table
-    err_before = rms_rel_error(base.table, keys)
-    ranked = []
+    # the error measure: each throw replayed from the launch state its data call for under the
+    # model (else the six launch frames' error, which no effect removes, hides what one does)
+    adj = lambda f: launch_adjusted(f.table, f.blocks, f.s2)
+    err_before = rms_rel_error(adj(base), keys)
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
         ef = dict(cand.parameters)
@@ -249,45 +372,54 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         free_c = {k: (min(max(base.params[k], lo), hi), lo, hi)
                   for k, (_, lo, hi) in free.items()}
         f = fit_model(observed, model, base_params, free_c, cand.name, ef, max_nfev=max_nfev,
-                      flag_alpha=flag_alpha)
+                      flag_alpha=flag_alpha, s2_start=base.s2)
         dk = f.k - base.k
-        dchi = base.chi2 - f.chi2
-        p_lr = float(stats.chi2.sf(max(dchi, 0.0), dk)) if dk > 0 else float("nan")
+        lr = 2 * (f.loglik - base.loglik)
+        p_lr = float(stats.chi2.sf(max(lr, 0.0), dk)) if dk > 0 else float("nan")
         dof1 = f.n - f.k
+        dchi = base.chi2 - f.chi2
         if dk > 0 and dof1 > 0 and f.chi2 > 0:
             F = (max(dchi, 0.0) / dk) / (f.chi2 / dof1)
             p_f = float(stats.f.sf(F, dk, dof1))
         else:
             p_f = float("nan")
-        err_after = rms_rel_error(f.table, keys)
+        err_after = rms_rel_error(adj(f), keys)
+        m0, m1 = misfit_size(base), misfit_size(f, base)
+        shape = cand.shape(f.effect_params) if cand.shape is not None else ""
         entry = {
-            "effect": cand.name, "parameters": f.effect_params,
-            "refitted_baseline": f.params,
+            "effect": cand.name, "physics": cand.physics or cand.name,
+            "parameters": f.effect_params, "refitted_baseline": f.params,
             "error_before": err_before, "error_after": err_after,
             "error_removed_frac": (1 - err_after / err_before) if err_before > 0 else 0.0,
+            "misfit_removed_frac": (1 - math.sqrt(m1 / m0)) if m0 > 0 else float("nan"),
             "delta_bic": f.bic - base.bic, "delta_aic": f.aic - base.aic,
             "p_value": p_lr, "p_value_f": p_f, "chi2": f.chi2, "gof_p": f.gof_p,
-            "description": cand.description,
+            "check_p": f.check.p, "check": f.check.statement,
+            "discrepancy_lr": f.discrepancy_lr, "error_model": _error_model(f),
+            "description": cand.description, "shape": shape,
         }
-        entry["explains"] = bool(
-            (p_lr < alpha) and (entry["delta_bic"] < bic_strong) and
-            (not (f.gof_p < gof_alpha)))
+        # explains: very strong evidence, no structure left, and most of the misfit beyond
+        # the noise gone (a candidate that buys its evidence by absorbing a third of another
+        # effect's misfit, at the edge of its ranges, does not explain it)
+        mr = entry["misfit_removed_frac"]
+        entry["explains"] = bool(entry["delta_bic"] < bic_strong and f.check.p >= check_alpha
+                                 and (not math.isfinite(mr) or mr >= min_misfit_removed))
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}
     nparams = {c.name: len(c.parameters) for c in candidates}
     ranked.sort(key=lambda r: r["delta_bic"])
-    # BIC differences below 2 are "not worth more than a bare mention" (Kass & Raftery 1995,
-    # sec. 3.2): among candidates that explain the data and are that close to the best, the
-    # simpler one (fewer parameters, then earlier in the library) is named, and the verdict
-    # says the data cannot tell them apart.
+    # the best candidate that explains comes first; BIC differences below 2 are "not worth
+    # more than a bare mention" (Kass & Raftery 1995, sec. 3.2): among candidates that explain
+    # the data and are that close to the best, the simpler one (fewer parameters, then earlier
+    # in the library) is named, and the verdict says the data cannot tell them apart.
     tied = []
-    if ranked and ranked[0]["explains"]:
-        close = [r for r in ranked if r["explains"] and
-                 r["delta_bic"] - ranked[0]["delta_bic"] < 2.0]
+    expl = [r for r in ranked if r["explains"]]
+    if expl:
+        top = expl[0]
+        close = [r for r in expl if r["delta_bic"] - top["delta_bic"] < 2.0]
         close.sort(key=lambda r: (nparams.get(r["effect"], 0), order.get(r["effect"], 0)))
-        if close[0] is not ranked[0]:
-            ranked.remove(close[0])
-            ranked.insert(0, close[0])
+        ranked.remove(close[0])
+        ranked.insert(0, close[0])
         tied = [r["effect"] for r in close[1:]]
         for r in ranked:
             r["indistinguishable_from_best"] = r["effect"] in tied
@@ -298,22 +430,39 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         if tied:
             also = (f" The data cannot tell it apart from {', '.join(tied)} (BIC within 2): "
                     "the simpler candidate is named; more varied conditions would separate them.")
-        verdict = (f"Missing effect: {best['effect']}.{also} Switching it on removes "
+        shape = f" Its fitted shape: {best['shape']}." if best["shape"] else ""
+        summary = f"Missing effect: {best['effect']}."
+        verdict = (f"{summary}{also}{shape} Switching it on removes "
+                   f"{100 * best['misfit_removed_frac']:.0f} % of the model's misfit beyond "
+                   f"the noise (the fitted discrepancy) and "
                    f"{100 * best['error_removed_frac']:.0f} % of the failing observables' error "
                    f"(RMS relative error {100 * best['error_before']:.2f} % -> "
                    f"{100 * best['error_after']:.2f} %), delta BIC {best['delta_bic']:.1f}, "
-                   f"likelihood-ratio p {_p(best['p_value'])}. Residual before: {pattern}.")
-        missing = best["effect"]
+                   f"likelihood-ratio p {_p(best['p_value'])}; what is left passes the "
+                   f"predictive check (p = {best['check_p']:.2g}). Residual before: {pattern}.")
+        return Diagnosis(ranked, best["effect"], verdict, baseline,
+                         failing[KEY].to_dict("records"), trends, "found", summary)
+    strong = [r for r in ranked if r["delta_bic"] < bic_strong]
+    if not strong and consistent and _disc_within_noise(base):
+        return nothing(f"no candidate improves the evidence (best delta BIC "
+                       f"{best['delta_bic']:.1f})" if best else "no candidates")
+    if best is None:
+        tail = "no candidate effects were given"
+    elif strong:
+        b = strong[0]
+        tail = (f"the best candidate, {b['effect']}, removes "
+                f"{100 * b['error_removed_frac']:.0f} % of the error and "
+                f"{100 * b['misfit_removed_frac']:.0f} % of the misfit beyond the noise (delta "
+                f"BIC {b['delta_bic']:.1f}) but leaves a residual: {b['check']} "
+                f"(predictive check p = {b['check_p']:.2g})"
+                + (f"; its fitted shape: {b['shape']}" if b["shape"] else ""))
     else:
-        if best is None:
-            tail = "no candidate effects were given"
-        else:
-            tail = (f"the best candidate, {best['effect']}, removes "
-                    f"{100 * best['error_removed_frac']:.0f} % of the error but leaves a fit "
-                    f"inconsistent with the uncertainties (goodness-of-fit p = "
-                    f"{best['gof_p']:.2g}, delta BIC {best['delta_bic']:.1f})")
-        verdict = ("No candidate in the library explains the residual: " + tail +
-                   f". The residual's pattern: {pattern}.")
-        missing = None
-    return Diagnosis(ranked, missing, verdict, baseline,
-                     failing[KEY].to_dict("records"), trends)
+        tail = (f"none improves the evidence (best, {best['effect']}: delta BIC "
+                f"{best['delta_bic']:.1f})")
+    summary = ("No candidate in the library explains the residual: something is missing that "
+               "the library does not hold.")
+    verdict = (f"No candidate in the library explains the residual: {tail}. The residual's "
+               f"pattern: {base.check.statement} (predictive check p = {base.check.p:.2g}); "
+               f"{pattern}.")
+    return Diagnosis(ranked, None, verdict, baseline, failing[KEY].to_dict("records"), trends,
+                     "none_explains", summary)

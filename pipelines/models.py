@@ -175,13 +175,27 @@ class ThrowObs:
     measured: dict = field(default_factory=dict)     # quantity -> (value, u)
 
 
-def _local_fit(x, y, at, half=90.0, deg=2):
+def _local_fit(x, y, at, half=90.0, deg=2, sigma=math.nan):
     sel = np.abs(x - at) <= half
     if sel.sum() < deg + 3 or x[sel].min() > at or x[sel].max() < at:
         return None
     xs, ys = x[sel] - at, y[sel]
     c, cov = np.polyfit(xs, ys, deg, cov=True)
-    return float(c[-1]), float(math.sqrt(max(cov[-1, -1], 0.0)))
+    var = cov[-1, -1]
+    if np.isfinite(sigma):
+        # the pooled point error through the same design, if larger than the window's own
+        A = np.vander(xs, deg + 1)
+        var = max(var, sigma ** 2 * float(np.linalg.inv(A.T @ A)[-1, -1]))
+    return float(c[-1]), float(math.sqrt(max(var, 0.0)))
+
+
+def _pooled_cov(ts, cov, sigma):
+    """A polynomial fit's covariance with the residual variance raised to ``sigma^2``."""
+    if not np.isfinite(sigma):
+        return cov
+    A = np.vander(ts, cov.shape[0])
+    pooled = sigma ** 2 * np.linalg.inv(A.T @ A)
+    return pooled if pooled[-1, -1] > cov[-1, -1] else cov
 
 
 def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
@@ -193,8 +207,14 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
     ``u_floor_mm``: the smallest position uncertainty (default half a pixel: the centroid of a
     blurred silhouette is not better than that however many points a fit uses).
     """
+    from pipelines.uncertainty import track_sigma
+
     out = []
     tt = table[table["test"] == "throw"]
+    # the track-fit residuals pooled over the folder's throws: a stable estimate of the point
+    # error that the launch fit and the station fits divide by (pipelines.uncertainty)
+    sig_x, sig_y = track_sigma(traj[traj["run_id"].isin(tt["run_id"])]) if len(tt) else \
+        (math.nan, math.nan)
     for _, row in tt.iterrows():
         rid = row["run_id"]
         g = traj[(traj["run_id"] == rid)].sort_values("t_s")
@@ -214,6 +234,10 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
         ts = t[:n] - t[0]
         cx, covx = np.polyfit(ts, x[:n], 2, cov=True)
         cy, covy = np.polyfit(ts, y[:n], 2, cov=True)
+        # the larger of the run's own residual variance and the folder's pooled one (six
+        # points leave three degrees of freedom: the run's own estimate is often far too small)
+        covx = _pooled_cov(ts, covx, sig_x)
+        covy = _pooled_cov(ts, covy, sig_y)
         sx2 = max(covx[2, 2], (floor / 2) ** 2)
         sy2 = max(covy[2, 2], (floor / 2) ** 2)
         # (x0 mm, y0 mm, vx m/s, vy m/s): the slopes' variances from (mm/s)^2 to (m/s)^2
@@ -225,7 +249,7 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
         for X in stations:
             if X <= x[n - 1] + 20:
                 continue
-            fy = _local_fit(x, y, X)
+            fy = _local_fit(x, y, X, sigma=sig_y)
             ft = _local_fit(x, t, X)
             if fy is None or ft is None:
                 continue
@@ -256,12 +280,42 @@ def _throw_predict(o: ThrowObs, effects: list, m: float, state=None) -> dict:
                 continue
             pred[q] = float(np.interp(X, x, y + o.drop_mm if q[0] == "h" else t))
         elif q == "distance_mm":
-            from kgsim.experiments.throw import distance_from_points
             tf = o.t_frames[(o.t_frames >= t[0]) & (o.t_frames <= t[-1])]
-            r = distance_from_points(np.interp(tf, t, x), np.interp(tf, t, y), tf - tf[0],
-                                     o.drop_mm)
-            pred[q] = float(r.distance_mm) if r else math.nan
+            # the distance is the quadratic y(x)'s crossing: the frame times (for the launch
+            # speed's ballistic fit, not needed here) are left out
+            pred[q] = quick_distance(np.interp(tf, t, x), np.interp(tf, t, y), o.drop_mm)
     return pred
+
+
+def quick_distance(x_mm, y_mm, drop_mm: float) -> float:
+    """The distance ``kgvision.measure.throw.measure_throw`` reads from points in mm (its
+    quadratic y(x) crossing the landing level, with its rule for points below the level),
+    without its uncertainty and launch fits: the replay needs it hundreds of times per fit.
+    A test checks it equals ``kgsim.experiments.throw.distance_from_points``."""
+    X = np.asarray(x_mm, float)
+    Y = -np.asarray(y_mm, float)                  # image rows, the floor at +drop
+    above = Y <= drop_mm
+    if above.sum() >= 4 and (~above).any():
+        cf = np.polyfit(X[above], Y[above], 2)
+        r = Y - np.polyval(cf, X)
+        sd = max(float(np.std(r[above])), 0.5)
+        keep = above | (np.abs(r) < 4 * sd + 1.0)
+        below_idx = np.flatnonzero(~above)
+        first_bad = below_idx[~keep[below_idx]]
+        if len(first_bad):
+            keep[first_bad[0]:] &= above[first_bad[0]:]
+        X, Y = X[keep], Y[keep]
+    if len(X) < 4:
+        return math.nan
+    c = np.polyfit(X, -Y, 2)
+    c[-1] += drop_mm
+    direction = 1.0 if X[-1] >= X[0] else -1.0
+    roots = np.roots(c)
+    roots = roots[np.isreal(roots)].real
+    roots = roots[roots * direction > 0] if np.any(roots * direction > 0) else roots
+    if len(roots) == 0:
+        return math.nan
+    return float(abs(roots[np.argmax(roots * direction)]))
 
 
 def _throw_predicted_u(o: ThrowObs, effects: list, m: float) -> dict:
@@ -276,8 +330,12 @@ def _throw_predicted_u(o: ThrowObs, effects: list, m: float) -> dict:
         lo[j] -= steps[j]
         ph, pl = _throw_predict(o, effects, m, hi), _throw_predict(o, effects, m, lo)
         J[:, j] = [(ph[k] - pl[k]) / (2 * steps[j]) for k in keys]
+    # a station the perturbed flight does not reach: no derivative there (the launch error's
+    # effect on it is then left to the discrepancy)
+    J = np.where(np.isfinite(J), J, 0.0)
     var = np.einsum("ij,jk,ik->i", J, o.cov, J)
-    return {k: float(math.sqrt(max(v, 0.0))) for k, v in zip(keys, var)}
+    return ({k: float(math.sqrt(max(v, 0.0))) for k, v in zip(keys, var)},
+            (keys, J @ o.cov @ J.T))
 
 
 def throw_measured_table(obs: list[ThrowObs]) -> pd.DataFrame:
@@ -401,6 +459,18 @@ class LabModel:
         self.calls = 0
         self.excluded: list = []          # (run_id, flags) left out as unreliable
 
+    def launch_covariance(self, condition: str, quantities) -> np.ndarray | None:
+        """The launch state's covariance propagated to a throw's observables (J C J', the
+        full matrix: one launch error moves all of them), for ``pipelines.uncertainty``."""
+        for (rid, _), (_, (keys, C)) in self._u_cache.items():
+            if condition.endswith(f";run={rid}"):
+                pos = {k: i for i, k in enumerate(keys)}
+                if not all(q in pos for q in quantities):
+                    return None
+                ii = [pos[q] for q in quantities]
+                return C[np.ix_(ii, ii)]
+        return None
+
     def params_for(self, base_params: dict):
         kw = {k: float(v) for k, v in base_params.items()
               if k in self.base.__dataclass_fields__ and k != "effects"}
@@ -419,7 +489,7 @@ class LabModel:
             key = (o.run_id, tuple(o.measured))
             if key not in self._u_cache:
                 self._u_cache[key] = _throw_predicted_u(o, effects, self._m)
-            pu = self._u_cache[key]
+            pu = self._u_cache[key][0]
             for q, v in pred.items():
                 rows.append({"test": "throw", "condition": f"rpm={o.rpm:g};run={o.run_id}",
                              "quantity": q, "predicted": v, "predicted_u": pu.get(q, 0.0)})
@@ -449,6 +519,21 @@ E_U_FLOOR = 0.004
 UNRELIABLE_BOUNCE_FLAGS = ("poor_parabola_fit", "release_not_seen") + NOT_MEASURABLE_FLAGS
 
 
+def pool_repeat_scatter(obs: pd.DataFrame, u2_run: float) -> pd.DataFrame:
+    """The u of each condition's mean from the repeat scatter pooled over the conditions
+    (sum of (n - 1) s^2 over sum of (n - 1): the same trials, the same scatter), never less
+    than the per-run u the vision quotes: ``u = sqrt(max(s_pooled^2, u_run^2) / n)``. Two
+    repeats alone give a scatter with one degree of freedom, often far too small."""
+    n = obs["n"].to_numpy(float)
+    dof = np.maximum(n - 1, 0)
+    if dof.sum() < 1:
+        return obs
+    s2 = float(np.sum(dof * obs["std"].to_numpy(float) ** 2) / dof.sum())
+    out = obs.copy()
+    out["u"] = np.sqrt(np.maximum(s2, u2_run) / n)
+    return out
+
+
 def bounce_measured_table(table: pd.DataFrame):
     """Bounce observables (e per surface and release height), their conditions and the runs
     left out as unreliable ``[(run_id, flags)]``."""
@@ -469,6 +554,7 @@ def bounce_measured_table(table: pd.DataFrame):
     b["e_u"] = np.sqrt(eu.fillna(0.0) ** 2 + E_U_FLOOR ** 2)
     obs = observables_from_measurements(b)
     obs = obs[obs["quantity"] == "e"].reset_index(drop=True)
+    obs = pool_repeat_scatter(obs, float(np.mean(b["e_u"] ** 2)))
     conds = []
     ok = pd.to_numeric(b["e"], errors="coerce").notna()
     for _, r in b[ok].drop_duplicates(["surface", "release_height_mm"]).iterrows():

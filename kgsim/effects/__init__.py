@@ -72,6 +72,9 @@ _MODULES = [
     "restitution_viscoelastic",
     "cohesion_sjkr",
     "magnus_lift",
+    "drag_power",
+    "air_jet_family",
+    "restitution_power",
 ]
 
 EFFECTS: dict[str, Effect] = {}

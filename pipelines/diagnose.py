@@ -18,9 +18,12 @@ The procedure (what ``kg diagnose`` runs):
    baseline's (which it may interact with) and with the discrepancy. Candidates are ranked by
    BIC = -2 log L + k ln n, k counting the discrepancy variances too (Schwarz 1978); a
    difference below -10 is "very strong" evidence (Kass & Raftery 1995, sec. 3.2).
-5. Three verdicts (``status``): ``found`` when the best candidate has very strong evidence and
-   leaves residuals that pass the predictive check (a family candidate says how its fitted
-   shape departs from the library's fixed one); ``none_explains`` when the baseline's residual
+5. Three verdicts (``status``): ``found`` when the best candidate has very strong evidence,
+   removes at least half of the misfit beyond the noise (the fitted discrepancy, in units of
+   each group's noise) and leaves residuals that pass the predictive check, or, failing
+   that, removes at least 80 % of it and leaves a structure the verdict states as the
+   effect's shape mismatch (a family candidate says how its fitted shape departs from the
+   library's fixed one); ``none_explains`` when the baseline's residual
    is structured and no candidate both earns its evidence and removes the structure (the
    verdict says what the residual looks like: which variable, sign, size); ``nothing_missing``
    when the baseline is consistent, or its misfit is unstructured and no candidate improves
@@ -227,9 +230,11 @@ def _put(s: np.ndarray, idx: list, vals) -> np.ndarray:
 def rms_rel_error(table: pd.DataFrame, keys: pd.DataFrame) -> float:
     """Root-mean-square relative error over the observables listed in ``keys``."""
     sel = table.merge(keys[KEY], on=KEY)
-    if sel.empty:
+    e = sel["rel_error"].to_numpy(float)
+    e = e[np.isfinite(e)]
+    if not len(e):
         return float("nan")
-    return float(np.sqrt(np.mean(sel["rel_error"].to_numpy(float) ** 2)))
+    return float(np.sqrt(np.mean(e ** 2)))
 
 
 STATUSES = ("found", "none_explains", "nothing_missing")
@@ -309,7 +314,7 @@ def _disc_within_noise(f: Fit, factor: float = 1.0) -> bool:
 def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: dict,
              candidates: list[Candidate], *, alpha: float = 0.01, gof_alpha: float = 1e-3,
              bic_strong: float = -10.0, check_alpha: float = 0.01, disc_level: float = 0.999,
-             min_misfit_removed: float = 0.5,
+             min_misfit_removed: float = 0.5, mismatch_misfit_removed: float = 0.8,
              max_nfev: int = 60, flag_alpha: float = 0.05,
              progress: Callable[[str], None] | None = None) -> Diagnosis:
     """Diagnose the missing effect (see the module doc for the three verdicts).
@@ -402,8 +407,14 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         # the noise gone (a candidate that buys its evidence by absorbing a third of another
         # effect's misfit, at the edge of its ranges, does not explain it)
         mr = entry["misfit_removed_frac"]
+        most = not math.isfinite(mr) or mr >= min_misfit_removed
         entry["explains"] = bool(entry["delta_bic"] < bic_strong and f.check.p >= check_alpha
-                                 and (not math.isfinite(mr) or mr >= min_misfit_removed))
+                                 and most)
+        # the right direction, the wrong shape: nearly all of the misfit gone, a structure
+        # left that the verdict states (found, with the shape mismatch said)
+        entry["explains_with_mismatch"] = bool(
+            not entry["explains"] and entry["delta_bic"] < bic_strong and
+            math.isfinite(mr) and mr >= mismatch_misfit_removed)
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}
     nparams = {c.name: len(c.parameters) for c in candidates}
@@ -423,8 +434,24 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         tied = [r["effect"] for r in close[1:]]
         for r in ranked:
             r["indistinguishable_from_best"] = r["effect"] in tied
+    elif any(r["explains_with_mismatch"] for r in ranked):
+        top = next(r for r in ranked if r["explains_with_mismatch"])
+        ranked.remove(top)
+        ranked.insert(0, top)
     best = ranked[0] if ranked else None
     pattern = describe_pattern(base.table)
+    if best is not None and best["explains_with_mismatch"]:
+        shape = best["shape"] or f"a {best['physics']} whose shape the library's form misses"
+        summary = f"Missing effect: {best['effect']}, with a shape the library does not hold."
+        verdict = (f"{summary} Its fitted shape: {shape}. Switching it on removes "
+                   f"{100 * best['misfit_removed_frac']:.0f} % of the model's misfit beyond "
+                   f"the noise (the fitted discrepancy) and "
+                   f"{100 * best['error_removed_frac']:.0f} % of the failing observables' error, "
+                   f"delta BIC {best['delta_bic']:.1f}; what is left is that shape mismatch: "
+                   f"{best['check']} (predictive check p = {best['check_p']:.2g}). "
+                   f"Residual before: {pattern}.")
+        return Diagnosis(ranked, best["effect"], verdict, baseline,
+                         failing[KEY].to_dict("records"), trends, "found", summary)
     if best is not None and best["explains"]:
         also = ""
         if tied:

@@ -47,6 +47,7 @@ D_V = (6 * VOLUME / math.pi) ** (1 / 3)
 AREA = math.pi / 4 * D_V ** 2
 PHI = 0.868                    # sphericity of that cylinder
 V_REF = 2.62                   # 350 mm free fall
+STATIONS_MM = (200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0)
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,7 @@ def _accel(h: Hidden, su: SetUp, x, y, vx, vy, wz):
     return ax, ay
 
 
-def _fly(h, su, vx, vy, wz, y_end, dt=2e-4):
+def _fly(h, su, vx, vy, wz, y_end, dt=1e-3):
     """RK4 (Hairer, Norsett & Wanner, sec. II.1) from the outlet to ``y_end`` (m)."""
     t, s = 0.0, np.array([0.0, 0.0, vx, vy])
     out = [(t, *s)]
@@ -219,8 +220,15 @@ def heldout_lab(hidden: Hidden | str | None, setup: str | SetUp = "a", seed: int
                              "distance_mm_u": getattr(rec, "distance_mm_u", math.nan),
                              "flags": ";".join(getattr(rec, "flags", ()) or ())})
                 xt = np.interp(-drop_true, tr[::-1, 2], tr[::-1, 1]) * 1000
-                truth.append({"run_id": rid, "distance_mm": xt, "launch_speed_mps": v,
-                              "launch_angle_deg": math.degrees(a)})
+                row = {"run_id": rid, "distance_mm": xt, "launch_speed_mps": v,
+                       "launch_angle_deg": math.degrees(a)}
+                # the true height above the landing level and time at the stations
+                for X in STATIONS_MM:
+                    if X < tr[-1, 1] * 1000:
+                        row[f"h_at_{X:g}mm"] = (np.interp(X / 1000, tr[:, 1], tr[:, 2])
+                                                + drop_true) * 1000
+                        row[f"t_at_{X:g}mm"] = float(np.interp(X / 1000, tr[:, 1], tr[:, 0]))
+                truth.append(row)
     if "bounce" in tests:
         e0 = hidden.values.get("e0", 0.62)
         ethr = (lambda vv: thornton_e(vv, hidden.values["v_y"]) /

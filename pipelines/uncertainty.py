@@ -97,6 +97,7 @@ class Blocks:
     group: np.ndarray      # group id per row
     groups: list           # group names
     launch: list = None    # the launch state's part of each block's covariance
+    _pad: tuple = None     # the blocks stacked (see _padded)
 
 
 def blocks_for(table: pd.DataFrame, model=None) -> Blocks:
@@ -152,34 +153,60 @@ def _residual(table: pd.DataFrame) -> np.ndarray:
     return np.where(np.isfinite(r), r, 0.0)
 
 
+def _padded(b: Blocks):
+    """The blocks stacked to one size (padding: unit variance, zero residual, which adds
+    nothing to the quadratic form or the log-determinant), for batched Cholesky factors."""
+    if getattr(b, "_pad", None) is None:
+        K = max(len(ii) for ii in b.idx)
+        B = len(b.idx)
+        Cp = np.zeros((B, K, K))
+        Ip = np.full((B, K), -1, int)
+        for k, (ii, C) in enumerate(zip(b.idx, b.cov)):
+            n = len(ii)
+            Cp[k, :n, :n] = C
+            Ip[k, :n] = ii
+        Gp = np.where(Ip >= 0, b.group[np.maximum(Ip, 0)], -1)
+        b._pad = (Cp, Ip, Gp)
+    return b._pad
+
+
+def _factor(b: Blocks, s2: np.ndarray):
+    Cp, Ip, Gp = _padded(b)
+    d = np.where(Gp >= 0, np.append(s2, 0.0)[Gp], 1.0)
+    S = Cp + d[:, :, None] * np.eye(Cp.shape[1])[None]
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        tr = np.maximum(np.trace(S, axis1=1, axis2=2), 1.0)
+        L = np.linalg.cholesky(S + 1e-12 * tr[:, None, None] * np.eye(Cp.shape[1])[None])
+    return L, Ip
+
+
 def loglik(table: pd.DataFrame, b: Blocks, s2: np.ndarray) -> float:
     """Gaussian log-likelihood of the residuals with discrepancy variances ``s2`` per group."""
     r = _residual(table)
-    out = 0.0
-    for ii, C in zip(b.idx, b.cov):
-        S = C + np.diag(s2[b.group[ii]])
-        try:
-            L = np.linalg.cholesky(S)
-        except np.linalg.LinAlgError:
-            L = np.linalg.cholesky(S + 1e-12 * np.eye(len(ii)) * max(np.trace(S), 1.0))
-        w = np.linalg.solve(L, r[ii])
-        out += -0.5 * (w @ w) - float(np.sum(np.log(np.diag(L)))) - 0.5 * len(ii) * \
-            math.log(2 * math.pi)
-    return out
+    L, Ip = _factor(b, s2)
+    rp = np.where(Ip >= 0, r[np.maximum(Ip, 0)], 0.0)
+    w = np.linalg.solve(L, rp[:, :, None])[:, :, 0]
+    n = int(np.sum(Ip >= 0))
+    return float(-0.5 * np.sum(w * w) - np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)))
+                 - 0.5 * n * math.log(2 * math.pi))
 
 
 def whiten(table: pd.DataFrame, b: Blocks, s2: np.ndarray, X: np.ndarray | None = None):
     """Residuals (and a design ``X``) multiplied by the inverse Cholesky factor per block."""
     r = _residual(table)
+    L, Ip = _factor(b, s2)
+    ok = Ip >= 0
+    rp = np.where(ok, r[np.maximum(Ip, 0)], 0.0)
     w = np.zeros_like(r)
-    wx = None if X is None else np.zeros_like(X, dtype=float)
-    for ii, C in zip(b.idx, b.cov):
-        S = C + np.diag(s2[b.group[ii]])
-        L = np.linalg.cholesky(S + 1e-15 * np.eye(len(ii)) * max(np.trace(S), 1.0))
-        w[ii] = np.linalg.solve(L, r[ii])
-        if X is not None:
-            wx[ii] = np.linalg.solve(L, X[ii])
-    return w if X is None else (w, wx)
+    w[Ip[ok]] = np.linalg.solve(L, rp[:, :, None])[:, :, 0][ok]
+    if X is None:
+        return w
+    wx = np.zeros_like(X, dtype=float)
+    Xp = np.where(ok[:, :, None], X[np.maximum(Ip, 0)], 0.0)
+    wx[Ip[ok]] = np.linalg.solve(L, Xp)[ok]
+    return w, wx
 
 
 def fit_discrepancy(table: pd.DataFrame, b: Blocks) -> tuple[np.ndarray, float]:
@@ -259,7 +286,7 @@ def predictive_check(table: pd.DataFrame, b: Blocks, s2: np.ndarray) -> Check:
             if v != "offset":
                 x = conds[v].to_numpy(float)
                 X[rows, 1] = x[rows] - np.mean(x[rows])
-            w, wx = _whiten_rows(r, sub_b, s2, X)
+            w, wx = _whiten_rows(r, sub_b, s2, X, rows)
             if not (np.all(np.isfinite(w)) and np.all(np.isfinite(wx))):
                 continue
             beta, *_ = np.linalg.lstsq(wx, w, rcond=None)
@@ -287,19 +314,13 @@ def predictive_check(table: pd.DataFrame, b: Blocks, s2: np.ndarray) -> Check:
     return Check(p, t, gname, v, slope, mean_err, m, st + f", t = {t:.1f}")
 
 
-def _whiten_rows(r, b: Blocks, s2, X):
-    w = np.zeros(0)
-    wx = np.zeros((0, X.shape[1]))
-    ws, wxs = [], []
-    for ii, C in zip(b.idx, b.cov):
-        S = C + np.diag(s2[b.group[ii]])
-        L = np.linalg.cholesky(S + 1e-15 * np.eye(len(ii)) * max(np.trace(S), 1.0))
-        ws.append(np.linalg.solve(L, r[ii]))
-        wxs.append(np.linalg.solve(L, X[ii]))
-    if ws:
-        w = np.concatenate(ws)
-        wx = np.vstack(wxs)
-    return w, wx
+def _whiten_rows(r, b: Blocks, s2, X, rows):
+    """Whitened residuals and design of the ``rows`` (one group) under blocks ``b``
+    restricted to them."""
+    import pandas as _pd
+    t = _pd.DataFrame({"predicted": r, "measured_mean": np.zeros_like(r)})
+    w, wx = whiten(t, b, s2, X)
+    return w[rows], wx[rows]
 
 
 def per_test_u(table: pd.DataFrame, b: Blocks, s2: np.ndarray) -> list[dict]:

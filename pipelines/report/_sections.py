@@ -1009,6 +1009,7 @@ def diagnosis(ctx: Ctx) -> str:
         verdict = d.get("verdict") or "(diagnosis.json has no verdict)"
         me = d.get("missing_effect")
         out.append(f'<div class="verdict"><b>Verdict.</b> {esc(verdict)}<br>'
+                   f"<b>Status:</b> {esc(str(d.get('status') or 'not given'))}; "
                    f"<b>Missing effect:</b> {esc(me) if me else 'none reported'}</div>")
         ranked = d.get("ranked") or []
         if not isinstance(ranked, list):

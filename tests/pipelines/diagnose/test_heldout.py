@@ -1,0 +1,98 @@
+"""kg diagnose on held-out labs from a renderer independent of the effect library.
+
+``pipelines.heldout`` has its own physics (Ganser's Reynolds-dependent drag, an exponential
+Gaussian jet, Thornton's restitution, a Sawicki-Hubbard-Stronge Magnus lift), its own
+integrator and a filmed lab's errors (tumbling centroids, lines placed by hand, repeat
+scatter); the diagnosis sees only the measurement tables and the calibrated parameters.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from kgsim.experiments import Params
+from pipelines.cli_diagnose import run_diagnosis
+from pipelines.heldout import SETUPS, SetUp, heldout_lab, thornton_e, ganser_cd
+
+# a small set-up for the many-seed check (six throws: seconds per folder)
+SMALL = SetUp(rpms=(400, 550, 700), throws_per_rpm=2)
+
+
+@pytest.fixture(scope="module")
+def diagnosed():
+    cache = {}
+
+    def get(effect, setup="a", seed=0, tests=("throw",)):
+        key = (effect, setup, seed, tests)
+        if key not in cache:
+            table, traj, _ = heldout_lab(effect, setup, seed, tests)
+            cache[key] = run_diagnosis(table, traj, Params())[0]
+        return cache[key]
+    return get
+
+
+def test_renderer_formulas():
+    # Ganser (1993): C_d of a sphere (phi = 1) near the Newton regime's 0.43 at Re = 1e4
+    assert ganser_cd(1e4, 1.0) == pytest.approx(0.43, abs=0.05)
+    # Thornton (1997): e = 1 at the yield speed, falling as v^(-1/4) far above it
+    assert thornton_e(0.05, 0.05) == 1.0
+    r = thornton_e(40.0, 0.05) / thornton_e(2.5, 0.05)
+    assert r == pytest.approx((40.0 / 2.5) ** -0.25, rel=0.05)
+
+
+def test_quick_distance_is_the_vision_distance():
+    from kgsim.experiments.throw import distance_from_points
+    from pipelines.models import quick_distance
+    rng = np.random.default_rng(2)
+    for k in range(5):
+        t = np.linspace(0, 0.45, 55)
+        x = (2200 + 200 * k) * t
+        y = 550 * t - 4905 * t * t + rng.normal(0, 0.5, t.size)
+        assert quick_distance(x, y, 300.0) == distance_from_points(x, y, None, 300.0).distance_mm
+
+
+@pytest.mark.parametrize("effect, physics", [("drag", "drag"), ("jet", "jet")])
+def test_hidden_effect_in_the_library_is_found(diagnosed, effect, physics):
+    d = diagnosed(effect)
+    assert d.status == "found" and d.summary.startswith("Missing effect:")
+    best = d.ranked[0]
+    assert best["physics"] == physics
+    assert best["explains"] or best["explains_with_mismatch"]
+    assert best["delta_bic"] < -10
+    # the misfit beyond the noise (the fitted discrepancy) falls by at least 70 %
+    assert best["misfit_removed_frac"] >= 0.7
+    # every candidate of another physics explains less
+    assert all(r["delta_bic"] > best["delta_bic"] or not r["explains"]
+               for r in d.ranked[1:] if r["physics"] != physics)
+
+
+def test_jet_family_says_the_shape_differs(diagnosed):
+    d = diagnosed("jet")
+    fam = next(r for r in d.ranked if r["effect"] == "outlet_jet")
+    # made with a jet whose speed halves 0.21 m from the outlet (exp(-s / 0.3)); the library's
+    # plane jet halves at 0.73 m
+    assert "decaying faster than the library's jet" in fam["shape"]
+    assert fam["parameters"]["L"] < 0.5
+
+
+def test_effect_outside_the_library_is_not_forced(diagnosed):
+    d = diagnosed("lift")
+    assert d.status == "none_explains" and d.missing_effect is None
+    assert d.verdict.startswith("No candidate in the library explains the residual")
+    assert not any(r["explains"] for r in d.ranked)
+    # the residual is described: the group, the variable and a size
+    c = d.baseline["error_model"]["check"]
+    assert c["statement"] and "t = " in c["statement"]
+
+
+def test_nothing_missing_on_many_seeds():
+    """Drag-free ballistic throws over 20 seeds and three camera set-ups."""
+    statuses = []
+    for seed in range(20):
+        su = SetUp(**{**SMALL.__dict__, **{k: getattr(SETUPS["abc"[seed % 3]], k) for k in
+                                           ("fps", "mm_per_px", "drop_mm", "eta",
+                                            "angle_deg", "px_sigma", "wobble_px")}})
+        table, traj, _ = heldout_lab(None, su, 100 + seed)
+        d = run_diagnosis(table, traj, Params())[0]
+        statuses.append(d.status)
+    assert statuses.count("nothing_missing") >= 19, statuses

@@ -269,7 +269,9 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
 
 def _throw_predict(o: ThrowObs, effects: list, m: float, state=None) -> dict:
     x0, y0, vx, vy = (o.x0, o.y0, o.vx, o.vy) if state is None else state
-    tr = flight(effects, x0, y0, vx, vy, t0=o.t0, z_end_mm=-o.drop_mm - 60.0, m=m)
+    # well below the landing level: a station the lab saw just above it stays in reach of
+    # a replay whose launch state is a little off (and of its launch-error derivatives)
+    tr = flight(effects, x0, y0, vx, vy, t0=o.t0, z_end_mm=-o.drop_mm - 300.0, m=m)
     t, x, y = tr[:, 0], tr[:, 1], tr[:, 2]
     pred = {}
     for q in o.measured:

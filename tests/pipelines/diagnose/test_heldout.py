@@ -96,3 +96,30 @@ def test_nothing_missing_on_many_seeds():
         d = run_diagnosis(table, traj, Params())[0]
         statuses.append(d.status)
     assert statuses.count("nothing_missing") >= 19, statuses
+
+
+# three heights, two drops each: each candidate's fit runs the DEM impact at every height
+BOUNCES = SetUp(heights=(150, 350, 550), bounces_per_height=2)
+
+
+def test_velocity_dependent_restitution_is_found():
+    table, traj, _ = heldout_lab("restitution", BOUNCES, 7, ("bounce",))
+    d = run_diagnosis(table, traj, Params())[0]
+    assert d.status == "found"
+    best = d.ranked[0]
+    assert best["physics"] == "restitution" and best["explains"]
+    assert best["misfit_removed_frac"] >= 0.7 and best["error_removed_frac"] >= 0.7
+    # made with Thornton's e, which falls as v^-0.25 over these 1.7-3.3 m/s impacts; the
+    # family's exponent, fitted with the restitution re-tuned from three noisy means (about
+    # 0.16 here), is of that sign and order
+    assert 0.05 < best["parameters"]["a"] < 0.4
+    assert "falling with impact speed" in best["shape"]
+
+
+def test_constant_restitution_is_nothing_missing():
+    table, traj, _ = heldout_lab(None, BOUNCES, 7, ("bounce",))
+    d = run_diagnosis(table, traj, Params())[0]
+    assert d.status == "nothing_missing" and d.ranked == []
+    # the bounce e's u is the pooled repeat scatter (1.2 % of e), not the vision's 0.0015
+    g = d.baseline["error_model"]["groups"][0]
+    assert g["group"] == "bounce:e" and g["measured_u"] > 0.004

@@ -57,15 +57,20 @@ def test_hidden_throw_effect_is_ranked_first(diagnosed, folder, effect, param, t
     d = diagnosed(folder)
     names = [r["effect"] for r in d.ranked]
     # every candidate that can change a throw was tried, the truth came first
-    assert set(names) == {"quadratic_drag", "linear_drag", "air_jet"}
+    assert set(names) == {"quadratic_drag", "linear_drag", "power_drag", "air_jet",
+                          "outlet_jet"}
     best = d.ranked[0]
+    assert d.status == "found"
+    # the family of the same physics fits as well with one parameter more: the fixed form,
+    # the simpler, is named
     assert best["effect"] == effect and d.missing_effect == effect
     assert best["error_removed_frac"] >= 0.7
     assert best["error_after"] < 0.3 * best["error_before"]
     assert best["delta_bic"] < -6 and best["p_value"] < 0.01
     assert best["parameters"][param] == pytest.approx(truth, rel=rel)
-    # the runner-up explains clearly less
-    assert d.ranked[1]["delta_bic"] > best["delta_bic"] + 10
+    # the best candidate of another physics explains clearly less
+    other = [r for r in d.ranked if r["physics"] != best["physics"]]
+    assert other[0]["delta_bic"] > best["delta_bic"] + 10
     assert d.verdict.startswith(f"Missing effect: {effect}.")
 
 
@@ -78,16 +83,18 @@ def test_hidden_throw_effect_is_ranked_first(diagnosed, folder, effect, param, t
 def test_hidden_bounce_effect_is_ranked_first(diagnosed, folder, effect, param, lo, hi, trend):
     d = diagnosed(folder)
     assert [r["effect"] for r in d.ranked][0] == effect
-    assert {r["effect"] for r in d.ranked} == {"viscoelastic_restitution", "cohesion"}
+    assert {r["effect"] for r in d.ranked} == {"viscoelastic_restitution", "cohesion",
+                                               "power_restitution"}
     best = d.ranked[0]
-    assert d.missing_effect == effect
+    assert d.missing_effect == effect and d.status == "found"
     assert best["error_removed_frac"] >= 0.7
     assert best["delta_bic"] < -6 and best["p_value"] < 0.01
     assert lo < best["parameters"][param] < hi
     # the restitution re-tuned with the effect returns to the one the lab was made with
     # (cohesion alone lowers e, so the baseline's re-fit had pulled it down to about 0.59)
     assert best["refitted_baseline"]["stalk_steel_cr"] == pytest.approx(0.656, abs=0.03)
-    assert d.ranked[1]["delta_bic"] > -6 and not d.ranked[1]["explains"]
+    other = [r for r in d.ranked if r["physics"] != best["physics"]]
+    assert other[0]["delta_bic"] > best["delta_bic"] + 6
     # viscoelastic: e falls with impact speed, the model's error grows with height; cohesion:
     # slow impacts lose most, the error falls with height
     assert f"{trend} with release_height_mm" in d.verdict
@@ -97,6 +104,7 @@ def test_no_hidden_effect_reports_nothing(diagnosed, measured):
     table, _ = measured("hidden_4")
     assert set(table["test"]) == {"throw", "bounce"}      # both tests, one diagnosis
     d = diagnosed("hidden_4")
+    assert d.status == "nothing_missing"
     assert d.missing_effect is None and d.ranked == []
     assert "no missing effect" in d.verdict
     assert d.baseline["n_failing"] == 0
@@ -105,11 +113,12 @@ def test_no_hidden_effect_reports_nothing(diagnosed, measured):
 def test_effect_outside_library_is_not_forced(diagnosed):
     assert "magnus_lift" not in LIBRARY and "magnus_lift" in EFFECTS
     d = diagnosed("hidden_5")
+    assert d.status == "none_explains"
     assert d.missing_effect is None
     assert d.verdict.startswith("No candidate in the library explains the residual")
     assert "The residual's pattern:" in d.verdict
     # something is wrong and the diagnosis says so: failing observables, candidates tried
-    assert d.baseline["n_failing"] > 5 and len(d.ranked) == 3
+    assert d.baseline["n_failing"] > 5 and len(d.ranked) == 5
     assert not any(r["explains"] for r in d.ranked)
 
 

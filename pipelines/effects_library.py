@@ -82,6 +82,8 @@ def restitution_shape(p: dict) -> str:
     return f"a restitution {way} with impact speed as v^{-a:+.2f}"
 
 
+# the fixed forms first, then the families: where the data cannot tell a family from a fixed
+# form (BIC within 2, the same number of parameters) the library's named physics is said
 LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
     LibraryEntry(
         "quadratic_drag", {"cd": (0.8, 0.0, 5.0)}, {"cd_law": 0.0}, ("throw",), (),
@@ -91,15 +93,25 @@ LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
         "linear_drag", {"b": (0.3, 0.0, 5.0)}, {}, ("throw",), (),
         "linear (Stokes-like) drag F = -m b v with a fitted rate b", "drag"),
     LibraryEntry(
-        "power_drag", {"cd": (1.0, 0.0, 10.0), "n": (2.0, 0.5, 3.0)}, {"v_ref": 3.0},
-        ("throw",), (),
-        "air drag with a fitted law, F ~ C_d |v|^n (n = 2 Newton, 1 linear), C_d at 3 m/s",
-        "drag", drag_shape),
-    LibraryEntry(
         "air_jet", {"U0": (4.0, 0.0, 30.0)}, dict(JET_GEOMETRY), ("throw",), (),
         "air blown out of the throwing chamber: a plane turbulent jet from the outlet "
         "(Rajaratnam 1976) with drag relative to the air (one-way coupling), outlet speed U0 "
         "fitted", "jet"),
+    LibraryEntry(
+        "viscoelastic_restitution", {"x_ref": (0.01, 0.0, 0.18)}, {"v_ref": 2.62}, ("bounce",),
+        ("stalk_steel_cr", "stalk_stalk_cr"),
+        "restitution falling with impact speed, viscoelastic Hertz contacts (Schwager & "
+        "Poeschel 1998), scaled to the calibrated e at 2.62 m/s", "restitution"),
+    LibraryEntry(
+        "cohesion", {"k_coh": (5e4, 0.0, 2e6)}, {"walls": 1.0}, ("bounce",),
+        ("stalk_steel_cr", "stalk_stalk_cr"),
+        "cohesion of wet stalks, simplified JKR (LIGGGHTS sjkr): an attraction "
+        "proportional to the contact area, strongest in slow impacts", "cohesion"),
+    LibraryEntry(
+        "power_drag", {"cd": (1.0, 0.0, 10.0), "n": (2.0, 0.5, 3.0)}, {"v_ref": 3.0},
+        ("throw",), (),
+        "air drag with a fitted law, F ~ C_d |v|^n (n = 2 Newton, 1 linear), C_d at 3 m/s",
+        "drag", drag_shape),
     LibraryEntry(
         "outlet_jet", {"U0": (6.0, 0.0, 30.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3)},
         {}, ("throw",), (),
@@ -107,20 +119,10 @@ LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
         "which its speed halves and its width w fitted, drag relative to the air", "jet",
         jet_shape),
     LibraryEntry(
-        "viscoelastic_restitution", {"x_ref": (0.01, 0.0, 0.18)}, {"v_ref": 2.62}, ("bounce",),
-        ("stalk_steel_cr", "stalk_stalk_cr"),
-        "restitution falling with impact speed, viscoelastic Hertz contacts (Schwager & "
-        "Poeschel 1998), scaled to the calibrated e at 2.62 m/s", "restitution"),
-    LibraryEntry(
         "power_restitution", {"a": (0.0, -0.6, 0.8)}, {"v_ref": 2.62}, ("bounce",),
         ("stalk_steel_cr", "stalk_stalk_cr"),
         "restitution as a fitted function of impact speed, e = e_cal (v / 2.62 m/s)^(-a)",
         "restitution", restitution_shape),
-    LibraryEntry(
-        "cohesion", {"k_coh": (5e4, 0.0, 2e6)}, {"walls": 1.0}, ("bounce",),
-        ("stalk_steel_cr", "stalk_stalk_cr"),
-        "cohesion of wet stalks, simplified JKR (LIGGGHTS sjkr): an attraction "
-        "proportional to the contact area, strongest in slow impacts", "cohesion"),
 )}
 
 

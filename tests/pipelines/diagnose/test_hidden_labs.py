@@ -93,8 +93,11 @@ def test_hidden_bounce_effect_is_ranked_first(diagnosed, folder, effect, param, 
     # the restitution re-tuned with the effect returns to the one the lab was made with
     # (cohesion alone lowers e, so the baseline's re-fit had pulled it down to about 0.59)
     assert best["refitted_baseline"]["stalk_steel_cr"] == pytest.approx(0.656, abs=0.03)
+    # another physics explains clearly less, or the verdict says the data cannot tell them
+    # apart (cohesion and a restitution rising with impact speed look alike on five heights)
     other = [r for r in d.ranked if r["physics"] != best["physics"]]
-    assert other[0]["delta_bic"] > best["delta_bic"] + 6
+    assert other[0]["delta_bic"] > best["delta_bic"] + 6 or (
+        f"cannot tell it apart from {other[0]['effect']}" in d.verdict)
     # viscoelastic: e falls with impact speed, the model's error grows with height; cohesion:
     # slow impacts lose most, the error falls with height
     assert f"{trend} with release_height_mm" in d.verdict

@@ -132,6 +132,7 @@ def run(args) -> int:
     from pipelines.compare import compare
     base_t = compare(observed, model(d.baseline["params"], None, {})).table
     base_t.to_csv(out / "diagnosis_baseline.csv", index=False)
+    print(f"status: {d.status}")
     print(d.verdict)
     for i, r in enumerate(d.ranked, 1):
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["parameters"].items())

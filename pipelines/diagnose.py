@@ -406,15 +406,23 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         # explains: very strong evidence, no structure left, and most of the misfit beyond
         # the noise gone (a candidate that buys its evidence by absorbing a third of another
         # effect's misfit, at the edge of its ranges, does not explain it)
+        # an effect parameter fitted onto the far edge of its range (not its "off" end at the
+        # start of the range) is no interior maximum: the evidence of a likelihood ratio on a
+        # boundary is not the chi-square one (Self & Liang 1987), and the family is
+        # extrapolating: such a fit explains nothing (its evidence still says that something
+        # is missing)
+        entry["at_bound"] = [k for k, (_, lo, hi) in ef.items()
+                             if abs(f.effect_params[k] - hi) <= 5e-3 * (hi - lo)
+                             and len(ef) > 1]
         mr = entry["misfit_removed_frac"]
-        most = not math.isfinite(mr) or mr >= min_misfit_removed
+        most = (not math.isfinite(mr) or mr >= min_misfit_removed) and not entry["at_bound"]
         entry["explains"] = bool(entry["delta_bic"] < bic_strong and f.check.p >= check_alpha
                                  and most)
         # the right direction, the wrong shape: nearly all of the misfit gone, a structure
         # left that the verdict states (found, with the shape mismatch said)
         entry["explains_with_mismatch"] = bool(
             not entry["explains"] and entry["delta_bic"] < bic_strong and
-            math.isfinite(mr) and mr >= mismatch_misfit_removed)
+            math.isfinite(mr) and mr >= mismatch_misfit_removed and not entry["at_bound"])
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}
     nparams = {c.name: len(c.parameters) for c in candidates}

@@ -127,6 +127,7 @@ def ranking_lines(d, model, report=None) -> list[str]:
     (parameters, error before and after, delta BIC, p value) and the report's path."""
     lines = [f"  left out {rid}: the vision marks its e unreliable ({fl})"
              for rid, fl in model.excluded]
+    lines.append(f"status: {d.status}")
     lines.append(d.verdict)
     for i, r in enumerate(d.ranked, 1):
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["parameters"].items())

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from kgsim.experiments import Params
     from kgsim.sysload import busy_cpu_s
-    from pipelines.cli_diagnose import run_diagnosis
+    from pipelines.diagnosis import run_diagnosis
     from pipelines.heldout import heldout_lab
     from pipelines.models import lab_model
 

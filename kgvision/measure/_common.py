@@ -29,6 +29,14 @@ def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
     # every pixel within 3 sigma of the field join
     sy, sx = yy.ravel(), xx.ravel()
     keep = (sy < 0.2 * h) | (((sx < 0.1 * w) | (sx > 0.9 * w)) & (sy < 0.7 * h))
+    # the sides count only where they look like the top band: in a photo taken from above a
+    # plate or table the lower sides are the plate's top, its front face and a dark table,
+    # which would bend the field down into them (and make them background)
+    top = z[sy < 0.2 * h]
+    if len(top) >= 8:
+        m_top = float(np.median(top))
+        s_top = 1.4826 * float(np.median(np.abs(top - m_top))) + 1e-6
+        keep &= (sy < 0.2 * h) | (np.abs(z - m_top) < max(6 * s_top, 0.15 * abs(m_top)))
     for _ in range(iters):
         coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
         r = z - A @ coef
@@ -45,7 +53,9 @@ def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
         for j in range(order + 1 - i):
             field += np.float32(coef[k]) * uf ** i * vf ** j
             k += 1
-    field = np.maximum(field, 1.0)
+    # a low-order field extrapolated far below its background can fall toward zero; no lamp
+    # lights a bench at a tenth of its background, so the field stops there
+    field = np.maximum(field, max(1.0, 0.1 * float(np.median(z[keep]))))
     rel = g / field - 1.0
     noise = float(1.4826 * np.median(np.abs(rel[::step, ::step].ravel()[keep])))
     return rel, noise

@@ -6,6 +6,7 @@ I/O goes through ``kgvision.io``; the measurements are the pure functions of
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -187,7 +188,25 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
     prov = {"media": str(run.media), "fps": fps}
     if sc is not None and sc.grid is not None:
         prov |= {"grid_pitch_px": sc.grid.pitch_px, "grid_rotation_deg": sc.grid.rotation_deg}
-    return M.analyse_run(track, fps, sc, run.run_id, run_conditions(run), prov)
+        # the paper read as a ruler down the object's column: the rows are rectified to the
+        # grid's pitch before the fit, so lens distortion and a pitched camera do not bend
+        # the parabolas (kgvision.measure.scale.row_ruler)
+        tx, ty, _ang, tf, _tb = track.arrays()
+        ruler = M.row_ruler(bg.image, float(np.nanmedian(tx[tf])) if tf.any() else math.nan,
+                            sc.grid.pitch_px)
+        if ruler is not None:
+            track = dataclasses.replace(track, y=list(ruler.rectify(ty)))
+            details["ruler"] = ruler
+            prov |= {"grid_ruler_rows": ruler.rows}
+    rec = M.analyse_run(track, fps, sc, run.run_id, run_conditions(run), prov)
+    ruler = details.get("ruler")
+    if rec and ruler is not None:
+        # the events' rows back in the image's rows (the overlay draws them there)
+        pv = rec.provenance
+        rec = rec.replace(provenance=pv | {
+            k: float(ruler.unrectify(pv[k])) for k in ("y_contact_px", "y_release_px",
+                                                       "y_apex_px") if k in pv})
+    return rec
 
 
 def _pile(run, info, details):

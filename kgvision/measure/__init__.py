@@ -15,13 +15,14 @@ from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_r
                                      track_frames, track_objects)
 from kgvision.measure.pile import measure_pile
 from kgvision.measure.plausible import gate
-from kgvision.measure.scale import GridScale, Scale, find_grid_scale, resolve_scale
+from kgvision.measure.scale import (GridScale, RowRuler, Scale, find_grid_scale, resolve_scale,
+                                   row_ruler)
 from kgvision.measure.slope import measure_slope_video, slope_from_angle
 from kgvision.measure.throw import (choose_path, detect_in_frames, detect_in_photo, link,
                                     measure_throw)
 
 __all__ = ["Background", "BounceTracker", "Track", "analyse_run", "analyse_track",
-           "background_model", "track_objects", "Scale", "resolve_scale",
+           "background_model", "track_objects", "Scale", "resolve_scale", "RowRuler", "row_ruler",
            "clean_background",
            "measure_bounce", "motion_window", "track_frames", "measure_pile", "GridScale",
            "find_grid_scale",

@@ -259,3 +259,82 @@ def resolve_scale(num, image: np.ndarray | None = None) -> Scale | MeasurementFa
         alts = tuple(g / p * k for p in sc.families if abs(p - sc.pitch_px) > 0.01 * p)
         return Scale(sc.mm_per_px * k, sc.mm_per_px_u * k, "grid", sc.flags + flags, sc, alts)
     return None
+
+
+@dataclass(frozen=True)
+class RowRuler:
+    """The paper's lines along one image column read as a ruler: ``count(y)`` is the
+    number of finest-family periods from row 0 to row ``y`` (a cubic in the row), so a
+    height between two rows is ``(count(y2) - count(y1)) * grid_mm`` on the paper. It
+    carries what one pitch cannot: the lens's distortion and the perspective of a camera
+    pitched off square stretch the rows unevenly, up to a percent between the top and the
+    bottom of a view."""
+
+    coef: tuple                 # numpy.polyfit order: count(y) = polyval(coef, y)
+    rows: tuple                 # (first, last) row where the lines were read
+    pitch_px: float             # the period the ruler is expressed in (the grid's pitch)
+
+    def count(self, y):
+        return np.polyval(np.asarray(self.coef), np.asarray(y, float))
+
+    def rectify(self, y):
+        """Rows in a view of uniform scale ``pitch_px`` px per period (row 0 kept)."""
+        return (self.count(y) - self.count(0.0)) * self.pitch_px
+
+    def unrectify(self, yr):
+        """The inverse of ``rectify`` (the count is monotonic over the view)."""
+        ys = np.linspace(min(self.rows[0], 0) - 50, self.rows[1] + 200, 4000)
+        return np.interp(np.asarray(yr, float), self.rectify(ys), ys)
+
+
+def row_ruler(image: np.ndarray, x_col: float, pitch_px: float, half_width: int = 6,
+              degree: int = 3) -> RowRuler | None:
+    """The grid's local phase down the column ``x_col`` of a background image.
+
+    The rows of a narrow strip (``2 half_width + 1`` columns about ``x_col``: a grid turned
+    by a degree blurs its lines by a quarter pixel there, symmetrically) are averaged to a
+    profile; its analytic component at the finest pitch, from a complex Gabor filter
+    (Gabor 1946, J. IEE 93:429; local phase as in Fleet & Jepson 1990, IJCV 5:77), gives
+    the phase row by row, unwrapped over the longest run where the lines show. A cubic in
+    the row through that phase, weighted by its amplitude, is the ruler (radial lens
+    distortion and a pitched camera are smooth in the row). None where the strip shows no
+    lines or the phase does not advance at about 1/pitch_px per row."""
+    img = np.asarray(image, np.float64)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    h, w = img.shape
+    P = float(pitch_px)
+    if not (math.isfinite(x_col) and math.isfinite(P)) or P < 3 or h < 8 * P:
+        return None
+    c0 = int(round(min(max(x_col, half_width), w - 1 - half_width)))
+    prof = img[:, c0 - half_width:c0 + half_width + 1].mean(axis=1)
+    prof = prof - cv2.GaussianBlur(prof[:, None], (1, 0), sigmaX=1, sigmaY=2 * P).ravel()
+    sig = 1.5 * P
+    k = np.arange(-int(4 * sig), int(4 * sig) + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (k / sig) ** 2) * np.exp(2j * np.pi * k / P)
+    z = np.convolve(prof, g[::-1].conj(), mode="same")
+    amp = np.abs(z)
+    edge = len(k) // 2
+    ok = np.zeros(h, bool)
+    ok[edge:h - edge] = True
+    ref = float(np.percentile(amp[ok], 75)) if ok.any() else 0.0
+    ok &= amp > 0.35 * ref
+    # the longest run of rows that show the lines
+    best, run0 = (0, 0), None
+    for i in range(h + 1):
+        if i < h and ok[i]:
+            run0 = i if run0 is None else run0
+        elif run0 is not None:
+            if i - run0 > best[1] - best[0]:
+                best = (run0, i)
+            run0 = None
+    r0, r1 = best
+    if r1 - r0 < 6 * P:
+        return None
+    ys = np.arange(r0, r1, dtype=np.float64)
+    ph = np.unwrap(np.angle(z[r0:r1])) / (2 * np.pi)
+    coef = np.polyfit(ys, ph, degree, w=amp[r0:r1])
+    slope = np.polyval(np.polyder(coef), ys)
+    if not (np.all(slope > 0.8 / P) and np.all(slope < 1.25 / P)):
+        return None
+    return RowRuler(tuple(float(c) for c in coef), (int(r0), int(r1)), P)

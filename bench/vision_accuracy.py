@@ -104,6 +104,10 @@ def errors(meas: pd.DataFrame, truth: pd.DataFrame, test: str, q: str, kind: str
     return err
 
 
+INFO_FLAGS = ("release_extrapolated", "apex_extrapolated", "parallax_corrected",
+              "grid_family_from_gravity", "scale_from_gravity")
+
+
 def _e_target(fps: float) -> float:
     return 0.015 if fps >= 400 else 0.03
 
@@ -163,8 +167,13 @@ def realistic_main(args) -> int:
         if isinstance(rec, Exception) or not rec:
             row.update(status="refused", reason=str(getattr(rec, "message", rec)))
         else:
-            flags = ";".join(getattr(rec, "flags", ()) or ())
-            row.update(status="flagged" if flags else "measured", reason=flags,
+            fl = tuple(getattr(rec, "flags", ()) or ())
+            flags = ";".join(fl)
+            # flags that say how a value was got (extrapolated over a few frames, a
+            # parallax correction, the scale's source) leave it a measurement; the others
+            # mark it doubtful or not measurable (docs/lab_format.md)
+            doubtful = [f for f in fl if f not in INFO_FLAGS]
+            row.update(status="flagged" if doubtful else "measured", reason=flags,
                        de=abs(rec.e - tr.e), dH1=abs(rec.H1_mm - tr.H1_mm),
                        dscale=100 * abs(rec.mm_per_px - tr.mm_per_px) / tr.mm_per_px)
         rows.append(row)
@@ -193,7 +202,9 @@ def realistic_main(args) -> int:
                       "e med": w.de.median(), "e worst": w.de.max(),
                       "H1 med mm": w.dH1.median(), "H1 worst mm": w.dH1.max(),
                       "scale med %": w.dscale.median(), "scale worst %": w.dscale.max(),
-                      "e in target": f"{len(ok)}/{len(g)}"})
+                      "e in target": f"{len(ok)}/{len(g)}",
+                      "H1 in 1.5 mm": (f"{int((w.dH1 <= 1.5).sum())}/{len(g)}"
+                                       if g.fps.iloc[0] >= 400 else "-")})
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(pd.DataFrame(table).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     n_pile_ok = 0

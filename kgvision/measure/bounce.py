@@ -860,8 +860,13 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
             return MeasurementFailure("stalk leaves the frame during the rebound", run_id)
     if not apex_out:
         flags_apex = ()
-    if len(seg) < 5:
-        return MeasurementFailure(f"rebound too short to fit ({len(seg)} frames in flight)",
+    # at a phone's 30 fps the frames next to the contact are 33 ms from it, in flight (an
+    # impact lasts a few ms): only frames within 10 ms of the contact are left out here;
+    # _rebound_flight below cuts what is in contact
+    far0 = len(after) > 0 and (frame_no[after[0]] - frame_no[i_c]) / fps >= 0.010
+    n_seg = max(end - 1, 0) if far0 else len(seg)
+    if n_seg < 5:
+        return MeasurementFailure(f"rebound too short to fit ({n_seg} frames in flight)",
                                   run_id)
     t = frame_no.astype(float)
     # free flight only: the frames in contact cut from the end of the fall and from both
@@ -902,7 +907,19 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         return MeasurementFailure("apex after the first bounce is not in the frames "
                                   "(recording ends or stalk leaves the frame)", run_id)
     if ev[0] < t[idx[0]] - 3:
-        flags.append("release_not_seen")
+        # the fitted release lies before the first frame that shows the object whole. Where
+        # the object is found there all the same (held by the hand or tweezers, its blob
+        # merged with theirs, or cut by the image's edge) and near the fitted release point,
+        # the release is in view and only the first frames of the fall are extrapolated
+        # (release_extrapolated: H0 is measured); otherwise it is outside the recording
+        # (release_not_seen)
+        size = np.asarray(track.length, float)[~rep]
+        r_px = max(float(np.nanmedian(size[idx])) if len(idx) else 0.0, 5.0)
+        near_t = found & (np.abs(t - ev[0]) <= 2.0)
+        x_r = float(np.median(x[fall[:3]]))
+        near_p = near_t & (np.hypot(np.nan_to_num(x - x_r, nan=1e9),
+                                    np.nan_to_num(y - ev[1], nan=1e9)) < r_px)
+        flags.append("release_extrapolated" if near_p.any() else "release_not_seen")
     # Is the fitted flight the rebound of the first contact? A bounce leaves the surface
     # within a few frames of the contact. (1) The fraction of the time from the first contact
     # (its lowest frame) to the apex that was seen in free flight: a stalk pushed up while it
@@ -1115,5 +1132,7 @@ def analyse_run(track: Track, fps: float, scale=None, run_id: str = "",
         f"gravity rules the scale out: the free fall's curvature gives g = {g:.2f} m/s2 at "
         f"{scale.mm_per_px:.4g} mm/px ({scale.source}) and {fps:g} fps, {100 * (g / G_MPS2 - 1):+.0f} % "
         f"off 9.81 (tolerance {100 * g_tol:.0f} %); gravity says {s_g:.4g} mm/px. Check "
-        "grid_mm (the pitch of the finest lines), mm_per_px or fps", run_id,
+        "grid_mm (the pitch of the finest lines), mm_per_px or fps"
+        + ("; at this frame rate a rolling shutter (rows read one after another, as a "
+           "phone's) also bends the fall" if fps <= 120 else ""), run_id,
         {"record": rec})

@@ -136,24 +136,27 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
         fs.append(f)
         pitches.append(1.0 / fn)
         angles.append(math.degrees(math.atan2(f[1], f[0])))
-    # spread of the pitch over image quarters: the uncertainty of one pitch estimate
+    # a line hierarchy (bold lines every 5 or 10 fine ones): the period found is the bold
+    # lines'; grid_mm is the pitch of the finest family resolved (``_hierarchy``). Each
+    # direction by its own count: in a view a few bold periods tall the refinement can
+    # settle on four fine lines instead of five, and the fine pitch is still the period
+    # over the count it holds
+    chains = [_hierarchy(imgw, xs, ys, f, min_pitch_px) for f in fs]
+    chain = chains[0]
+    period = pitches[0]
+    pitches = [p / c[-1] for p, c in zip(pitches, chains)]
+    # spread of the pitch over image quarters: the uncertainty of one pitch estimate, each
+    # quarter refined at the finest family's frequency (a quarter of a small view holds too
+    # few bold periods to refine theirs)
+    m1 = chains[0][-1]
     quarter = []
     for sy in (slice(0, h // 2), slice(h // 2, h)):
         for sx in (slice(0, w // 2), slice(w // 2, w)):
             sub = img[sy, sx]
             sw = sub * np.outer(np.hanning(sub.shape[0]), np.hanning(sub.shape[1]))
-            fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], f1, step * 2)
+            fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], m1 * fs[0], step * 2)
             quarter.append(1.0 / np.hypot(*fq))
     pitch = float(np.mean(pitches))
-    # a line hierarchy (bold lines every 5 or 10 fine ones): the period found is the bold
-    # lines'; grid_mm is the pitch of the finest family resolved (``_hierarchy``)
-    chains = [_hierarchy(imgw, xs, ys, f, min_pitch_px) for f in fs]
-    chain = min(chains, key=lambda c: c[-1])     # both directions must show the family
-    m = chain[-1]
-    period = pitch
-    pitch /= m
-    quarter = [q / m for q in quarter]
-    pitches = [p / m for p in pitches]
     flags = []
     if abs(pitches[0] - pitches[1]) > 0.01 * pitch:
         flags.append("grid_not_square")

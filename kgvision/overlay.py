@@ -38,16 +38,17 @@ def _text(img, lines, org=(8, 18), color=WHITE):
         y += th + base + 6
 
 
-def _below(img, lines) -> np.ndarray:
-    """The image with a dark panel under it holding ``lines``: text over a wide view would
-    hide what was detected (the throw's outlet and first points, the pile's top)."""
+def _below(img, lines, color=WHITE, above: bool = False) -> np.ndarray:
+    """The image with a dark panel under it (``above``: over it) holding ``lines``: text
+    over a wide view would hide what was detected (the throw's outlet and first points, the
+    pile's top) and the record's own text beside it."""
     scale = max(img.shape[1] / 1100.0, 0.4)
     (_, th), base = cv2.getTextSize("Hg", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     cw = cv2.getTextSize("abcdefghij", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] / 10
     lines = [part for s in lines for part in _wrap(s, max(int(img.shape[1] / cw) - 4, 20))]
     panel = np.full((len(lines) * (th + base + 6) + 12, img.shape[1], 3), 30, np.uint8)
-    _text(panel, lines)
-    return np.vstack([img, panel])
+    _text(panel, lines, color=color)
+    return np.vstack([panel, img] if above else [img, panel])
 
 
 def _wrap(text: str, width: int) -> list:
@@ -214,16 +215,11 @@ def draw_failure(run, failure, details=None) -> np.ndarray:
         if details and details.get("rejected") and img.ndim == 3:
             legend = _draw_rejected(img, details)
             img = _below(img, legend)
+    # the reason in a panel above the picture, wrapped to its width: over it, the text hid
+    # the record's own lines and the track
+    img = _below(img, [f"{run.run_id}: FAILED", failure.message], color=(80, 80, 255),
+                 above=True)
     cv2.rectangle(img, (0, 0), (img.shape[1] - 1, img.shape[0] - 1), RED, 4)
-    msg = failure.message
-    words, lines, cur = msg.split(), [], ""
-    for wd in words:
-        if len(cur) + len(wd) > 60:
-            lines.append(cur)
-            cur = ""
-        cur += wd + " "
-    lines.append(cur)
-    _text(img, [f"{run.run_id}: FAILED", *lines], color=(80, 80, 255))
     return img
 
 

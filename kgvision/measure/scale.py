@@ -278,7 +278,16 @@ class RowRuler:
     pitch_px: float             # the period the ruler is expressed in (the grid's pitch)
 
     def count(self, y):
-        return np.polyval(np.asarray(self.coef), np.asarray(y, float))
+        """The cubic over the rows where the lines were read, continued straight (its value
+        and slope at the last row read) beyond them: a cubic extrapolated toward the plate
+        bends the rows of the contact."""
+        c = np.asarray(self.coef)
+        y = np.asarray(y, float)
+        lo, hi = float(self.rows[0]), float(self.rows[1] - 1)
+        d = np.polyder(c)
+        inner = np.polyval(c, np.clip(y, lo, hi))
+        return inner + np.where(y < lo, (y - lo) * np.polyval(d, lo), 0.0) \
+            + np.where(y > hi, (y - hi) * np.polyval(d, hi), 0.0)
 
     def rectify(self, y):
         """Rows in a view of uniform scale ``pitch_px`` px per period (row 0 kept)."""

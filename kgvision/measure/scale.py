@@ -136,24 +136,27 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
         fs.append(f)
         pitches.append(1.0 / fn)
         angles.append(math.degrees(math.atan2(f[1], f[0])))
-    # spread of the pitch over image quarters: the uncertainty of one pitch estimate
+    # a line hierarchy (bold lines every 5 or 10 fine ones): the period found is the bold
+    # lines'; grid_mm is the pitch of the finest family resolved (``_hierarchy``). Each
+    # direction by its own count: in a view a few bold periods tall the refinement can
+    # settle on four fine lines instead of five, and the fine pitch is still the period
+    # over the count it holds
+    chains = [_hierarchy(imgw, xs, ys, f, min_pitch_px) for f in fs]
+    chain = chains[0]
+    period = pitches[0]
+    pitches = [p / c[-1] for p, c in zip(pitches, chains)]
+    # spread of the pitch over image quarters: the uncertainty of one pitch estimate, each
+    # quarter refined at the finest family's frequency (a quarter of a small view holds too
+    # few bold periods to refine theirs)
+    m1 = chains[0][-1]
     quarter = []
     for sy in (slice(0, h // 2), slice(h // 2, h)):
         for sx in (slice(0, w // 2), slice(w // 2, w)):
             sub = img[sy, sx]
             sw = sub * np.outer(np.hanning(sub.shape[0]), np.hanning(sub.shape[1]))
-            fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], f1, step * 2)
+            fq, _ = _refine(sw, xs[: sub.shape[1]], ys[: sub.shape[0]], m1 * fs[0], step * 2)
             quarter.append(1.0 / np.hypot(*fq))
     pitch = float(np.mean(pitches))
-    # a line hierarchy (bold lines every 5 or 10 fine ones): the period found is the bold
-    # lines'; grid_mm is the pitch of the finest family resolved (``_hierarchy``)
-    chains = [_hierarchy(imgw, xs, ys, f, min_pitch_px) for f in fs]
-    chain = min(chains, key=lambda c: c[-1])     # both directions must show the family
-    m = chain[-1]
-    period = pitch
-    pitch /= m
-    quarter = [q / m for q in quarter]
-    pitches = [p / m for p in pitches]
     flags = []
     if abs(pitches[0] - pitches[1]) > 0.01 * pitch:
         flags.append("grid_not_square")
@@ -259,3 +262,91 @@ def resolve_scale(num, image: np.ndarray | None = None) -> Scale | MeasurementFa
         alts = tuple(g / p * k for p in sc.families if abs(p - sc.pitch_px) > 0.01 * p)
         return Scale(sc.mm_per_px * k, sc.mm_per_px_u * k, "grid", sc.flags + flags, sc, alts)
     return None
+
+
+@dataclass(frozen=True)
+class RowRuler:
+    """The paper's lines along one image column read as a ruler: ``count(y)`` is the
+    number of finest-family periods from row 0 to row ``y`` (a cubic in the row), so a
+    height between two rows is ``(count(y2) - count(y1)) * grid_mm`` on the paper. It
+    carries what one pitch cannot: the lens's distortion and the perspective of a camera
+    pitched off square stretch the rows unevenly, up to a percent between the top and the
+    bottom of a view."""
+
+    coef: tuple                 # numpy.polyfit order: count(y) = polyval(coef, y)
+    rows: tuple                 # (first, last) row where the lines were read
+    pitch_px: float             # the period the ruler is expressed in (the grid's pitch)
+
+    def count(self, y):
+        """The cubic over the rows where the lines were read, continued straight (its value
+        and slope at the last row read) beyond them: a cubic extrapolated toward the plate
+        bends the rows of the contact."""
+        c = np.asarray(self.coef)
+        y = np.asarray(y, float)
+        lo, hi = float(self.rows[0]), float(self.rows[1] - 1)
+        d = np.polyder(c)
+        inner = np.polyval(c, np.clip(y, lo, hi))
+        return inner + np.where(y < lo, (y - lo) * np.polyval(d, lo), 0.0) \
+            + np.where(y > hi, (y - hi) * np.polyval(d, hi), 0.0)
+
+    def rectify(self, y):
+        """Rows in a view of uniform scale ``pitch_px`` px per period (row 0 kept)."""
+        return (self.count(y) - self.count(0.0)) * self.pitch_px
+
+    def unrectify(self, yr):
+        """The inverse of ``rectify`` (the count is monotonic over the view)."""
+        ys = np.linspace(min(self.rows[0], 0) - 50, self.rows[1] + 200, 4000)
+        return np.interp(np.asarray(yr, float), self.rectify(ys), ys)
+
+
+def row_ruler(image: np.ndarray, x_col: float, pitch_px: float, half_width: int = 6,
+              degree: int = 3) -> RowRuler | None:
+    """The grid's local phase down the column ``x_col`` of a background image.
+
+    The rows of a narrow strip (``2 half_width + 1`` columns about ``x_col``: a grid turned
+    by a degree blurs its lines by a quarter pixel there, symmetrically) are averaged to a
+    profile; its analytic component at the finest pitch, from a complex Gabor filter
+    (Gabor 1946, J. IEE 93:429; local phase as in Fleet & Jepson 1990, IJCV 5:77), gives
+    the phase row by row, unwrapped over the longest run where the lines show. A cubic in
+    the row through that phase, weighted by its amplitude, is the ruler (radial lens
+    distortion and a pitched camera are smooth in the row). None where the strip shows no
+    lines or the phase does not advance at about 1/pitch_px per row."""
+    img = np.asarray(image, np.float64)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    h, w = img.shape
+    P = float(pitch_px)
+    if not (math.isfinite(x_col) and math.isfinite(P)) or P < 3 or h < 8 * P:
+        return None
+    c0 = int(round(min(max(x_col, half_width), w - 1 - half_width)))
+    prof = img[:, c0 - half_width:c0 + half_width + 1].mean(axis=1)
+    prof = prof - cv2.GaussianBlur(prof[:, None], (1, 0), sigmaX=1, sigmaY=2 * P).ravel()
+    sig = 1.5 * P
+    k = np.arange(-int(4 * sig), int(4 * sig) + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (k / sig) ** 2) * np.exp(2j * np.pi * k / P)
+    z = np.convolve(prof, g[::-1].conj(), mode="same")
+    amp = np.abs(z)
+    edge = len(k) // 2
+    ok = np.zeros(h, bool)
+    ok[edge:h - edge] = True
+    ref = float(np.percentile(amp[ok], 75)) if ok.any() else 0.0
+    ok &= amp > 0.35 * ref
+    # the longest run of rows that show the lines
+    best, run0 = (0, 0), None
+    for i in range(h + 1):
+        if i < h and ok[i]:
+            run0 = i if run0 is None else run0
+        elif run0 is not None:
+            if i - run0 > best[1] - best[0]:
+                best = (run0, i)
+            run0 = None
+    r0, r1 = best
+    if r1 - r0 < 6 * P:
+        return None
+    ys = np.arange(r0, r1, dtype=np.float64)
+    ph = np.unwrap(np.angle(z[r0:r1])) / (2 * np.pi)
+    coef = np.polyfit(ys, ph, degree, w=amp[r0:r1])
+    slope = np.polyval(np.polyder(coef), ys)
+    if not (np.all(slope > 0.8 / P) and np.all(slope < 1.25 / P)):
+        return None
+    return RowRuler(tuple(float(c) for c in coef), (int(r0), int(r1)), P)

@@ -49,6 +49,20 @@ def _refine(img, xs, ys, f0, step):
     return res.x, -res.fun
 
 
+def _is_local_peak(imgw: np.ndarray, f: np.ndarray) -> bool:
+    """Whether the windowed spectrum peaks at ``f`` along its direction: a period that the
+    image really holds is a maximum over its neighbours one bin (1 / side) either way; in a
+    small view the Hann window's leakage from the fundamental and from the illumination
+    fills the low bins too, but falls off monotonically there, with no peak of its own."""
+    h, w = imgw.shape
+    xs, ys = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
+    f = np.asarray(f, dtype=np.float64)
+    fn = float(np.hypot(*f))
+    d = f / fn * (1.0 / max(h, w))
+    a = _dtft_mag(imgw, xs, ys, f)
+    return a > 1.1 * max(_dtft_mag(imgw, xs, ys, f - d), _dtft_mag(imgw, xs, ys, f + d))
+
+
 def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0,
                     mask: np.ndarray | None = None,
                     max_size: int = 640) -> GridScale | MeasurementFailure:
@@ -110,7 +124,7 @@ def find_grid_scale(image: np.ndarray, grid_mm: float, min_pitch_px: float = 4.0
             jx = int(round(fsub[0] * w))
         jy = int(round(fsub[1] * h)) % h
         nb = spec[max(jy - 1, 0):jy + 2, max(jx - 1, 0):jx + 2]
-        if nb.size and nb.max() > 0.25 * peak:
+        if nb.size and nb.max() > 0.25 * peak and _is_local_peak(imgw, fsub):
             best = fsub
             break
     f1 = best

@@ -112,6 +112,9 @@ def diagnose_folder(lab, params, out, *, effect_files=(), air_grids=(), candidat
     doc["calibration"] = {"parameters": values, "effects": effects}
     doc["tests"] = sorted(observed["test"].unique())
     doc["excluded_runs"] = [{"run_id": r, "flags": f} for r, f in model.excluded]
+    # throws with a collision in flight: replayed from the free flight after it, no distance
+    doc["throws_cut_at_collision"] = [{"run_id": r, "replayed_from_t_s": t}
+                                      for r, t in getattr(model, "cut", {}).items()]
     (out / "diagnosis.json").write_text(json.dumps(_clean(doc), indent=2))
     base_t = compare(observed, model(d.baseline["params"], None, {})).table
     base_t.to_csv(out / "diagnosis_baseline.csv", index=False)

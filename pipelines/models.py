@@ -198,8 +198,70 @@ def _pooled_cov(ts, cov, sigma):
     return pooled if pooled[-1, -1] > cov[-1, -1] else cov
 
 
+# a velocity step counts as a collision where it stands out of its neighbours' frame-to-frame
+# change by this many robust sd (1.4826 MAD) and exceeds MIN_KICK_MPS: air forces on a stalk
+# (drag, a jet decaying over >= 2 cm) change the velocity smoothly over several frames, a
+# contact in flight (two stalks of one run meeting, a stalk glancing off the outlet's lip)
+# changes it within one frame interval
+KICK_SIGMAS = 6.0
+MIN_KICK_MPS = 0.1
+KICK_SKIP_FRAMES = 2     # the first intervals are left alone: an outlet jet acts there
+
+
+def free_flight_start(t, x, y, drop_mm: float = math.inf) -> int:
+    """Index of the first point of a track's last free flight: the point after the last
+    collision in flight (``KICK_SIGMAS``), 0 when the track has none.
+
+    The replay integrates one free flight from one launch state (Newton's second law with
+    gravity and the body forces); a track whose velocity jumps in mid-air between frames (the
+    DEM's eight stalks of one run can meet in flight, as a lab's can) is two flights, and only
+    the one that reaches the landing level is replayed. The interval that contains the
+    collision is dropped too (it averages the velocities before and after). Below the landing
+    level ``-drop_mm`` the lab's tray hides part of the stalk and moves its centroid: no
+    collision is looked for there."""
+    t, x, y = (np.asarray(v, float) for v in (t, x, y))
+    if len(t) < 6:
+        return 0
+    dt = np.diff(t)
+    v = np.stack([np.diff(x) / dt, np.diff(y) / dt], 1) / 1000.0      # m/s per interval
+    # the velocity change across two intervals, w[j] = v[j + 2] - v[j]: a contact inside
+    # interval j + 1 shows in full (split over two single changes, each can hide in the
+    # noise), and its noise is 2 sigma / dt against sqrt(6) sigma / dt for one change
+    w = v[2:] - v[:-2]
+    n = len(w)
+    # against the median of its neighbours (nine: a kick touches three of them), scaled by
+    # the robust sd of those residuals (1.4826 MAD)
+    med = np.array([np.median(w[max(0, j - 4):j + 5], axis=0) for j in range(n)])
+    r = w - med
+    scale = np.maximum(1.4826 * np.median(np.abs(r - np.median(r, axis=0)), axis=0), 1e-6)
+    kick = (np.abs(r) > KICK_SIGMAS * scale).any(axis=1) & \
+        (np.hypot(r[:, 0], r[:, 1]) > MIN_KICK_MPS)
+    kick[:KICK_SKIP_FRAMES] = False
+    kick &= (y[1:-2] > -drop_mm) & (y[2:-1] > -drop_mm) & (y[3:] > -drop_mm)
+    idx = np.flatnonzero(kick)
+    # w[j] spans points j .. j + 3: the free flight after it starts at point j + 3
+    return int(idx[-1] + 3) if len(idx) else 0
+
+
+def _free_flight_traj(traj: pd.DataFrame, drops: dict) -> tuple[pd.DataFrame, dict]:
+    """``traj`` with each run's points before its last collision in flight removed, and
+    {run_id: first kept point's time} for the runs cut."""
+    keep, cut = [], {}
+    for rid, g in traj.groupby("run_id", sort=False):
+        g = g[np.isfinite(pd.to_numeric(g["t_s"], errors="coerce"))] if "t_s" in g else g
+        g = g[np.isfinite(g["x_mm"]) & np.isfinite(g["y_mm"])].sort_values("t_s")
+        i0 = (free_flight_start(g["t_s"], g["x_mm"], g["y_mm"], drops.get(rid, math.inf))
+              if len(g) else 0)
+        if i0:
+            # NaN: the contact came too late for any free flight to be left to replay
+            cut[rid] = float(g["t_s"].iloc[i0]) if i0 < len(g) else math.nan
+        keep.append(g.iloc[i0:])
+    return (pd.concat(keep) if keep else traj), cut
+
+
 def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
-                       stations=STATIONS_MM, u_floor_mm: float | None = None) -> list[ThrowObs]:
+                       stations=STATIONS_MM, u_floor_mm: float | None = None,
+                       cut: dict | None = None) -> list[ThrowObs]:
     """Per measured throw: the launch state and the station observables with uncertainties.
 
     ``traj`` is ``MeasureResult.trajectories()`` (run_id, t_s, x_mm, y_mm), ``table`` is
@@ -211,6 +273,17 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
 
     out = []
     tt = table[table["test"] == "throw"]
+    # only the free flight that reaches the landing level is replayed (free_flight_start)
+    drops = {}
+    for _, row in tt.iterrows():
+        try:
+            drops[row["run_id"]] = ((float(row["floor_y_px"]) - float(row["outlet_y_px"]))
+                                    * float(row.get("mm_per_px", 1.0) or 1.0))
+        except (TypeError, ValueError):
+            pass
+    traj, cuts = _free_flight_traj(traj[traj["run_id"].isin(tt["run_id"])], drops)
+    if cut is not None:
+        cut.update(cuts)
     # the track-fit residuals pooled over the folder's throws: a stable estimate of the point
     # error that the launch fit and the station fits divide by (pipelines.uncertainty)
     sig_x, sig_y = track_sigma(traj[traj["run_id"].isin(tt["run_id"])]) if len(tt) else \
@@ -260,7 +333,9 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
             vx_here = np.gradient(x, t)[np.argmin(np.abs(x - X))]
             o.measured[f"t_at_{X:g}mm"] = (ft[0], math.hypot(ft[1], floor / max(vx_here, 1.0)))
         d, du = row.get("distance_mm"), row.get("distance_mm_u")
-        if d is not None and np.isfinite(d):
+        # the lab's distance is one quadratic through the whole track: across a collision it
+        # is no free flight's distance, so a cut run compares its stations only
+        if rid not in cuts and d is not None and np.isfinite(d):
             du = float(du) if du is not None and np.isfinite(du) else 0.0
             o.measured["distance_mm"] = (float(d), math.hypot(du, floor))
         out.append(o)
@@ -460,6 +535,7 @@ class LabModel:
         self._u_cache: dict = {}
         self.calls = 0
         self.excluded: list = []          # (run_id, flags) left out as unreliable
+        self.cut: dict = {}               # run_id -> t (s) its free flight starts after a collision
 
     def launch_covariance(self, condition: str, quantities) -> np.ndarray | None:
         """The launch state's covariance propagated to a throw's observables (J C J', the
@@ -571,14 +647,19 @@ def lab_model(result, base=None, stations=STATIONS_MM, fixed_effect_params=None)
         table, traj = result
     else:
         table, traj = result.table(), result.trajectories()
-    throws = throw_observations(traj, table, stations) if (table["test"] == "throw").any() else []
+    cut: dict = {}
+    throws = (throw_observations(traj, table, stations, cut=cut)
+              if (table["test"] == "throw").any() else [])
     bobs, bconds, excluded = bounce_measured_table(table)
+
     parts = [d for d in (throw_measured_table(throws), bobs) if not d.empty]
     observed = (pd.concat(parts, ignore_index=True) if parts else bobs)
     for c in ("mean", "std", "u"):
         observed[c] = pd.to_numeric(observed[c], errors="coerce").astype(float)
     model = LabModel(throws, bconds, base, fixed_effect_params)
     model.excluded = excluded
+    # throws cut at a collision in flight: {run_id: the time their replay starts from}
+    model.cut = cut
     return observed, model
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kgsim.experiments import Params
-from pipelines.cli_diagnose import run_diagnosis
+from pipelines.diagnosis import run_diagnosis
 from pipelines.heldout import SETUPS, SetUp, heldout_lab, thornton_e, ganser_cd
 
 # a small set-up for the many-seed check (six throws: seconds per folder)

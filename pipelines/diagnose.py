@@ -152,15 +152,36 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
             (bp if name in free else ep)[name] = float(v)
         return bp, ep
 
+    fast = {}
+
     def table_at(s):
         bp, ep = unpack(s)
         calls["n"] += 1
-        return compare(observed, model(bp, effect, ep), alpha=flag_alpha,
-                       with_trends=False).table
+        pred = model(bp, effect, ep)
+        keys = [tuple(pred[c]) for c in KEY]
+        if fast.get("keys") == keys:
+            # the same rows as the first call: its merge reused (compare's formulas on the
+            # new predictions; hundreds of calls per fit spent most of their time merging)
+            return _fast_compare(fast["table"], fast["rows"], pred, flag_alpha)
+        t = compare(observed, pred, alpha=flag_alpha, with_trends=False).table
+        pos = {k: i for i, k in enumerate(zip(*keys))}
+        fast.update(keys=keys, table=t,
+                    rows=np.array([pos[k] for k in zip(*(t[c] for c in KEY))], int))
+        return t
+
+    def blocks(t):
+        # the blocks depend on the rows and their u only (the launch covariance is the
+        # model's, computed once per throw): computed once per distinct set
+        k = (tuple(t["condition"]), tuple(t["quantity"]),
+             t["measured_u"].to_numpy(float).tobytes(),
+             t["predicted_u"].to_numpy(float).tobytes())
+        if fast.get("bkey") != k:
+            fast.update(bkey=k, blocks=U.blocks_for(t, model))
+        return fast["blocks"]
 
     def fun(s):
         t = table_at(s)
-        b = U.blocks_for(t, model)
+        b = blocks(t)
         s2 = state["s2"]
         if s2 is None or len(s2) != len(b.groups):
             s2 = np.zeros(len(b.groups))
@@ -168,7 +189,7 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
 
     x0 = np.clip(x0, 0, 1)
     t0 = table_at(x0)
-    b0 = U.blocks_for(t0, model)
+    b0 = blocks(t0)
     state["s2"] = (np.zeros(len(b0.groups)) if s2_start is None or len(s2_start) !=
                    len(b0.groups) else np.asarray(s2_start, float))
     # an effect parameter and the baseline parameters it interacts with can form a curved
@@ -207,7 +228,7 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
                                         x_scale=1.0)
             s_best = r2.x if r2.cost <= r1.cost else r1.x
         t = table_at(s_best)
-        b = U.blocks_for(t, model)
+        b = blocks(t)
         s2_old = state["s2"]
         s2, ll = U.fit_discrepancy(t, b)
         state["s2"] = s2
@@ -219,6 +240,31 @@ def fit_model(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: d
     check = U.predictive_check(t, b, s2)
     return Fit(effect, bp, ep, chi2, len(names), len(t), t, calls["n"], ll, s2, list(b.groups),
                ll0, check, b)
+
+
+def _fast_compare(t0: pd.DataFrame, rows: np.ndarray, pred: pd.DataFrame,
+                  alpha: float) -> pd.DataFrame:
+    """``compare(observed, pred).table`` for a ``pred`` with the rows of the one that made
+    ``t0`` (``rows``: the row of ``pred`` for each row of ``t0``): the same formulas
+    (``pipelines.compare.compare`` with no floor), without the merge."""
+    t = t0.copy()
+    pv = pd.to_numeric(pred["predicted"], errors="coerce").to_numpy(float)[rows]
+    pu = pd.to_numeric(pred["predicted_u"], errors="coerce").to_numpy(float)[rows] \
+        if "predicted_u" in pred else np.zeros(len(rows))
+    m = t["measured_mean"].to_numpy(float)
+    mu = t["measured_u"].to_numpy(float)
+    err = pv - m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(m != 0, err / np.where(m != 0, m, 1.0), np.nan)
+        u = np.sqrt(mu ** 2 + np.nan_to_num(pu, nan=0.0) ** 2)
+        z = np.where(u > 0, err / np.where(u > 0, u, 1.0), np.nan)
+    t["predicted"] = pv
+    t["predicted_u"] = pu
+    t["error"] = err
+    t["rel_error"] = rel
+    t["z"] = z
+    t["flag"] = np.abs(z) > stats.norm.ppf(1 - alpha / 2)
+    return t
 
 
 def _put(s: np.ndarray, idx: list, vals) -> np.ndarray:

@@ -119,3 +119,31 @@ def test_indistinguishable_candidates_name_the_simpler_and_say_so():
                  [twin] + CANDIDATES)
     assert d.missing_effect == "quadratic_drag"
     assert "cannot tell it apart from drag_twin" in d.verdict
+
+
+def test_the_fits_fast_compare_is_compare():
+    # fit_model reuses the first call's merge; the table must be compare's, value for value
+    from pipelines.compare import compare
+    from pipelines.diagnose import _fast_compare
+
+    rng = np.random.default_rng(3)
+    n = 12
+    obs = pd.DataFrame({"test": "throw", "condition": [f"run={i // 3}" for i in range(n)],
+                        "quantity": [f"q{i % 3}" for i in range(n)],
+                        "mean": rng.normal(100, 30, n), "std": 0.0, "n": 1,
+                        "u": rng.uniform(0.5, 2, n)})
+    obs.loc[4, "mean"] = 0.0                       # a zero measured value: no rel_error
+    pred0 = obs[["test", "condition", "quantity"]].iloc[::-1].reset_index(drop=True)
+    pred0["predicted"] = rng.normal(100, 30, n)
+    pred0["predicted_u"] = rng.uniform(0, 2, n)
+    t0 = compare(obs, pred0, with_trends=False).table
+    pos = {k: i for i, k in enumerate(zip(pred0["test"], pred0["condition"], pred0["quantity"]))}
+    rows = np.array([pos[k] for k in zip(t0["test"], t0["condition"], t0["quantity"])])
+    pred1 = pred0.copy()
+    pred1["predicted"] = obs["mean"].to_numpy()[::-1] + rng.normal(0, 3, n)
+    pred1.loc[2, "predicted"] = np.nan             # a station a flight does not reach
+    pred1.loc[5, "predicted_u"] = 0.0
+    want = compare(obs, pred1, with_trends=False).table
+    got = _fast_compare(t0, rows, pred1, 0.05)
+    pd.testing.assert_frame_equal(got, want, check_dtype=False)
+    assert want["flag"].any() and not want["flag"].all()

@@ -129,8 +129,18 @@ def _flight_module(effects: list):
     return _FLIGHTS[key], np.array(ep + [0.0], float)
 
 
+_FLIGHT_OF: dict = {}
+
+
 def _run_flight(effects, m, x0, z0, vx0, vz0, t0, wy, z_end, dt, nmax, up_only):
-    fl, ep = _flight_module(effects)
+    # a fit replays the same effects with new values hundreds of times: the module and the
+    # parameter vector per exact setting (repr of the list) looked up, not rebuilt
+    key = repr(effects)
+    if key not in _FLIGHT_OF:
+        if len(_FLIGHT_OF) > 4096:
+            _FLIGHT_OF.clear()
+        _FLIGHT_OF[key] = _flight_module(effects)
+    fl, ep = _FLIGHT_OF[key]
     return fl(ep, m, x0, z0, vx0, vz0, t0, wy, z_end, dt, nmax, up_only)
 
 

@@ -1,4 +1,4 @@
-"""The paper's bounce sweeps in the DEM, with the lab's parabola definition of H1 (issue 3):
+"""The paper's bounce sweeps in the DEM, with the lab's parabola definition of H1:
 Table 3 (stalk-steel restitution 0.40-0.70 on the steel plate, stalk-steel and stalk-stalk
 friction and rolling friction 0, as the paper sets them) and Table 4 (stalk-stalk restitution
 0.30-0.60 on the stalk row, stalk-stalk friction and rolling friction 0, stalk-steel 0.372 and

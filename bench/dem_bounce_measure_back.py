@@ -1,4 +1,4 @@
-"""A DEM lab's bounces measured back (issue 3's acceptance for bounce: ``kg measure`` recovers
+"""A DEM lab's bounces measured back (``kg measure`` recovers
 the DEM's own H1 within the kgvision targets, median 0.5 mm, worst 1.5 mm).
 
 Writes the bounce part of the quick DEM lab (``pipelines.render_lab.from_dem.write_dem_lab``: 6

@@ -1,4 +1,4 @@
-"""DEM end-to-end recovery of the three bounce/slope parameters (issue 4's acceptance):
+"""DEM end-to-end recovery of the three bounce/slope parameters:
 ``kg synth OUT --from-dem --quick --tests bounce,slope`` (the paper's calibrated set unless
 ``--params``), then ``kg calibrate OUT -o CAL --quick --simulator mixed`` (the paper's
 sequence: slope -> stalk_steel_csf, steel bounces -> stalk_steel_cr, stalk-row bounces ->

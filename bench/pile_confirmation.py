@@ -1,10 +1,10 @@
-"""Issue 4 on the DEM sample lab: does the quick stacking step's calibrated set reproduce the
+"""The quick stacking step on the DEM sample lab: does the quick stacking step's calibrated set reproduce the
 lab's pile angle within 0.5 deg, with what interval, and how close do the three stacking
 parameters come to the truth with the photo's angle alone and with what else the media give?
 
     taskset -c 1 env NUMBA_NUM_THREADS=1 python3 bench/pile_confirmation.py [LAB] [-o OUT]
     NUMBA_NUM_THREADS=1 python3 bench/pile_confirmation.py --variants angle --workers 2 \
-        --confirm-seeds 32 --refine-rounds 4 --until shown      # issue 4's 0.5 deg, shown
+        --confirm-seeds 32 --refine-rounds 4 --until shown      # the 0.5 deg, shown
 
 The lab is ``sample_media/dem`` (its truth in params.json: stalk-stalk csf 0.42, crf 0.10,
 stalk-steel crf 0.12). Its pile photos are measured by ``kgvision.measure.pile`` (the angle:

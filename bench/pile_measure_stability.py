@@ -1,4 +1,4 @@
-"""How stable is the pile-angle measurement on lumpy DEM piles? (issue 3/4, docs/pile_measurement.md)
+"""How stable is the pile-angle measurement on lumpy DEM piles? (docs/pile_measurement.md)
 
 Simulates quick piles (the paper's bench, 200 stalks; ``kgsim.experiments.pile.QUICK``) at
 one parameter set on several seeds, caches each pile's final sphere centres and radii as .npz
@@ -16,7 +16,7 @@ the simulation and a DEM lab do:
   the flanks.
 
 ``--measure-from FILE`` measures with another version of ``kgvision/measure/pile.py`` (the
-"before" numbers: ``git show HEAD~1:kgvision/measure/pile.py > /tmp/pile_old.py``).
+RANSAC envelope's numbers of docs/pile_measurement.md: a copy of that version of the file).
 
     taskset -c 1 env NUMBA_NUM_THREADS=1 python3 bench/pile_measure_stability.py --seeds 0-5
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Stacking at the paper's calibrated set with the two rolling-friction models (issue 3).
+"""Stacking at the paper's calibrated set with the two rolling-friction models.
 
 Quick piles (``kgsim.experiments.pile.QUICK``: the paper's bench, 200 stalks, 0.25 T_R) at
 stalk-stalk csf 0.393, crf 0.072 and stalk-steel crf 0.144 (the other three the paper's),

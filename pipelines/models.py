@@ -218,6 +218,9 @@ MIN_KICK_MPS = 0.1
 KICK_SKIP_FRAMES = 2     # the first intervals are left alone: an outlet jet acts there
 
 
+MIN_FLIGHT_AFTER = 4     # points of free flight after a collision for it to count as one
+
+
 def free_flight_start(t, x, y, drop_mm: float = math.inf) -> int:
     """Index of the first point of a track's last free flight: the point after the last
     collision in flight (``KICK_SIGMAS``), 0 when the track has none.
@@ -248,6 +251,10 @@ def free_flight_start(t, x, y, drop_mm: float = math.inf) -> int:
         (np.hypot(r[:, 0], r[:, 1]) > MIN_KICK_MPS)
     kick[:KICK_SKIP_FRAMES] = False
     kick &= (y[1:-2] > -drop_mm) & (y[2:-1] > -drop_mm) & (y[3:] > -drop_mm)
+    # a change in the track's last frames is its landing (the stalk meets the tray or the
+    # floor as it reaches the landing row), not a collision in flight: a flight after a
+    # collision must hold MIN_FLIGHT_AFTER points to be one
+    kick[max(0, n - MIN_FLIGHT_AFTER):] = False
     idx = np.flatnonzero(kick)
     # w[j] spans points j .. j + 3: the free flight after it starts at point j + 3
     return int(idx[-1] + 3) if len(idx) else 0

@@ -46,11 +46,22 @@ def test_a_disturbed_centroid_below_the_landing_level_is_no_collision():
     # the tray hides part of the stalk below the landing level: its centroid jumps there
     t = np.arange(24) / 120.0
     x, y = _ballistic(t)
-    drop = -float(y[-4])
+    drop = -float(y[-9])
     x = x.copy()
-    x[-2:] += 4.0
+    x[-7:] += 4.0
     assert free_flight_start(t, x, y, drop_mm=drop) == 0
-    assert free_flight_start(t, x, y, drop_mm=1e4) > 0
+    assert free_flight_start(t, x, y, drop_mm=1e4) > 0     # above the landing level: a kick
+
+
+def test_the_landing_in_the_last_frames_is_no_collision():
+    # the stalk meets the tray as it reaches the landing row: the track's last frames change
+    # velocity, and that is the end of the flight, not a second one
+    t = np.arange(24) / 120.0
+    x, y = _ballistic(t)
+    x, y = x.copy(), y.copy()
+    x[-2:] += 4.0
+    y[-1] += 3.0
+    assert free_flight_start(t, x, y, drop_mm=1e4) == 0
 
 
 DATA = Path(__file__).parent / "data"

@@ -196,6 +196,17 @@ run ${{ntilt}}
 """
 
 
+# the box, the materials, the templates, the step and gravity of the stacking and throw decks
+_BOX = f"""create_box 2 dom
+neighbor 0.001125 bin
+neigh_modify delay 0
+include ${{HERE}}/materials.in
+include ${{HERE}}/templates.in
+timestep ${{DT}}
+fix gravi all gravity {G} vector 0.0 0.0 -1.0
+"""
+
+
 def _mix_fixes() -> str:
     b = facts.bodies()
     total = sum(x.ratio for x in b.values())
@@ -227,14 +238,7 @@ variable HERE   index .
 
 {_PRELUDE}
 region dom block -{c.plate_half_mm / 1000:g} {c.plate_half_mm / 1000:g} -{c.plate_half_mm / 1000:g} {c.plate_half_mm / 1000:g} -0.01 {z_top + 0.5:g} units box
-create_box 2 dom
-neighbor 0.001125 bin
-neigh_modify delay 0
-include ${{HERE}}/materials.in
-include ${{HERE}}/templates.in
-timestep ${{DT}}
-fix gravi all gravity {G} vector 0.0 0.0 -1.0
-fix funnel all mesh/surface file ${{HERE}}/funnel.stl type 2
+{_BOX}fix funnel all mesh/surface file ${{HERE}}/funnel.stl type 2
 fix gate all mesh/surface file ${{HERE}}/gate.stl type 2
 fix wmesh all wall/gran {model_words(cs.rolling_model)} mesh n_meshes 2 meshes funnel gate
 fix wz all wall/gran {model_words(cs.rolling_model)} primitive type 2 zplane 0.0
@@ -281,14 +285,7 @@ variable HERE   index .
 
 {_PRELUDE}
 region dom block -0.2 2.5 -0.2 0.2 -1.0 0.5 units box
-create_box 2 dom
-neighbor 0.001125 bin
-neigh_modify delay 0
-include ${{HERE}}/materials.in
-include ${{HERE}}/templates.in
-timestep ${{DT}}
-fix gravi all gravity {G} vector 0.0 0.0 -1.0
-fix static all mesh/surface file ${{HERE}}/throw_static.stl type 2
+{_BOX}fix static all mesh/surface file ${{HERE}}/throw_static.stl type 2
 fix rotor all mesh/surface file ${{HERE}}/throw_rotor.stl type 2
 fix wmesh all wall/gran {model_words(cs.rolling_model)} mesh n_meshes 2 meshes static rotor
 variable period equal 60.0/${{RPM}}

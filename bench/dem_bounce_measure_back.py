@@ -49,7 +49,6 @@ def main(argv=None) -> int:
                          "(DEM) of OUT analysed again with the current analyse_track")
     a = ap.parse_args(argv)
 
-    import numpy as np
     import pandas as pd
 
     import pipelines.render_lab.from_dem as FD

@@ -10,11 +10,9 @@
 """
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 

@@ -1,7 +1,6 @@
 """Parameter recovery on a synthetic-truth lab, both calibrators, through run_campaign."""
 import json
 
-import numpy as np
 import pytest
 
 from pipelines.campaign import RunSpec, load_campaign, run_campaign

@@ -5,7 +5,6 @@ Gaussian jet, Thornton's restitution, a Sawicki-Hubbard-Stronge Magnus lift), it
 integrator and a filmed lab's errors (tumbling centroids, lines placed by hand, repeat
 scatter); the diagnosis sees only the measurement tables and the calibrated parameters.
 """
-import math
 
 import numpy as np
 import pytest

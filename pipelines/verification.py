@@ -71,11 +71,16 @@ def decide_row(bench, bench_u, simulation, sim_std, n_sim, bench_n=None,
                       f"+-{100 * tolerance:g} %")
     else:
         need = out["n_sim_needed"]
+        have = n if math.isfinite(n) else 0
+        # past the bench's precision more simulated runs do not narrow the interval: then the
+        # bench's own u is what keeps the row open
+        short = (f"too few runs to decide (about {need} simulated runs match the bench's "
+                 "precision)" if math.isfinite(need) and need > have else
+                 "too few runs to decide" if not math.isfinite(need) else
+                 "the bench's own uncertainty is too wide to decide (more bench trials would "
+                 "narrow it; more simulated runs would not)")
         out["why"] = (f"the 95 % interval, {100 * lo:+.1f} to {100 * hi:+.1f} %, holds 0 and "
-                      f"reaches past +-{100 * tolerance:g} %: too few runs to decide"
-                      + (f" (about {need} simulated runs match the bench's precision)"
-                         if math.isfinite(need) and need > (n if math.isfinite(n) else 0)
-                         else ""))
+                      f"reaches past +-{100 * tolerance:g} %: " + short)
     return out
 
 

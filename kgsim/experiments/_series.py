@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from kgvision.errors import MeasurementFailure
 
@@ -156,13 +157,27 @@ def disc_mask(xc_mm, zc_mm, r_mm, *, mm_per_px: float, x0_mm: float, z0_mm: floa
     xc = (np.asarray(xc_mm, float) - x0_mm) / mm_per_px - 0.5      # column of the centre
     yc = (height_px - 0.5) - (np.asarray(zc_mm, float) - z0_mm) / mm_per_px  # row (y down)
     rr = np.asarray(r_mm, float) / mm_per_px
-    for cx, cy, r in zip(xc, yc, rr):
-        c0 = max(int(math.floor(cx - r)), 0)
-        c1 = min(int(math.ceil(cx + r)) + 1, width_px)
-        r0 = max(int(math.floor(cy - r)), 0)
-        r1 = min(int(math.ceil(cy + r)) + 1, height_px)
-        if c0 >= c1 or r0 >= r1:
-            continue
-        yy, xx = np.ogrid[r0:r1, c0:c1]
-        mask[r0:r1, c0:c1] |= (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+    _paint_discs(mask, xc, yc, rr)
     return mask
+
+
+@njit(cache=True)
+def _paint_discs(mask, xc, yc, rr):
+    # a pixel (row y, column x) is set when (x - cx)^2 + (y - cy)^2 <= r^2, tested over each
+    # disc's bounding box; the per-disc numpy form (np.ogrid) cost ~25 us a disc, 16 photos of
+    # 2,864 discs a pile. Same arithmetic, so the same mask.
+    h, w = mask.shape
+    for k in range(xc.shape[0]):
+        cx, cy, r = xc[k], yc[k], rr[k]
+        c0 = max(int(math.floor(cx - r)), 0)
+        c1 = min(int(math.ceil(cx + r)) + 1, w)
+        r0 = max(int(math.floor(cy - r)), 0)
+        r1 = min(int(math.ceil(cy + r)) + 1, h)
+        r2 = r * r
+        for y in range(r0, r1):
+            dy = y - cy
+            dy2 = dy * dy
+            for x in range(c0, c1):
+                dx = x - cx
+                if dx * dx + dy2 <= r2:
+                    mask[y, x] = True

@@ -316,13 +316,22 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
     # every view measured by the lab's pile code; the record is built on the first view that
     # measures (the front view unless a protruding stalk or a skirt of rolled stalks defeats
     # the flank fit there), the angles on all that measure
+    # Only the record's view needs the slopes' bootstrap uncertainty (the others give angles
+    # and profiles, and with several views the record's uncertainties come from their
+    # scatter): the other views are measured without it (n_boot=0; the same angles), and
+    # the record's view again with it should the front view fail.
     views = []
     for k in range(max(config.views, 1)):
         az = 180.0 * k / max(config.views, 1)
         im_k = img if k == 0 else pile_photo(centres, radii, config, az)[0]
-        r_k = measure_pile(im_k, run_id=run_id, conditions={}, provenance=prov, polarity=-1)
+        r_k = measure_pile(im_k, run_id=run_id, conditions={}, provenance=prov, polarity=-1,
+                           n_boot=200 if k == 0 else 0)
         views.append((az, r_k, im_k))
     good = [(az, r, im) for az, r, im in views if r]
+    if good and good[0][0] != 0.0:
+        az, _, im = good[0]
+        good[0] = (az, measure_pile(im, run_id=run_id, conditions={}, provenance=prov,
+                                    polarity=-1), im)
     n_failed_views = len(views) - len(good)
     # with the quantile flank fit every view of the quick piles measured (96 of 96 views of six
     # piles, docs/pile_measurement.md); should a view still fail, a quarter of them, at least
@@ -401,7 +410,7 @@ def silhouette_angles(x_mm, h_mm, mm_per_px: float, fallback=(math.nan, math.nan
     img = np.full((H + band, len(xs)), 205, np.uint8)
     img[:H][(H - 0.5 - rows) * s < hh[None, :]] = 55
     img[H:] = 70
-    m = measure_pile(img, polarity=-1)
+    m = measure_pile(img, polarity=-1, n_boot=0)      # angles only: no bootstrap
     if not m:
         return float(fallback[0]), float(fallback[1])
     return float(m.angle_left_deg), float(m.angle_right_deg)

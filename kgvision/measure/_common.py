@@ -5,7 +5,6 @@ import math
 
 import cv2
 import numpy as np
-from scipy import stats
 
 
 def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
@@ -115,6 +114,9 @@ def robust_line(x: np.ndarray, y: np.ndarray, k: float = 2.5):
 
     Returns (a, b, se_b, inlier mask).
     """
+    # scipy.stats is imported here, not at module level: it costs ~0.8 s of CPU to import and
+    # most users of this module (the pile photo) never call this function
+    from scipy import stats
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     sub = slice(None, None, max(len(x) // 150, 1))   # Theil-Sen is O(n^2): a start only

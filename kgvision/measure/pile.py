@@ -114,7 +114,7 @@ def _flank_line(z, x, inward, line: str):
     return _quantile_line(z, x, inward, INNER_QUANTILE, CHECK_DELTA_PX)
 
 
-def _fit_flank(c, thr, rows, edge, side, line="quantile"):
+def _fit_flank(c, thr, rows, edge, side, line="quantile", n_boot=200):
     """The flank of one side: the outermost edge of the silhouette in every row of the band
     (sub-pixel where the contrast allows), a line col = a + b row through them
     (``_flank_line``).
@@ -128,7 +128,7 @@ def _fit_flank(c, thr, rows, edge, side, line="quantile"):
     if not math.isfinite(b):
         return None
     inl = wts >= 0.5
-    u_b = _angle_u(z, xs, wts, se_b)
+    u_b = _angle_u(z, xs, wts, se_b, n_boot=n_boot)
     ang = math.degrees(math.atan2(1.0, abs(b)))       # col = a + b row: atan(1/|b|)
     u = math.degrees(u_b / (1 + b * b))
     lo, hi = float(z.min()), float(z.max())
@@ -150,7 +150,7 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
 def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = None,
                  provenance: dict | None = None, band=(0.15, 0.85),
                  polarity: int | None = None, open_px: int | None = None,
-                 open_frac: float = 0.15, line: str = "quantile"
+                 open_frac: float = 0.15, line: str = "quantile", n_boot: int = 200
                  ) -> PileRecord | MeasurementFailure:
     """Angle of repose (left, right, mean with 95 % CI) from one photo of the pile.
 
@@ -158,6 +158,9 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     wall in colour more than in brightness). ``polarity`` +1/-1 forces a bright/dark pile on a
     grey image; None takes any difference from the background. ``line`` "ols" swaps the
     flanks' quantile line for plain least squares (to see what the definition protects from).
+    ``n_boot``: bootstrap resamples of each flank's slope uncertainty (0: the regression's
+    standard error only; the angles do not depend on it, and a caller that needs only the
+    angles saves most of the measurement's time).
     """
     h, w = image.shape[:2]
     if polarity is None:
@@ -243,7 +246,7 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     # length), a Huber line through them
     out = {}
     for side in ("left", "right"):
-        res = _fit_flank(c, thr, rows, left if side == "left" else right, side, line)
+        res = _fit_flank(c, thr, rows, left if side == "left" else right, side, line, n_boot)
         if res is None:
             return MeasurementFailure(f"{side} flank: too few edge points to fit a line",
                                       run_id)

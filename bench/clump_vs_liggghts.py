@@ -3,7 +3,7 @@
 ``fix multisphere`` on the clump benchmark, one core each, in one sitting.
 
     python3 bench/clump_vs_liggghts.py             # the three windows below, two passes
-    python3 bench/clump_vs_liggghts.py --quick     # bed (0.02 s) and falling (0.01 s) windows, one pass
+    python3 bench/clump_vs_liggghts.py --quick     # the three windows shorter (0.02, 0.01, 0.01 s), one pass
 
 Windows (simulated time; the part before the window runs untimed in both codes):
 
@@ -49,7 +49,9 @@ WINDOWS = {  # name: (bodies, height, pre_time, sim_time)
     "box2000": (2000, 0.75, 0.3, 0.02),
     "fall2000": (2000, 0.75, 0.1, 0.02),
 }
-QUICK = {"bed200": (200, 0.15, 0.4, 0.02), "fall2000": (2000, 0.75, 0.1, 0.01)}
+# --quick: the three windows, shorter, one pass (about 6 minutes on one quiet core each: the
+# untimed fall to 0.3 s of the 2,000-stalk box is most of it)
+QUICK = {"bed200": (200, 0.15, 0.4, 0.02), "box2000": (2000, 0.75, 0.3, 0.01), "fall2000": (2000, 0.75, 0.1, 0.01)}
 
 
 def busy_s() -> float:
@@ -138,7 +140,7 @@ def run_liggghts(cdir: Path, w, seed: int, logdir: str) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="bed200 (0.02 s) and fall2000 (0.01 s) only, one pass")
+    ap.add_argument("--quick", action="store_true", help="the three windows shorter (bed200 0.02 s, box2000 and fall2000 0.01 s), one pass")
     ap.add_argument("--passes", type=int, default=None, help="alternations per window (default 2, quick 1)")
     ap.add_argument("--windows", nargs="+", choices=list(WINDOWS), default=None)
     ap.add_argument("--seed", type=int, default=1)

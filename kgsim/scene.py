@@ -32,7 +32,7 @@ ARGS = ["b_pos", "b_q", "b_vel", "b_L", "b_omega", "b_mass", "b_inertia", "b_for
         "nl_start", "nl_j", "nl_h", "o_start", "o_j", "o_h", "cell_head", "cell_next",
         "w_kin", "w_mat", "pl_ref", "pl_cur", "pl_wall", "sp_h", "pl_mask",
         "fa_type", "fa_ref", "fa_cur", "fa_build", "fa_wall", "wl_start", "wl_f", "wl_h",
-        "ow_start", "ow_f", "ow_h", "scr", "pp", "fbuf", "tbuf"]
+        "ow_start", "ow_f", "ow_h", "scr", "pp", "cbuf"]
 FAR = 1e300   # "position at the last build" of a new sphere/facet: forces a rebuild
 ERR_TEXT = {K.ERR_NAN: "a non-finite position, velocity or angular momentum",
             K.ERR_OVERLAP: "overlap above the allowed fraction of the sphere radius (ratio {v:.3g})",
@@ -87,8 +87,9 @@ class Scene:
     overlap_limit : health check, largest overlap / radius (default 0.5; soft stalk overlaps reach 0.3 at 2 m/s)
     vmax : health check, largest body speed [m/s] (default 100)
     ke_limit : health check, largest total translational kinetic energy [J] (None: off)
-    threads : numba threads for the force loop (1: serial; >1: prange over fixed sphere chunks,
-        deterministic for a given thread count, equal to the serial result up to round-off)
+    threads : numba threads for the force loop, the drift and the sphere placement (1: serial;
+        >1: prange over sphere and body chunks; the contacts are summed into the bodies in the
+        serial order, so the result is the serial one bit for bit, for any thread count)
     gravity : (gx, gy, gz) m/s^2 for the built-in gravity effect; None switches it off
     """
 
@@ -131,7 +132,7 @@ class Scene:
             "wl_start": np.zeros(1, np.int64), "wl_f": np.zeros(64, np.int64), "wl_h": np.zeros((64, H)),
             "ow_start": np.zeros(1, np.int64), "ow_f": np.zeros(64, np.int64), "ow_h": np.zeros((64, H)),
             "scr": np.zeros((1, 1, 5)), "pp": np.zeros((1, 1, 7)),
-            "fbuf": np.zeros((1, 0, 3)), "tbuf": np.zeros((1, 0, 3)),
+            "cbuf": np.zeros((1, 10)),
             "ip": np.zeros(8, np.int64), "gp": np.zeros(8), "info": np.zeros(4), "EP": np.zeros(1),
         }
         self.a["gp"][K.GP_VMAX] = vmax
@@ -336,10 +337,8 @@ class Scene:
             self._run = step_function([EFFECTS[n] for n in names], self.threads)
             self._run_key = key
         nch = max(self.threads, 1)
-        nb = len(a["b_mass"])
-        if a["fbuf"].shape[:2] != (nch, nb):
-            a["fbuf"] = np.zeros((nch, nb, 3))
-            a["tbuf"] = np.zeros((nch, nb, 3))
+        if "cbuf" not in a:     # a checkpoint from before the threaded loop's contact buffer
+            a["cbuf"] = np.zeros((1, 10))
         if a["scr"].shape[0] != nch:
             a["scr"] = np.zeros((nch,) + a["scr"].shape[1:])
         ns = len(a["s_rad"])
@@ -367,6 +366,11 @@ class Scene:
         a = self.a
         done_total = 0
         while done_total < nsteps:
+            if self.threads > 1:
+                # the threaded force loop's contact rows: pairs, sphere x plane, facet candidates
+                need = len(a["nl_j"]) + len(a["s_rad"]) * len(a["pl_cur"]) + len(a["wl_f"])
+                if len(a["cbuf"]) < need:
+                    a["cbuf"] = np.zeros((need, 10))
             st, done = self._run(nsteps - done_total, a["EP"], a["ip"], a["gp"], a["info"], *[a[k] for k in ARGS])
             done_total += done
             if st == K.ST_GROW_PAIRS:

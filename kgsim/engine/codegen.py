@@ -87,36 +87,55 @@ def _dependency_text(effects: list[Effect]) -> str:
 
 _PARALLEL = '''
 
+import numpy as np  # noqa: E402
 from numba import prange  # noqa: E402
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _forces_parallel(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                      s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
-                     fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, fbuf, tbuf):
-    # spheres split into fbuf.shape[0] fixed chunks, each with its own force buffer, summed in a
-    # fixed order: the result does not depend on which thread ran which chunk
-    nch = fbuf.shape[0]
+                     fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, cbuf):
+    # the contacts are computed in parallel over sphere chunks and written to cbuf (one row
+    # each); _sum_contacts then adds them to the bodies in the serial loop's order, and the
+    # first overlap error in sphere order is kept: the serial result, bit for bit, for any
+    # thread count (no atomics, no per-thread force copies to reduce)
+    nch = scr.shape[0]
     ns = s_pos.shape[0]
     cs = (ns + nch - 1) // nch
+    cinfo = np.zeros((nch, 4))
     for c in prange(nch):
-        fbuf[c, :, :] = 0.0
-        tbuf[c, :, :] = 0.0
-        _forces(ep, ip, gp, info, min(ns, c * cs), min(ns, (c + 1) * cs), b_pos, b_vel, b_omega, b_mass,
-                b_inertia, fbuf[c], tbuf[c], b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin,
-                w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[c], pp)
-    for b in prange(b_force.shape[0]):
-        for k in range(3):
-            f = 0.0
-            t = 0.0
-            for c in range(nch):
-                f += fbuf[c, b, k]
-                t += tbuf[c, b, k]
-            b_force[b, k] += f
-            b_torque[b, k] += t
+        _forces(ep, ip, gp, cinfo[c], min(ns, c * cs), min(ns, (c + 1) * cs), b_pos, b_vel, b_omega, b_mass,
+                b_inertia, b_force, b_torque, b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin,
+                w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[c], pp,
+                True, cbuf)
+    for c in range(nch):
+        if cinfo[c, 0] != 0.0 and info[0] == 0:
+            info[0], info[1], info[2], info[3] = cinfo[c, 0], cinfo[c, 1], cinfo[c, 2], cinfo[c, 3]
+    _sum_contacts(s_body, nl_start, nl_j, pl_cur, wl_start, cbuf, b_force, b_torque)
+
+
+@njit(cache=True, parallel=True)
+def _drift_parallel(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
+    # a fixed number of chunks (the result does not depend on it; numba.get_num_threads here
+    # would keep run_steps out of numba's cache)
+    nch = 16
+    cs = (nb + nch - 1) // nch
+    for c in prange(nch):
+        drift_rotate_range(min(nb, c * cs), min(nb, (c + 1) * cs), dt, b_pos, b_vel, b_q, b_L, b_omega,
+                           b_inertia, b_flags)
+
+
+@njit(cache=True, parallel=True)
+def _place_parallel(ns, s_body, s_off, s_pos, b_pos, b_q):
+    nch = 16
+    cs = (ns + nch - 1) // nch
+    for c in prange(nch):
+        place_spheres_range(min(ns, c * cs), min(ns, (c + 1) * cs), s_body, s_off, s_pos, b_pos, b_q)
 
 
 _forces_call = _forces_parallel
+_drift_call = _drift_parallel
+_place_call = _place_parallel
 '''
 
 

@@ -93,7 +93,13 @@ def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
 
 @njit(cache=True)
 def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
-    for b in range(nb):
+    drift_rotate_range(0, nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
+
+
+@njit(cache=True)
+def drift_rotate_range(b0, b1, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
+    """drift_rotate of bodies b0..b1-1 (each body on its own: a threaded caller splits them)."""
+    for b in range(b0, b1):
         if b_flags[b] & 1:
             continue
         b_pos[b, 0] += dt * b_vel[b, 0]
@@ -122,12 +128,17 @@ def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
             nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
             b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = q0 * nq, q1 * nq, q2 * nq, q3 * nq
-    update_omega(nb, b_q, b_L, b_omega, b_inertia, b_flags)
+    update_omega_range(b0, b1, b_q, b_L, b_omega, b_inertia, b_flags)
 
 
 @njit(cache=True)
 def update_omega(nb, b_q, b_L, b_omega, b_inertia, b_flags):
-    for b in range(nb):
+    update_omega_range(0, nb, b_q, b_L, b_omega, b_inertia, b_flags)
+
+
+@njit(cache=True)
+def update_omega_range(b0, b1, b_q, b_L, b_omega, b_inertia, b_flags):
+    for b in range(b0, b1):
         if b_flags[b] & 1:
             continue
         q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
@@ -155,7 +166,12 @@ def place_spheres(ns, s_body, s_off, s_pos, b_pos, b_q):
     """Sphere centres from their bodies (update_spheres without the velocities): the step
     loop's form. No force reads a sphere velocity (contacts take the body's v + omega x r at
     the contact point), so s_vel is filled once per run call (Scene._advance), for output."""
-    for i in range(ns):
+    place_spheres_range(0, ns, s_body, s_off, s_pos, b_pos, b_q)
+
+
+@njit(cache=True)
+def place_spheres_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q):
+    for i in range(i0, i1):
         b = s_body[i]
         rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
         s_pos[i, 0] = b_pos[b, 0] + rx

@@ -40,6 +40,7 @@ from kgsim.engine.kernels import (  # noqa: E402
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
     half_kick, drift_rotate, update_omega, update_spheres, place_spheres, update_walls, wall_point_velocity_s,
+    drift_rotate_range, place_spheres_range,
     closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
     build_wall_candidates, build_plane_candidates, check_bodies)
 
@@ -82,9 +83,14 @@ def _contact(ep, delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, Ri, Rj, mi, mj
 @njit(cache=True, error_model="numpy")
 def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
             s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
-            w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp):
-    """Contact forces of spheres i0..i1-1 (and their partners), added to b_force/b_torque."""
+            w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp,
+            rec, cbuf):
+    """Contact forces of spheres i0..i1-1 (and their partners), added to b_force/b_torque; or,
+    with rec, written to cbuf instead, one row per pair, sphere-plane and facet candidate
+    (flag, force on i, torque on i, torque on j), for _sum_contacts to add in this order."""
     t = gp[GP_TIME]
+    P0 = nl_j.shape[0]                       # cbuf rows: pairs, then sphere x plane, then facets
+    W0 = P0 + s_pos.shape[0] * pl_cur.shape[0]
     dt = gp[GP_DT]
     roll = ip[IP_ROLL]
     eta_r = gp[GP_ETAR]
@@ -105,6 +111,8 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
                 if nl_h[k, 6] != 0.0:   # slot 6 (impact speed) is > 0 in every contact
                     for h in range(nl_h.shape[1]):
                         nl_h[k, h] = 0.0
+                if rec:
+                    cbuf[k, 0] = 0.0
                 continue
             d = math.sqrt(d2)
             delta = rs - d
@@ -130,6 +138,15 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
                                     pp[mi_, mj_, 5], pp[mi_, mj_, 3], pp[mi_, mj_, 4], roll, eta_r, dt,
                                     nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5], nl_h[k, 6],
                                     pp[mi_, mj_, 6])
+            if rec:
+                cbuf[k, 0], cbuf[k, 1], cbuf[k, 2], cbuf[k, 3] = 1.0, Fx, Fy, Fz
+                cbuf[k, 4] = riy * Fz - riz * Fy + tx
+                cbuf[k, 5] = riz * Fx - rix * Fz + ty
+                cbuf[k, 6] = rix * Fy - riy * Fx + tz
+                cbuf[k, 7] = rjy * Fz - rjz * Fy + tx
+                cbuf[k, 8] = rjz * Fx - rjx * Fz + ty
+                cbuf[k, 9] = rjx * Fy - rjy * Fx + tz
+                continue
             b_force[bi, 0] += Fx
             b_force[bi, 1] += Fy
             b_force[bi, 2] += Fz
@@ -153,6 +170,9 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         smi = s_mat[i]
         msk = pl_mask[i]
         for p in range(pl_cur.shape[0]):
+            rp = P0 + i * pl_cur.shape[0] + p
+            if rec:
+                cbuf[rp, 0] = 0.0
             if p < 63 and (msk >> p) & 1 == 0:
                 continue     # out of reach until the next rebuild (build_plane_candidates)
             d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]
@@ -182,6 +202,12 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
                 pp[smi, mb, 0], pp[smi, mb, 1], pp[smi, mb, 2], pp[smi, mb, 5], pp[smi, mb, 3], pp[smi, mb, 4],
                 roll, eta_r, dt, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2],
                 sp_h[i, p, 3], sp_h[i, p, 4], sp_h[i, p, 5], sp_h[i, p, 6], pp[smi, mb, 6])
+            if rec:
+                cbuf[rp, 0], cbuf[rp, 1], cbuf[rp, 2], cbuf[rp, 3] = 1.0, Fx, Fy, Fz
+                cbuf[rp, 4] = riy * Fz - riz * Fy + tx
+                cbuf[rp, 5] = riz * Fx - rix * Fz + ty
+                cbuf[rp, 6] = rix * Fy - riy * Fx + tz
+                continue
             b_force[bi, 0] += Fx
             b_force[bi, 1] += Fy
             b_force[bi, 2] += Fz
@@ -227,6 +253,8 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
                 if wl_h[k, 6] != 0.0:
                     for h in range(wl_h.shape[1]):
                         wl_h[k, h] = 0.0
+                if rec:
+                    cbuf[W0 + k, 0] = 0.0
                 continue
             delta = scr[r, 1]
             if delta > ofrac * Ri and info[0] == 0:
@@ -249,6 +277,13 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
                 pp[smi, mb, 0], pp[smi, mb, 1], pp[smi, mb, 2], pp[smi, mb, 5], pp[smi, mb, 3], pp[smi, mb, 4],
                 roll, eta_r, dt, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2],
                 wl_h[k, 3], wl_h[k, 4], wl_h[k, 5], wl_h[k, 6], pp[smi, mb, 6])
+            if rec:
+                rw = W0 + k
+                cbuf[rw, 0], cbuf[rw, 1], cbuf[rw, 2], cbuf[rw, 3] = 1.0, Fx, Fy, Fz
+                cbuf[rw, 4] = riy * Fz - riz * Fy + tx
+                cbuf[rw, 5] = riz * Fx - rix * Fz + ty
+                cbuf[rw, 6] = rix * Fy - riy * Fx + tz
+                continue
             b_force[bi, 0] += Fx
             b_force[bi, 1] += Fy
             b_force[bi, 2] += Fz
@@ -260,13 +295,59 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
 @njit(cache=True, error_model="numpy")
 def _forces_serial(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                    s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
-                   fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, fbuf, tbuf):
+                   fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr, pp, cbuf):
     _forces(ep, ip, gp, info, 0, s_pos.shape[0], b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque,
             b_flags, s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h, w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask,
-            fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[0], pp)
+            fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr[0], pp, False, cbuf)
 
 
-_forces_call = _forces_serial   # the threaded variant rebinds this (kgsim.engine.codegen)
+@njit(cache=True, error_model="numpy")
+def _sum_contacts(s_body, nl_start, nl_j, pl_cur, wl_start, cbuf, b_force, b_torque):
+    """Add the contacts that _forces wrote to cbuf (rec) to the bodies, in the order the serial
+    loop adds them (sphere by sphere: its pairs, planes, facets): each body's sums see the same
+    terms in the same order, so the threaded force loop gives the serial result bit for bit."""
+    ns = s_body.shape[0]
+    npl = pl_cur.shape[0]
+    P0 = nl_j.shape[0]
+    W0 = P0 + ns * npl
+    for i in range(ns):
+        bi = s_body[i]
+        for k in range(nl_start[i], nl_start[i + 1]):
+            if cbuf[k, 0] != 0.0:
+                bj = s_body[nl_j[k]]
+                b_force[bi, 0] += cbuf[k, 1]
+                b_force[bi, 1] += cbuf[k, 2]
+                b_force[bi, 2] += cbuf[k, 3]
+                b_torque[bi, 0] += cbuf[k, 4]
+                b_torque[bi, 1] += cbuf[k, 5]
+                b_torque[bi, 2] += cbuf[k, 6]
+                b_force[bj, 0] -= cbuf[k, 1]
+                b_force[bj, 1] -= cbuf[k, 2]
+                b_force[bj, 2] -= cbuf[k, 3]
+                b_torque[bj, 0] -= cbuf[k, 7]
+                b_torque[bj, 1] -= cbuf[k, 8]
+                b_torque[bj, 2] -= cbuf[k, 9]
+        for r in range(P0 + i * npl, P0 + (i + 1) * npl):
+            if cbuf[r, 0] != 0.0:
+                b_force[bi, 0] += cbuf[r, 1]
+                b_force[bi, 1] += cbuf[r, 2]
+                b_force[bi, 2] += cbuf[r, 3]
+                b_torque[bi, 0] += cbuf[r, 4]
+                b_torque[bi, 1] += cbuf[r, 5]
+                b_torque[bi, 2] += cbuf[r, 6]
+        for r in range(W0 + wl_start[i], W0 + wl_start[i + 1]):
+            if cbuf[r, 0] != 0.0:
+                b_force[bi, 0] += cbuf[r, 1]
+                b_force[bi, 1] += cbuf[r, 2]
+                b_force[bi, 2] += cbuf[r, 3]
+                b_torque[bi, 0] += cbuf[r, 4]
+                b_torque[bi, 1] += cbuf[r, 5]
+                b_torque[bi, 2] += cbuf[r, 6]
+
+
+_forces_call = _forces_serial   # the threaded variant rebinds these three (kgsim.engine.codegen)
+_drift_call = drift_rotate
+_place_call = place_spheres
 
 
 @njit(cache=True, error_model="numpy")
@@ -309,7 +390,7 @@ def run_steps(nsteps, EP, ip, gp, info,
               nl_start, nl_j, nl_h, o_start, o_j, o_h, cell_head, cell_next,
               w_kin, w_mat, pl_ref, pl_cur, pl_wall, sp_h, pl_mask,
               fa_type, fa_ref, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pp,
-              fbuf, tbuf):
+              cbuf):
     """Advance nsteps steps of velocity Verlet. Returns (status, steps done); status ST_GROW_*
     asks the caller to enlarge a list and call again (the interrupted step resumes)."""
     ep = _load_ep(EP)
@@ -329,18 +410,18 @@ def run_steps(nsteps, EP, ip, gp, info,
         _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                      s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
                      w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr,
-                     pp, fbuf, tbuf)
+                     pp, cbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         ip[IP_INIT] = 1
     done = 0
     while done < nsteps:
         if ip[IP_PHASE] == 0:
             half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
-            drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
+            _drift_call(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
             # time index: state at step s is at time s*dt (no accumulated round-off)
             gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
             update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
-            place_spheres(ns, s_body, s_off, s_pos, b_pos, b_q)
+            _place_call(ns, s_body, s_off, s_pos, b_pos, b_q)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
@@ -352,7 +433,7 @@ def run_steps(nsteps, EP, ip, gp, info,
         _forces_call(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,
                      s_body, s_rad, s_mat, s_pos, nl_start, nl_j, nl_h,
                      w_kin, w_mat, pl_cur, pl_wall, sp_h, pl_mask, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, scr,
-                     pp, fbuf, tbuf)
+                     pp, cbuf)
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
         # omega from the full-step L, consistent with the full-step velocities

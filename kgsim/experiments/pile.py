@@ -152,12 +152,13 @@ def _fill_key(c: PileConfig, seed: int, fill_params: Params) -> dict:
 
 
 def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cache_dir=None,
-                  use_cache: bool = True) -> tuple[dict, bool, float]:
+                  use_cache: bool = True, threads: int = 1) -> tuple[dict, bool, float]:
     """The funnel filled with ``c.n_stalks`` stalks of the mix, settled on the closed gate.
 
     Returns ``(state, from_cache, seconds)``; ``state`` holds the clumps' template names,
     positions and quaternions (velocities are zeroed on release). Filling uses ``fill_params``
-    (not the run's), so one filled funnel serves every run of a design.
+    (not the run's), so one filled funnel serves every run of a design. ``threads``: the
+    engine's threads (the same state for any count, so not part of the cache key).
     """
     key = _cache.key_of(_fill_key(c, seed, fill_params))
     if use_cache:
@@ -165,7 +166,7 @@ def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cach
         if hit is not None:
             return hit, True, 0.0
     t0 = time.perf_counter()
-    bench = _bench(c, fill_params, gate=True)
+    bench = _bench(c, fill_params, gate=True, threads=threads)
     r_top = c.funnel_top_diameter_mm / 2000.0
     z_top = c.start_outlet_z + c.funnel_height_mm / 1000.0
     # insertion: a column above the funnel's mouth, tall enough for the count at a loose
@@ -187,11 +188,11 @@ def filled_funnel(c: PileConfig, seed: int, fill_params: Params = Params(), cach
     return state, False, sec
 
 
-def _bench(c: PileConfig, params: Params, gate: bool):
+def _bench(c: PileConfig, params: Params, gate: bool, threads: int = 1):
     tpls = [E.template(n) for n, _ in c.mix]
     bench = E.Bench(params, templates=tpls, dt_fraction=c.dt_fraction,
                     overlap_limit=0.5 if c.stiffness_scale == 1.0 else 0.7,
-                    skin=c.skin_mm / 1000.0 if c.skin_mm > 0 else None)
+                    skin=c.skin_mm / 1000.0 if c.skin_mm > 0 else None, threads=threads)
     if c.stiffness_scale != 1.0:
         mats = bench.scene.materials
         st = mats.materials["stalk"]
@@ -249,11 +250,12 @@ def pile_photo(centres, radii, c: PileConfig, azimuth_deg: float = 0.0):
 
 def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed: int = 0,
              run_id: str | None = None, cache_dir=None, use_cache: bool = True,
-             fill_params: Params = Params()) -> PileRecord | MeasurementFailure:
-    """Release the (cached) filled funnel, run until the pile is at rest, measure its angle."""
+             fill_params: Params = Params(), threads: int = 1) -> PileRecord | MeasurementFailure:
+    """Release the (cached) filled funnel, run until the pile is at rest, measure its angle.
+    ``threads``: the engine's threads (kgsim.Scene; the same record for any count)."""
     t_wall = time.perf_counter()
-    state, cached, fill_s = filled_funnel(config, seed, fill_params, cache_dir, use_cache)
-    bench = _bench(config, params, gate=False)
+    state, cached, fill_s = filled_funnel(config, seed, fill_params, cache_dir, use_cache, threads)
+    bench = _bench(config, params, gate=False, threads=threads)
     names = [str(n) for n in state["names"]]
     bench.add_clumps(names, state["pos"], state["quat"])
     n = len(names)

@@ -1,4 +1,4 @@
-"""The threaded force loop: deterministic for a thread count, equal to serial up to round-off."""
+"""The threaded step (force loop, drift, sphere placement): the serial result bit for bit."""
 import numpy as np
 
 from kgsim import Scene, make_template, paper_materials, sphere_template
@@ -30,5 +30,6 @@ def test_two_threads_match_serial_and_repeat_exactly():
     assert max(used) > 3 and max(walls) > 0      # pair and wall contacts were exercised
     for k in ("b_pos", "b_vel", "b_q", "b_L"):
         assert np.array_equal(b.a[k], c.a[k]), k        # deterministic with 2 threads
-    # same physics as one thread, up to round-off growth over 200 steps
-    assert np.abs(a.positions - b.positions).max() < 1e-7
+    # the serial result exactly: the contacts are summed into the bodies in the serial order
+    for k in ("b_pos", "b_vel", "b_q", "b_L", "b_omega", "nl_h", "wl_h", "sp_h"):
+        assert np.array_equal(a.a[k], b.a[k]), k

@@ -90,6 +90,8 @@ _PARALLEL = '''
 import numpy as np  # noqa: E402
 from numba import prange  # noqa: E402
 
+from kgsim.engine.kernels import drift_rotate_range, place_spheres_range  # noqa: E402
+
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _forces_parallel(ep, ip, gp, info, b_pos, b_vel, b_omega, b_mass, b_inertia, b_force, b_torque, b_flags,

@@ -40,7 +40,6 @@ from kgsim.engine.kernels import (  # noqa: E402
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
     half_kick, drift_rotate, update_omega, update_spheres, place_spheres, update_walls, wall_point_velocity_s,
-    drift_rotate_range, place_spheres_range,
     closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
     build_wall_candidates, build_plane_candidates, check_bodies)
 

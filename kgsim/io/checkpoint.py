@@ -15,7 +15,8 @@ FORMAT = "kgsim-checkpoint-1"
 
 def save(scene, path) -> None:
     path = Path(path)
-    arrays = {f"a_{k}": v for k, v in scene.a.items()}
+    # cbuf is the threaded force loop's scratch (a row per contact candidate), rebuilt on use
+    arrays = {f"a_{k}": v for k, v in scene.a.items() if k != "cbuf"}
     meta = json.dumps({"format": FORMAT, **scene.meta()})
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, meta=np.array(meta), **arrays)

@@ -1,63 +1,85 @@
-"""Coverage of the diagnosis' 95 % intervals on held-out labs it was not tuned on.
+"""Coverage of the diagnosis' 95 % intervals on data its error model was not chosen on.
 
-Labs from ``pipelines.heldout`` (an independent renderer: its own drag, jet, lift and
-restitution physics and a filmed lab's errors) with seeds and camera set-ups the tests do not
-use. Per group of observables (throw heights and times at the stations, throw distance,
-bounce e):
+Three kinds of independent data, none of them what the error model was chosen on (that was
+``pipelines.heldout`` set-ups a, b, c with seeds 500-539; this script uses seeds from 700 and
+two camera set-ups, d and e, defined here and not looked at while choosing):
 
-* ``truth``: how often the measured value's 95 % interval (measured u: the vision's, the
-  pooled track residuals, the pooled repeat scatter) holds the renderer's true value;
-* ``predictive``: how often the 95 % interval of the diagnosed model's prediction (the
-  measured u, the launch state's propagated covariance and the fitted model discrepancy) holds
-  the measured value, for the model the diagnosis settles on (the baseline, or the effect it
-  found). Bounce folders are scored for ``truth`` only (their DEM replay takes minutes).
+* ``heldout``: labs of ``pipelines.heldout`` (its own drag, jet, lift and restitution physics
+  and a filmed lab's errors: centroid noise, a tumbling wobble, misplaced lines, a scale
+  error, trial-to-trial scatter of e) at the measurement level, set-ups a-e;
+* ``dem_media``: throw labs made by the DEM (``pipelines.render_lab.hidden``), rendered to
+  video by ``kgvision.synth`` with other cameras (frame rate, resolution, noise, blur) and
+  measured by the vision as ``kg measure`` does; the lab's hand marking of the outlet and
+  floor lines (+-0.5 px) and a 0.1 % scale error are put into ``runs.csv``;
+* ``realistic``: bounce videos of ``kgvision.synth.realistic`` (perspective, lens distortion,
+  rolling shutter, H.264/MJPG/cine; 30-1000 fps), measured by the vision, one e per run.
 
-Target: 90-98 % for each. The last line is the figure (the smallest and largest coverage),
-with the CPU other processes used during the run (kgsim.sysload).
+Kinds of interval, per group of observables (throw heights and times at the stations, throw
+distance, bounce e):
 
-    PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 3]
+* ``truth``: the measured value's 95 % interval (the u the comparison uses: the vision's,
+  the pooled track residuals, the lines and scale, the quadratic's lack of fit, the pooled
+  repeat scatter) holds the true value;
+* ``predictive``: the interval of the diagnosed model's prediction (the measured u, the
+  launch state's propagated covariance and the fitted model discrepancy) holds the measured
+  value, for the model the diagnosis settles on (the baseline, or the effect it found);
+  throw labs only (a bounce lab's DEM replay takes minutes).
+
+Each row gives n intervals over k folders and the coverage with its 95 % interval: errors of
+one folder are correlated (its lines, its scale, its fitted discrepancy), so the interval is
+the cluster-robust one of a ratio estimator over folders (Cochran 1977, Sampling Techniques,
+eq. 6.13), wider than a binomial one over the n intervals. Target: 90-98 % in each row.
+The last line is the figure (the smallest and largest coverage over the rows), with the CPU
+other processes used during the run (kgsim.sysload).
+
+    PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 1] [--truth-seeds 12]
+        [--media-labs 4] [--realistic 10] [--quick]
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 Z95 = 1.959963984540054
+SEED0 = 700                  # the error model was chosen on seeds 500-539
 
 
-def _predictive(table, traj, d, model, observed):
-    from pipelines.compare import compare
-    from pipelines.uncertainty import blocks_for, quantity_group
+def _setups():
+    """Set-ups a-c of pipelines.heldout and two more (d: a slow coarse camera with more
+    blur; e: a fast fine one, a longer drop and harder throws)."""
+    from pipelines.heldout import SETUPS
 
-    if d.status == "found":
-        r = d.ranked[0]
-        t = compare(observed, model(r["refitted_baseline"], r["effect"], r["parameters"]),
-                    with_trends=False).table
-        em = r["error_model"]
-    else:
-        t = compare(observed, model(d.baseline["params"], None, {}), with_trends=False).table
-        em = d.baseline["error_model"]
-    b = blocks_for(t, model)
-    sd = {g["group"]: g["discrepancy_sd"] for g in em["groups"]}
-    out = []
-    var = np.zeros(len(t))
-    for ii, C in zip(b.idx, b.cov):
-        var[ii] = np.diag(C)
-    for i, row in t.iterrows():
-        g = quantity_group(row["test"], row["quantity"])
-        u = math.sqrt(var[i] + sd.get(g, 0.0) ** 2)
-        err = row["predicted"] - row["measured_mean"]
-        if math.isfinite(err):
-            out.append({"group": g, "kind": "predictive", "covered": abs(err) <= Z95 * u})
-    return out
+    s = dict(SETUPS)
+    s["d"] = dataclasses.replace(s["a"], fps=60.0, mm_per_px=2.4, px_sigma=0.55, wobble_px=0.45,
+                                 line_err_px=0.25, drop_mm=320.0, eta=0.49, angle_deg=15.0,
+                                 spin_rad_s=45.0, rpms=(400, 550, 700), throws_per_rpm=3,
+                                 heights=(200, 300, 400, 500), bounces_per_height=3,
+                                 e_scatter=0.015, e_noise=0.004, e_u_quoted=0.002)
+    s["e"] = dataclasses.replace(s["a"], fps=400.0, mm_per_px=0.9, px_sigma=0.3, wobble_px=0.2,
+                                 line_err_px=0.28, drop_mm=400.0, eta=0.53, angle_deg=10.0,
+                                 spin_rad_s=65.0, rho_p=620.0, rpms=(450, 550, 650),
+                                 throws_per_rpm=3, heights=(120, 260, 400, 540),
+                                 bounces_per_height=3, e_scatter=0.009, e_noise=0.002,
+                                 e_u_quoted=0.001)
+    return s
 
 
-def _truth(observed, truth):
+def _row(source, kind, folder, group, quantity, err, u):
+    """One interval: covered where |err| <= 1.96 u; ``z = err / u`` kept for the rms."""
+    z = err / u if u > 0 else math.inf
+    return {"source": source, "kind": kind, "folder": folder, "group": group,
+            "quantity": quantity, "covered": bool(abs(z) <= Z95), "z": z}
+
+
+def _heldout_truth(observed, truth, folder):
     from pipelines.uncertainty import quantity_group
 
     out = []
@@ -73,56 +95,277 @@ def _truth(observed, truth):
             h = float(row["condition"].split("release_height_mm=")[-1])
             ids = [r for r in tr.index if r.startswith(f"bounce_steel_{h:g}_")]
             true = tr.loc[ids, "e"].mean()
-        if np.isfinite(true):
-            out.append({"group": g, "kind": "truth",
-                        "covered": abs(row["mean"] - true) <= Z95 * row["u"]})
+        if np.isfinite(true) and np.isfinite(row["u"]):
+            out.append(_row("heldout", "truth", folder, g, row["quantity"],
+                            row["mean"] - true, row["u"]))
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seeds", type=int, default=3, help="seeds per effect and set-up")
-    a = ap.parse_args(argv)
+def _predictive(d, model, observed, folder, source):
+    from pipelines.compare import compare
+    from pipelines.uncertainty import blocks_for, quantity_group
+
+    if d.status == "found":
+        r = d.ranked[0]
+        t = compare(observed, model(r["refitted_baseline"], r["effect"], r["parameters"]),
+                    with_trends=False).table
+        em = r["error_model"]
+    else:
+        t = compare(observed, model(d.baseline["params"], None, {}), with_trends=False).table
+        em = d.baseline["error_model"]
+    b = blocks_for(t, model)
+    sd = {g["group"]: g["discrepancy_sd"] for g in em["groups"]}
+    var = np.zeros(len(t))
+    for ii, C in zip(b.idx, b.cov):
+        var[ii] = np.diag(C)
+    out = []
+    for i, row in t.iterrows():
+        g = quantity_group(row["test"], row["quantity"])
+        u = math.sqrt(var[i] + sd.get(g, 0.0) ** 2)
+        err = row["predicted"] - row["measured_mean"]
+        if math.isfinite(err):
+            out.append(_row(source, "predictive", folder, g, row["quantity"], err, u))
+    return out, [{"folder": folder, "group": g["group"], "discrepancy_sd": g["discrepancy_sd"],
+                  "total_u": g.get("total_u", math.nan)} for g in em["groups"]]
+
+
+def heldout_part(truth_seeds, pred_seeds, setups, log):
     from kgsim.experiments import Params
-    from kgsim.sysload import busy_cpu_s
     from pipelines.diagnosis import run_diagnosis
     from pipelines.heldout import heldout_lab
     from pipelines.models import lab_model
 
-    b0, c0, w0 = busy_cpu_s(), time.process_time(), time.perf_counter()
-    rows = []
-    for effect in (None, "drag", "jet", "lift", "restitution"):
-        for setup in "abc":
-            for k in range(a.seeds):
-                seed = 500 + 10 * k
-                tests = ("bounce",) if effect == "restitution" else ("throw",)
-                table, traj, truth = heldout_lab(effect, setup, seed, tests)
-                observed, _ = lab_model((table, traj), Params())
-                got = _truth(observed, truth)
-                status = ""
-                if effect != "restitution":
+    rows, disc = [], []
+    for ie, effect in enumerate((None, "drag", "jet", "lift", "restitution")):
+        for js, (name, su) in enumerate(setups.items()):
+            tests = ("bounce",) if effect == "restitution" else ("throw",)
+            for k in range(truth_seeds):
+                # a seed of pipelines.heldout draws a folder's lines, scale error and launch
+                # scatter whatever the effect and set-up: one seed per folder keeps the
+                # folders independent
+                seed = SEED0 + 100 * ie + 20 * js + k
+                folder = f"heldout:{effect or 'none'}:{name}:{seed}"
+                table, traj, truth = heldout_lab(effect, su, seed, tests)
+                observed, model = lab_model((table, traj), Params())
+                rows += _heldout_truth(observed, truth, folder)
+                if effect != "restitution" and k < pred_seeds:
                     d, obs, model, _ = run_diagnosis(table, traj, Params())
-                    got += _predictive(table, traj, d, model, obs)
-                    status = d.status
-                for g in got:
-                    g.update(effect=effect or "none", setup=setup, seed=seed)
-                rows += got
-                print(f"  {effect or 'none':<12} set-up {setup} seed {seed}: {status or '-':<16}"
-                      f" {len(got)} intervals", flush=True)
+                    got, dd = _predictive(d, model, obs, folder, "heldout")
+                    rows += got
+                    disc += [x | {"effect": effect or "none", "status": d.status} for x in dd]
+                    log(f"  {folder:<28} {d.status:<16} {len(got)} predictive intervals")
+    return rows, disc
+
+
+# ----------------------------------------------------------------- DEM-made media
+
+def _media_cameras():
+    from kgvision.synth import ThrowCamera
+
+    # two cameras unlike the fixed folders' 120 fps / 1.6 mm/px / 1040 px
+    return {"m1": ThrowCamera(width_px=760, height_px=300, mm_per_px=2.0, fps=90.0,
+                              outlet_y_px=60.0, drop_mm=300.0, noise_sigma=0.03,
+                              blur_samples=9, jpeg_quality=75, exposure_s=1 / 400),
+            "m2": ThrowCamera(width_px=1150, height_px=470, mm_per_px=1.3, fps=200.0,
+                              outlet_y_px=80.0, drop_mm=300.0, noise_sigma=0.02,
+                              blur_samples=5, jpeg_quality=85)}
+
+
+def _station_truth(t, x, y, drop_mm, stations):
+    out = {}
+    for X in stations:
+        if x.max() > X:
+            out[f"h_at_{X:g}mm"] = float(np.interp(X, x, y)) + drop_mm
+            out[f"t_at_{X:g}mm"] = float(np.interp(X, x, t))
+    return out
+
+
+def media_part(n_labs, log):
+    """DEM-made throw labs rendered with other cameras and measured by the vision."""
+    from kgsim.experiments import Params
+    from kgvision.lab import measure_lab
+    from pipelines.models import STATIONS_MM, lab_model
+    from pipelines.render_lab.from_dem import landing_crossing
+    from pipelines.render_lab.hidden import DROP_MM, HiddenSpec, hidden_runs
+    from kgvision.synth import write_lab
+    from kgvision.synth._lab import run_rng
+
+    cams = _media_cameras()
+    effects = [HiddenSpec(None, {}), HiddenSpec("quadratic_drag", {"cd": 1.5})]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kg_cov_") as tmp:
+        for k in range(n_labs):
+            spec = effects[k % len(effects)]
+            cname = list(cams)[k // len(effects) % len(cams)]
+            cam = cams[cname]
+            seed = SEED0 + k
+            runs, _ = hidden_runs(spec, ("throw",), seed, rpms=(400, 500, 600, 700),
+                                  throws_per_rpm=2)
+            runs = [dataclasses.replace(r, camera=cam, media="mp4") for r in runs
+                    if r.motion.x_mm.max() < (cam.width_px - cam.outlet_x_px - 20) *
+                    cam.mm_per_px]
+            lab = Path(tmp) / f"lab{k}"
+            write_lab(lab, runs, seed=seed)
+            # the lab's marking: lines to +-0.5 px, the scale to 0.1 % (what a lab states)
+            rng = np.random.default_rng([seed, 77])
+            rc = pd.read_csv(lab / "runs.csv")
+            for c in ("outlet_x_px", "outlet_y_px", "floor_y_px"):
+                rc[c] = rc[c] + rng.uniform(-0.5, 0.5)
+            rc["mm_per_px"] = rc["mm_per_px"] * (1 + 1e-3 * rng.standard_normal())
+            rc.to_csv(lab / "runs.csv", index=False)
+            res = measure_lab(lab, progress=False)
+            observed, _ = lab_model(res, Params())
+            folder = f"dem_media:{spec.label()}:{cname}:{seed}"
+            truth = {}
+            for r in runs:
+                m = r.motion
+                t, x, y = (np.asarray(v, float) for v in (m.t_s, m.x_mm, m.y_mm))
+                # the video's clock: frame k is filmed at t0 + k / fps, t0 the renderer's first
+                # draw for a run with its camera and motion given (kgvision.synth._lab)
+                t = t - run_rng(seed, r.run_id).uniform(0, 1 / cam.fps)
+                truth[r.run_id] = _station_truth(t, x, y, DROP_MM, STATIONS_MM) | {
+                    "distance_mm": landing_crossing(x, y, DROP_MM)}
+            n0 = len(rows)
+            for _, o in observed.iterrows():
+                rid = o["condition"].split("run=")[-1]
+                true = truth.get(rid, {}).get(o["quantity"], math.nan)
+                if np.isfinite(true) and np.isfinite(o["u"]):
+                    from pipelines.uncertainty import quantity_group
+                    rows.append(_row("dem_media", "truth", folder,
+                                     quantity_group("throw", o["quantity"]), o["quantity"],
+                                     o["mean"] - true, o["u"]))
+            log(f"  {folder:<40} {len(runs)} throws, {len(rows) - n0} intervals")
+    return rows
+
+
+def realistic_part(n_per_setup, log):
+    """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth."""
+    from kgvision.io import read_manifest
+    from kgvision.lab import measure_run
+    from kgvision.synth import realistic as RS
+    from pipelines.models import bounce_measured_table
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kg_cov_r_") as tmp:
+        trials = [RS.setup_trial(name, f"{name}_s{k}",
+                                 np.random.default_rng([SEED0, 13, i, k]))
+                  for i, name in enumerate(RS.SETUPS) for k in range(n_per_setup)]
+        RS.write_realistic_lab(tmp, trials, seed=SEED0)
+        truth = pd.read_csv(Path(tmp) / "truth.csv").set_index("run_id")
+        for run in read_manifest(tmp):
+            try:
+                rec, _ = measure_run(run)
+            except Exception as exc:                        # refused as a whole
+                log(f"  realistic {run.run_id}: refused ({exc})")
+                continue
+            if not rec:
+                log(f"  realistic {run.run_id}: refused ({getattr(rec, 'message', '')})")
+                continue
+            # the u the comparison gives one run's e (pipelines.models.bounce_measured_table)
+            t1 = pd.DataFrame([{"run_id": run.run_id, "test": "bounce", "surface": "steel",
+                                "release_height_mm": run.num("release_height_mm"),
+                                "e": rec.e, "e_u": rec.e_u,
+                                "flags": ";".join(rec.flags)}])
+            obs, _, excluded = bounce_measured_table(t1)
+            if excluded or obs.empty:
+                log(f"  realistic {run.run_id}: left out ({';'.join(rec.flags)})")
+                continue
+            u = float(obs["u"].iloc[0])
+            setup = run.run_id.rsplit("_s", 1)[0]
+            err = rec.e - truth.loc[run.run_id, "e"]
+            rows.append(_row("realistic", "truth", f"realistic:{run.run_id}", "bounce:e",
+                             f"e@{setup}", err, u))
+            # beside it, the vision's own e_u alone (without the comparison's floor)
+            rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
+                             "bounce:e", f"e@{setup}", err, rec.e_u))
+    return rows
+
+
+# ----------------------------------------------------------------- the table
+
+def coverage_table(df: pd.DataFrame, by) -> pd.DataFrame:
+    """Coverage per ``by`` with the cluster-robust 95 % interval over folders (ratio estimator,
+    Cochran 1977 eq. 6.13) and the number of folders."""
+    out = []
+    for key, g in df.groupby(by, sort=True):
+        c = g.groupby("folder")["covered"].agg(["sum", "size"])
+        n, k = int(c["size"].sum()), len(c)
+        p = c["sum"].sum() / n
+        if k > 1:
+            se = math.sqrt(k / (k - 1) * np.sum((c["sum"] - p * c["size"]) ** 2)) / n
+        else:
+            se = math.sqrt(p * (1 - p) / n)
+        # never narrower than a binomial interval over the n intervals (a folder of one)
+        se = max(se, math.sqrt(max(p * (1 - p), 1.0 / n) / n))
+        out.append(dict(zip(by, key if isinstance(key, tuple) else (key,))) |
+                   {"n": n, "folders": k, "coverage_pct": 100 * p, "ci95_pct": 100 * Z95 * se,
+                    "rms_z": float(np.sqrt(np.mean(np.minimum(g["z"] ** 2, 1e6))))})
+    return pd.DataFrame(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="diagnosed (predictive) held-out labs per effect and set-up")
+    ap.add_argument("--truth-seeds", type=int, default=12,
+                    help="held-out labs per effect and set-up for the truth intervals")
+    ap.add_argument("--media-labs", type=int, default=4, help="DEM-made video labs")
+    ap.add_argument("--realistic", type=int, default=10,
+                    help="realistic bounce videos per camera set-up")
+    ap.add_argument("--save", help="write every interval (CSV) here")
+    ap.add_argument("--quick", action="store_true",
+                    help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
+    a = ap.parse_args(argv)
+    if not 0 < a.truth_seeds <= 20 or a.seeds > a.truth_seeds:
+        ap.error("--truth-seeds: 1-20, and --seeds at most --truth-seeds")
+    from kgsim.sysload import busy_cpu_s
+
+    b0, c0, w0 = busy_cpu_s(), time.process_time(), time.perf_counter()
+    setups = _setups()
+    if a.quick:
+        setups = {k: setups[k] for k in "ad"}
+        a.truth_seeds, a.media_labs, a.realistic = 2, 0, 0
+
+    def log(s):
+        print(s, flush=True)
+
+    rows, disc = heldout_part(a.truth_seeds, a.seeds, setups, log)
+    if a.media_labs:
+        rows += media_part(a.media_labs, log)
+    if a.realistic:
+        rows += realistic_part(a.realistic, log)
     df = pd.DataFrame(rows)
-    tab = (df.groupby(["group", "kind"])["covered"].agg(["mean", "size"])
-           .rename(columns={"mean": "coverage", "size": "n"}).reset_index())
-    tab["coverage_pct"] = 100 * tab["coverage"]
-    print()
-    print(tab[["group", "kind", "n", "coverage_pct"]].to_string(
-        index=False, float_format=lambda x: f"{x:.1f}"))
+    if a.save:
+        df.to_csv(a.save, index=False)
+
+    df["test"] = df["group"].str.split(":").str[0]
+    fmt = {"coverage_pct": "{:.1f}".format, "ci95_pct": "+-{:.1f}".format,
+           "rms_z": "{:.2f}".format}
+    print("\nper observable (group of observables):")
+    tab = coverage_table(df, ["source", "kind", "group"])
+    print(tab.to_string(index=False, formatters=fmt))
+    print("\nper test:")
+    per_test = coverage_table(df, ["source", "kind", "test"])
+    print(per_test.to_string(index=False, formatters=fmt))
+    print("\nper station (held-out truth):")
+    st = coverage_table(df[(df.source == "heldout") & (df.kind == "truth")], ["quantity"])
+    print(st.to_string(index=False, formatters=fmt))
+    if disc:
+        dd = pd.DataFrame(disc)
+        print("\nfitted model discrepancy sd per group (median over the diagnosed labs; "
+              "share of labs where it is zero):")
+        print(dd.groupby("group").agg(median_sd=("discrepancy_sd", "median"),
+                                      zero=("discrepancy_sd", lambda s: np.mean(s == 0)),
+                                      labs=("folder", "size")).to_string(
+            float_format=lambda x: f"{x:.4g}"))
     own = time.process_time() - c0
     other = max(0.0, busy_cpu_s() - b0 - own)
     lo, hi = tab["coverage_pct"].min(), tab["coverage_pct"].max()
     ok = "within" if 90 <= lo and hi <= 98 else "OUTSIDE"
-    print(f"coverage of 95 % intervals on held-out labs: {lo:.1f}-{hi:.1f} % over "
-          f"{len(tab)} groups ({ok} the 90-98 % target; {time.perf_counter() - w0:.0f} s, own "
-          f"CPU {own:.0f} s, other processes {other:.0f} s)")
+    print(f"coverage of 95 % intervals on independent data: {lo:.1f}-{hi:.1f} % over "
+          f"{len(tab)} rows, {len(df)} intervals, {df['folder'].nunique()} folders ({ok} the "
+          f"90-98 % target; {time.perf_counter() - w0:.0f} s, own CPU {own:.0f} s, other "
+          f"processes {other:.0f} s)")
     return 0
 
 

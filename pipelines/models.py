@@ -286,7 +286,7 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
     ``u_floor_mm``: the smallest position uncertainty (default half a pixel: the centroid of a
     blurred silhouette is not better than that however many points a fit uses).
     """
-    from pipelines.uncertainty import track_sigma
+    from pipelines.uncertainty import station_type_b, track_sigma
 
     out = []
     tt = table[table["test"] == "throw"]
@@ -345,16 +345,20 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
                 continue
             if fy[0] + drop < 20.0:
                 continue                 # past the landing level: the stalk has landed there
-            o.measured[f"h_at_{X:g}mm"] = (fy[0] + drop, math.hypot(fy[1], floor))
-            # time at the station: the x position's uncertainty over the speed there
-            vx_here = np.gradient(x, t)[np.argmin(np.abs(x - X))]
-            o.measured[f"t_at_{X:g}mm"] = (ft[0], math.hypot(ft[1], floor / max(vx_here, 1.0)))
+            # the folder's lines and scale (pipelines.uncertainty.station_type_b) on top of
+            # the fits, whose u already holds the pooled track residuals
+            k = int(np.argmin(np.abs(x - X)))
+            vx_here = np.gradient(x, t)[k]
+            vh, vt = station_type_b(fy[0] + drop, float(np.gradient(y, x)[k]), X, vx_here, mmpp)
+            o.measured[f"h_at_{X:g}mm"] = (fy[0] + drop, math.sqrt(fy[1] ** 2 + vh))
+            o.measured[f"t_at_{X:g}mm"] = (ft[0], math.sqrt(ft[1] ** 2 + vt))
         d, du = row.get("distance_mm"), row.get("distance_mm_u")
         # the lab's distance is one quadratic through the whole track: across a collision it
         # is no free flight's distance, so a cut run compares its stations only
         if rid not in cuts and d is not None and np.isfinite(d):
             du = float(du) if du is not None and np.isfinite(du) else 0.0
-            o.measured["distance_mm"] = (float(d), math.hypot(du, floor))
+            # du: the vision's, with the lines, the scale and the quadratic's lack of fit
+            o.measured["distance_mm"] = (float(d), du if du > 0 else floor)
         out.append(o)
     return out
 

@@ -68,6 +68,26 @@ def track_sigma(traj: pd.DataFrame, deg: int = 4, min_points: int = 10) -> tuple
     return math.sqrt(ssx / dof), math.sqrt(ssy / dof)
 
 
+def station_type_b(h_mm: float, slope: float, x_mm: float, vx_mm_s: float,
+                   mm_per_px: float) -> tuple[float, float]:
+    """Variances of a station's height (mm^2) and time (s^2) from the folder's lines and
+    scale (``kgvision.measure.throw.LINE_U_PX``, ``SCALE_U_REL``; GUM Type B, sec. 4.3).
+
+    The height is read from the floor line: its placement moves it one for one. The station
+    is placed from the outlet line: its error moves the point of the path read by ``slope``
+    (dy/dx) in height and by 1 / vx in time. A scale error ``eps`` multiplies every length:
+    the height read at the station moves by ``eps (h - slope x)``, the time by ``eps x / vx``.
+    These errors are shared by the folder's throws; here they enter each observable's own
+    variance (the marginal u an interval is built from)."""
+    from kgvision.measure.throw import LINE_U_PX, SCALE_U_REL
+
+    line = LINE_U_PX * mm_per_px
+    vx = max(abs(vx_mm_s), 1.0)
+    var_h = line ** 2 * (1.0 + slope ** 2) + (SCALE_U_REL * (h_mm - slope * x_mm)) ** 2
+    var_t = (line / vx) ** 2 + (SCALE_U_REL * x_mm / vx) ** 2
+    return var_h, var_t
+
+
 def quantity_group(test: str, quantity: str) -> str:
     """The discrepancy group of an observable: its test and the kind of quantity."""
     if quantity.startswith("h_at_"):

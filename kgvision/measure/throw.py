@@ -25,6 +25,12 @@ from kgvision.measure._common import object_mask
 from kgvision.records import ThrowRecord
 
 G_MPS2 = 9.80665
+# Type B terms of a throw's length measurements (GUM, JCGM 100:2008, sec. 4.3): the outlet and
+# floor lines are marked by hand on a frame to +-0.5 px (a uniform error, sd 0.5/sqrt(3) px,
+# GUM 4.3.7), and the stated throw scale comes from a ruler across the view read to about a
+# millimetre in a metre. Each is common to all throws of a folder (one set of lines, one scale).
+LINE_U_PX = 0.5 / math.sqrt(3)
+SCALE_U_REL = 1.0e-3
 
 
 def _blobs(mask: np.ndarray, weight: np.ndarray, min_area: int):
@@ -130,6 +136,42 @@ def _ballistic(p, t):
     return x0 + vx * t, y0 + vy * t - 0.5 * g * t * t
 
 
+def _distance_type_b(coef, xd: float, dist: float, s: float) -> float:
+    """Variance (mm^2) of the distance from the lines and the scale: the outlet line moves it
+    one for one, the floor line by its error over the path's slope |dy/dx| at the landing,
+    the scale in proportion (every length scales with it)."""
+    slope = abs(2 * coef[0] * xd + coef[1])
+    line = LINE_U_PX * s
+    return line ** 2 * (1.0 + 1.0 / max(slope, 0.2) ** 2) + (SCALE_U_REL * dist) ** 2
+
+
+def _lack_of_fit2(x, y, y_floor, xd, var2, s2) -> float:
+    """The quadratic's model error at the landing, estimated from the track: a flight with air
+    forces is no parabola, and the quadratic's crossing is then off by more than its noise.
+    The cubic's crossing ``x3`` is the next admissible model's; under the quadratic the
+    difference has variance ``var3 - var2`` (nested fits, Hausman 1978, Econometrica 46, 1251,
+    lemma 2.1), so ``(x3 - x2)^2 - (var3 - var2)`` is a moment estimate of the squared bias
+    (the additive discrepancy of Kennedy & O'Hagan 2001 at one point), floored at zero."""
+    if len(x) < 8:
+        return 0.0
+    c3, cov3 = np.polyfit(x, y, 3, cov="unscaled")
+    c3 = c3.copy()
+    c3[-1] -= y_floor
+    roots = np.roots(c3)
+    roots = roots[np.isreal(roots)].real
+    # the cubic's crossing near the quadratic's (a cubic has up to three)
+    if len(roots) == 0:
+        return 0.0
+    x3 = float(roots[np.argmin(np.abs(roots - xd))])
+    d = np.polyval(np.polyder(c3), x3)
+    if abs(d) < 1e-9 or abs(x3 - xd) > 0.2 * max(abs(xd), 1.0):
+        return 0.0
+    # the crossing's variance under the cubic: its value's variance at x3 over the slope^2
+    v = np.vander([x3], 4)[0]
+    var3 = float(v @ cov3 @ v) * s2 / d ** 2
+    return max((x3 - xd) ** 2 - max(var3 - var2, 0.0), 0.0)
+
+
 def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[float, float],
                   floor_y_px: float, t_s: np.ndarray | None = None, run_id: str = "",
                   conditions: dict | None = None, provenance: dict | None = None,
@@ -188,7 +230,9 @@ def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[floa
         dc[k] = 1e-7 * max(abs(coef[k]), 1e-9)
         J[k] = (crossing(coef + dc) - crossing(coef - dc)) / (2 * dc[k])
     dist = abs(xd)
-    dist_u = math.sqrt(max(J @ cov @ J, 0.0))
+    var_fit = max(J @ cov @ J, 0.0)
+    dist_u = math.sqrt(var_fit + _distance_type_b(coef, xd, dist, s) +
+                       _lack_of_fit2(x, y, y_floor, xd, var_fit, s2))
     flags = []
     if coef[0] >= 0:
         flags.append("trajectory_not_falling")

@@ -15,6 +15,7 @@ import pytest
 from kgsim.experiments import LaunchState, Params, fly
 from kgvision.errors import UserError
 from pipelines import ledger as L
+from pipelines.uncertainty import station_type_b
 from pipelines.models import (BounceCond, bounce_e, flight, throw_observations,
                               _throw_predict)
 
@@ -68,8 +69,11 @@ def test_launch_state_and_stations_from_an_exact_parabola():
             continue
         assert o.measured[f"h_at_{X:g}mm"][0] == pytest.approx(h, abs=1e-6)
         assert o.measured[f"t_at_{X:g}mm"][0] == pytest.approx(tt, abs=1e-9)
-        # the half-pixel floor
-        assert o.measured[f"h_at_{X:g}mm"][1] >= 0.8
+        # no noise left, but the folder's lines and scale (pipelines.uncertainty)
+        slope = (800 - 9810 * tt) / 3000.0
+        vh, vt = station_type_b(h, slope, X, 3000.0, 1.6)
+        assert o.measured[f"h_at_{X:g}mm"][1] == pytest.approx(math.sqrt(vh), rel=0.05)
+        assert o.measured[f"t_at_{X:g}mm"][1] == pytest.approx(math.sqrt(vt), rel=0.05)
     pred = _throw_predict(o, [], 0.007)
     for q, (v, u) in o.measured.items():
         assert pred[q] == pytest.approx(v, abs=1e-3 if q[0] == "h" else 1e-6)

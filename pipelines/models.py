@@ -283,8 +283,10 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
 
     ``traj`` is ``MeasureResult.trajectories()`` (run_id, t_s, x_mm, y_mm), ``table`` is
     ``MeasureResult.table()`` (rpm, mm_per_px, floor_y_px, outlet_y_px, distance_mm(_u)).
-    ``u_floor_mm``: the smallest position uncertainty (default half a pixel: the centroid of a
-    blurred silhouette is not better than that however many points a fit uses).
+    ``u_floor_mm``: the smallest position uncertainty of the launch state (default half a
+    pixel: the centroid of a blurred silhouette is not better than that however many points a
+    fit uses), and a distance's u where the vision gives none. The stations' and the
+    distance's u hold the folder's lines and scale instead (``pipelines.uncertainty``).
     """
     from pipelines.uncertainty import station_type_b, track_sigma
 

@@ -7,6 +7,8 @@ hand, launch states read from a few frames), so every observable's variance here
 * the measurement's own u (the vision's, with the scatter of repeats where there are repeats),
 * the track-fit residuals, pooled over the folder's throws (:func:`track_sigma`), which set
   the u of the station fits and of the launch state,
+* the folder's lines and scale (GUM Type B, :func:`station_type_b`; for the distance in
+  ``kgvision.measure.throw``, with the quadratic's lack of fit at the landing),
 * the launch-state fit, propagated through the replay with its full covariance, so that the
   observables of one throw are correlated as they are (one launch error moves all of them;
   GUM, JCGM 100:2008, sec. 5.2),

@@ -33,7 +33,7 @@ The last line is the figure (the smallest and largest coverage over the rows), w
 other processes used during the run (kgsim.sysload).
 
     PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 1] [--truth-seeds 12]
-        [--media-labs 4] [--realistic 10] [--quick]
+        [--media-labs 6] [--marks 25] [--realistic 8] [--quick]
 """
 from __future__ import annotations
 
@@ -180,8 +180,36 @@ def _station_truth(t, x, y, drop_mm, stations):
     return out
 
 
-def media_part(n_labs, log):
-    """DEM-made throw labs rendered with other cameras and measured by the vision."""
+def _remarked(res, d_out, d_floor, scale):
+    """(table, trajectories) of a measured throw lab with its lines moved by ``d_out``
+    (outlet x, y; px) and ``d_floor`` (px) and its scale multiplied by ``scale``: each run's
+    tracked points through ``measure_throw`` again, as kgvision.lab does."""
+    from kgvision.measure.throw import measure_throw
+
+    rows, traj = [], []
+    for r in res.records:
+        if r.test != "throw" or r.t_s is None:
+            continue
+        c = dict(r.conditions)
+        c["mm_per_px"] = float(c["mm_per_px"]) * scale
+        c["outlet_x_px"] = float(c["outlet_x_px"]) + d_out[0]
+        c["outlet_y_px"] = float(c["outlet_y_px"]) + d_out[1]
+        c["floor_y_px"] = float(c["floor_y_px"]) + d_floor
+        rec = measure_throw(np.asarray(r.provenance["points_px"], float), c["mm_per_px"],
+                            (c["outlet_x_px"], c["outlet_y_px"]), c["floor_y_px"],
+                            np.asarray(r.t_s, float), r.run_id, c)
+        if not rec:
+            continue
+        rows.append(rec.to_row())
+        traj.append(pd.DataFrame({"run_id": r.run_id, "t_s": rec.t_s, "x_mm": rec.x_mm,
+                                  "y_mm": rec.y_mm}))
+    return pd.DataFrame(rows), pd.concat(traj, ignore_index=True)
+
+
+def media_part(n_labs, marks, log):
+    """DEM-made throw labs rendered with other cameras and measured by the vision, each
+    scored under ``marks`` independent draws of the lab's line marking and scale."""
+    from pipelines.uncertainty import quantity_group
     from kgsim.experiments import Params
     from kgvision.lab import measure_lab
     from pipelines.models import STATIONS_MM, lab_model
@@ -206,15 +234,7 @@ def media_part(n_labs, log):
                     cam.mm_per_px]
             lab = Path(tmp) / f"lab{k}"
             write_lab(lab, runs, seed=seed)
-            # the lab's marking: lines to +-0.5 px, the scale to 0.1 % (what a lab states)
-            rng = np.random.default_rng([seed, 77])
-            rc = pd.read_csv(lab / "runs.csv")
-            for c in ("outlet_x_px", "outlet_y_px", "floor_y_px"):
-                rc[c] = rc[c] + rng.uniform(-0.5, 0.5)
-            rc["mm_per_px"] = rc["mm_per_px"] * (1 + 1e-3 * rng.standard_normal())
-            rc.to_csv(lab / "runs.csv", index=False)
             res = measure_lab(lab, progress=False)
-            observed, _ = lab_model(res, Params())
             folder = f"dem_media:{spec.label()}:{cname}:{seed}"
             truth = {}
             for r in runs:
@@ -226,15 +246,24 @@ def media_part(n_labs, log):
                 truth[r.run_id] = _station_truth(t, x, y, DROP_MM, STATIONS_MM) | {
                     "distance_mm": landing_crossing(x, y, DROP_MM)}
             n0 = len(rows)
-            for _, o in observed.iterrows():
-                rid = o["condition"].split("run=")[-1]
-                true = truth.get(rid, {}).get(o["quantity"], math.nan)
-                if np.isfinite(true) and np.isfinite(o["u"]):
-                    from pipelines.uncertainty import quantity_group
-                    rows.append(_row("dem_media", "truth", folder,
-                                     quantity_group("throw", o["quantity"]), o["quantity"],
-                                     o["mean"] - true, o["u"]))
-            log(f"  {folder:<40} {len(runs)} throws, {len(rows) - n0} intervals")
+            for j in range(marks):
+                # the lab's marking, drawn afresh on the same videos: the lines to +-0.5 px,
+                # the scale to 0.1 % (what a lab states), through measure_throw as kg measure
+                # calls it on the tracked points
+                rng = np.random.default_rng([seed, 77, j])
+                d_out = rng.uniform(-0.5, 0.5, 2)
+                d_floor = rng.uniform(-0.5, 0.5)
+                scale = 1 + 1e-3 * rng.standard_normal()
+                observed, _ = lab_model(_remarked(res, d_out, d_floor, scale), Params())
+                for _, o in observed.iterrows():
+                    rid = o["condition"].split("run=")[-1]
+                    true = truth.get(rid, {}).get(o["quantity"], math.nan)
+                    if np.isfinite(true) and np.isfinite(o["u"]):
+                        rows.append(_row("dem_media", "truth", folder,
+                                         quantity_group("throw", o["quantity"]), o["quantity"],
+                                         o["mean"] - true, o["u"]))
+            log(f"  {folder:<40} {len(runs)} throws, {marks} markings, {len(rows) - n0} "
+                f"intervals")
     return rows
 
 
@@ -309,8 +338,10 @@ def main(argv=None) -> int:
                     help="diagnosed (predictive) held-out labs per effect and set-up")
     ap.add_argument("--truth-seeds", type=int, default=12,
                     help="held-out labs per effect and set-up for the truth intervals")
-    ap.add_argument("--media-labs", type=int, default=4, help="DEM-made video labs")
-    ap.add_argument("--realistic", type=int, default=10,
+    ap.add_argument("--media-labs", type=int, default=6, help="DEM-made video labs")
+    ap.add_argument("--marks", type=int, default=25,
+                    help="draws of the line marking and scale per DEM-made lab")
+    ap.add_argument("--realistic", type=int, default=8,
                     help="realistic bounce videos per camera set-up")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
@@ -331,7 +362,7 @@ def main(argv=None) -> int:
 
     rows, disc = heldout_part(a.truth_seeds, a.seeds, setups, log)
     if a.media_labs:
-        rows += media_part(a.media_labs, log)
+        rows += media_part(a.media_labs, a.marks, log)
     if a.realistic:
         rows += realistic_part(a.realistic, log)
     df = pd.DataFrame(rows)
@@ -360,11 +391,15 @@ def main(argv=None) -> int:
             float_format=lambda x: f"{x:.4g}"))
     own = time.process_time() - c0
     other = max(0.0, busy_cpu_s() - b0 - own)
-    lo, hi = tab["coverage_pct"].min(), tab["coverage_pct"].max()
-    ok = "within" if 90 <= lo and hi <= 98 else "OUTSIDE"
+    # the figure: the intervals the comparison uses (the vision's own e_u is shown beside)
+    fig = tab[tab["kind"] != "truth_vision_u"]
+    lo, hi = fig["coverage_pct"].min(), fig["coverage_pct"].max()
+    out = fig[(fig["coverage_pct"] < 90) | (fig["coverage_pct"] > 98)]
+    ok = "within" if out.empty else "outside: " + ", ".join(
+        f"{r.source} {r.kind} {r.group} {r.coverage_pct:.1f}" for r in out.itertuples())
     print(f"coverage of 95 % intervals on independent data: {lo:.1f}-{hi:.1f} % over "
-          f"{len(tab)} rows, {len(df)} intervals, {df['folder'].nunique()} folders ({ok} the "
-          f"90-98 % target; {time.perf_counter() - w0:.0f} s, own CPU {own:.0f} s, other "
+          f"{len(fig)} rows, {len(df)} intervals, {df['folder'].nunique()} folders (target "
+          f"90-98 %; {ok}; {time.perf_counter() - w0:.0f} s, own CPU {own:.0f} s, other "
           f"processes {other:.0f} s)")
     return 0
 

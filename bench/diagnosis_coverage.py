@@ -9,8 +9,10 @@ two camera set-ups, d and e, defined here and not looked at while choosing):
   error, trial-to-trial scatter of e) at the measurement level, set-ups a-e;
 * ``dem_media``: throw labs made by the DEM (``pipelines.render_lab.hidden``), rendered to
   video by ``kgvision.synth`` with other cameras (frame rate, resolution, noise, blur) and
-  measured by the vision as ``kg measure`` does; the lab's hand marking of the outlet and
-  floor lines (+-0.5 px) and a 0.1 % scale error are put into ``runs.csv``;
+  measured by the vision as ``kg measure`` does; each lab is scored under ``--marks`` fresh
+  draws of the lab's hand marking of the outlet and floor lines (+-0.5 px) and of a 0.1 %
+  scale error (the tracked points through ``measure_throw`` again, as ``kg measure`` calls
+  it), which the renderer itself leaves exact;
 * ``realistic``: bounce videos of ``kgvision.synth.realistic`` (perspective, lens distortion,
   rolling shutter, H.264/MJPG/cine; 30-1000 fps), measured by the vision, one e per run.
 

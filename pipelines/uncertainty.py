@@ -7,6 +7,8 @@ hand, launch states read from a few frames), so every observable's variance here
 * the measurement's own u (the vision's, with the scatter of repeats where there are repeats),
 * the track-fit residuals, pooled over the folder's throws (:func:`track_sigma`), which set
   the u of the station fits and of the launch state,
+* the folder's lines and scale (GUM Type B, :func:`station_type_b`; for the distance in
+  ``kgvision.measure.throw``, with the quadratic's lack of fit at the landing),
 * the launch-state fit, propagated through the replay with its full covariance, so that the
   observables of one throw are correlated as they are (one launch error moves all of them;
   GUM, JCGM 100:2008, sec. 5.2),
@@ -66,6 +68,26 @@ def track_sigma(traj: pd.DataFrame, deg: int = 4, min_points: int = 10) -> tuple
     if dof <= 0:
         return math.nan, math.nan
     return math.sqrt(ssx / dof), math.sqrt(ssy / dof)
+
+
+def station_type_b(h_mm: float, slope: float, x_mm: float, vx_mm_s: float,
+                   mm_per_px: float) -> tuple[float, float]:
+    """Variances of a station's height (mm^2) and time (s^2) from the folder's lines and
+    scale (``kgvision.measure.throw.LINE_U_PX``, ``SCALE_U_REL``; GUM Type B, sec. 4.3).
+
+    The height is read from the floor line: its placement moves it one for one. The station
+    is placed from the outlet line: its error moves the point of the path read by ``slope``
+    (dy/dx) in height and by 1 / vx in time. A scale error ``eps`` multiplies every length:
+    the height read at the station moves by ``eps (h - slope x)``, the time by ``eps x / vx``.
+    These errors are shared by the folder's throws; here they enter each observable's own
+    variance (the marginal u an interval is built from)."""
+    from kgvision.measure.throw import LINE_U_PX, SCALE_U_REL
+
+    line = LINE_U_PX * mm_per_px
+    vx = max(abs(vx_mm_s), 1.0)
+    var_h = line ** 2 * (1.0 + slope ** 2) + (SCALE_U_REL * (h_mm - slope * x_mm)) ** 2
+    var_t = (line / vx) ** 2 + (SCALE_U_REL * x_mm / vx) ** 2
+    return var_h, var_t
 
 
 def quantity_group(test: str, quantity: str) -> str:

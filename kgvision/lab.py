@@ -18,6 +18,7 @@ import pandas as pd
 from kgvision import io as kio
 from kgvision import measure as M
 from kgvision.errors import MeasurementFailure
+from kgvision.measure.extras import with_bounce_extras, with_pile_extras
 from kgvision.records import TRUTH_COLUMNS
 
 # conditions that group trials in the paper's tables (the order of
@@ -90,6 +91,8 @@ class MeasureResult:
             d = {}
             if r.test == "bounce" and r.t_s is not None:
                 d = {"t_s": r.t_s, "height_mm": r.height_mm, "orientation_deg": r.orientation_deg}
+                if r.x_mm is not None:
+                    d["x_mm"] = r.x_mm
             elif r.test == "throw" and r.x_mm is not None:
                 d = {"x_mm": r.x_mm, "y_mm": r.y_mm}
                 if r.t_s is not None:
@@ -206,13 +209,16 @@ def _bounce(run: kio.Run, info: kio.MediaInfo, details: dict):
         rec = rec.replace(provenance=pv | {
             k: float(ruler.unrectify(pv[k])) for k in ("y_contact_px", "y_release_px",
                                                        "y_apex_px") if k in pv})
-    return rec
+    # tilt, horizontal rebound speed, second bounce (kgvision.measure.extras)
+    return with_bounce_extras(rec)
 
 
 def _pile(run, info, details):
     img = kio.read_image(run.media, gray=False)
     details["image"] = img
-    return M.measure_pile(img, run.run_id, run_conditions(run), {"media": str(run.media)})
+    rec = M.measure_pile(img, run.run_id, run_conditions(run), {"media": str(run.media)})
+    # the shape beyond the angles (mm where runs.csv gives the photo's mm_per_px)
+    return with_pile_extras(rec, run.num("mm_per_px"))
 
 
 def _throw(run, info, details):

@@ -37,6 +37,9 @@ class _Record:
 
     test: ClassVar[str] = ""
     values_: ClassVar[tuple] = ()           # names of the measured values (truth.csv columns)
+    # observables beyond the contract's values, each with its ``_u`` (docs/lab_format.md,
+    # "Observables beyond the paper's"); NaN where the trial does not show them
+    extras_: ClassVar[tuple] = ()
 
     def values(self) -> dict:
         return {k: getattr(self, k) for k in self.values_}
@@ -49,6 +52,9 @@ class _Record:
             u = getattr(self, k + "_u", None)
             if u is not None or hasattr(self, k + "_u"):
                 row[k + "_u"] = _clean(u)
+        for k in self.extras_:
+            row[k] = _clean(getattr(self, k))
+            row[k + "_u"] = _clean(getattr(self, k + "_u", None))
         row["flags"] = ";".join(self.flags)
         return row
 
@@ -77,13 +83,26 @@ class BounceRecord(_Record):
     t_release_s: float = math.nan
     t_contact_s: float = math.nan
     t_apex_s: float = math.nan
+    # beyond the paper (kgvision.measure.extras): the axis' tilt in the fall (0-90 deg), the
+    # rebound's horizontal speed, the second bounce (H2 above the second contact, e2)
+    release_tilt_deg: float = math.nan
+    release_tilt_deg_u: float = math.nan
+    rebound_vx_mps: float = math.nan
+    rebound_vx_mps_u: float = math.nan
+    H2_mm: float = math.nan
+    H2_mm_u: float = math.nan
+    e2: float = math.nan
+    e2_u: float = math.nan
     # height-time series of the centroid (mm above first-contact position) and orientation
     t_s: np.ndarray | None = field(default=None, repr=False, compare=False)
     height_mm: np.ndarray | None = field(default=None, repr=False, compare=False)
     orientation_deg: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # horizontal centroid position in the camera's plane (mm, x to the right)
+    x_mm: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     test: ClassVar[str] = "bounce"
     values_: ClassVar[tuple] = ("H0_mm", "H1_mm", "e")
+    extras_: ClassVar[tuple] = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 
 
 @dataclass(frozen=True)
@@ -113,9 +132,36 @@ class PileRecord(_Record):
     # silhouette profile: pile height (px or mm) per column, for whole-profile comparisons
     profile_x: np.ndarray | None = field(default=None, repr=False, compare=False)
     profile_h: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # beyond the paper (kgvision.measure.extras.pile_shape; mm values need the photo's
+    # mm_per_px): height, base width, height ratio, both flanks' profile; the funnel's
+    # emptying time from a video of its outlet (kgvision.measure.funnel)
+    height_mm: float = math.nan
+    height_mm_u: float = math.nan
+    base_width_mm: float = math.nan
+    base_width_mm_u: float = math.nan
+    height_ratio: float = math.nan
+    height_ratio_u: float = math.nan
+    flank_left_h25_mm: float = math.nan
+    flank_left_h25_mm_u: float = math.nan
+    flank_left_h50_mm: float = math.nan
+    flank_left_h50_mm_u: float = math.nan
+    flank_left_h75_mm: float = math.nan
+    flank_left_h75_mm_u: float = math.nan
+    flank_right_h25_mm: float = math.nan
+    flank_right_h25_mm_u: float = math.nan
+    flank_right_h50_mm: float = math.nan
+    flank_right_h50_mm_u: float = math.nan
+    flank_right_h75_mm: float = math.nan
+    flank_right_h75_mm_u: float = math.nan
+    funnel_empty_s: float = math.nan
+    funnel_empty_s_u: float = math.nan
 
     test: ClassVar[str] = "pile"
     values_: ClassVar[tuple] = ("angle_left_deg", "angle_right_deg", "angle_deg")
+    extras_: ClassVar[tuple] = ("height_mm", "base_width_mm", "height_ratio",
+                                "flank_left_h25_mm", "flank_left_h50_mm", "flank_left_h75_mm",
+                                "flank_right_h25_mm", "flank_right_h50_mm",
+                                "flank_right_h75_mm", "funnel_empty_s")
 
 
 @dataclass(frozen=True)

@@ -1021,6 +1021,8 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     height[frame_no] = np.where(found, (ev[3] - y) * s, np.nan)
     angle = np.full(n_all, np.nan)
     angle[frame_no] = np.where(found, ang, np.nan)
+    xpos = np.full(n_all, np.nan)
+    xpos[frame_no] = np.where(found, x * s, np.nan)
     fall_f, seg_f = frame_no[fall], frame_no[seg]
     return BounceRecord(
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
@@ -1042,7 +1044,7 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,
         mm_per_px=s, mm_per_px_u=mm_per_px_u,
         t_release_s=ev[0] / fps, t_contact_s=ev[2] / fps, t_apex_s=ev[4] / fps,
-        t_s=np.arange(n_all) / fps, height_mm=height, orientation_deg=angle)
+        t_s=np.arange(n_all) / fps, height_mm=height, orientation_deg=angle, x_mm=xpos)
 
 
 def measure_bounce(frames, background: Background, fps: float, mm_per_px: float,
@@ -1111,7 +1113,7 @@ def analyse_run(track: Track, fps: float, scale=None, run_id: str = "",
             H0_mm_u=math.hypot(rec.H0_mm_u * f, rec.H0_mm * f * u_rel),
             H1_mm_u=math.hypot(rec.H1_mm_u * f, rec.H1_mm * f * u_rel),
             mm_per_px=s, mm_per_px_u=s * u_rel, flags=flags,
-            height_mm=rec.height_mm * f,
+            height_mm=rec.height_mm * f, x_mm=rec.x_mm * f if rec.x_mm is not None else None,
             provenance=rec.provenance | {"scale_source": "gravity", "g_fit_mps2": G_MPS2})
     rec = analyse_track(track, fps, scale.mm_per_px, scale.mm_per_px_u, run_id, conditions,
                         prov | {"scale_source": scale.source})

@@ -57,9 +57,8 @@ class DEMBench:
 def with_extras(rec):
     """A record's flat row plus the extra observables of its test
     (``pipelines.campaign.observables``; the lab side computes them the same way)."""
-    from .observables import bounce_extras
+    from .observables import extras
     from .runner import as_result
     row = as_result(rec)
-    if getattr(rec, "test", "") == "bounce":
-        row.update(bounce_extras(rec))
+    row.update(extras(rec))
     return row

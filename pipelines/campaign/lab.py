@@ -26,7 +26,13 @@ from kgvision.errors import UserError
 REQUIRED = ("test", "observable", "condition", "mean", "std", "n")
 # observables beyond the records' measured values, computed from the trials' series by
 # pipelines.campaign.observables on both sides (lab: trajectories.csv; simulation: the record)
-EXTRA_OBSERVABLES = {"bounce": ("rebound_spin_deg_s",)}
+EXTRA_OBSERVABLES = {
+    "bounce": ("rebound_spin_deg_s", "release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2"),
+    "pile": ("height_mm", "base_width_mm", "height_ratio", "flank_left_h25_mm",
+             "flank_left_h50_mm", "flank_left_h75_mm", "flank_right_h25_mm",
+             "flank_right_h50_mm", "flank_right_h75_mm", "funnel_empty_s"),
+}
+
 
 
 def _value(v: str):
@@ -176,6 +182,9 @@ class LabSummary:
 # slope orientations are pooled, as the paper averages its three orientations (22.40 deg)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": (), "pile": (),
             "throw": ("rpm",)}
+# a lab summary with the slope's three placements (transverse, longitudinal, oblique) as
+# separate targets: ``summarize_measurements(df, group_by=GROUP_BY_PLACEMENTS)``
+GROUP_BY_PLACEMENTS = dict(GROUP_BY, slope=("orientation",))
 
 
 def _pile_ids(g: pd.DataFrame) -> pd.Series | None:

@@ -1,6 +1,16 @@
 """Observables beyond the paper's, computed the same way from a lab trial's measured series
 (``kg measure``'s trajectories.csv) and from a simulated trial's record.
 
+Names (``EXTRA_OBSERVABLES``, the lab summary's ``observable`` column; docs/lab_format.md):
+
+* bounce: ``rebound_spin_deg_s`` (here), ``release_tilt_deg``, ``rebound_vx_mps``, ``H2_mm``,
+  ``e2`` (``kgvision.measure.extras.bounce_extras``: the lab's drops are measured with it
+  at ``kg measure``, a simulated drop here through the DEM's ideal camera);
+* pile: ``height_mm``, ``base_width_mm``, ``height_ratio``, ``flank_{left,right}_h{25,50,75}_mm``
+  (``kgvision.measure.extras.pile_shape`` on the photo's and on each simulated view's
+  silhouette), ``funnel_empty_s`` (a lab: ``kgvision.measure.funnel`` on a video of the
+  funnel's outlet; the DEM: the time until 95 % of the stalks have left the funnel).
+
 ``rebound_spin_deg_s``: the stalk's rate of turn in its rebound flight, the slope of a
 least-squares line through its axis angle (unwrapped modulo 180 deg: an axis has no head)
 between 10 ms after the first contact and the rebound's apex. A stalk that hits with one end
@@ -70,11 +80,73 @@ def spin_from_series(t_s, height_mm, orientation_deg) -> float:
     return rebound_spin_deg_s(t, a, float(t[i_low]), float(t[i_apex]))
 
 
+# the ideal camera through which the DEM's exact series is read (kgsim.experiments.bounce.
+# lab_analysis: 1000 fps, 0.5 mm/px, no pixel noise)
+SIM_CAMERA_FPS, SIM_CAMERA_MM_PER_PX = 1000.0, 0.5
+
+
+def sim_camera_series(rec):
+    """A simulated drop's series ``(t_s, height_mm, x_mm, orientation_deg)`` sampled at the
+    ideal camera's frame rate (linear between the DEM's 5 kHz samples), as the lab's analysis
+    sees it; ``None`` without a series."""
+    t = getattr(rec, "t_s", None)
+    h = getattr(rec, "height_mm", None)
+    if t is None or h is None or len(t) < MIN_POINTS:
+        return None
+    t = np.asarray(t, float)
+    tf = np.arange(0.0, t[-1], 1.0 / SIM_CAMERA_FPS)
+    pv = getattr(rec, "provenance", None) or {}
+    x = pv.get("x_mm")
+    a = getattr(rec, "orientation_deg", None)
+    return (tf, np.interp(tf, t, np.asarray(h, float)),
+            np.interp(tf, t, np.asarray(x, float)) if x is not None else None,
+            np.interp(tf, t, unwrap_axis(a)) if a is not None else None)
+
+
+def extras(rec) -> dict:
+    """The extra observables of a simulated record of any test (empty for slope, throw)."""
+    test = getattr(rec, "test", "")
+    if test == "bounce":
+        return bounce_extras(rec)
+    if test == "pile":
+        return pile_extras(rec)
+    return {}
+
+
 def bounce_extras(rec) -> dict:
-    """The extra observables of a bounce record (simulated or measured)."""
-    return {"rebound_spin_deg_s": spin_from_series(getattr(rec, "t_s", None),
-                                                   getattr(rec, "height_mm", None),
-                                                   getattr(rec, "orientation_deg", None))}
+    """The extra observables of a simulated bounce record (``EXTRA_OBSERVABLES["bounce"]``):
+    ``rebound_spin_deg_s`` from its exact series, ``release_tilt_deg``, ``rebound_vx_mps``,
+    ``H2_mm`` and ``e2`` by ``kgvision.measure.extras.bounce_extras`` (the function a lab
+    drop is measured with) on the series seen by the ideal camera."""
+    from kgvision.measure.extras import BOUNCE_EXTRAS
+    from kgvision.measure.extras import bounce_extras as series_extras
+    out = {"rebound_spin_deg_s": spin_from_series(getattr(rec, "t_s", None),
+                                                  getattr(rec, "height_mm", None),
+                                                  getattr(rec, "orientation_deg", None))}
+    cam = sim_camera_series(rec)
+    if cam is None:
+        out.update({k: math.nan for k in BOUNCE_EXTRAS})
+        return out
+    ex = series_extras(*cam, SIM_CAMERA_MM_PER_PX)
+    out.update({k: ex[k] for k in BOUNCE_EXTRAS})
+    return out
+
+
+def pile_extras(rec) -> dict:
+    """The shape of a simulated pile (``kgvision.measure.extras.pile_shape``, the function a
+    lab photo is measured with) on each view's silhouette (mm), averaged over the views as a
+    lab's summary averages its photos of one pile (``pile_id``), and ``funnel_empty_s`` (the
+    time until 95 % of the stalks have left the funnel, ``kgsim.experiments.pile``)."""
+    from kgvision.measure.extras import PILE_SHAPE, pile_shape
+    pv = getattr(rec, "provenance", None) or {}
+    s = float(pv.get("mm_per_px", 0.5))
+    views = [(v["profile_x_mm"], v["profile_h_mm"]) for v in pv.get("views", [])
+             if "profile_x_mm" in v] or [(rec.profile_x, rec.profile_h)]
+    per = [pile_shape(x, h, 1.0, s)[0] for x, h in views]
+    out = {k: float(np.nanmean([p[k] for p in per])) if any(math.isfinite(p[k]) for p in per)
+           else math.nan for k in PILE_SHAPE}
+    out["funnel_empty_s"] = float(pv.get("funnel_empty_s", math.nan))
+    return out
 
 
 def add_lab_extras(measurements, trajectories):
@@ -94,4 +166,22 @@ def add_lab_extras(measurements, trajectories):
                                       g["orientation_deg"].to_numpy(float))
                      if test == "bounce" and g is not None else math.nan)
     m["rebound_spin_deg_s"] = spins
+    # measurements.csv of an older kg measure lacks the extras kgvision now measures: from
+    # the series where trajectories.csv has them (no scale there: the heights' 0.5 mm floor)
+    from kgvision.measure.extras import BOUNCE_EXTRAS, bounce_extras as series_extras
+    miss = [k for k in BOUNCE_EXTRAS if k not in m.columns]
+    if miss:
+        cols = {k: [] for k in miss}
+        for rid, test in zip(m["run_id"], m["test"]):
+            g = groups.get(rid)
+            ex = {}
+            if test == "bounce" and g is not None:
+                g = g.sort_values("t_s")
+                x = g["x_mm"].to_numpy(float) if "x_mm" in g.columns else None
+                ex = series_extras(g["t_s"].to_numpy(float), g["height_mm"].to_numpy(float), x,
+                                   g["orientation_deg"].to_numpy(float), 0.5)
+            for k in miss:
+                cols[k].append(ex.get(k, math.nan))
+        for k in miss:
+            m[k] = cols[k]
     return m

@@ -78,6 +78,10 @@ def pile_row(rec) -> dict:
     row["angle_views_mean_deg"] = float(pv.get("angle_views_mean_deg", math.nan))
     row["n_fell_off"] = float(pv.get("n_fell_off", 0))
     row["height_ratio"] = height_ratio(rec.profile_x, rec.profile_h)
+    # the shape observables (height, base width, flank profile; the views' mean, as the lab
+    # averages its photos of a pile): pipelines.campaign.observables.pile_extras
+    from pipelines.campaign.observables import pile_extras
+    row.update(pile_extras(rec))
     return row
 
 

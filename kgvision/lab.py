@@ -217,8 +217,32 @@ def _pile(run, info, details):
     img = kio.read_image(run.media, gray=False)
     details["image"] = img
     rec = M.measure_pile(img, run.run_id, run_conditions(run), {"media": str(run.media)})
-    # the shape beyond the angles (mm where runs.csv gives the photo's mm_per_px)
-    return with_pile_extras(rec, run.num("mm_per_px"))
+    # the shape beyond the angles (mm where runs.csv gives the photo's mm_per_px), and the
+    # funnel's emptying time where a video of its outlet is given (funnel_media)
+    funnel, why = _funnel(run)
+    rec = with_pile_extras(rec, run.num("mm_per_px"), funnel=funnel)
+    if rec and why:
+        rec = rec.replace(flags=rec.flags + ("funnel_not_measured",),
+                          provenance=rec.provenance | {"extras_reasons": {"funnel_empty_s": why}})
+    return rec
+
+
+def _funnel(run: kio.Run):
+    """``((seconds, u), "")`` from the pile run's funnel video, ``(None, reason)`` where it
+    does not measure, ``(None, "")`` without one."""
+    fm = str(run.values.get("funnel_media", "") or "")
+    if not fm:
+        return None, ""
+    path = run.media.parent.joinpath(Path(*[".."] * (len(Path(run.values["media"]).parts) - 1)),
+                                     fm).resolve()
+    fps = run.num("funnel_fps")
+    if not math.isfinite(fps):
+        _msg, info = kio.probe_media(path)
+        fps = info.fps if info is not None else math.nan
+    res = M.measure_funnel(kio.iter_frames(path), fps, run.run_id)
+    if not res:
+        return None, f"{fm}: {res.message}"
+    return (res[0], res[1]), ""
 
 
 def _throw(run, info, details):

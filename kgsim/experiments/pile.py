@@ -262,12 +262,16 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
 
     empty = {"t": None}
 
+    out_hist = []           # fraction of the stalks below the outlet per sample (funnel video)
+
     def sample(b):
         ke = _ke_per_stalk(b, config)
-        if empty["t"] is None:
+        if not out_hist or out_hist[-1][1] < 1.0:
             z_out = config.start_outlet_z + config.lift_speed_mm_s / 1000.0 * min(
                 b.time, config.lift_end_s)
-            if np.mean(b.scene.positions[:, 2] < z_out) >= 0.95:
+            frac = float(np.mean(b.scene.positions[:, 2] < z_out))
+            out_hist.append((b.time, frac))
+            if empty["t"] is None and frac >= 0.95:
                 empty["t"] = b.time
         ke_hist.append(ke)
         t_hist.append(b.time)
@@ -310,6 +314,7 @@ def run_pile(config: PileConfig = PileConfig(), params: Params = Params(), seed:
             "ke_per_stalk_J": (np.asarray(t_hist), np.asarray(ke_hist)),
             "ke_end_J": ke_end,
             "funnel_empty_s": empty["t"] if empty["t"] is not None else math.nan, "drift_after_rest_mm": drift * 1000.0,
+            "funnel_out_fraction": np.asarray(out_hist, float).reshape(-1, 2),
             "mm_per_px": config.mm_per_px, "engine": E.engine_info(bench),
             "n_rebuilds": bench.scene.n_rebuilds,
             "wall_s": time.perf_counter() - t_wall}

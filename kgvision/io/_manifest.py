@@ -16,7 +16,10 @@ REQUIRED = ("run_id", "test", "media")
 # per-test columns of the contract; numeric ones are parsed to float
 NUMERIC = ("fps", "grid_mm", "release_height_mm", "angle_deg", "rpm", "mm_per_px",
            "outlet_x_px", "outlet_y_px", "floor_y_px", "scale_x1_px", "scale_y1_px",
-           "scale_x2_px", "scale_y2_px", "scale_mm", "camera_distance_mm", "grid_offset_mm")
+           "scale_x2_px", "scale_y2_px", "scale_mm", "camera_distance_mm", "grid_offset_mm",
+           "funnel_fps")
+# a pile run's optional video of the funnel's outlet (kgvision.measure.funnel)
+FUNNEL_MEDIA = "funnel_media"
 TEXT_CHOICES = {
     "surface": ("steel", "stalk"),
     "orientation": ("transverse", "longitudinal", "oblique"),
@@ -90,7 +93,7 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
         elif name in seen:
             problems.append(Problem(fname, "column appears twice in the header", column=name))
         seen.setdefault(name, i)
-    known = set(REQUIRED) | set(NUMERIC) | set(TEXT_CHOICES)
+    known = set(REQUIRED) | set(NUMERIC) | set(TEXT_CHOICES) | {FUNNEL_MEDIA}
     for name in header:
         if name and name not in known:
             close = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.8)
@@ -137,7 +140,7 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                     ok = False
                     continue
                 if name in ("fps", "grid_mm", "mm_per_px", "scale_mm",
-                            "camera_distance_mm") and v <= 0:
+                            "camera_distance_mm", "funnel_fps") and v <= 0:
                     problems.append(Problem(fname, f"{v:g} must be positive", row=r, column=name))
                     ok = False
                     continue
@@ -177,6 +180,29 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                     problems.append(Problem(fname, f"blank, but a {test} run needs it",
                                             row=r, column=col))
                     ok = False
+        fm = raw.get(FUNNEL_MEDIA, "")
+        if fm and test != "pile":
+            problems.append(Problem(fname, f"{FUNNEL_MEDIA} given for a {test} run (only a "
+                                           "pile run has a funnel)", row=r,
+                                    column=FUNNEL_MEDIA))
+            ok = False
+        elif fm:
+            from kgvision.io._media import probe_media
+            fpath = lab / fm
+            fmsg, finfo = probe_media(fpath) if fpath.exists() else (
+                f"funnel video not found: {fpath}", None)
+            if fmsg:
+                problems.append(Problem(fname, fmsg, row=r, column=FUNNEL_MEDIA))
+                ok = False
+            elif finfo.kind == "image":
+                problems.append(Problem(fname, f"{FUNNEL_MEDIA} must be a video or frame "
+                                               f"folder of the outlet, got a single image {fm}",
+                                        row=r, column=FUNNEL_MEDIA))
+                ok = False
+            elif not math.isfinite(finfo.fps or math.nan) and "funnel_fps" not in values:
+                problems.append(Problem(fname, f"funnel_fps is required: {fm} has no frame "
+                                               "rate in it", row=r, column="funnel_fps"))
+                ok = False
         mpath = (lab / media) if media else lab
         if not media:
             problems.append(Problem(fname, "media is blank", row=r, column="media"))

@@ -13,6 +13,7 @@ exception.
 from kgvision.measure.bounce import (Background, BounceTracker, Track, analyse_run, analyse_track,
                                      background_model, clean_background, measure_bounce, motion_window,
                                      track_frames, track_objects)
+from kgvision.measure.funnel import measure_funnel
 from kgvision.measure.pile import measure_pile
 from kgvision.measure.plausible import gate
 from kgvision.measure.scale import (GridScale, RowRuler, Scale, find_grid_scale, resolve_scale,
@@ -27,4 +28,4 @@ __all__ = ["Background", "BounceTracker", "Track", "analyse_run", "analyse_track
            "measure_bounce", "motion_window", "track_frames", "measure_pile", "GridScale",
            "find_grid_scale",
            "measure_slope_video", "slope_from_angle", "detect_in_frames", "detect_in_photo",
-           "link", "measure_throw", "choose_path", "gate"]
+           "link", "measure_throw", "choose_path", "gate", "measure_funnel"]

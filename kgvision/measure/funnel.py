@@ -2,7 +2,7 @@
 
 The camera films the space just below the funnel's outlet (the first ~20 mm of the stream),
 from before the gate opens until the stream has stopped. Every pixel that differs from the
-empty view (the median of the first and last frames, when nothing flows) is stream; its
+empty view (the median of the first frames, before the gate opens) is stream; its
 count per frame, the stream's silhouette area, is proportional to the mass in view, and
 stalks cross the view at nearly one speed (they leave the outlet from near rest), so the
 area's running integral is proportional to the mass that has left the funnel. The funnel's
@@ -27,7 +27,8 @@ EMPTY_FRACTION = 0.95
 
 
 def stream_area(frames, n_ref: int = 5, top_frac: float = 0.15):
-    """``(area, top)``: pixels per frame that differ from the empty view (grey difference
+    """``(area, top)``: pixels per frame that differ from the empty view (the median of the
+    first ``n_ref`` frames, before the gate opens; grey difference
     over 5 noise sigmas, at least 20 levels), in the whole view and in its top rows
     (``top_frac`` of the height: just below the outlet)."""
     gray = [f if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
@@ -35,7 +36,7 @@ def stream_area(frames, n_ref: int = 5, top_frac: float = 0.15):
         raise ValueError(f"{len(gray)} frames: too few for a funnel video "
                          f"(at least {2 * n_ref + 3})")
     stack = np.asarray(gray, np.float32)
-    ref = np.median(np.concatenate([stack[:n_ref], stack[-n_ref:]]), axis=0)
+    ref = np.median(stack[:n_ref], axis=0)         # before the gate opens: nothing flows
     noise = 1.4826 * float(np.median(np.abs(stack[0] - ref)))
     thr = max(20.0, 5.0 * noise)
     on = np.abs(stack - ref[None]) > thr

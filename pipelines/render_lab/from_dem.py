@@ -28,6 +28,9 @@ from kgvision.synth import (BounceMotion, BounceRun, Motion, PileRun, SlopeMotio
 from kgvision.synth._lab import RUNS_COLUMNS, TRUTH_COLUMNS
 
 ALL_TESTS = ("bounce", "slope", "pile", "throw")
+# truth.csv columns beyond the contract's (the observables of docs/lab_format.md, "Observables
+# beyond the paper's"): the DEM's values seen by its ideal camera
+BOUNCE_TRUTH_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 # bounce trials per condition of the quick lab. A stalk's rebound depends on its tilt and, on
 # the stalk row, on where it lands (0.9 mm off the crest changes H1 by tens of mm): one drop per
 # surface cannot pin a restitution, so the quick lab films several (docs/virtual_tests.md)
@@ -90,7 +93,11 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 shape = StalkShape(24.0, pv["diameter_mm"])
                 runs.append(BounceRun(run_id=rid, surface=surf, release_height_mm=h,
                                       shape=shape, motion=motion, media="avi"))
-                truths[rid] = {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e}
+                # the extras as the DEM's ideal camera sees them (pipelines.campaign.observables)
+                from pipelines.campaign.observables import bounce_extras
+                ex = bounce_extras(rec)
+                truths[rid] = {"H0_mm": rec.H0_mm, "H1_mm": rec.H1_mm, "e": rec.e} | {
+                    k: ex[k] for k in BOUNCE_TRUTH_EXTRAS}
         if "slope" in tests:
             for o, j in [(o, j) for o in slope_c for j in range(ns)]:
                 rid = f"dem_slope_{o}_{k * ns + j + 1}"
@@ -126,12 +133,23 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                     rid_j = rid if j == 0 else f"{rid}_view{j + 1}"
                     # pile_id (an extra runs.csv column): these photos show one pile, so the
                     # lab summary counts one pile, not one per photo (pipelines.campaign.lab)
-                    runs.append(PileRun(run_id=rid_j, profile=prof,
-                                        camera=_dem_pile_camera(prof), extra={"pile_id": rid}))
+                    cam = _dem_pile_camera(prof)
+                    # the photo's scale (mm values of the shape) and, with the front view, the
+                    # video of the funnel's outlet (written by write_dem_lab)
+                    extra = {"pile_id": rid, "mm_per_px": cam.mm_per_px}
+                    if j == 0 and len((rec.provenance or {}).get("funnel_out_fraction", ())):
+                        extra["funnel_media"] = f"pile/{rid}_funnel.avi"
+                    runs.append(PileRun(run_id=rid_j, profile=prof, camera=cam, extra=extra))
+                    from kgvision.measure.extras import PILE_SHAPE, pile_shape
+                    shape = pile_shape(prof.x_mm, prof.h_mm, 1.0, cam.mm_per_px)[0]
                     truths[rid_j] = {"angle_left_deg": prof.angle_left_deg,
                                      "angle_right_deg": prof.angle_right_deg,
                                      "angle_deg": 0.5 * (prof.angle_left_deg
-                                                         + prof.angle_right_deg)}
+                                                         + prof.angle_right_deg)} | {
+                        k: shape[k] for k in PILE_SHAPE}
+                    if "funnel_media" in extra:
+                        truths[rid_j]["funnel_empty_s"] = float(
+                            rec.provenance.get("funnel_empty_s", math.nan))
         if "throw" in tests:
             for rpm in throw_c:
                 rec = X.simulate("throw", {"rpm": rpm}, params, seed=s, quick=quick,
@@ -207,6 +225,31 @@ class DemPileProfile:
         h = np.asarray(h, float)
         left, right = silhouette_angles(x, h, s, (left_deg, right_deg))
         return cls(x, h, left, right)
+
+
+def _write_funnel_videos(out: Path, recs, seed: int) -> None:
+    """For each simulated pile, the video of its funnel's outlet (``kgvision.synth._funnel``):
+    the stalks leave at the DEM's exit times (its fraction below the outlet over time)."""
+    from kgvision.synth._funnel import (FunnelCamera, exit_times, render_funnel_video,
+                                        write_video)
+    for r in recs:
+        if not r or r.test != "pile":
+            continue
+        fo = np.asarray(r.provenance.get("funnel_out_fraction", ()), float).reshape(-1, 2)
+        if not len(fo):
+            continue
+        rid = r.run_id
+        ex = exit_times(fo[:, 0], fo[:, 1], int(r.provenance.get("n_stalks", 0)))
+        cam = FunnelCamera()
+        rng = np.random.default_rng([seed, zlib_crc(rid), 7])
+        (out / "pile").mkdir(parents=True, exist_ok=True)
+        write_video(out / "pile" / f"{rid}_funnel.avi", render_funnel_video(ex, cam, rng),
+                    cam.fps)
+
+
+def zlib_crc(text: str) -> int:
+    import zlib
+    return zlib.crc32(text.encode())
 
 
 def _dem_pile_camera(prof: "DemPileProfile"):
@@ -305,7 +348,9 @@ def write_dem_lab(out_dir, tests=ALL_TESTS, quick: bool = True, params=None, see
         [c for c in runs_df.columns if c not in RUNS_COLUMNS]
     runs_df[cols].to_csv(out / "runs.csv", index=False)
     truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
-    truth = truth[[c for c in TRUTH_COLUMNS if c in truth.columns]]
+    truth = truth[[c for c in TRUTH_COLUMNS if c in truth.columns]
+                  + [c for c in truth.columns if c not in TRUTH_COLUMNS]]
+    _write_funnel_videos(out, recs, seed)
     truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     meta = {"params": params.to_dict(), "seed": seed, "quick": quick, "tests": list(tests),
             "bounce_protocol": {"tilt_deg": f"uniform(-{TILT_RANGE_DEG:g}, {TILT_RANGE_DEG:g})",

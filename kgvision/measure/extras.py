@@ -41,6 +41,9 @@ MIN_POINTS = 4
 RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
 
+# the silhouette axis' bias per drop: 0.64 deg rms over the drops of a DEM-made lab
+# (docs/vision.md, "Observables beyond the paper's")
+TILT_U_DEG = 0.7
 BOUNCE_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 
 
@@ -68,8 +71,10 @@ def contact_apex(t, h):
 
 def release_tilt(t, h, a, i_low):
     """``(tilt_deg, u)``: the axis angle over the fall folded to 0-90 deg (its median over
-    the fall's frames above half the release height) and its standard uncertainty (the
-    median's, 1.2533 MAD-sigma / sqrt(n), at least 0.1 deg: the axis of a silhouette)."""
+    the fall's frames above half the release height) and its standard uncertainty: the
+    median's (1.2533 MAD-sigma / sqrt(n)) and, in quadrature, a type-B ``TILT_U_DEG`` for the
+    silhouette's axis lying off the stalk's by an amount that stays through the fall (its
+    shading, the coordinate paper's lines across it), which no frame-to-frame scatter shows."""
     h, a = np.asarray(h, float), np.asarray(a, float)
     sel = (np.arange(len(h)) < i_low) & np.isfinite(a) & (h > 0.5 * np.nanmax(h[:i_low + 1]))
     if sel.sum() < 3:
@@ -77,7 +82,7 @@ def release_tilt(t, h, a, i_low):
     ang = np.abs((a[sel] + 90.0) % 180.0 - 90.0)
     med = float(np.median(ang))
     sig = 1.4826 * float(np.median(np.abs(ang - med)))
-    return med, max(1.2533 * sig / math.sqrt(len(ang)), 0.1)
+    return med, math.hypot(1.2533 * sig / math.sqrt(len(ang)), TILT_U_DEG)
 
 
 def rebound_vx(t, x, t_contact, t_apex):
@@ -206,6 +211,20 @@ def _span(x, h, level):
     return (float(x[i[0]]), float(x[i[-1]])) if len(i) else (math.nan, math.nan)
 
 
+def _edge_u(x, h, level, px_units):
+    """Standard uncertainty (profile units) of each outermost edge at ``level``: the edge
+    read to half a pixel, and the level's own (the top row's, 0.7 px) carried along the
+    flank by its local run over rise ``dx/dh`` (a shoulder near the level moves the edge
+    far: the central difference over +-1.5 px of height)."""
+    d = 1.5 * px_units
+    lo, hi = _span(x, h, level - d), _span(x, h, level + d)
+    out = []
+    for k in (0, 1):
+        run = abs(hi[k] - lo[k]) / (2 * d) if math.isfinite(lo[k] + hi[k]) else 0.0
+        out.append(px_units * math.hypot(0.5, 0.7 * run))
+    return out
+
+
 def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
                scale_u_rel: float = 0.0):
     """The pile's shape from its silhouette's height profile ``h(x)`` (the profile
@@ -253,16 +272,21 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     if not vals["base_width_mm"] > 0:
         return ({k: math.nan for k in PILE_SHAPE}, us,
                 f"physically impossible pile: base width {vals['base_width_mm']:g} mm <= 0")
+    pxu = px / unit_mm                          # a pixel in the profile's units
     us["height_mm"] = math.hypot(math.sqrt(2) * q * px, vals["height_mm"] * scale_u_rel)
-    us["base_width_mm"] = math.hypot(math.sqrt(2) * q * px, vals["base_width_mm"] * scale_u_rel)
+    ub = _edge_u(x, h, BASE_LEVEL * top, pxu)
+    us["base_width_mm"] = math.hypot(math.hypot(*ub) * unit_mm,
+                                     vals["base_width_mm"] * scale_u_rel)
+    u_axis = 0.5 * math.hypot(*ub)
     for lv in FLANK_LEVELS:
         l_, r_ = _span(x, h, lv / 100.0 * top)
-        for side, d in (("left", axis - l_), ("right", r_ - axis)):
+        ue = _edge_u(x, h, lv / 100.0 * top, pxu)
+        for j, (side, d) in enumerate((("left", axis - l_), ("right", r_ - axis))):
             k = f"flank_{side}_h{lv}_mm"
             # the outermost column's outer half: an edge is a pixel's boundary
             vals[k] = d * unit_mm + 0.5 * px
-            # the edge, the axis (two base edges, halved) and the scale
-            us[k] = math.hypot(q * px * math.sqrt(1.5), vals[k] * scale_u_rel)
+            # the edge, the axis (half the two base edges') and the scale
+            us[k] = math.hypot(math.hypot(ue[j], u_axis) * unit_mm, vals[k] * scale_u_rel)
     return vals, us, ""
 
 

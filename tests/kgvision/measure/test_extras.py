@@ -97,7 +97,12 @@ def test_pile_shape_of_a_cone():
         for side in ("left", "right"):
             assert v[f"flank_{side}_h{q}_mm"] == pytest.approx((1 - q / 100) * half, abs=s)
     assert v["height_ratio"] == pytest.approx(80.0 / (0.85 * half), rel=0.01)
-    assert all(0 < u[k] < s for k in PILE_SHAPE)
+    # an edge's u: half a pixel and the level's 0.7 px along the flank's run over rise
+    run = 1 / math.tan(math.radians(30.0))
+    assert u["flank_left_h50_mm"] == pytest.approx(
+        s * math.hypot(math.hypot(0.5, 0.7 * run), 0.5 * math.sqrt(2) * math.hypot(0.5, 0.7 * run)),
+        rel=0.05)
+    assert 0 < u["height_mm"] < s and 0 < u["height_ratio"] < 0.01
     # without a scale only the ratio
     v2, _, _ = pile_shape(x, h)
     assert math.isnan(v2["height_mm"]) and v2["height_ratio"] == pytest.approx(v["height_ratio"])

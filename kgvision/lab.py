@@ -19,7 +19,7 @@ from kgvision import io as kio
 from kgvision import measure as M
 from kgvision.errors import MeasurementFailure
 from kgvision.measure.extras import with_bounce_extras, with_pile_extras
-from kgvision.records import TRUTH_COLUMNS
+from kgvision.records import RECORD_TYPES, TRUTH_COLUMNS
 
 # conditions that group trials in the paper's tables (the order of
 # pipelines.compare.CONDITION_COLUMNS: the condition keys of both are the same strings)
@@ -128,7 +128,9 @@ class MeasureResult:
             for key, g in groups:
                 key = key if isinstance(key, tuple) else (key,)
                 cond = condition_key(keys, key)
-                for q in TRUTH_COLUMNS[test]:
+                for q in TRUTH_COLUMNS[test] + RECORD_TYPES[test].extras_:
+                    if q not in g.columns:
+                        continue
                     v = pd.to_numeric(g[q], errors="coerce").dropna()
                     if v.empty:
                         continue

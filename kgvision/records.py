@@ -55,6 +55,10 @@ class _Record:
         for k in self.extras_:
             row[k] = _clean(getattr(self, k))
             row[k + "_u"] = _clean(getattr(self, k + "_u", None))
+        why = (self.provenance or {}).get("extras_reasons") if self.extras_ else None
+        if why:
+            # why an extra observable has no value, "name: reason" joined by " | "
+            row["extras_reasons"] = " | ".join(f"{k}: {v}" for k, v in why.items())
         row["flags"] = ";".join(self.flags)
         return row
 

@@ -211,18 +211,45 @@ def _span(x, h, level):
     return (float(x[i[0]]), float(x[i[-1]])) if len(i) else (math.nan, math.nan)
 
 
-def _edge_u(x, h, level, px_units):
-    """Standard uncertainty (profile units) of each outermost edge at ``level``: the edge
-    read to half a pixel, and the level's own (the top row's, 0.7 px) carried along the
-    flank by its local run over rise ``dx/dh`` (a shoulder near the level moves the edge
-    far: the central difference over +-1.5 px of height)."""
-    d = 1.5 * px_units
-    lo, hi = _span(x, h, level - d), _span(x, h, level + d)
-    out = []
-    for k in (0, 1):
-        run = abs(hi[k] - lo[k]) / (2 * d) if math.isfinite(lo[k] + hi[k]) else 0.0
-        out.append(px_units * math.hypot(0.5, 0.7 * run))
-    return out
+EDGE_BAND = 0.075       # rows within +-7.5 % of the height around a level
+EDGE_QUANTILE = 0.25    # the inner quartile: what sticks out of a pile sticks out only outward
+
+
+def _edge(x, h, level, top, side: str, px_units: float):
+    """``(edge, u)``: where the flank ``side`` crosses ``level``, in the profile's units.
+
+    The outermost edge of the silhouette in every pixel row within ``EDGE_BAND`` of the
+    height around the level (the outer boundary of the outermost column that reaches the
+    row), and through them the quantile line with a quarter of the edges inward of it
+    (``kgvision.measure.pile._quantile_line``, the flank fit's; Koenker & Bassett 1978),
+    evaluated at the level: a stalk end that sticks out of the flank moves it little, where
+    the outermost edge of the level's own row would jump by the stalk's length. ``u``: the
+    line's standard error at the level (iid form, Koenker 2005 sec. 3.2), the edge read to
+    half a pixel and the level's own uncertainty (the top row's, 0.7 px) carried along the
+    flank by its run over rise, in quadrature."""
+    from kgvision.measure.pile import _quantile_line
+    z = np.arange(max(level - EDGE_BAND * top, 0.5 * px_units),
+                  min(level + EDGE_BAND * top, top) + 1e-9, px_units)
+    left = side == "left"
+    e = []
+    for zi in z:
+        i = np.flatnonzero(h >= zi)
+        e.append(x[i[0]] - 0.5 * px_units if left else x[i[-1]] + 0.5 * px_units)
+    e = np.asarray(e, float)
+    if len(z) < 4:
+        return (float(e[len(e) // 2]) if len(e) else math.nan), px_units
+    zs, es = z / px_units, e / px_units           # in pixels: the loss is rounded over 0.5 px
+    a, b, _se_b, _w = _quantile_line(zs, es, 1 if left else -1, EDGE_QUANTILE, 0.5)
+    lv = level / px_units
+    r = es - (a + b * zs)
+    sig = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 0.5)
+    zq = 0.6745                                   # the normal quantile of 0.25
+    f0 = math.exp(-0.5 * zq * zq) / (math.sqrt(2 * math.pi) * sig)
+    zc = zs - zs.mean()
+    se = math.sqrt(EDGE_QUANTILE * (1 - EDGE_QUANTILE)) / f0 * math.sqrt(
+        1.0 / len(zs) + (lv - zs.mean()) ** 2 / max(float(zc @ zc), 1e-9))
+    u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2)
+    return float((a + b * lv) * px_units), u * px_units
 
 
 def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
@@ -234,11 +261,13 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     * ``height_mm``: the silhouette's highest point above the plate;
     * ``base_width_mm``: its width where it stands ``BASE_LEVEL`` (10 %) of the height above
       the plate (above the loose stalks at the toe, one stalk thick);
-    * ``height_ratio``: height over the half width at 15 % of the height (scale-free:
-      ``pipelines.campaign.stacking.height_ratio``, the same numbers);
+    * ``height_ratio``: height over the half width at 15 % of the height (scale-free);
     * the flank profile, both sides: ``flank_{left,right}_h{25,50,75}_mm``, the horizontal
-      distance from the pile's axis (the middle of the base width) to the outermost edge of
-      the silhouette at 25, 50 and 75 % of the height.
+      distance from the pile's axis (the middle of the base width) to the flank at 25, 50
+      and 75 % of the height.
+
+    Each width and distance is between flank edges at a level (``_edge``: a local quantile
+    line through the rows' outermost edges, robust to stalk ends sticking out).
 
     The mm values need the scale (``unit_mm``; NaN without it), the ratio does not. Returns
     ``(values, uncertainties, reason)``: uncertainties are the pixel's (each edge and the top
@@ -254,39 +283,37 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     if not top > 0:
         return vals, us, f"physically impossible pile: height {top:g} <= 0"
     q = 1.0 / math.sqrt(12.0)
-    xl, xr = _span(x, h, BASE_LEVEL * top)
+    # a pixel in the profile's units (the profile's own column spacing without a scale)
+    pxu = (pixel_mm / unit_mm if math.isfinite(pixel_mm) and math.isfinite(unit_mm)
+           else float(np.median(np.diff(np.sort(x)))) if len(x) > 1 else 1.0)
+    (xl, ul), (xr, ur) = (_edge(x, h, BASE_LEVEL * top, top, sd, pxu) for sd in ("left", "right"))
     axis = 0.5 * (xl + xr)
-    a15 = _span(x, h, 0.15 * top)
-    half15 = 0.5 * (a15[1] - a15[0]) if math.isfinite(a15[0]) else math.nan
+    (l15, u15l), (r15, u15r) = (_edge(x, h, 0.15 * top, top, sd, pxu) for sd in ("left", "right"))
+    half15 = 0.5 * (r15 - l15)
     vals["height_ratio"] = top / half15 if half15 > 0 else math.nan
-    if math.isfinite(pixel_mm) and math.isfinite(unit_mm) and half15 > 0:
-        # top and base rows; two edges of the half width (in units of the profile)
-        u_top, u_half = math.sqrt(2) * q * pixel_mm / unit_mm, q * pixel_mm / unit_mm
-        vals_r = vals["height_ratio"]
-        us["height_ratio"] = vals_r * math.hypot(u_top / top, u_half / half15)
+    if half15 > 0:
+        # the top and base rows; the half width's two edges
+        us["height_ratio"] = vals["height_ratio"] * math.hypot(
+            math.sqrt(2) * q * pxu / top, 0.5 * math.hypot(u15l, u15r) / half15)
     if not (math.isfinite(unit_mm) and unit_mm > 0):
         return vals, us, ""
-    px = pixel_mm if math.isfinite(pixel_mm) else unit_mm
+    px = pxu * unit_mm
     vals["height_mm"] = top * unit_mm
-    vals["base_width_mm"] = (xr - xl) * unit_mm + px
+    vals["base_width_mm"] = (xr - xl) * unit_mm
     if not vals["base_width_mm"] > 0:
         return ({k: math.nan for k in PILE_SHAPE}, us,
                 f"physically impossible pile: base width {vals['base_width_mm']:g} mm <= 0")
-    pxu = px / unit_mm                          # a pixel in the profile's units
     us["height_mm"] = math.hypot(math.sqrt(2) * q * px, vals["height_mm"] * scale_u_rel)
-    ub = _edge_u(x, h, BASE_LEVEL * top, pxu)
-    us["base_width_mm"] = math.hypot(math.hypot(*ub) * unit_mm,
+    us["base_width_mm"] = math.hypot(math.hypot(ul, ur) * unit_mm,
                                      vals["base_width_mm"] * scale_u_rel)
-    u_axis = 0.5 * math.hypot(*ub)
+    u_axis = 0.5 * math.hypot(ul, ur)
     for lv in FLANK_LEVELS:
-        l_, r_ = _span(x, h, lv / 100.0 * top)
-        ue = _edge_u(x, h, lv / 100.0 * top, pxu)
-        for j, (side, d) in enumerate((("left", axis - l_), ("right", r_ - axis))):
+        for side in ("left", "right"):
+            ed, ue = _edge(x, h, lv / 100.0 * top, top, side, pxu)
             k = f"flank_{side}_h{lv}_mm"
-            # the outermost column's outer half: an edge is a pixel's boundary
-            vals[k] = d * unit_mm + 0.5 * px
+            vals[k] = (axis - ed if side == "left" else ed - axis) * unit_mm
             # the edge, the axis (half the two base edges') and the scale
-            us[k] = math.hypot(math.hypot(ue[j], u_axis) * unit_mm, vals[k] * scale_u_rel)
+            us[k] = math.hypot(math.hypot(ue, u_axis) * unit_mm, vals[k] * scale_u_rel)
     return vals, us, ""
 
 
@@ -308,3 +335,23 @@ def with_pile_extras(rec, mm_per_px: float = math.nan, mm_per_px_u: float = 0.0,
     if funnel is not None:
         kw["funnel_empty_s"], kw["funnel_empty_s_u"] = (float(funnel[0]), float(funnel[1]))
     return rec.replace(**kw)
+
+
+# the ideal camera through which exact series (the DEM's, a generator's) are read: the one of
+# kgsim.experiments.bounce.lab_analysis (1000 fps, 0.5 mm/px, no pixel noise)
+IDEAL_FPS, IDEAL_MM_PER_PX = 1000.0, 0.5
+
+
+def ideal_camera_extras(t_s, height_mm, x_mm=None, orientation_deg=None) -> dict:
+    """``bounce_extras`` of an exact, densely sampled series (heights above the first
+    contact) seen by the ideal camera: sampled at ``IDEAL_FPS`` (linear between samples; the
+    axis angle unwrapped first, modulo 180 deg)."""
+    t = np.asarray(t_s, float)
+    tf = np.arange(t[0], t[-1], 1.0 / IDEAL_FPS)
+    x = np.interp(tf, t, np.asarray(x_mm, float)) if x_mm is not None else None
+    a = None
+    if orientation_deg is not None:
+        u = np.degrees(np.unwrap(np.radians(2.0 * np.asarray(orientation_deg, float)))) / 2.0
+        a = np.interp(tf, t, u)
+    return bounce_extras(tf, np.interp(tf, t, np.asarray(height_mm, float)), x, a,
+                         IDEAL_MM_PER_PX)

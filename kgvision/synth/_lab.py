@@ -175,6 +175,12 @@ def _render_bounce(run: BounceRun, out: Path, rng):
             vx1_mps=float(rng.normal(0, 0.08)), pre_s=float(rng.uniform(0.02, 0.05)),
             x0_mm=float(rng.normal(0, 15)))
     truth = bounce_truth(motion)
+    if math.isfinite(motion.t_contact_s):
+        # the observables beyond the paper's, of the exact motion seen by the ideal camera
+        from kgvision.measure.extras import BOUNCE_EXTRAS, ideal_camera_extras
+        y_c = float(np.interp(motion.t_contact_s, motion.t_s, motion.y_mm))
+        ex = ideal_camera_extras(motion.t_s, motion.y_mm - y_c, motion.x_mm, motion.angle_deg)
+        truth |= {k: ex[k] for k in BOUNCE_EXTRAS}
     rel = Path("bounce") / run.run_id
     frames = render_bounce(motion, shape, cam, run.surface, rng,
                            jpeg=run.media == "jpg" or run.media == "png")
@@ -213,7 +219,15 @@ def _render_pile(run: PileRun, out: Path, rng):
     cv2.imwrite(str(fn), img, [cv2.IMWRITE_JPEG_QUALITY, 92])
     truth = {"angle_left_deg": profile.angle_left_deg, "angle_right_deg": profile.angle_right_deg,
              "angle_deg": 0.5 * (profile.angle_left_deg + profile.angle_right_deg)}
-    return fn, {}, truth
+    # the photo states its scale (runs.csv mm_per_px): the shape's truth is the exact
+    # profile's, read at the photo's pixel columns (kgvision.measure.extras.pile_shape)
+    from kgvision.measure.extras import PILE_SHAPE, pile_shape
+    xs = (np.arange(cam.width_px) - cam.x_center_px) * cam.mm_per_px
+    hs = profile.height(xs)
+    on = hs > 0
+    shape = pile_shape(xs[on], hs[on], 1.0, cam.mm_per_px)[0]
+    truth |= {k: shape[k] for k in PILE_SHAPE}
+    return fn, {"mm_per_px": cam.mm_per_px}, truth
 
 
 def _render_throw(run: ThrowRun, out: Path, rng):
@@ -317,7 +331,8 @@ def write_lab(out_dir, runs: list, seed: int = 0, progress: bool = False) -> pd.
     runs_df = runs_df[cols]
     runs_df.to_csv(out / "runs.csv", index=False)
     truth_df = pd.DataFrame(truths)
-    truth_df = truth_df[[c for c in TRUTH_COLUMNS if c in truth_df.columns]]
+    truth_df = truth_df[[c for c in TRUTH_COLUMNS if c in truth_df.columns]
+                        + [c for c in truth_df.columns if c not in TRUTH_COLUMNS]]
     truth_df.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     return truth_df
 

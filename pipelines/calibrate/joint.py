@@ -197,11 +197,13 @@ def calibrate_joint(lab, runner, campaign, options: dict | None = None) -> Calib
         P[:, [names.index(q) for q in f.params]] = U
         conds = [f.cond_levels[i % len(f.cond_levels)] for i in range(n0)]
         run_points(f, P, conds, "design")
-    for f in fams:      # an observable the simulator does not return (an analytic stand-in)
-        gone = [o for o in f.observables if not np.isfinite([y[o] for y in f.Y]).any()]
+    for f in fams:      # an observable the simulator does not return (an analytic stand-in),
+        # or returns for too few runs for its quadratic (a second bounce most drops lack)
+        need = len(_terms(len(f.params) + len(f.cond_inputs))) + 1
+        gone = [o for o in f.observables if np.isfinite([y[o] for y in f.Y]).sum() < need]
         if gone and len(gone) < len(f.observables):
-            warnings.append(f"joint: no {f.name} run returned {', '.join(gone)}; the lab's "
-                            "values of it are left out")
+            warnings.append(f"joint: too few {f.name} runs returned {', '.join(gone)} (fewer "
+                            f"than {need}); the lab's values of it are left out")
             f.observables = [o for o in f.observables if o not in gone]
             f.targets = [v for v in f.targets if v.observable in f.observables]
 

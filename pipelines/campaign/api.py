@@ -47,8 +47,13 @@ def screen_identifiability(lab: LabSummary, runner: Runner, camp, options: dict,
         keys.update(runner.sim.key(s) for s in specs)
         obs = step["observable"]
         # every observable the lab measured on this test (the step uses only ``obs``)
+        done = [r for r in res if r.get("_status", "ok") == "ok"]
+        # an extra observable only where every finished run has it (a second bounce that
+        # most drops lack would leave no design rows)
         extra = sorted({v.observable for v in lab.values if v.test == step["test"]
-                        and v.observable != obs and v.observable in res[0]})
+                        and v.observable != obs and v.observable in res[0]
+                        and all(math.isfinite(float(r.get(v.observable, math.nan)))
+                                for r in done)})
         for o in [obs] + extra:
             design[o] = [r.get(o, math.nan) if r.get("_status") == "ok" else math.nan
                          for r in res]

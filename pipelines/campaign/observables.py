@@ -80,29 +80,6 @@ def spin_from_series(t_s, height_mm, orientation_deg) -> float:
     return rebound_spin_deg_s(t, a, float(t[i_low]), float(t[i_apex]))
 
 
-# the ideal camera through which the DEM's exact series is read (kgsim.experiments.bounce.
-# lab_analysis: 1000 fps, 0.5 mm/px, no pixel noise)
-SIM_CAMERA_FPS, SIM_CAMERA_MM_PER_PX = 1000.0, 0.5
-
-
-def sim_camera_series(rec):
-    """A simulated drop's series ``(t_s, height_mm, x_mm, orientation_deg)`` sampled at the
-    ideal camera's frame rate (linear between the DEM's 5 kHz samples), as the lab's analysis
-    sees it; ``None`` without a series."""
-    t = getattr(rec, "t_s", None)
-    h = getattr(rec, "height_mm", None)
-    if t is None or h is None or len(t) < MIN_POINTS:
-        return None
-    t = np.asarray(t, float)
-    tf = np.arange(0.0, t[-1], 1.0 / SIM_CAMERA_FPS)
-    pv = getattr(rec, "provenance", None) or {}
-    x = pv.get("x_mm")
-    a = getattr(rec, "orientation_deg", None)
-    return (tf, np.interp(tf, t, np.asarray(h, float)),
-            np.interp(tf, t, np.asarray(x, float)) if x is not None else None,
-            np.interp(tf, t, unwrap_axis(a)) if a is not None else None)
-
-
 def extras(rec) -> dict:
     """The extra observables of a simulated record of any test (empty for slope, throw)."""
     test = getattr(rec, "test", "")
@@ -118,15 +95,18 @@ def bounce_extras(rec) -> dict:
     ``rebound_spin_deg_s`` from its exact series, ``release_tilt_deg``, ``rebound_vx_mps``,
     ``H2_mm`` and ``e2`` by ``kgvision.measure.extras.bounce_extras`` (the function a lab
     drop is measured with) on the series seen by the ideal camera."""
-    from kgvision.measure.extras import BOUNCE_EXTRAS
-    from kgvision.measure.extras import bounce_extras as series_extras
+    from kgvision.measure.extras import BOUNCE_EXTRAS, ideal_camera_extras
     out = {"rebound_spin_deg_s": spin_from_series(getattr(rec, "t_s", None),
                                                   getattr(rec, "height_mm", None),
                                                   getattr(rec, "orientation_deg", None))}
-    cam = sim_camera_series(rec)
-    if cam is None:
+    t, h = getattr(rec, "t_s", None), getattr(rec, "height_mm", None)
+    if t is None or h is None or len(t) < MIN_POINTS:
         out.update({k: math.nan for k in BOUNCE_EXTRAS})
         return out
+    pv = getattr(rec, "provenance", None) or {}
+    ex = ideal_camera_extras(t, h, pv.get("x_mm"), getattr(rec, "orientation_deg", None))
+    out.update({k: ex[k] for k in BOUNCE_EXTRAS})
+    return out
     ex = series_extras(*cam, SIM_CAMERA_MM_PER_PX)
     out.update({k: ex[k] for k in BOUNCE_EXTRAS})
     return out

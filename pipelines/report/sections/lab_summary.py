@@ -57,6 +57,7 @@ def lab_summary(ctx: Ctx) -> str:
         if fails is None and "failure" in lab.columns and failed.any():
             fails = pd.DataFrame({"run_id": lab.loc[failed, "run_id"],
                                   "message": lab.loc[failed, "failure"]})
+        out.append(_extras(ctx, lab[~failed]))
     elif not err:
         ctx.absent.append("measurements.csv")
     out.append(err2)
@@ -66,3 +67,45 @@ def lab_summary(ctx: Ctx) -> str:
             c for c in fails.columns if c not in ("run_id", "message")]],
             "lab_failures", "The run and why it could not be measured."))
     return "".join(out)
+
+
+def _extras(ctx: Ctx, lab: pd.DataFrame) -> str:
+    """The observables beyond the paper's (docs/lab_format.md): per test, condition and
+    observable, how many trials measured it, their mean, scatter and mean uncertainty, and
+    the commonest reason where a trial has no value."""
+    from pipelines.campaign.lab import EXTRA_OBSERVABLES
+    rows = []
+    for test, names in EXTRA_OBSERVABLES.items():
+        g = lab[lab["test"] == test]
+        names = [n for n in names if n in g.columns]
+        if g.empty or not names:
+            continue
+        cols = [c for c in CONDITIONS.get(test, []) if c in g.columns]
+        keys = g.apply(lambda r: cond_label(r, cols), axis=1)
+        reasons = (g["extras_reasons"].astype(object).fillna("").astype(str)
+                   if "extras_reasons" in g.columns else pd.Series("", index=g.index))
+        for key in dict.fromkeys(keys):
+            sel = g[keys == key]
+            for n in names:
+                v = pd.to_numeric(sel[n], errors="coerce")
+                u = pd.to_numeric(sel.get(n + "_u", pd.Series(index=sel.index, dtype=float)),
+                                  errors="coerce")
+                why = [part.split(": ", 1)[1] for r in reasons[sel.index]
+                       for part in r.split(" | ") if part.startswith(n + ": ")]
+                rows.append({"test": test, "condition": key, "observable": n,
+                             "measured": int(v.notna().sum()), "trials": len(sel),
+                             "mean": float(v.mean()) if v.notna().any() else float("nan"),
+                             "std": float(v.std(ddof=1)) if v.notna().sum() > 1 else float("nan"),
+                             "mean_u": float(u[v.notna()].mean()) if v.notna().any() else
+                             float("nan"),
+                             "commonest_reason_missing": (max(set(why), key=why.count)
+                                                          if why else "")})
+    if not rows:
+        return ""
+    t = pd.DataFrame(rows)
+    return ("<h4>Observables beyond the paper's</h4>" + ctx.doc.table(
+        t, "lab_extra_observables",
+        "Measured by kgvision from the lab's media and by the same function on every simulated "
+        "trial (docs/lab_format.md, \"Observables beyond the paper's\"): trials that measured "
+        "each, mean, repeat scatter, mean standard uncertainty, and the commonest reason a "
+        "trial has no value."))

@@ -97,11 +97,13 @@ def test_pile_shape_of_a_cone():
         for side in ("left", "right"):
             assert v[f"flank_{side}_h{q}_mm"] == pytest.approx((1 - q / 100) * half, abs=s)
     assert v["height_ratio"] == pytest.approx(80.0 / (0.85 * half), rel=0.01)
-    # an edge's u: half a pixel and the level's 0.7 px along the flank's run over rise
+    # an edge's u: the line's, half a pixel and the level's 0.7 px along the flank's run
+    # over rise: a gentler flank reads its edge less well
     run = 1 / math.tan(math.radians(30.0))
-    assert u["flank_left_h50_mm"] == pytest.approx(
-        s * math.hypot(math.hypot(0.5, 0.7 * run), 0.5 * math.sqrt(2) * math.hypot(0.5, 0.7 * run)),
-        rel=0.15)      # the run read from whole columns
+    assert s * math.hypot(0.5, 0.7 * run) <= u["flank_left_h50_mm"] < 3 * s
+    x2, h2, _ = cone(s=s, angle=50.0)
+    u2 = pile_shape(x2, h2, s, s)[1]
+    assert u2["flank_left_h50_mm"] < u["flank_left_h50_mm"]
     assert 0 < u["height_mm"] < s and 0 < u["height_ratio"] < 0.01
     # without a scale only the ratio
     v2, _, _ = pile_shape(x, h)

@@ -60,3 +60,21 @@ def test_dem_bounce_lab_measured_back_within_the_vision_target(dem_bounce_lab):
     assert (m["e"] - m["e_true"]).abs().max() < 0.015
     runs = pd.read_csv(lab / "runs.csv")
     assert sorted(runs["surface"].value_counts().tolist()) == [2, 2]
+
+
+def test_dem_bounce_lab_extras_measured_back(dem_bounce_lab):
+    """The tilt, the rebound's sideways speed and (where both see it) the second bounce of the
+    rendered drops against the DEM's own (its ideal camera, the same function)."""
+    from kgvision.lab import measure_lab
+    lab, truth = dem_bounce_lab
+    m = measure_lab(lab).table().merge(truth, on="run_id", suffixes=("", "_true"))
+    assert m["release_tilt_deg_true"].notna().all() and m["rebound_vx_mps_true"].notna().all()
+    dt = (m["release_tilt_deg"] - m["release_tilt_deg_true"]).abs()
+    assert dt.max() < 1.5 and (dt <= 3 * m["release_tilt_deg_u"]).all(), m["release_tilt_deg"]
+    dv = (m["rebound_vx_mps"] - m["rebound_vx_mps_true"]).abs()
+    assert dv.max() < 0.01 and (dv <= 3 * m["rebound_vx_mps_u"] + 1e-3).all()
+    both = m["e2"].notna() & m["e2_true"].notna()
+    assert ((m["e2"] - m["e2_true"]).abs()[both] < 0.02).all()
+    # a drop the vision gives no second bounce says why
+    none = m["e2"].isna()
+    assert m.loc[none, "extras_reasons"].astype(str).str.contains("e2: ").all()

@@ -182,6 +182,12 @@ class LabSummary:
 # slope orientations are pooled, as the paper averages its three orientations (22.40 deg)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": (), "pile": (),
             "throw": ("rpm",)}
+# the throw: what its launch shows (speed and angle at the outlet, set by the stalk's contacts
+# with the plate and the chamber) is calibration data per plate speed; the distance, where
+# the flight adds the air's drag, is held back to verify the calibrated model (the paper's
+# verification test): ``split_for_verification``
+THROW_CALIBRATION = ("launch_speed_mps", "launch_angle_deg")
+THROW_VERIFICATION = ("distance_mm",)
 # a lab summary with the slope's three placements (transverse, longitudinal, oblique) as
 # separate targets: ``summarize_measurements(df, group_by=GROUP_BY_PLACEMENTS)``
 GROUP_BY_PLACEMENTS = dict(GROUP_BY, slope=("orientation",))
@@ -251,3 +257,12 @@ def summarize_measurements(df: pd.DataFrame, group_by: dict | None = None,
     if not rows:
         raise UserError(f"{source}: no measured values of the tests {', '.join(group_by)}")
     return LabSummary(rows, source)
+
+
+def split_for_verification(summary: LabSummary) -> tuple[LabSummary, LabSummary]:
+    """``(calibration, verification)``: the lab summary without, and with only, the values held
+    back for verification (``THROW_VERIFICATION`` of the throw, at every plate speed)."""
+    held = [v for v in summary.values if v.test == "throw" and v.observable in THROW_VERIFICATION]
+    keep = [v for v in summary.values if not any(v is h for h in held)]
+    return (LabSummary(keep, summary.source + " (calibration)"),
+            LabSummary(held, summary.source + " (verification)"))

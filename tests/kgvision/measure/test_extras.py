@@ -160,3 +160,4 @@ def test_manifest_names_a_missing_funnel_video(tmp_path):
     probs = [str(p) for p in check_lab(tmp_path)]
     assert any("funnel_media" in p and "none.avi" in p and "row 1" in p for p in probs), probs
     assert any("mm_per_px" in p and "row 2" in p for p in probs), probs
+

@@ -211,8 +211,9 @@ def _span(x, h, level):
     return (float(x[i[0]]), float(x[i[-1]])) if len(i) else (math.nan, math.nan)
 
 
-EDGE_BAND = 0.075       # rows within +-7.5 % of the height around a level
-EDGE_QUANTILE = 0.25    # the inner quartile: what sticks out of a pile sticks out only outward
+EDGE_BAND = 0.125       # rows within +-12.5 % of the height around a level
+TERRACE_PX = 3.0        # rows either side of a level whose edges bound it
+EDGE_QUANTILE = 0.10    # an inner quantile: what sticks out of a pile sticks out only outward
 
 
 def _edge(x, h, level, top, side: str, px_units: float):
@@ -220,13 +221,15 @@ def _edge(x, h, level, top, side: str, px_units: float):
 
     The outermost edge of the silhouette in every pixel row within ``EDGE_BAND`` of the
     height around the level (the outer boundary of the outermost column that reaches the
-    row), and through them the quantile line with a quarter of the edges inward of it
+    row), and through them the quantile line with a tenth of the edges inward of it
     (``kgvision.measure.pile._quantile_line``, the flank fit's; Koenker & Bassett 1978),
     evaluated at the level: a stalk end that sticks out of the flank moves it little, where
     the outermost edge of the level's own row would jump by the stalk's length. ``u``: the
     line's standard error at the level (iid form, Koenker 2005 sec. 3.2), the edge read to
     half a pixel and the level's own uncertainty (the top row's, 0.7 px) carried along the
-    flank by its run over rise, in quadrature."""
+    flank by its run over rise, and where a terrace crosses the level (the rows within
+    ``TERRACE_PX`` of it end far apart: a layer of stalks, a shoulder) the range of their
+    edges as a uniform spread, in quadrature."""
     from kgvision.measure.pile import _quantile_line
     z = np.arange(max(level - EDGE_BAND * top, 0.5 * px_units),
                   min(level + EDGE_BAND * top, top) + 1e-9, px_units)
@@ -243,12 +246,17 @@ def _edge(x, h, level, top, side: str, px_units: float):
     lv = level / px_units
     r = es - (a + b * zs)
     sig = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 0.5)
-    zq = 0.6745                                   # the normal quantile of 0.25
+    from scipy.stats import norm
+    zq = float(norm.ppf(1.0 - EDGE_QUANTILE))      # the normal quantile of the line's tau
     f0 = math.exp(-0.5 * zq * zq) / (math.sqrt(2 * math.pi) * sig)
     zc = zs - zs.mean()
     se = math.sqrt(EDGE_QUANTILE * (1 - EDGE_QUANTILE)) / f0 * math.sqrt(
         1.0 / len(zs) + (lv - zs.mean()) ** 2 / max(float(zc @ zc), 1e-9))
-    u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2)
+    # a terrace at the level (a layer of stalks, a shoulder): the rows within TERRACE_PX
+    # of it end far apart and the level's edge is anywhere between (uniform over their range)
+    near = np.abs(zs - lv) <= TERRACE_PX
+    spread = float(np.ptp(es[near])) if near.sum() > 1 else 0.0
+    u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2 + spread ** 2 / 12.0)
     return float((a + b * lv) * px_units), u * px_units
 
 

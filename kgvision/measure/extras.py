@@ -228,8 +228,8 @@ def _edge(x, h, level, top, side: str, px_units: float):
     line's standard error at the level (iid form, Koenker 2005 sec. 3.2), the edge read to
     half a pixel and the level's own uncertainty (the top row's, 0.7 px) carried along the
     flank by its run over rise, and where a terrace crosses the level (the rows within
-    ``TERRACE_PX`` of it end far apart: a layer of stalks, a shoulder) the range of their
-    edges as a uniform spread, in quadrature."""
+    ``TERRACE_PX`` of it end far apart about the line: a layer of stalks, a shoulder) the
+    range of those edges about the line as a uniform spread, in quadrature."""
     from kgvision.measure.pile import _quantile_line
     z = np.arange(max(level - EDGE_BAND * top, 0.5 * px_units),
                   min(level + EDGE_BAND * top, top) + 1e-9, px_units)
@@ -253,9 +253,10 @@ def _edge(x, h, level, top, side: str, px_units: float):
     se = math.sqrt(EDGE_QUANTILE * (1 - EDGE_QUANTILE)) / f0 * math.sqrt(
         1.0 / len(zs) + (lv - zs.mean()) ** 2 / max(float(zc @ zc), 1e-9))
     # a terrace at the level (a layer of stalks, a shoulder): the rows within TERRACE_PX
-    # of it end far apart and the level's edge is anywhere between (uniform over their range)
+    # of it end far apart about the line, and the level's edge is anywhere between (uniform
+    # over their range)
     near = np.abs(zs - lv) <= TERRACE_PX
-    spread = float(np.ptp(es[near])) if near.sum() > 1 else 0.0
+    spread = float(np.ptp(r[near])) if near.sum() > 1 else 0.0     # about the line
     u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2 + spread ** 2 / 12.0)
     return float((a + b * lv) * px_units), u * px_units
 

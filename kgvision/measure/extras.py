@@ -40,6 +40,7 @@ import numpy as np
 MIN_POINTS = 4
 RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
+CENTROID_BIAS_PX = 0.04         # as kgvision.measure.bounce.analyse_track
 
 # the silhouette axis' bias per drop: 0.64 deg rms over the drops of a DEM-made lab
 # (docs/vision.md, "Observables beyond the paper's")
@@ -87,7 +88,7 @@ def release_tilt(t, h, a, i_low):
 
 def rebound_vx(t, x, t_contact, t_apex):
     """``(|vx| m/s, u)``: the slope of a line through ``x(t)`` (mm) in the rebound flight and
-    its standard error (the scale's own uncertainty is added by the caller)."""
+    its standard error (the scale's and the centroid bias' are added by the caller)."""
     t, x = np.asarray(t, float), np.asarray(x, float)
     sel = (t >= t_contact + AFTER_CONTACT_S) & (t <= t_apex) & np.isfinite(x)
     if sel.sum() < MIN_POINTS:
@@ -168,7 +169,14 @@ def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
         reasons["release_tilt_deg"] = "fewer than 3 frames of the fall with an axis angle"
     vx, vx_u = rebound_vx(tf, xf, float(tf[i_low]), float(tf[i_apex]))
     rel = mm_per_px_u / mm_per_px if mm_per_px > 0 and math.isfinite(mm_per_px_u) else 0.0
-    out["rebound_vx_mps"], out["rebound_vx_mps_u"] = vx, math.hypot(vx_u, vx * rel)
+    # type B: the silhouette's centroid off the stalk's by up to CENTROID_BIAS_PX, an amount
+    # that turns with the stalk (kgvision.measure.bounce.analyse_track's centroid_bias_px):
+    # two independent offsets at the ends of the flight's span
+    span = float(tf[i_apex] - tf[i_low]) - AFTER_CONTACT_S
+    u_bias = (math.sqrt(2) * CENTROID_BIAS_PX * mm_per_px / span / 1000.0
+              if span > 0 and math.isfinite(mm_per_px) else 0.0)
+    out["rebound_vx_mps"] = vx
+    out["rebound_vx_mps_u"] = math.sqrt(vx_u ** 2 + u_bias ** 2 + (vx * rel) ** 2)
     if not math.isfinite(vx):
         reasons["rebound_vx_mps"] = "fewer than 4 frames of the rebound with a position"
     # the second bounce on the full clock (NaN where not seen), from the first apex's frame

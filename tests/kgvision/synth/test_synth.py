@@ -204,9 +204,14 @@ def test_write_lab_follows_the_contract(tmp_path):
     assert tr.loc["t2", "distance_mm"] == pytest.approx(664.7, abs=0.05)
     assert math.isnan(tr.loc["t1", "launch_speed_mps"])      # a photo has no frame times
     assert tr.loc["s2", "mu"] == pytest.approx(0.40)
+    from kgvision.measure.extras import BOUNCE_EXTRAS, PILE_EXTRAS
     assert set(pd.read_csv(lab / "truth.csv").columns) <= {
         "run_id", "H0_mm", "H1_mm", "e", "angle_left_deg", "angle_right_deg", "angle_deg",
-        "distance_mm", "launch_speed_mps", "launch_angle_deg", "mu"}
+        "distance_mm", "launch_speed_mps", "launch_angle_deg", "mu"} | set(BOUNCE_EXTRAS) \
+        | set(PILE_EXTRAS)
+    # the observables beyond the paper's: the exact motion's and profile's
+    assert tr.loc["b1", "e2"] == pytest.approx(0.46, abs=0.002)      # the generator's e again
+    assert tr.loc["p1", "height_mm"] > 0 and by.loc["p1", "mm_per_px"] != ""
     # frame count of the bounce: the whole motion at the camera's rate
     frames = sorted((lab / "bounce" / "b1").iterdir())
     m_end = len(frames) / 120.0

@@ -41,6 +41,7 @@ MIN_POINTS = 4
 RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
 CENTROID_BIAS_PX = 0.04         # as kgvision.measure.bounce.analyse_track
+OFF_PLATE_MM = 20.0             # below the first contact by more: the stalk left the plate
 
 # the silhouette axis' bias per drop: 0.64 deg rms over the drops of a DEM-made lab
 # (docs/vision.md, "Observables beyond the paper's")
@@ -112,6 +113,12 @@ def second_bounce(t, h, i_apex, mm_per_px: float, fps: float):
     i0 = max(int(i_apex) - 2, 0)
     if len(h) - i0 < 20:
         return nan6 + ("second bounce not in the recording",)
+    after = h[i0:]
+    if np.isfinite(after).any() and np.nanmin(after) < -OFF_PLATE_MM:
+        # below the first contact's level by more than any tilt explains (a 24 mm stalk's
+        # centroid rises and falls by half its length with the tilt): off the plate
+        return nan6 + (f"the stalk falls {-np.nanmin(after):.0f} mm below the first contact's "
+                       "level after its apex: it left the plate before a second contact",)
     tr = Track()
     row0 = 1000.0
     for hi in h[i0:]:

@@ -62,6 +62,9 @@ class Family:
     X: list = field(default_factory=list)       # raw inputs (params..., conds...)
     Y: list = field(default_factory=list)       # dict observable -> value
     seeds: list = field(default_factory=list)
+    # bounce families whose runs replay the lab's measured release tilts: {condition level:
+    # the lab's tilts there} (pipelines.calibrate.surrogate makes the tilt a surrogate input)
+    tilts: dict = field(default_factory=dict)
 
 
 def _families(camp, lab: LabSummary) -> list[Family]:

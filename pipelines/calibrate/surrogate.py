@@ -56,6 +56,13 @@ SEED_OFFSET = 7000          # run seeds: campaign seed + 7000 + i
 # one they restate would count the same data twice; a [tests.NAME] family's ``observables``
 # list overrides this
 RESTATED = ("e", "mu", "H0_mm", "angle_left_deg", "angle_right_deg")
+# one standard uncertainty of a measured release tilt (deg): the rms difference between the
+# tilt kgvision reads from a drop's fall (pipelines.lab_bench.release_tilts) and the DEM's own
+# tilt over the 26 drops of a quick DEM-made lab (kg synth --from-dem --quick, seed 16816):
+# 0.47 deg. Near a level impact the rebound changes by ~10 mm per degree, so a replayed tilt
+# that is off by this much is a per-drop error the surrogate's tilt slope turns into variance
+TILT_SD_DEG = 0.5
+TILT_INPUT = "release_tilt_deg"
 
 
 class GP:
@@ -185,13 +192,35 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     keys: set = set()
     n_spec = [0]
     warnings: list[str] = []
+    # a bounce family whose runs replay the lab's measured release tilts gets the tilt as a
+    # surrogate input: the rebound of a drop is then a function of the parameters and its
+    # tilt (deterministic on steel), and a lab mean is predicted as the mean over the lab's
+    # own tilts, so the tilt-to-tilt scatter of the lab's drops is no longer noise
+    bench = getattr(runner.sim, "fn", runner.sim)
+    for f in fams:
+        f.tilts = _lab_tilts(f, bench)
+
+    def extra_cols(f):
+        return list(f.cond_inputs) + ([TILT_INPUT] if f.tilts else [])
+
+    def cond_scale(f):
+        if f.cond_inputs:
+            lv = np.asarray(f.cond_levels, float).reshape(len(f.cond_levels), -1)
+            c0, cs = lv.min(axis=0), np.where(np.ptp(lv, axis=0) > 0, np.ptp(lv, axis=0), 1.0)
+        else:
+            c0, cs = np.zeros(0), np.ones(0)
+        if f.tilts:
+            tt = np.array([t for v in f.tilts.values() for t in v], float)
+            c0 = np.r_[c0, tt.min()]
+            cs = np.r_[cs, np.ptp(tt) if np.ptp(tt) > 0 else 1.0]
+        return c0, cs
 
     def cond_norm(f, C):
-        C = np.asarray(C, float).reshape(len(C), len(f.cond_inputs))
-        if not f.cond_inputs:
+        ne = len(extra_cols(f))
+        C = np.asarray(C, float).reshape(len(C), ne)
+        if not ne:
             return C
-        lv = np.asarray(f.cond_levels, float).reshape(len(f.cond_levels), -1)
-        c0, cs = lv.min(axis=0), np.where(np.ptp(lv, axis=0) > 0, np.ptp(lv, axis=0), 1.0)
+        c0, cs = cond_scale(f)
         return (C - c0) / cs
 
     def run_points(f, P, conds, tag):
@@ -205,7 +234,9 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         keys.update(runner.sim.key(s) for s in specs)
         pidx = [names.index(q) for q in f.params]
         for s, r, p, c in zip(specs, res, P, conds):
-            f.X.append(list(np.clip(p, 0, 1)[pidx]) + list(c))
+            # the tilt this run replayed (the bench's choice from the seed)
+            tilt = [float(bench.tilt_for(s.conditions, s.seed))] if f.tilts else []
+            f.X.append(list(np.clip(p, 0, 1)[pidx]) + list(c) + tilt)
             ok = r.get("_status", "ok") == "ok"
             so = simobs.get(f.name, {})
             f.Y.append({o: float(r.get(so.get(o, o), math.nan)) if ok else math.nan
@@ -233,15 +264,40 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         return _tcache[(f.name, o)]
 
     def _targets(f, o):
+        """The lab values of (f, o): the surrogate's input rows (one per lab tilt for a
+        tilt family, else one per value), the averaging matrix A (values x rows), the means,
+        the part of each value's variance that needs no surrogate, and the number of trials
+        over which the surrogate's run-to-run scatter averages (0: the lab's u has it)."""
         tg = [v for v in f.targets if v.observable == o]
-        C = cond_norm(f, [[float(v.conditions[k]) for k in f.cond_inputs] for v in tg])
+        rows, grp, base, n_nug = [], [], [], []
         # the surrogate's resolution: 1 % of the observable's spread over the runs, a floor
         # under a lab uncertainty of zero (a noise-free observable would make the likelihood
         # as sharp as the surrogate's interpolation error, and the posterior follow it)
         y = np.array([yy[o] for yy in f.Y], float)
         res = 0.01 * float(np.nanstd(y)) if np.isfinite(y).sum() > 1 else 0.0
-        return tg, C, np.array([v.mean for v in tg]), np.array([max(v.u ** 2 + res ** 2, 1e-24)
-                                                                for v in tg])
+        for j, v in enumerate(tg):
+            c = [float(v.conditions[k]) for k in f.cond_inputs]
+            if f.tilts:
+                # the lab's scatter over its drops is their tilts' (replayed); what is left
+                # per drop is the run-to-run scatter at a fixed tilt (the surrogate's nugget:
+                # the stalk row's unmeasured aim) and the tilt's measurement error
+                tt = f.tilts[tuple(c)]
+                rows += [c + [t] for t in tt]
+                grp += [j] * len(tt)
+                base.append(v.u_instr ** 2 + res ** 2)
+                n_nug.append(len(tt))
+            else:
+                rows.append(c)
+                grp.append(j)
+                base.append(v.u ** 2 + res ** 2)
+                # one pile photographed from several sides: its u lacks the pile-to-pile
+                # scatter (pipelines.campaign.lab), the surrogate's nugget supplies it
+                n_nug.append(1 if (v.test == "pile" and v.n_piles == 1) else 0)
+        grp = np.asarray(grp)
+        A = (grp[None, :] == np.arange(len(tg))[:, None]).astype(float)
+        A /= A.sum(axis=1, keepdims=True)
+        return (tg, cond_norm(f, rows), A, np.array([v.mean for v in tg]),
+                np.maximum(np.array(base), 1e-24), np.array(n_nug, float))
 
     hyper: dict = {}
     dropped: set = set()
@@ -250,7 +306,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         _tcache.clear()
         gps = {}
         for f in fams:
-            X = np.array(f.X, float)
+            X = np.array(f.X, float).reshape(len(f.X), len(f.params) + len(extra_cols(f)))
             Zp = X[:, :len(f.params)]
             Z = np.hstack([Zp, cond_norm(f, X[:, len(f.params):])])
             for o in f.observables:
@@ -271,20 +327,34 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         return gps
 
     def terms(gps, TH):
-        """Per (family, observable): surrogate mean and variance at the lab conditions for
-        every row of TH (walkers x 6, normalised)."""
+        """Per (family, observable): for every row of TH (walkers x 6, normalised) the
+        surrogate's mean and latent variance of each lab value and the variance ``u2`` the
+        value carries besides (walkers x values each)."""
         out = []
         for f in fams:
             pidx = [names.index(q) for q in f.params]
             for o in f.observables:
                 if (f.name, o) not in gps:
                     continue
-                tg, C, ys, u2 = targets(f, o)
+                tg, C, A, ys, base, n_nug = targets(f, o)
                 g = gps[(f.name, o)]
-                nw, nt = len(TH), len(tg)
-                Z = np.hstack([np.repeat(TH[:, pidx], nt, axis=0), np.tile(C, (nw, 1))])
-                m, v = g.predict(Z)
-                out.append((f, o, tg, m.reshape(nw, nt), v.reshape(nw, nt), ys, u2))
+                nw, ne = len(TH), len(C)
+                P_ = np.repeat(TH[:, pidx], ne, axis=0)
+                m, v = g.predict(np.hstack([P_, np.tile(C, (nw, 1))]))
+                m, v = m.reshape(nw, ne), v.reshape(nw, ne)
+                # the mean over a value's rows; its latent variance as if they were fully
+                # correlated (the largest it can be)
+                M, V = m @ A.T, (np.sqrt(v) @ A.T) ** 2
+                per = np.full((nw, ne), g.noise_sd ** 2)
+                if f.tilts:
+                    dt = np.zeros(C.shape[1])
+                    dt[-1] = TILT_SD_DEG / cond_scale(f)[1][-1]
+                    mp = g.predict(np.hstack([P_, np.tile(C + dt, (nw, 1))]))[0]
+                    mm = g.predict(np.hstack([P_, np.tile(C - dt, (nw, 1))]))[0]
+                    per = per + (0.5 * (mp - mm).reshape(nw, ne)) ** 2
+                U2 = base[None, :] + np.where(n_nug > 0, (per @ A.T) / np.maximum(n_nug, 1),
+                                              0.0)
+                out.append((f, o, tg, M, V, ys, U2))
         return out
 
     def log_prob(gps):
@@ -293,7 +363,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             inside = np.all((TH >= 0) & (TH <= 1), axis=1)
             total = np.zeros(len(TH))
             for _, _, _, m, v, ys, u2 in terms(gps, np.clip(TH, 0, 1)):
-                s2 = u2[None, :] + v           # u2 holds the surrogate's resolution floor
+                s2 = u2 + v                    # u2 holds the surrogate's resolution floor
                 total += np.sum(-0.5 * (m - ys[None, :]) ** 2 / s2 - 0.5 * np.log(s2), axis=1)
             return np.where(inside, total, -np.inf)
         return lp
@@ -308,7 +378,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         top = cand[np.argsort(-lp(cand), kind="stable")[:4]]
 
         def resid(x):
-            return np.concatenate([((m - ys[None, :]) / np.sqrt(u2[None, :] + v))[0]
+            return np.concatenate([((m - ys[None, :]) / np.sqrt(u2 + v))[0]
                                    for _, _, _, m, v, ys, u2 in terms(gps, x[None, :])])
         fits = [least_squares(resid, x0, bounds=(0.0, 1.0), method="trf") for x0 in top]
         best = min(fits, key=lambda r: r.cost)
@@ -331,6 +401,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         return val, sd, q
 
     trace = []
+    # the confirmation runs (one per lab condition of every family) count in max_simulations
+    budget = max_sims - sum(len(f.cond_levels) for f in fams)
     gps = fit_all()
     S, sampler = sample(gps, 0)
     for rnd in range(1, rounds + 1):
@@ -338,18 +410,18 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         trace.append({"round": rnd - 1, "n_simulations": len(keys),
                       **{n: float(v) for n, v in zip(names, val)},
                       **{f"{n}_sd": float(s) for n, s in zip(names, sd)}})
-        if len(keys) >= max_sims:
+        if len(keys) >= budget:
             break
         # acquisition on a thinned set of posterior samples
         cand = S[:: max(1, len(S) // 256)]
         added = 0
         for f in fams:
-            if len(keys) + per_round > max_sims:
+            if len(keys) + per_round > budget:
                 break
             score = np.zeros(len(cand))
             for ff, o, tg, m, v, ys, u2 in terms(gps, cand):
                 if ff is f:
-                    score += np.sum(v / u2[None, :], axis=1)
+                    score += np.sum(v / u2, axis=1)
             if score.max() < stop_ratio:
                 continue
             order = np.argsort(-score, kind="stable")[:per_round]
@@ -378,6 +450,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         run_points(f, np.tile(theta, (len(f.cond_levels), 1)), f.cond_levels, "confirm")
         for X, Y in zip(f.X[n_before:], f.Y[n_before:]):
             c = dict(zip(f.cond_inputs, X[len(f.params):]))
+            c.pop(TILT_INPUT, None)
             for v in f.targets:
                 if all(math.isclose(float(v.conditions[k]), c[k]) for k in f.cond_inputs):
                     y = Y[v.observable]
@@ -405,7 +478,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                 warnings.append(f"gp: {names[i]} and {names[j]} are correlated in the "
                                 f"posterior ({corr[i, j]:+.2f}): the data constrain a "
                                 "combination of them")
-    pinned_by, by_rows = pinned_by_table(terms(gps, theta[None, :]), gps, theta, names, span,
+    pinned_by, by_rows = pinned_by_table(lambda TH: terms(gps, TH), theta, names, span,
                                          pinned_sd)
     for n in names:
         if est[n].pinned_by_data:
@@ -417,10 +490,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         for j, t in enumerate(tg):
             fit_rows.append({"family": f.name, "test": f.test, "observable": o,
                              "condition": format_condition(t.conditions), "lab_mean": t.mean,
-                             "lab_u": t.u, "surrogate": float(m[0, j]),
+                             "lab_u": t.u, "u_used": math.sqrt(float(u2[0, j])),
+                             "surrogate": float(m[0, j]),
                              "surrogate_sd": math.sqrt(float(v[0, j])),
                              "run_scatter_sd": g.noise_sd, "n_runs": len(f.X)})
-    runs = [{"family": f.name, "seed": s_, **dict(zip(f.params + f.cond_inputs, X)), **Y}
+    runs = [{"family": f.name, "seed": s_, **dict(zip(f.params + extra_cols(f), X)), **Y}
             for f in fams for X, Y, s_ in zip(f.X, f.Y, f.seeds)]
     thin = S[:: max(1, len(S) // 1000)]
     tables = {"gp_runs": pd.DataFrame(runs), "gp_fit": pd.DataFrame(fit_rows),
@@ -432,31 +506,25 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     return CalibrationResult("gp", est, len(keys), tables, warnings, conf_rows)
 
 
-def pinned_by_table(term_list, gps, theta, names, span, pinned_sd, h: float = 1e-3):
+def pinned_by_table(terms_fn, theta, names, span, pinned_sd, h: float = 1e-3):
     """Which observables pin which parameter at the estimate: the Fisher information of
     each (family, observable), ``g g^T / s^2`` with the surrogate's gradient ``g`` (central
-    differences) and ``s^2 = u^2 + v``; an observable *pins alone* the parameters whose sd
-    from its information and the box prior (width^2 / 12) is at most ``pinned_sd``; a
-    parameter pinned only jointly names the observables with the largest shares of its
-    information. Returns ({parameter: text}, rows)."""
+    differences of ``terms_fn``, the calibrator's per-value means) and ``s^2 = u^2 + v``; an
+    observable *pins alone* the parameters whose sd from its information and the box prior
+    (width^2 / 12) is at most ``pinned_sd``; a parameter pinned only jointly names the
+    observables with the largest shares of its information. Returns ({parameter: text},
+    rows)."""
     k = len(names)
     p0 = np.diag(12.0 / np.ones(k))            # box prior in normalised units
+    at = terms_fn(theta[None, :])
+    TH = np.vstack([theta + s * h * np.eye(k)[i] for i in range(k) for s in (1.0, -1.0)])
+    shifted = terms_fn(TH)
     infos = []
-    for f, o, tg, m, v, ys, u2 in term_list:
-        pidx = [names.index(q) for q in f.params]
-        C_ = np.array([[float(t.conditions[c]) for c in f.cond_inputs] for t in tg])
+    for (f, o, tg, m, v, ys, u2), (_, _, _, ms, _, _, _) in zip(at, shifted):
+        G = np.array([(ms[2 * i] - ms[2 * i + 1]) / (2 * h) for i in range(k)])  # k x values
         F = np.zeros((k, k))
         for j in range(len(tg)):
-            g = np.zeros(k)
-            for a, i in enumerate(pidx):
-                zp, zm = theta[pidx].copy(), theta[pidx].copy()
-                zp[a] += h
-                zm[a] -= h
-                cn = _cond_row(f, C_[j]) if f.cond_inputs else np.zeros(0)
-                mp = gps[(f.name, o)].predict(np.r_[zp, cn][None, :])[0][0]
-                mm = gps[(f.name, o)].predict(np.r_[zm, cn][None, :])[0][0]
-                g[i] = (mp - mm) / (2 * h)
-            F += np.outer(g, g) / (u2[j] + v[0, j])
+            F += np.outer(G[:, j], G[:, j]) / (u2[0, j] + v[0, j])
         infos.append((f"{f.name} {o}", F))
     total = sum(F for _, F in infos)
     rows, text = [], {}
@@ -476,7 +544,16 @@ def pinned_by_table(term_list, gps, theta, names, span, pinned_sd, h: float = 1e
     return text, rows
 
 
-def _cond_row(f, c):
-    lv = np.asarray(f.cond_levels, float).reshape(len(f.cond_levels), -1)
-    c0, cs = lv.min(axis=0), np.where(np.ptp(lv, axis=0) > 0, np.ptp(lv, axis=0), 1.0)
-    return (np.asarray(c, float) - c0) / cs
+def _lab_tilts(f, bench) -> dict:
+    """{condition level: the lab's measured release tilts there} for a bounce family whose
+    bench replays them (``pipelines.lab_bench.LabDEMBench``, orientation "lab"); {} else."""
+    if (f.test != "bounce" or getattr(bench, "orientation", None) != "lab"
+            or not getattr(bench, "bounce_tilts", ()) or not hasattr(bench, "tilt_for")):
+        return {}
+    out = {}
+    for lv in f.cond_levels:
+        t = bench.lab_tilts({**f.conditions, **dict(zip(f.cond_inputs, lv))})
+        if not t:
+            return {}
+        out[tuple(float(x) for x in lv)] = [float(x) for x in t]
+    return out

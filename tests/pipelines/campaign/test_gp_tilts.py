@@ -1,0 +1,87 @@
+"""The GP calibrator on a bounce whose runs replay the lab's measured release tilts: the tilt
+is a surrogate input and a lab mean is predicted over the lab's own tilts, so the lab's
+tilt-to-tilt scatter (the largest part of its std on steel) stops being noise.
+
+The bench is a stand-in with the DEM's shape: a rebound that depends on the tilt far more than
+on the restitution, deterministic at a given tilt (a steel drop), the tilt taken from the seed
+as ``pipelines.lab_bench.LabDEMBench`` takes it."""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pipelines.campaign import run_campaign
+from pipelines.campaign.config import default_campaign_path
+
+TILTS = (14.4, -3.9, 2.0, 16.2, 19.0, 1.2)       # a quick DEM lab's six steel drops (deg)
+TRUE_CR = 0.72
+
+
+def h1(cr, tilt):
+    return 350.0 * cr ** 2 * (0.35 + 0.65 * abs(math.cos(math.radians(4.0 * tilt))))
+
+
+@dataclass(frozen=True)
+class TiltBench:
+    orientation: str = "lab"
+    bounce_tilts: tuple = (("steel", 350.0, TILTS),)
+    version: str = "tilt-stand-in-1"
+
+    def lab_tilts(self, conditions):
+        return list(TILTS)
+
+    def tilt_for(self, conditions, seed):
+        return TILTS[int(seed) % len(TILTS)]
+
+    def __call__(self, spec):
+        t = self.tilt_for(spec.conditions, spec.seed)
+        return {"H1_mm": h1(spec.params["stalk_steel_cr"], t), "H0_mm": 350.0}
+
+
+@dataclass(frozen=True)
+class BlindBench(TiltBench):
+    """The same drops, the tilts not made known to the calibrator."""
+    orientation: str = "inplane"
+
+
+def _lab():
+    vals = [h1(TRUE_CR, t) for t in TILTS]
+    return pd.DataFrame([{"test": "bounce", "observable": "H1_mm",
+                          "condition": "release_height_mm=350;surface=steel",
+                          "mean": float(np.mean(vals)), "std": float(np.std(vals, ddof=1)),
+                          "n": len(vals), "u_instr": 0.05}])
+
+
+def _campaign():
+    raw = copy.deepcopy(tomllib.loads(default_campaign_path().read_text()))
+    raw["campaign"]["calibrators"] = ["gp"]
+    raw["identifiability"] = {"enabled": False}
+    raw["tests"] = {"bounce_steel": {"test": "bounce", "conditions": {"surface": "steel"},
+                                     "parameters": ["stalk_steel_cr"]}}
+    raw["steps"] = [s for s in raw["steps"] if s["name"] == "bounce_steel"]
+    raw["gp"] = {"max_simulations": 30, "rounds": 3, "walkers": 16, "steps": 200, "burn": 100,
+                 "initial_points": 12}
+    return raw
+
+
+def test_replayed_tilts_pin_the_restitution_that_the_tilt_scatter_hides(tmp_path):
+    res = run_campaign(_lab(), TiltBench(), _campaign(), tmp_path / "a", workers=0,
+                       progress=False)
+    p = res.parameters["stalk_steel_cr"]
+    assert res.n_simulations <= 30
+    assert abs(p.value - TRUE_CR) < 0.02, p
+    assert p.interval[0] <= TRUE_CR <= p.interval[1], p
+    assert p.pinned_by_data and p.uncertainty < 0.01, p
+    runs = res.tables["gp_runs"]
+    assert set(np.round(runs["release_tilt_deg"], 3)) <= set(TILTS)
+    blind = run_campaign(_lab(), BlindBench(), _campaign(), tmp_path / "b", workers=0,
+                         progress=False)
+    pb = blind.parameters["stalk_steel_cr"]
+    # without the tilt the same runs are scatter: the restitution is several times looser
+    assert "release_tilt_deg" not in blind.tables["gp_runs"].columns
+    assert pb.uncertainty > 3 * p.uncertainty, (pb, p)

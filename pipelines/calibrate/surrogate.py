@@ -153,6 +153,12 @@ class GP:
                + np.sum(R * cho_solve(self.ca, R), axis=0))
         return self.mu + self.sc * m, self.sc ** 2 * np.clip(var, 0.0, None)
 
+    def mean(self, Zs):
+        """The predictive mean alone (no variance: a fraction of ``predict``'s cost)."""
+        Zs = np.atleast_2d(np.asarray(Zs, float))
+        m = self._H(Zs) @ self.beta + self._k(Zs, self.Z, self.theta) @ self.alpha
+        return self.mu + self.sc * m
+
     @property
     def noise_sd(self) -> float:
         return self.sc * math.sqrt(self.nugget)
@@ -349,8 +355,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                 if f.tilts:
                     dt = np.zeros(C.shape[1])
                     dt[-1] = TILT_SD_DEG / cond_scale(f)[1][-1]
-                    mp = g.predict(np.hstack([P_, np.tile(C + dt, (nw, 1))]))[0]
-                    mm = g.predict(np.hstack([P_, np.tile(C - dt, (nw, 1))]))[0]
+                    mp = g.mean(np.hstack([P_, np.tile(C + dt, (nw, 1))]))
+                    mm = g.mean(np.hstack([P_, np.tile(C - dt, (nw, 1))]))
                     per = per + (0.5 * (mp - mm).reshape(nw, ne)) ** 2
                 U2 = base[None, :] + np.where(n_nug > 0, (per @ A.T) / np.maximum(n_nug, 1),
                                               0.0)

@@ -51,11 +51,12 @@ from .joint import _families
 from .result import CalibrationResult, ParamEstimate
 
 SEED_OFFSET = 7000          # run seeds: campaign seed + 7000 + i
-# a lab summary's values that restate another (e = sqrt(H1/H0), mu = tan(angle), the pile's
-# flanks are repeats of its mean angle) or set the condition (H0): counting them beside the
+# a lab summary's values that restate another (e = sqrt(H1/H0), e2 = sqrt(H2/H1), mu =
+# tan(angle), the pile's flanks are repeats of its mean angle) or set the condition (H0, the
+# release tilt: replayed, pipelines.lab_bench): counting them beside the
 # one they restate would count the same data twice; a [tests.NAME] family's ``observables``
 # list overrides this
-RESTATED = ("e", "mu", "H0_mm", "angle_left_deg", "angle_right_deg")
+RESTATED = ("e", "mu", "H0_mm", "angle_left_deg", "angle_right_deg", "release_tilt_deg", "e2")
 # one standard uncertainty of a measured release tilt (deg): the rms difference between the
 # tilt kgvision reads from a drop's fall (pipelines.lab_bench.release_tilts) and the DEM's own
 # tilt over the 26 drops of a quick DEM-made lab (kg synth --from-dem --quick, seed 16816):
@@ -284,14 +285,22 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         for j, v in enumerate(tg):
             c = [float(v.conditions[k]) for k in f.cond_inputs]
             if f.tilts:
-                # the lab's scatter over its drops is their tilts' (replayed); what is left
-                # per drop is the run-to-run scatter at a fixed tilt (the surrogate's nugget:
-                # the stalk row's unmeasured aim) and the tilt's measurement error
                 tt = f.tilts[tuple(c)]
                 rows += [c + [t] for t in tt]
                 grp += [j] * len(tt)
-                base.append(v.u_instr ** 2 + res ** 2)
-                n_nug.append(len(tt))
+                if v.n == len(tt):
+                    # the lab's scatter over its drops is their tilts' (replayed); what is
+                    # left per drop is the run-to-run scatter at a fixed tilt (the
+                    # surrogate's nugget: the stalk row's unmeasured aim) and the tilt's
+                    # measurement error
+                    base.append(v.u_instr ** 2 + res ** 2)
+                    n_nug.append(len(tt))
+                else:
+                    # measured on some of the drops only (a second bounce the video missed):
+                    # which tilts they had is not in the summary, so the mean over all the
+                    # lab's tilts is compared with the lab's u, tilt scatter and all
+                    base.append(v.u ** 2 + res ** 2)
+                    n_nug.append(0)
             else:
                 rows.append(c)
                 grp.append(j)

@@ -149,7 +149,9 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
                         f"{', '.join(CALIBRATORS)}, got {which}")
     lab.to_frame().to_csv(out / "lab_summary.csv", index=False)
     from .plan import plan_for_lab
-    plan = plan_for_lab(lab, camp.bounds())
+    bench = getattr(sim, "fn", sim)
+    plan = plan_for_lab(lab, camp.bounds(), replayed_tilts=bool(
+        getattr(bench, "orientation", None) == "lab" and getattr(bench, "bounce_tilts", ())))
     for line in plan.lines():
         (log or (lambda s: None))(f"[identifiability] {line}")
     with ResultStore(out / STORE_NAME, session=started) as store, \

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from importlib import resources
 
+import numpy as np
 import pandas as pd
 
 from pipelines.identifiability import PlannedObservable, plan_identifiability
@@ -30,6 +31,14 @@ VISION_SD = {"angle_deg": 0.05, "H1_mm": 2.0, "rebound_spin_deg_s": 30.0,
              "distance_mm": 10.0, "launch_speed_mps": 0.05, "launch_angle_deg": 1.0,
              "funnel_empty_s": 1 / 240, "height_ratio": 0.01}
 IGNORED_KEYS = ("release_height_mm",)      # the sensitivity scales with it (H1 ~ H0)
+# a drop whose measured release tilt the simulation replays (pipelines.lab_bench, orientation
+# "lab"): the lab's drop-to-drop scatter is the tilts' and is replayed, so it is not noise;
+# what is left per drop is the DEM's scatter at a fixed tilt (the table's noise_sd: zero on
+# steel, the unmeasured aim on the stalk row) and the tilt's measurement error (0.5 deg,
+# pipelines.calibrate.surrogate.TILT_SD_DEG) times the observable's slope in the tilt: 3.4 mm
+# of H1 and 445 deg/s of spin per drop, the GP calibrator's estimate on the steel drops of a
+# quick DEM-made lab (kg synth --from-dem --quick, seed 16816)
+REPLAYED_TILT_SD = {"H1_mm": 3.4, "rebound_spin_deg_s": 445.0}
 
 
 def sensitivity_table() -> pd.DataFrame:
@@ -57,9 +66,10 @@ def _match(groups, test, obs, cond: dict):
 
 
 def plan_for_lab(lab, bounds: dict, *, n_trials: int = 3, halfwidth: float = 0.03,
-                 table: pd.DataFrame | None = None):
+                 table: pd.DataFrame | None = None, replayed_tilts: bool = False):
     """``IdentifiabilityPlan`` of the lab's observables and of every other observable the
-    benches give (see the module docstring)."""
+    benches give (see the module docstring); ``replayed_tilts``: the bounce simulations
+    replay the lab's measured release tilts (``REPLAYED_TILT_SD``)."""
     groups = _groups(sensitivity_table() if table is None else table)
     planned, used = [], set()
     for v in lab.values:
@@ -71,7 +81,18 @@ def plan_for_lab(lab, bounds: dict, *, n_trials: int = 3, halfwidth: float = 0.0
         if "release_height_mm" in v.conditions and "release_height_mm" in g["cond"]:
             scale = float(v.conditions["release_height_mm"]) / float(g["cond"]["release_height_mm"])
         grad = {p: d * scale for p, d in g["gradient"].items() if p in bounds}
-        sd = math.sqrt(max(v.u, 0.0) ** 2 + (g["noise"] * scale) ** 2 / max(v.n, 1))
+        n = max(v.n, 1)
+        if replayed_tilts and v.test == "bounce" and v.observable in REPLAYED_TILT_SD:
+            # the lab's mean: instrument, the DEM's scatter at a fixed tilt, the tilt's error;
+            # the simulated mean at the same tilts: the DEM's scatter
+            sd = math.sqrt(v.u_instr ** 2 + (2 * (g["noise"] * scale) ** 2
+                                             + REPLAYED_TILT_SD[v.observable] ** 2) / n)
+        elif v.test == "pile" and v.n_piles == 1:
+            # photos of one pile: its u lacks the pile-to-pile scatter (the lab's one pile
+            # is one draw of it, as is one simulated pile)
+            sd = math.sqrt(max(v.u, 0.0) ** 2 + 2 * g["noise"] ** 2)
+        else:
+            sd = math.sqrt(max(v.u, 0.0) ** 2 + (g["noise"] * scale) ** 2 / n)
         if not sd > 0:
             sd = VISION_SD.get(v.observable, 1e-6)
         planned.append(PlannedObservable(v.test, format_condition(v.conditions), v.observable,
@@ -86,3 +107,64 @@ def plan_for_lab(lab, bounds: dict, *, n_trials: int = 3, halfwidth: float = 0.0
     return plan_identifiability(planned, bounds, halfwidth=halfwidth,
                                 source=f"pipelines/{TABLE} (quick DEM; "
                                        f"bench/sensitivity_prior.py)")
+
+
+def trials_to_pin(bounds: dict, lab_trials: dict, *, target_sd: float = 0.03 / 1.96,
+                  max_sims: int = 1000, replayed_tilts: bool = True,
+                  table: pd.DataFrame | None = None) -> dict:
+    """The fewest virtual trials, bench by bench, for which every parameter's posterior sd is
+    at most ``target_sd`` (default: a 95 % half-width of 0.03) with the lab's trial counts
+    ``lab_trials`` ({(test, condition): n}, the table's condition strings), by greedy
+    allocation (one more trial where it lowers the worst sd/target most).
+
+    A lower bound on what a surrogate needs: each bench's simulated mean is taken as known to
+    its run-to-run scatter over its trials (a surrogate must also learn how the observables
+    change, which costs more runs). Per observable ``sd^2 = (noise_lab^2 + vision^2) / n_lab +
+    noise^2 / n_sim``, ``noise_lab`` the DEM's scatter plus the replayed tilt's error
+    (``REPLAYED_TILT_SD``) for a bounce. Returns {"sims": {(test, condition): n}, "total": n,
+    "sd": {parameter: sd}, "reached": bool}."""
+    from pipelines.identifiability import _box_prior_sd, _posterior
+
+    names = tuple(bounds)
+    groups = _groups(sensitivity_table() if table is None else table)
+    benches = sorted({(g["test"], g["condition"]) for g in groups
+                      if (g["test"], g["condition"]) in lab_trials})
+    rows = {b: [g for g in groups if (g["test"], g["condition"]) == b] for b in benches}
+    p0 = _box_prior_sd(bounds, names)
+
+    def sds(nsim):
+        G, sd = [], []
+        for b in benches:
+            nl = max(int(lab_trials[b]), 1)
+            for g in rows[b]:
+                noise = g["noise"]
+                lab2 = noise ** 2 + VISION_SD.get(g["observable"], 0.0) ** 2
+                if replayed_tilts and b[0] == "bounce":
+                    lab2 += REPLAYED_TILT_SD.get(g["observable"], 0.0) ** 2
+                s2 = lab2 / nl + (noise ** 2 / nsim[b] if nsim[b] else math.inf)
+                if not math.isfinite(s2) or not s2 > 0:
+                    s2 = math.inf if not nsim[b] else 1e-12
+                G.append([g["gradient"].get(p, 0.0) for p in names])
+                sd.append(math.sqrt(s2))
+        C, _ = _posterior(np.array(G).reshape(len(G), len(names)), np.array(sd), p0)
+        return np.sqrt(np.diag(C))
+
+    nsim = {b: 1 for b in benches}
+    while True:
+        cur = sds(nsim)
+        worst = float(np.max(cur / target_sd))
+        if worst <= 1.0 or sum(nsim.values()) >= max_sims:
+            break
+        best = None
+        for b in benches:
+            trial = {**nsim, b: nsim[b] + 1}
+            w = float(np.max(sds(trial) / target_sd))
+            if best is None or w < best[0]:
+                best = (w, b)
+        if best[0] >= worst - 1e-12:       # no bench helps any more: the lab's trials limit
+            break
+        nsim[best[1]] += 1
+    cur = sds(nsim)
+    return {"sims": nsim, "total": int(sum(nsim.values())),
+            "sd": {p: float(v) for p, v in zip(names, cur)},
+            "reached": bool(np.all(cur <= target_sd + 1e-12))}

@@ -105,3 +105,52 @@ def test_rebound_spin_from_a_height_and_angle_series():
     ang = (ang + 90.0) % 180.0 - 90.0
     assert spin_from_series(t, h, ang) == pytest.approx(400.0, rel=1e-6)
     assert math.isnan(spin_from_series(t, np.full_like(t, 5.0), ang))   # no rebound
+
+
+QUICK_LAB = {("slope", "orientation=transverse"): 3,
+             ("bounce", "surface=steel;release_height_mm=350"): 6,
+             ("bounce", "surface=stalk;release_height_mm=350"): 20,
+             ("pile", ""): 1, ("throw", "rpm=500"): 1}
+
+
+def test_replayed_tilts_leave_a_steel_drop_its_measurement_error_only():
+    # six steel drops whose rebounds scatter 24 mm with their tilts (a quick DEM lab's)
+    lab = LabSummary.from_frame(pd.DataFrame([
+        {"test": "bounce", "observable": "H1_mm",
+         "condition": "release_height_mm=350;surface=steel", "mean": 80.3, "std": 23.9,
+         "n": 6, "u_instr": 0.02}]))
+    bounds = {"stalk_steel_cr": (0.30, 0.95)}
+    blind = plan_for_lab(lab, bounds)
+    replay = plan_for_lab(lab, bounds, replayed_tilts=True)
+    sd_b = {o.name: o.sd for o in blind.observables if o.in_lab}
+    sd_r = {o.name: o.sd for o in replay.observables if o.in_lab}
+    name = "bounce[release_height_mm=350;surface=steel] H1_mm"
+    assert sd_b[name] == pytest.approx(23.9 / math.sqrt(6), rel=1e-3)
+    # instrument + the tilt's 0.5 deg error (3.4 mm per drop) over six drops; the DEM is
+    # deterministic on steel at a given tilt (the table's noise 0)
+    assert sd_r[name] == pytest.approx(math.sqrt(0.02 ** 2 + 3.4 ** 2 / 6), rel=1e-6)
+    assert "stalk_steel_cr" in replay.pinned_lab and "stalk_steel_cr" not in blind.pinned_lab
+
+
+def test_the_quick_lab_cannot_pin_all_six_however_many_simulations():
+    from pipelines.campaign.config import default_campaign_path, load_campaign
+    from pipelines.campaign.plan import trials_to_pin
+    bounds = load_campaign(default_campaign_path(), quick=True).bounds()
+    # a 95 % interval no wider than 0.15 (sd 0.038): the one pile's pile-to-pile scatter
+    # (2.6 deg against 39 deg per unit of stalk-stalk rolling friction) leaves that
+    # parameter's sd above it at any number of virtual trials
+    r = trials_to_pin(bounds, QUICK_LAB, target_sd=0.15 / 3.92, max_sims=300)
+    assert not r["reached"]
+    assert max(r["sd"], key=r["sd"].get) == "stalk_stalk_crf"
+    assert r["sd"]["stalk_stalk_crf"] > 0.15 / 3.92
+    # four piles in the lab: reachable, and most of the virtual trials go to the stalk row
+    # and the pile (a lower bound: a surrogate needs more)
+    r4 = trials_to_pin(bounds, {**QUICK_LAB, ("pile", ""): 4}, target_sd=0.15 / 3.92,
+                       max_sims=300)
+    assert r4["reached"] and r4["total"] <= 100
+    assert r4["sims"][("pile", "")] + r4["sims"][
+        ("bounce", "surface=stalk;release_height_mm=350")] >= 0.8 * r4["total"]
+    # within 0.03 at 95 % (sd 0.0153): not even twenty times the quick lab's trials suffice
+    # within 400 virtual trials
+    r20 = trials_to_pin(bounds, {k: 20 * v for k, v in QUICK_LAB.items()}, max_sims=400)
+    assert not r20["reached"] and r20["total"] == 400

@@ -337,8 +337,15 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                     gps[(f.name, o)] = g = GP(Z, y, hyper.get((f.name, o)))
                     hyper[(f.name, o)] = g.theta
                 except ValueError as exc:
-                    raise UserError(f"gp calibrator: {f.name} {o}: {exc}; raise [gp] "
-                                    "initial_points") from None
+                    if o == f.observables[0]:
+                        raise UserError(f"gp calibrator: {f.name} {o}: {exc}; raise [gp] "
+                                        "initial_points") from None
+                    # a further observable most runs do not return (a second bounce the
+                    # drop did not make): left out while it has too few runs
+                    msg = (f"gp: {f.name} {o} left out of the rounds in which fewer than "
+                           f"{Z.shape[1] + 2} runs returned it")
+                    if msg not in warnings:
+                        warnings.append(msg)
         return gps
 
     def terms(gps, TH):

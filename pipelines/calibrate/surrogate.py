@@ -314,6 +314,9 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         return (tg, cond_norm(f, rows), A, np.array([v.mean for v in tg]),
                 np.maximum(np.array(base), 1e-24), np.array(n_nug, float))
 
+    def lab_var(tg):
+        return np.array([v.std ** 2 for v in tg])
+
     hyper: dict = {}
     dropped: set = set()
 
@@ -374,8 +377,17 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                     mp = g.mean(np.hstack([P_, np.tile(C + dt, (nw, 1))]))
                     mm = g.mean(np.hstack([P_, np.tile(C - dt, (nw, 1))]))
                     per = per + (0.5 * (mp - mm).reshape(nw, ne)) ** 2
-                U2 = base[None, :] + np.where(n_nug > 0, (per @ A.T) / np.maximum(n_nug, 1),
-                                              0.0)
+                per_v = per @ A.T
+                if f.tilts:
+                    # the lab's own drops say how much scatter the tilts leave: their variance
+                    # less the surrogate's over the lab's tilts (Var = Var_tilt + residual);
+                    # the larger of that and the surrogate's estimate is used (a surrogate
+                    # fitted to single drops can take scatter for structure)
+                    dm = m - (m @ A.T) @ (A > 0)
+                    k_ = np.maximum((A > 0).sum(axis=1) - 1, 1)
+                    v_tilt = (dm ** 2) @ (A > 0).T.astype(float) / k_
+                    per_v = np.maximum(per_v, np.maximum(lab_var(tg)[None, :] - v_tilt, 0.0))
+                U2 = base[None, :] + np.where(n_nug > 0, per_v / np.maximum(n_nug, 1), 0.0)
                 out.append((f, o, tg, M, V, ys, U2))
         return out
 

@@ -262,6 +262,23 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         P[:, [names.index(q) for q in f.params]] = U
         run_points(f, P, [f.cond_levels[i % len(f.cond_levels)] for i in range(n0)], "design")
 
+    # a family whose failed runs (a stalk-row drop that did not rebound) left its first
+    # observable fewer finished runs than a GP of its inputs needs, plus one, gets more
+    # space-filling points (after every family's design, so the designs' seeds stay put)
+    for k, f in enumerate(fams):
+        need = len(f.params) + len(extra_cols(f)) + 3
+        for extra in range(3):
+            done = int(np.isfinite([y[f.observables[0]] for y in f.Y]).sum())
+            if done >= need:
+                break
+            n_add = need - done + 2
+            U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
+                                   seed=seed0 + 50 + 10 * k + extra).random(n_add)
+            P = np.tile(start, (n_add, 1))
+            P[:, [names.index(q) for q in f.params]] = U
+            run_points(f, P, [f.cond_levels[(len(f.X) + i) % len(f.cond_levels)]
+                              for i in range(n_add)], "design, more")
+
     # lab targets per family and observable: normalised conditions, means, u^2
     _tcache: dict = {}
 

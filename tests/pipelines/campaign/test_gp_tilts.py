@@ -85,3 +85,26 @@ def test_replayed_tilts_pin_the_restitution_that_the_tilt_scatter_hides(tmp_path
     # without the tilt the same runs are scatter: the restitution is several times looser
     assert "release_tilt_deg" not in blind.tables["gp_runs"].columns
     assert pb.uncertainty > 3 * p.uncertainty, (pb, p)
+
+
+@dataclass(frozen=True)
+class FailingBench(TiltBench):
+    """Drops at a low restitution do not rebound measurably (a failed run)."""
+
+    def __call__(self, spec):
+        if spec.params["stalk_steel_cr"] < 0.55:
+            raise RuntimeError("bounce run not measurable (no_free_rebound)")
+        return super().__call__(spec)
+
+
+def test_a_design_short_of_finished_runs_gets_more_points(tmp_path):
+    raw = _campaign()
+    raw["gp"].update(initial_points=4, rounds=1, steps=100, burn=50)
+    res = run_campaign(_lab(), FailingBench(), raw, tmp_path, workers=0, progress=False)
+    runs = res.tables["gp_runs"]
+    ok = runs["H1_mm"].notna()
+    # the GP in (restitution, tilt) needs 4 finished runs; 4 design points over the box
+    # leave fewer (about a third of the box fails), so more were run before the first fit
+    assert len(runs) > 4 + 1 + 1                 # design + one round + confirmation
+    assert ok.sum() >= 5
+    assert abs(res.parameters["stalk_steel_cr"].value - TRUE_CR) < 0.05

@@ -40,7 +40,11 @@ import numpy as np
 MIN_POINTS = 4
 RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
+CENTROID_BIAS_PX = 0.04         # as kgvision.measure.bounce.analyse_track
 
+# the silhouette axis' bias per drop: 0.64 deg rms over the drops of a DEM-made lab
+# (docs/vision.md, "Observables beyond the paper's")
+TILT_U_DEG = 0.7
 BOUNCE_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 
 
@@ -68,8 +72,10 @@ def contact_apex(t, h):
 
 def release_tilt(t, h, a, i_low):
     """``(tilt_deg, u)``: the axis angle over the fall folded to 0-90 deg (its median over
-    the fall's frames above half the release height) and its standard uncertainty (the
-    median's, 1.2533 MAD-sigma / sqrt(n), at least 0.1 deg: the axis of a silhouette)."""
+    the fall's frames above half the release height) and its standard uncertainty: the
+    median's (1.2533 MAD-sigma / sqrt(n)) and, in quadrature, a type-B ``TILT_U_DEG`` for the
+    silhouette's axis lying off the stalk's by an amount that stays through the fall (its
+    shading, the coordinate paper's lines across it), which no frame-to-frame scatter shows."""
     h, a = np.asarray(h, float), np.asarray(a, float)
     sel = (np.arange(len(h)) < i_low) & np.isfinite(a) & (h > 0.5 * np.nanmax(h[:i_low + 1]))
     if sel.sum() < 3:
@@ -77,12 +83,12 @@ def release_tilt(t, h, a, i_low):
     ang = np.abs((a[sel] + 90.0) % 180.0 - 90.0)
     med = float(np.median(ang))
     sig = 1.4826 * float(np.median(np.abs(ang - med)))
-    return med, max(1.2533 * sig / math.sqrt(len(ang)), 0.1)
+    return med, math.hypot(1.2533 * sig / math.sqrt(len(ang)), TILT_U_DEG)
 
 
 def rebound_vx(t, x, t_contact, t_apex):
     """``(|vx| m/s, u)``: the slope of a line through ``x(t)`` (mm) in the rebound flight and
-    its standard error (the scale's own uncertainty is added by the caller)."""
+    its standard error (the scale's and the centroid bias' are added by the caller)."""
     t, x = np.asarray(t, float), np.asarray(x, float)
     sel = (t >= t_contact + AFTER_CONTACT_S) & (t <= t_apex) & np.isfinite(x)
     if sel.sum() < MIN_POINTS:
@@ -163,7 +169,14 @@ def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
         reasons["release_tilt_deg"] = "fewer than 3 frames of the fall with an axis angle"
     vx, vx_u = rebound_vx(tf, xf, float(tf[i_low]), float(tf[i_apex]))
     rel = mm_per_px_u / mm_per_px if mm_per_px > 0 and math.isfinite(mm_per_px_u) else 0.0
-    out["rebound_vx_mps"], out["rebound_vx_mps_u"] = vx, math.hypot(vx_u, vx * rel)
+    # type B: the silhouette's centroid off the stalk's by up to CENTROID_BIAS_PX, an amount
+    # that turns with the stalk (kgvision.measure.bounce.analyse_track's centroid_bias_px):
+    # two independent offsets at the ends of the flight's span
+    span = float(tf[i_apex] - tf[i_low]) - AFTER_CONTACT_S
+    u_bias = (math.sqrt(2) * CENTROID_BIAS_PX * mm_per_px / span / 1000.0
+              if span > 0 and math.isfinite(mm_per_px) else 0.0)
+    out["rebound_vx_mps"] = vx
+    out["rebound_vx_mps_u"] = math.sqrt(vx_u ** 2 + u_bias ** 2 + (vx * rel) ** 2)
     if not math.isfinite(vx):
         reasons["rebound_vx_mps"] = "fewer than 4 frames of the rebound with a position"
     # the second bounce on the full clock (NaN where not seen), from the first apex's frame
@@ -206,6 +219,56 @@ def _span(x, h, level):
     return (float(x[i[0]]), float(x[i[-1]])) if len(i) else (math.nan, math.nan)
 
 
+EDGE_BAND = 0.125       # rows within +-12.5 % of the height around a level
+TERRACE_PX = 3.0        # rows either side of a level whose edges bound it
+EDGE_QUANTILE = 0.10    # an inner quantile: what sticks out of a pile sticks out only outward
+
+
+def _edge(x, h, level, top, side: str, px_units: float):
+    """``(edge, u)``: where the flank ``side`` crosses ``level``, in the profile's units.
+
+    The outermost edge of the silhouette in every pixel row within ``EDGE_BAND`` of the
+    height around the level (the outer boundary of the outermost column that reaches the
+    row), and through them the quantile line with a tenth of the edges inward of it
+    (``kgvision.measure.pile._quantile_line``, the flank fit's; Koenker & Bassett 1978),
+    evaluated at the level: a stalk end that sticks out of the flank moves it little, where
+    the outermost edge of the level's own row would jump by the stalk's length. ``u``: the
+    line's standard error at the level (iid form, Koenker 2005 sec. 3.2), the edge read to
+    half a pixel and the level's own uncertainty (the top row's, 0.7 px) carried along the
+    flank by its run over rise, and where a terrace crosses the level (the rows within
+    ``TERRACE_PX`` of it end far apart about the line: a layer of stalks, a shoulder) the
+    range of those edges about the line as a uniform spread, in quadrature."""
+    from kgvision.measure.pile import _quantile_line
+    z = np.arange(max(level - EDGE_BAND * top, 0.5 * px_units),
+                  min(level + EDGE_BAND * top, top) + 1e-9, px_units)
+    left = side == "left"
+    e = []
+    for zi in z:
+        i = np.flatnonzero(h >= zi)
+        e.append(x[i[0]] - 0.5 * px_units if left else x[i[-1]] + 0.5 * px_units)
+    e = np.asarray(e, float)
+    if len(z) < 4:
+        return (float(e[len(e) // 2]) if len(e) else math.nan), px_units
+    zs, es = z / px_units, e / px_units           # in pixels: the loss is rounded over 0.5 px
+    a, b, _se_b, _w = _quantile_line(zs, es, 1 if left else -1, EDGE_QUANTILE, 0.5)
+    lv = level / px_units
+    r = es - (a + b * zs)
+    sig = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 0.5)
+    from scipy.stats import norm
+    zq = float(norm.ppf(1.0 - EDGE_QUANTILE))      # the normal quantile of the line's tau
+    f0 = math.exp(-0.5 * zq * zq) / (math.sqrt(2 * math.pi) * sig)
+    zc = zs - zs.mean()
+    se = math.sqrt(EDGE_QUANTILE * (1 - EDGE_QUANTILE)) / f0 * math.sqrt(
+        1.0 / len(zs) + (lv - zs.mean()) ** 2 / max(float(zc @ zc), 1e-9))
+    # a terrace at the level (a layer of stalks, a shoulder): the rows within TERRACE_PX
+    # of it end far apart about the line, and the level's edge is anywhere between (uniform
+    # over their range)
+    near = np.abs(zs - lv) <= TERRACE_PX
+    spread = float(np.ptp(r[near])) if near.sum() > 1 else 0.0     # about the line
+    u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2 + spread ** 2 / 12.0)
+    return float((a + b * lv) * px_units), u * px_units
+
+
 def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
                scale_u_rel: float = 0.0):
     """The pile's shape from its silhouette's height profile ``h(x)`` (the profile
@@ -215,11 +278,13 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     * ``height_mm``: the silhouette's highest point above the plate;
     * ``base_width_mm``: its width where it stands ``BASE_LEVEL`` (10 %) of the height above
       the plate (above the loose stalks at the toe, one stalk thick);
-    * ``height_ratio``: height over the half width at 15 % of the height (scale-free:
-      ``pipelines.campaign.stacking.height_ratio``, the same numbers);
+    * ``height_ratio``: height over the half width at 15 % of the height (scale-free);
     * the flank profile, both sides: ``flank_{left,right}_h{25,50,75}_mm``, the horizontal
-      distance from the pile's axis (the middle of the base width) to the outermost edge of
-      the silhouette at 25, 50 and 75 % of the height.
+      distance from the pile's axis (the middle of the base width) to the flank at 25, 50
+      and 75 % of the height.
+
+    Each width and distance is between flank edges at a level (``_edge``: a local quantile
+    line through the rows' outermost edges, robust to stalk ends sticking out).
 
     The mm values need the scale (``unit_mm``; NaN without it), the ratio does not. Returns
     ``(values, uncertainties, reason)``: uncertainties are the pixel's (each edge and the top
@@ -235,34 +300,37 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     if not top > 0:
         return vals, us, f"physically impossible pile: height {top:g} <= 0"
     q = 1.0 / math.sqrt(12.0)
-    xl, xr = _span(x, h, BASE_LEVEL * top)
+    # a pixel in the profile's units (the profile's own column spacing without a scale)
+    pxu = (pixel_mm / unit_mm if math.isfinite(pixel_mm) and math.isfinite(unit_mm)
+           else float(np.median(np.diff(np.sort(x)))) if len(x) > 1 else 1.0)
+    (xl, ul), (xr, ur) = (_edge(x, h, BASE_LEVEL * top, top, sd, pxu) for sd in ("left", "right"))
     axis = 0.5 * (xl + xr)
-    a15 = _span(x, h, 0.15 * top)
-    half15 = 0.5 * (a15[1] - a15[0]) if math.isfinite(a15[0]) else math.nan
+    (l15, u15l), (r15, u15r) = (_edge(x, h, 0.15 * top, top, sd, pxu) for sd in ("left", "right"))
+    half15 = 0.5 * (r15 - l15)
     vals["height_ratio"] = top / half15 if half15 > 0 else math.nan
-    if math.isfinite(pixel_mm) and math.isfinite(unit_mm) and half15 > 0:
-        # top and base rows; two edges of the half width (in units of the profile)
-        u_top, u_half = math.sqrt(2) * q * pixel_mm / unit_mm, q * pixel_mm / unit_mm
-        vals_r = vals["height_ratio"]
-        us["height_ratio"] = vals_r * math.hypot(u_top / top, u_half / half15)
+    if half15 > 0:
+        # the top and base rows; the half width's two edges
+        us["height_ratio"] = vals["height_ratio"] * math.hypot(
+            math.sqrt(2) * q * pxu / top, 0.5 * math.hypot(u15l, u15r) / half15)
     if not (math.isfinite(unit_mm) and unit_mm > 0):
         return vals, us, ""
-    px = pixel_mm if math.isfinite(pixel_mm) else unit_mm
+    px = pxu * unit_mm
     vals["height_mm"] = top * unit_mm
-    vals["base_width_mm"] = (xr - xl) * unit_mm + px
+    vals["base_width_mm"] = (xr - xl) * unit_mm
     if not vals["base_width_mm"] > 0:
         return ({k: math.nan for k in PILE_SHAPE}, us,
                 f"physically impossible pile: base width {vals['base_width_mm']:g} mm <= 0")
     us["height_mm"] = math.hypot(math.sqrt(2) * q * px, vals["height_mm"] * scale_u_rel)
-    us["base_width_mm"] = math.hypot(math.sqrt(2) * q * px, vals["base_width_mm"] * scale_u_rel)
+    us["base_width_mm"] = math.hypot(math.hypot(ul, ur) * unit_mm,
+                                     vals["base_width_mm"] * scale_u_rel)
+    u_axis = 0.5 * math.hypot(ul, ur)
     for lv in FLANK_LEVELS:
-        l_, r_ = _span(x, h, lv / 100.0 * top)
-        for side, d in (("left", axis - l_), ("right", r_ - axis)):
+        for side in ("left", "right"):
+            ed, ue = _edge(x, h, lv / 100.0 * top, top, side, pxu)
             k = f"flank_{side}_h{lv}_mm"
-            # the outermost column's outer half: an edge is a pixel's boundary
-            vals[k] = d * unit_mm + 0.5 * px
-            # the edge, the axis (two base edges, halved) and the scale
-            us[k] = math.hypot(q * px * math.sqrt(1.5), vals[k] * scale_u_rel)
+            vals[k] = (axis - ed if side == "left" else ed - axis) * unit_mm
+            # the edge, the axis (half the two base edges') and the scale
+            us[k] = math.hypot(math.hypot(ue, u_axis) * unit_mm, vals[k] * scale_u_rel)
     return vals, us, ""
 
 
@@ -284,3 +352,23 @@ def with_pile_extras(rec, mm_per_px: float = math.nan, mm_per_px_u: float = 0.0,
     if funnel is not None:
         kw["funnel_empty_s"], kw["funnel_empty_s_u"] = (float(funnel[0]), float(funnel[1]))
     return rec.replace(**kw)
+
+
+# the ideal camera through which exact series (the DEM's, a generator's) are read: the one of
+# kgsim.experiments.bounce.lab_analysis (1000 fps, 0.5 mm/px, no pixel noise)
+IDEAL_FPS, IDEAL_MM_PER_PX = 1000.0, 0.5
+
+
+def ideal_camera_extras(t_s, height_mm, x_mm=None, orientation_deg=None) -> dict:
+    """``bounce_extras`` of an exact, densely sampled series (heights above the first
+    contact) seen by the ideal camera: sampled at ``IDEAL_FPS`` (linear between samples; the
+    axis angle unwrapped first, modulo 180 deg)."""
+    t = np.asarray(t_s, float)
+    tf = np.arange(t[0], t[-1], 1.0 / IDEAL_FPS)
+    x = np.interp(tf, t, np.asarray(x_mm, float)) if x_mm is not None else None
+    a = None
+    if orientation_deg is not None:
+        u = np.degrees(np.unwrap(np.radians(2.0 * np.asarray(orientation_deg, float)))) / 2.0
+        a = np.interp(tf, t, u)
+    return bounce_extras(tf, np.interp(tf, t, np.asarray(height_mm, float)), x, a,
+                         IDEAL_MM_PER_PX)

@@ -47,6 +47,8 @@ from kgvision.errors import UserError
 from pipelines.campaign.lab import LabSummary, format_condition
 from pipelines.campaign.spec import RunSpec
 
+from pipelines.campaign.plan import trial_scatter
+
 from .joint import _families
 from .result import CalibrationResult, ParamEstimate
 
@@ -293,7 +295,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         the part of each value's variance that needs no surrogate, and the number of trials
         over which the surrogate's run-to-run scatter averages (0: the lab's u has it)."""
         tg = [v for v in f.targets if v.observable == o]
-        rows, grp, base, n_nug = [], [], [], []
+        rows, grp, base, n_nug, floor = [], [], [], [], []
         # the surrogate's resolution: 1 % of the observable's spread over the runs, a floor
         # under a lab uncertainty of zero (a noise-free observable would make the likelihood
         # as sharp as the surrogate's interpolation error, and the posterior follow it)
@@ -301,6 +303,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         res = 0.01 * float(np.nanstd(y)) if np.isfinite(y).sum() > 1 else 0.0
         for j, v in enumerate(tg):
             c = [float(v.conditions[k]) for k in f.cond_inputs]
+            # a floor under the surrogate's run-to-run scatter: the quick DEM's own, measured
+            # by bench/sensitivity_prior.py (a GP fitted to a few single runs can take the
+            # scatter for structure, its nugget near zero); only for quick runs
+            floor.append(trial_scatter(f.test, o, v.conditions) ** 2 if opts.get("quick")
+                         else 0.0)
             if f.tilts:
                 tt = f.tilts[tuple(c)]
                 rows += [c + [t] for t in tt]
@@ -329,7 +336,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         A = (grp[None, :] == np.arange(len(tg))[:, None]).astype(float)
         A /= A.sum(axis=1, keepdims=True)
         return (tg, cond_norm(f, rows), A, np.array([v.mean for v in tg]),
-                np.maximum(np.array(base), 1e-24), np.array(n_nug, float))
+                np.maximum(np.array(base), 1e-24), np.array(n_nug, float), np.array(floor))
 
     def lab_var(tg):
         return np.array([v.std ** 2 for v in tg])
@@ -378,7 +385,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             for o in f.observables:
                 if (f.name, o) not in gps:
                     continue
-                tg, C, A, ys, base, n_nug = targets(f, o)
+                tg, C, A, ys, base, n_nug, floor = targets(f, o)
                 g = gps[(f.name, o)]
                 nw, ne = len(TH), len(C)
                 P_ = np.repeat(TH[:, pidx], ne, axis=0)
@@ -404,6 +411,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                     k_ = np.maximum((A > 0).sum(axis=1) - 1, 1)
                     v_tilt = (dm ** 2) @ (A > 0).T.astype(float) / k_
                     per_v = np.maximum(per_v, np.maximum(lab_var(tg)[None, :] - v_tilt, 0.0))
+                per_v = np.maximum(per_v, floor[None, :])
                 U2 = base[None, :] + np.where(n_nug > 0, per_v / np.maximum(n_nug, 1), 0.0)
                 out.append((f, o, tg, M, V, ys, U2))
         return out

@@ -168,3 +168,16 @@ def trials_to_pin(bounds: dict, lab_trials: dict, *, target_sd: float = 0.03 / 1
     return {"sims": nsim, "total": int(sum(nsim.values())),
             "sd": {p: float(v) for p, v in zip(names, cur)},
             "reached": bool(np.all(cur <= target_sd + 1e-12))}
+
+
+def trial_scatter(test: str, observable: str, conditions: dict) -> float:
+    """The quick DEM's run-to-run scatter of one trial of ``observable`` at ``conditions``
+    (the table's ``noise_sd``, scaled with the release height like the sensitivities), 0
+    where the table has no row."""
+    g = _match(_groups(sensitivity_table()), test, observable, conditions)
+    if g is None:
+        return 0.0
+    scale = 1.0
+    if "release_height_mm" in conditions and "release_height_mm" in g["cond"]:
+        scale = float(conditions["release_height_mm"]) / float(g["cond"]["release_height_mm"])
+    return float(g["noise"]) * scale

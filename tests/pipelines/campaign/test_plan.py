@@ -154,3 +154,14 @@ def test_the_quick_lab_cannot_pin_all_six_however_many_simulations():
     # within 400 virtual trials
     r20 = trials_to_pin(bounds, {k: 20 * v for k, v in QUICK_LAB.items()}, max_sims=400)
     assert not r20["reached"] and r20["total"] == 400
+
+
+def test_trial_scatter_is_the_tables_run_to_run_scatter():
+    from pipelines.campaign.plan import trial_scatter
+    assert trial_scatter("pile", "angle_deg", {}) == pytest.approx(2.6)
+    stalk = {"surface": "stalk", "release_height_mm": 350}
+    assert trial_scatter("bounce", "H1_mm", stalk) == pytest.approx(18.943, abs=1e-3)
+    # scaled with the release height like the sensitivities; none where the table has none
+    assert trial_scatter("bounce", "H1_mm", dict(stalk, release_height_mm=700)) == \
+        pytest.approx(2 * 18.943, abs=1e-3)
+    assert trial_scatter("bounce", "H2_mm", stalk) == 0.0

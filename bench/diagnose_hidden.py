@@ -1,13 +1,24 @@
-"""kg diagnose on the fixed hidden-effect folders (sample_media/hidden_1..6): the table of
-docs/diagnosis.md.
+"""kg diagnose on hidden-effect labs: the verdict table of docs/diagnosis.md.
 
-Each folder is measured by kgvision into a temporary folder and diagnosed against the paper's
-calibrated parameters (``pipelines.diagnosis.run_diagnosis``, as
-``tests/pipelines/diagnose/test_hidden_labs.py`` does); prints per folder the verdict's best
-candidate, the error before and after it and its delta BIC, and on the last line how many of
-the folders with a candidate effect ranked it first, with the CPU other processes used.
+Default (held-out): labs drawn by ``pipelines.heldout``, a renderer independent of the
+effect library (its own drag, jet, restitution and lift physics, integrator and filmed-lab
+errors), over camera set-ups (``--setups``, ``pipelines.heldout.SETUPS``), seeds the tests do
+not use (``--seeds``) and several strengths of each hidden effect. Each lab is diagnosed
+against the paper's calibrated parameters (``pipelines.diagnosis.run_diagnosis``). The right
+status: ``found`` for drag, jet and restitution (the library holds that physics: the best
+candidate must be of it), ``none_explains`` for the Magnus lift (outside the library),
+``nothing_missing`` for labs without an effect (throws and bounces). Per lab it prints the
+status, the best candidate, the share of the error removed (RMS relative error of the
+baseline's failing observables, each throw replayed from the launch state its data call for)
+and of the misfit beyond the noise (the fitted discrepancy); the last line counts the right
+statuses, the labs whose true physics ranked first and removed >= 70 % of the error, with the
+CPU other processes used (``kgsim.sysload``).
 
-    python3 bench/diagnose_hidden.py [--folders hidden_1,hidden_3]
+``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
+the DEM) instead.
+
+    PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc]
+        [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
 """
 from __future__ import annotations
 
@@ -19,16 +30,90 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# the effect each folder was made with (sample_media/hidden_*/README or the test's docstring);
-# None: no effect, or one that is not a candidate (Magnus lift)
+# the effect each sample folder was made with (sample_media/hidden_*/README); None: no effect,
+# or one that is not a candidate (Magnus lift)
 TRUTH = {"hidden_1": "quadratic_drag", "hidden_2": "viscoelastic_restitution",
          "hidden_3": "air_jet", "hidden_4": None, "hidden_5": None, "hidden_6": "cohesion"}
 
+# held-out strengths: (label, renderer values); the renderer's defaults are the middle ones
+STRENGTHS = {
+    "drag": [("k_shape=1.5", {"k_shape": 1.5}), ("k_shape=2", {"k_shape": 2.0}),
+             ("k_shape=3", {"k_shape": 3.0})],
+    "jet": [("U0=12,L=0.3,w=0.06", {"U0": 12.0, "L": 0.3, "w": 0.06, "k_shape": 1.0}),
+            ("U0=8,L=0.5,w=0.1", {"U0": 8.0, "L": 0.5, "w": 0.1, "k_shape": 1.0}),
+            ("U0=16,L=0.2,w=0.04", {"U0": 16.0, "L": 0.2, "w": 0.04, "k_shape": 1.0})],
+    "restitution": [("v_y=0.05", {"v_y": 0.05, "e0": 0.62}),
+                    ("v_y=0.15", {"v_y": 0.15, "e0": 0.55})],
+    "lift": [("gain=4", {"gain": 4.0}), ("gain=6", {"gain": 6.0}), ("gain=8", {"gain": 8.0})],
+    "none": [("-", {})],
+    "none_bounce": [("-", {})],
+}
+PHYSICS = {"drag": "drag", "jet": "jet", "restitution": "restitution"}
+EXPECT = {"drag": "found", "jet": "found", "restitution": "found", "lift": "none_explains",
+          "none": "nothing_missing", "none_bounce": "nothing_missing"}
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--folders", default=",".join(TRUTH))
-    a = ap.parse_args()
+
+def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
+    """Diagnose one held-out lab; returns the row the table prints."""
+    from kgsim.experiments import Params
+    from pipelines.diagnosis import run_diagnosis
+    from pipelines.heldout import Hidden, heldout_lab
+
+    bounce = effect in ("restitution", "none_bounce")
+    hid = None if effect.startswith("none") else Hidden(effect, dict(values))
+    table, traj, _ = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
+    d = run_diagnosis(table, traj, Params())[0]
+    best = d.ranked[0] if d.ranked else None
+    row = {"effect": effect, "setup": setup, "seed": seed, "status": d.status,
+           "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
+           "err_removed": best["error_removed_frac"] if best else float("nan"),
+           "misfit_removed": best["misfit_removed_frac"] if best else float("nan"),
+           "dbic": best["delta_bic"] if best else float("nan"), "shape": ""}
+    if effect in PHYSICS:
+        row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
+        row["shape"] = (best or {}).get("shape", "")
+    return row
+
+
+def _heldout(a) -> int:
+    import math
+
+    from kgsim.sysload import busy_cpu_s
+
+    b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
+    effects = [e.strip() for e in a.effects.split(",") if e.strip()]
+    rows = []
+    print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
+          f"{'err-':>5} {'misfit-':>7} {'dBIC':>7}")
+    for effect in effects:
+        strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
+        for label, values in strengths:
+            for setup in a.setups:
+                for k in range(a.seeds):
+                    seed = 900 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
+                    r = heldout_case(effect, values, setup, seed)
+                    r["strength"] = label
+                    rows.append(r)
+                    pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
+                    print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
+                          f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
+                          f"{pct(r['err_removed']):>5} {pct(r['misfit_removed']):>7} "
+                          f"{r['dbic']:7.1f}  {r['shape'][:70]}", flush=True)
+    right = sum(r["right"] for r in rows)
+    inlib = [r for r in rows if r["effect"] in PHYSICS]
+    first = sum(r.get("first", False) for r in inlib)
+    seventy = sum(r.get("first", False) and r["err_removed"] >= 0.7 for r in inlib)
+    worst = min((r["err_removed"] for r in inlib if r.get("first")), default=float("nan"))
+    own = (time.process_time() - c0) + sum(os.times()[2:4])
+    other = max(0.0, busy_cpu_s() - b0 - own)
+    print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
+          f"{first}/{len(inlib)}, removing >= 70 % of the error {seventy}/{len(inlib)} (least "
+          f"{100 * worst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
+          f"{other:.0f} CPU s)")
+    return 0
+
+
+def _folders(a) -> int:
     from kgsim.experiments import Params
     from kgsim.sysload import busy_cpu_s
     from pipelines.diagnosis import run_diagnosis
@@ -45,7 +130,7 @@ def main() -> int:
             table, traj = measure_or_reuse(lab, Path(tmp) / name, progress=False)
             d = run_diagnosis(table, traj, Params())[0]
             best = d.ranked[0] if d.ranked else None
-            line = f"{name}: {d.verdict.splitlines()[0][:90]}"
+            line = f"{name}: {d.status}: {d.verdict.splitlines()[0][:90]}"
             if best:
                 line += (f" | best {best['effect']} error {100 * best['error_before']:.2f} % -> "
                          f"{100 * best['error_after']:.2f} %, dBIC {best['delta_bic']:+.1f}")
@@ -58,6 +143,18 @@ def main() -> int:
     print(f"truth ranked first in {first} of {tried} folders with a candidate effect "
           f"({time.perf_counter() - t0:.0f} s; other processes used {other:.0f} CPU s)")
     return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--folders", default=None,
+                    help="sample folders (hidden_1,...) instead of the held-out labs")
+    ap.add_argument("--seeds", type=int, default=2, help="seeds per strength and set-up")
+    ap.add_argument("--setups", default="abc")
+    ap.add_argument("--effects", default=",".join(STRENGTHS))
+    ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
+    a = ap.parse_args(argv)
+    return _folders(a) if a.folders else _heldout(a)
 
 
 if __name__ == "__main__":

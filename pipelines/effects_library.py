@@ -113,7 +113,8 @@ LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
         "air drag with a fitted law, F ~ C_d |v|^n (n = 2 Newton, 1 linear), C_d at 3 m/s",
         "drag", drag_shape),
     LibraryEntry(
-        "outlet_jet", {"U0": (6.0, 0.0, 60.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3)},
+        "outlet_jet", {"U0": (6.0, 0.0, 60.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3),
+                       "cd": (1.0, 0.0, 5.0)},
         {}, ("throw",), (),
         "air blown out of the throwing chamber as a family: core speed U0, the distance L at "
         "which its speed halves and its width w fitted, drag relative to the air", "jet",

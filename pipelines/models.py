@@ -183,6 +183,7 @@ class ThrowObs:
     drop_mm: float
     stations: tuple
     measured: dict = field(default_factory=dict)     # quantity -> (value, u)
+    t_distance: np.ndarray | None = None  # the frames the lab's quadratic for the distance kept
 
 
 def _local_fit(x, y, at, half=90.0, deg=2, sigma=math.nan):
@@ -355,6 +356,7 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
         if rid not in cuts and d is not None and np.isfinite(d):
             du = float(du) if du is not None and np.isfinite(du) else 0.0
             o.measured["distance_mm"] = (float(d), math.hypot(du, floor))
+            o.t_distance = t[distance_points(x, y, drop)]
         out.append(o)
     return out
 
@@ -374,10 +376,15 @@ def _throw_predict(o: ThrowObs, effects: list, m: float, state=None) -> dict:
                 continue
             pred[q] = float(np.interp(X, x, y + o.drop_mm if q[0] == "h" else t))
         elif q == "distance_mm":
-            tf = o.t_frames[(o.t_frames >= t[0]) & (o.t_frames <= t[-1])]
-            # the distance is the quadratic y(x)'s crossing: the frame times (for the launch
-            # speed's ballistic fit, not needed here) are left out
-            pred[q] = quick_distance(np.interp(tf, t, x), np.interp(tf, t, y), o.drop_mm)
+            # the distance is the quadratic y(x)'s crossing through the frames the lab's own
+            # quadratic kept: off a parabola (drag, a jet) the crossing of a global quadratic
+            # moves with the points it is fitted to, and a noise-free replay would keep
+            # other points below the level than the lab's noisy track did
+            tf = o.t_frames if o.t_distance is None else o.t_distance
+            tf = tf[(tf >= t[0]) & (tf <= t[-1])]
+            xs, ys = np.interp(tf, t, x), np.interp(tf, t, y)
+            pred[q] = (quick_distance(xs, ys, o.drop_mm) if o.t_distance is None else
+                       quadratic_crossing(xs, ys, o.drop_mm))
     return pred
 
 
@@ -386,9 +393,19 @@ def quick_distance(x_mm, y_mm, drop_mm: float) -> float:
     quadratic y(x) crossing the landing level, with its rule for points below the level),
     without its uncertainty and launch fits: the replay needs it hundreds of times per fit.
     A test checks it equals ``kgsim.experiments.throw.distance_from_points``."""
+    keep = distance_points(x_mm, y_mm, drop_mm)
+    return quadratic_crossing(np.asarray(x_mm, float)[keep], np.asarray(y_mm, float)[keep],
+                              drop_mm)
+
+
+def distance_points(x_mm, y_mm, drop_mm: float) -> np.ndarray:
+    """Which points the lab's quadratic for the distance keeps (``measure_throw``'s rule: all
+    above the landing level, those below it while they follow the quadratic through the
+    points above)."""
     X = np.asarray(x_mm, float)
     Y = -np.asarray(y_mm, float)                  # image rows, the floor at +drop
     above = Y <= drop_mm
+    keep = np.ones(len(X), bool)
     if above.sum() >= 4 and (~above).any():
         cf = np.polyfit(X[above], Y[above], 2)
         r = Y - np.polyval(cf, X)
@@ -398,7 +415,14 @@ def quick_distance(x_mm, y_mm, drop_mm: float) -> float:
         first_bad = below_idx[~keep[below_idx]]
         if len(first_bad):
             keep[first_bad[0]:] &= above[first_bad[0]:]
-        X, Y = X[keep], Y[keep]
+    return keep
+
+
+def quadratic_crossing(x_mm, y_mm, drop_mm: float) -> float:
+    """Where the least-squares quadratic y(x) through the points crosses y = -drop (the
+    paper's trajectory model), on the side the points travel to."""
+    X = np.asarray(x_mm, float)
+    Y = -np.asarray(y_mm, float)
     if len(X) < 4:
         return math.nan
     c = np.polyfit(X, -Y, 2)
@@ -412,7 +436,65 @@ def quick_distance(x_mm, y_mm, drop_mm: float) -> float:
     return float(abs(roots[np.argmax(roots * direction)]))
 
 
-def _throw_predicted_u(o: ThrowObs, effects: list, m: float) -> dict:
+def _launch_jacobian(o: ThrowObs, effects: list, m: float):
+    """d(observables)/d(launch state) at the measured launch state (central differences of
+    one launch-state sd): ``(keys, J)``."""
+    J = _throw_predicted_u(o, effects, m, jacobian=True)
+    return list(o.measured), J
+
+
+def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps: int = 4):
+    """The throw's prediction linearized about its most probable launch state instead of the
+    measured one: ``(f(th*) + J (th_m - th*), th*)``.
+
+    The error model integrates the launch state out to first order, ``r ~ N(0, J C J' + D)``
+    about the launch state measured from the first frames (``pipelines.uncertainty``); a throw
+    whose first frames put it 1-2 sd off moves its landing by 50-100 mm, and over such a move
+    the first-order term is tens of mm off (a misfit of the distance no effect removes). The
+    linearization is moved to the posterior mode th* of the launch state (prior N(th_m, C),
+    the observables with their measured u), found by Gauss-Newton steps with the fixed J
+    (Bell & Cathey 1993, the iterated Kalman update as Gauss-Newton), so that the first-order
+    marginal likelihood is taken where the launch state most probably was (the Laplace
+    approximation about the mode, Tierney & Kadane 1986)."""
+    keys = list(o.measured)
+    y = np.array([o.measured[k][0] for k in keys], float)
+    w = 1.0 / np.array([max(o.measured[k][1], 1e-9) for k in keys], float) ** 2
+    th_m = np.array([o.x0, o.y0, o.vx, o.vy], float)
+    Ci = np.linalg.inv(o.cov)
+
+    def at(th):
+        p = _throw_predict(o, effects, m, tuple(th))
+        f = np.array([p[k] for k in keys], float)
+        ok = np.isfinite(f)
+        r = np.where(ok, f - y, 0.0)
+        d = th - th_m
+        return f, ok, float(np.sum(w * r * r) + d @ Ci @ d)
+
+    th = th_m.copy() if start is None else np.asarray(start, float)
+    f, ok, obj = at(th)
+    if start is not None:
+        f0, ok0, obj0 = at(th_m)
+        if obj0 < obj:
+            th, f, ok, obj = th_m.copy(), f0, ok0, obj0
+    for _ in range(steps):
+        Jk = J * ok[:, None]
+        A = Jk.T @ (w[:, None] * Jk) + Ci
+        g = Jk.T @ (w * np.where(ok, y - f, 0.0)) - Ci @ (th - th_m)
+        try:
+            step = np.linalg.solve(A, g)
+        except np.linalg.LinAlgError:
+            break
+        f1, ok1, obj1 = at(th + step)
+        if not obj1 < obj:
+            break
+        th, f, ok, obj = th + step, f1, ok1, obj1
+        if float(step @ A @ step) < 1e-6:
+            break
+    out = f + J @ (th_m - th)
+    return {k: float(v) for k, v in zip(keys, out)}, th
+
+
+def _throw_predicted_u(o: ThrowObs, effects: list, m: float, jacobian: bool = False):
     """First-order propagation of the launch-state covariance (central differences)."""
     base = np.array([o.x0, o.y0, o.vx, o.vy])
     steps = np.sqrt(np.maximum(np.diag(o.cov), 1e-12))
@@ -427,6 +509,8 @@ def _throw_predicted_u(o: ThrowObs, effects: list, m: float) -> dict:
     # a station the perturbed flight does not reach: no derivative there (the launch error's
     # effect on it is then left to the discrepancy)
     J = np.where(np.isfinite(J), J, 0.0)
+    if jacobian:
+        return J
     var = np.einsum("ij,jk,ik->i", J, o.cov, J)
     return ({k: float(math.sqrt(max(v, 0.0))) for k, v in zip(keys, var)},
             (keys, J @ o.cov @ J.T))
@@ -553,6 +637,10 @@ class LabModel:
         self.calls = 0
         self.excluded: list = []          # (run_id, flags) left out as unreliable
         self.cut: dict = {}               # run_id -> t (s) its free flight starts after a collision
+        # throws linearized about their most probable launch state (``_recentred``)
+        self.recentre = True
+        self._J: dict = {}
+        self._mode: dict = {}
 
     def launch_covariance(self, condition: str, quantities) -> np.ndarray | None:
         """The launch state's covariance propagated to a throw's observables (J C J', the
@@ -580,10 +668,16 @@ class LabModel:
         speed = float((base_params or {}).get("launch_speed_factor", 1.0))
         for o in self.throws:
             state = (o.x0, o.y0, o.vx * speed, o.vy * speed)
-            pred = _throw_predict(o, effects, self._m, state)
             key = (o.run_id, tuple(o.measured))
             if key not in self._u_cache:
                 self._u_cache[key] = _throw_predicted_u(o, effects, self._m)
+            if self.recentre and speed == 1.0 and o.measured:
+                if key not in self._J:
+                    self._J[key] = _launch_jacobian(o, effects, self._m)[1]
+                pred, self._mode[key] = _recentred(o, effects, self._m, self._J[key],
+                                                   self._mode.get(key))
+            else:
+                pred = _throw_predict(o, effects, self._m, state)
             pu = self._u_cache[key][0]
             for q, v in pred.items():
                 rows.append({"test": "throw", "condition": f"rpm={o.rpm:g};run={o.run_id}",

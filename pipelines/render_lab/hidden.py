@@ -195,3 +195,56 @@ def write_hidden_lab(out_dir, hidden: str | HiddenSpec | None, tests=("throw", "
     truth = pd.DataFrame([{"run_id": r, **v} for r, v in truths.items()])
     truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
     return truth, spec
+
+
+def dem_measurement_lab(hidden: str | HiddenSpec | None = None, seed: int = 0, params=None,
+                        tests=("throw",), fps: float = 120.0, mm_per_px: float = 1.6,
+                        px_sigma: float = 0.35, e_noise: float = 0.004, e_u: float = 0.0015,
+                        **kw):
+    """A lab made by the DEM, at the measurement level: ``(table, trajectories, truth)``.
+
+    The trials of :func:`hidden_runs` (throws flown by ``kgsim.experiments.fly``, bounces by
+    the DEM bounce test) seen by a camera of ``fps`` and ``mm_per_px`` without rendering: each
+    throw's centroid sampled at the frame rate with white pixel noise ``px_sigma`` and measured
+    by ``kgvision.measure.throw.measure_throw`` (the distance the vision reports), each
+    bounce's e with a measurement error ``e_noise`` (the vision quoting ``e_u``). What
+    ``kg diagnose`` sees of a filmed lab, in a second instead of a render; the tables have
+    the columns of ``measurements.csv`` and ``trajectories.csv``."""
+    from kgvision.measure.throw import measure_throw
+
+    spec = hidden if isinstance(hidden, HiddenSpec) else parse_hidden(hidden)
+    runs, truths = hidden_runs(spec, tuple(tests), seed, params, **kw)
+    rng = np.random.default_rng([seed, 77])
+    outlet = np.array([60.0, 170.0])
+    floor_px = outlet[1] + DROP_MM / mm_per_px
+    rows, traj = [], []
+    for r in runs:
+        if isinstance(r, ThrowRun):
+            m = r.motion
+            tf = np.arange((1.0 + rng.uniform()) / fps, m.t_s[-1], 1.0 / fps)
+            x, y = np.interp(tf, m.t_s, m.x_mm), np.interp(tf, m.t_s, m.y_mm)
+            px = outlet[0] + x / mm_per_px + px_sigma * rng.standard_normal(len(tf))
+            py = outlet[1] - y / mm_per_px + px_sigma * rng.standard_normal(len(tf))
+            rec = measure_throw(np.stack([px, py], 1), mm_per_px, tuple(outlet), floor_px,
+                                t_s=tf, run_id=r.run_id)
+            xm, ym = (px - outlet[0]) * mm_per_px, (outlet[1] - py) * mm_per_px
+            keep = ym > -DROP_MM - 25.0
+            traj.append(pd.DataFrame({"run_id": r.run_id, "t_s": tf[keep], "x_mm": xm[keep],
+                                      "y_mm": ym[keep]}))
+            rows.append({"run_id": r.run_id, "test": "throw", "rpm": r.rpm, "fps": fps,
+                         "mm_per_px": mm_per_px, "outlet_x_px": outlet[0],
+                         "outlet_y_px": outlet[1], "floor_y_px": floor_px,
+                         "distance_mm": getattr(rec, "distance_mm", math.nan),
+                         "distance_mm_u": getattr(rec, "distance_mm_u", math.nan),
+                         "flags": ";".join(getattr(rec, "flags", ()) or ())})
+        else:
+            tr = truths[r.run_id]
+            e = tr["e"] + e_noise * rng.standard_normal()
+            rows.append({"run_id": r.run_id, "test": "bounce", "surface": r.surface,
+                         "release_height_mm": r.release_height_mm, "H0_mm": tr["H0_mm"],
+                         "H1_mm": e * e * tr["H0_mm"], "e": e, "e_u": e_u, "flags": ""})
+    table = pd.DataFrame(rows)
+    trajectories = (pd.concat(traj, ignore_index=True) if traj else
+                    pd.DataFrame(columns=["run_id", "t_s", "x_mm", "y_mm"]))
+    truth = pd.DataFrame([{"run_id": k, **v} for k, v in truths.items()])
+    return table, trajectories, truth

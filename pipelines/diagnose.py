@@ -20,9 +20,10 @@ The procedure (what ``kg diagnose`` runs):
    difference below -10 is "very strong" evidence (Kass & Raftery 1995, sec. 3.2).
 5. Three verdicts (``status``): ``found`` when the best candidate has very strong evidence,
    removes at least half of the misfit beyond the noise (the fitted discrepancy, in units of
-   each group's noise) and leaves residuals that pass the predictive check, or, failing
-   that, removes at least 80 % of it and leaves a structure the verdict states as the
-   effect's shape mismatch (a family candidate says how its fitted shape departs from the
+   each group's noise) and leaves residuals that pass the test of step 3 (no trend left, the
+   discrepancy with the effect on not strongly supported: the rest is noise), or, failing
+   that, is a family that removes at least 80 % of it and leaves a structure the verdict
+   states as the effect's shape mismatch (it says how its fitted shape departs from the
    library's fixed one); ``none_explains`` when the baseline's residual
    is structured and no candidate both earns its evidence and removes the structure (the
    verdict says what the residual looks like: which variable, sign, size); ``nothing_missing``
@@ -462,12 +463,18 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                              and len(ef) > 1]
         mr = entry["misfit_removed_frac"]
         most = (not math.isfinite(mr) or mr >= min_misfit_removed) and not entry["at_bound"]
+        # "the rest is consistent with noise": with the effect on, the model passes the test
+        # that says nothing_missing of a baseline (no trend left, and the discrepancy not
+        # itself strongly supported: likelihood ratio below the chi2 quantile); an effect
+        # that mimics part of another one's signature leaves a discrepancy the data support
+        entry["rest_is_noise"] = bool(f.discrepancy_lr < disc_crit)
         entry["explains"] = bool(entry["delta_bic"] < bic_strong and f.check.p >= check_alpha
-                                 and most)
+                                 and most and entry["rest_is_noise"])
         # the right direction, the wrong shape: nearly all of the misfit gone, a structure
-        # left that the verdict states (found, with the shape mismatch said)
+        # left that the verdict states (found, with the shape mismatch said): only a family
+        # whose fitted shape departs from the library's says how, so only it can be found so
         entry["explains_with_mismatch"] = bool(
-            not entry["explains"] and entry["delta_bic"] < bic_strong and
+            not entry["explains"] and entry["delta_bic"] < bic_strong and bool(shape) and
             math.isfinite(mr) and mr >= mismatch_misfit_removed and not entry["at_bound"])
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}

@@ -470,12 +470,9 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
         d = th - th_m
         return f, ok, float(np.sum(w * r * r) + d @ Ci @ d)
 
+    # warm start: the mode of the previous call (the fit's parameters move a little per call)
     th = th_m.copy() if start is None else np.asarray(start, float)
     f, ok, obj = at(th)
-    if start is not None:
-        f0, ok0, obj0 = at(th_m)
-        if obj0 < obj:
-            th, f, ok, obj = th_m.copy(), f0, ok0, obj0
     for _ in range(steps):
         Jk = J * ok[:, None]
         A = Jk.T @ (w[:, None] * Jk) + Ci
@@ -488,7 +485,7 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
         if not obj1 < obj:
             break
         th, f, ok, obj = th + step, f1, ok1, obj1
-        if float(step @ A @ step) < 1e-6:
+        if float(step @ A @ step) < 1e-4:          # a hundredth of a posterior sd
             break
     out = f + J @ (th_m - th)
     return {k: float(v) for k, v in zip(keys, out)}, th

@@ -443,7 +443,7 @@ def _launch_jacobian(o: ThrowObs, effects: list, m: float):
     return list(o.measured), J
 
 
-def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps: int = 4):
+def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps: int = 6):
     """The throw's prediction linearized about its most probable launch state instead of the
     measured one: ``(f(th*) + J (th_m - th*), th*)``.
 
@@ -470,9 +470,14 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
         d = th - th_m
         return f, ok, float(np.sum(w * r * r) + d @ Ci @ d)
 
-    # warm start: the mode of the previous call (the fit's parameters move a little per call)
-    th = th_m.copy() if start is None else np.asarray(start, float)
+    # warm start: the mode of the previous call, where it is better than the measured state
+    # (a fit's scan jumps across the range: its last mode may be far from this one)
+    th = th_m.copy()
     f, ok, obj = at(th)
+    if start is not None:
+        f1, ok1, obj1 = at(np.asarray(start, float))
+        if obj1 < obj:
+            th, f, ok, obj = np.asarray(start, float), f1, ok1, obj1
     for _ in range(steps):
         Jk = J * ok[:, None]
         A = Jk.T @ (w[:, None] * Jk) + Ci
@@ -481,11 +486,17 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
             step = np.linalg.solve(A, g)
         except np.linalg.LinAlgError:
             break
-        f1, ok1, obj1 = at(th + step)
+        # a step the curved response overshoots is halved (damped Gauss-Newton, Nocedal &
+        # Wright 2006 sec. 10.3)
+        for frac in (1.0, 0.5, 0.25, 0.125):
+            f1, ok1, obj1 = at(th + frac * step)
+            if obj1 < obj:
+                break
         if not obj1 < obj:
             break
+        step = frac * step
         th, f, ok, obj = th + step, f1, ok1, obj1
-        if float(step @ A @ step) < 1e-4:          # a hundredth of a posterior sd
+        if float(step @ A @ step) < 1e-8:    # converged: the prediction smooth in the parameters
             break
     out = f + J @ (th_m - th)
     return {k: float(v) for k, v in zip(keys, out)}, th
@@ -669,10 +680,15 @@ class LabModel:
             if key not in self._u_cache:
                 self._u_cache[key] = _throw_predicted_u(o, effects, self._m)
             if self.recentre and speed == 1.0 and o.measured:
-                if key not in self._J:
-                    self._J[key] = _launch_jacobian(o, effects, self._m)[1]
-                pred, self._mode[key] = _recentred(o, effects, self._m, self._J[key],
-                                                   self._mode.get(key))
+                # the sensitivities the error model's launch covariance uses (those of the
+                # first call, the baseline's): the offset J (th_m - th*) and the covariance
+                # J C J' then agree, and an effect at zero strength predicts the baseline; the
+                # mode warm-started from the last call
+                jk = key
+                if jk not in self._J:
+                    self._J[jk] = _launch_jacobian(o, effects, self._m)[1]
+                pred, self._mode[jk] = _recentred(o, effects, self._m, self._J[jk],
+                                                  self._mode.get(jk))
             else:
                 pred = _throw_predict(o, effects, self._m, state)
             pu = self._u_cache[key][0]

@@ -351,8 +351,12 @@ def _disc_within_noise(f: Fit, factor: float = 1.0) -> bool:
     without it: an unstructured misfit no larger than the noise the data already carry
     (media whose errors the vision understates), not a missing effect."""
     from pipelines.uncertainty import per_test_u
+    # the measured u (the vision's, the track residuals, the repeat scatter), not the launch
+    # state's part: a throw is replayed about its most probable launch state
+    # (pipelines.models._recentred), so a launch error does not hide a misfit of 10 mm in a
+    # landing whose launch part is 30 mm
     for g in per_test_u(f.table, f.blocks, f.s2):
-        base_u = math.sqrt(max(g["total_u"] ** 2 - g["discrepancy_sd"] ** 2, 0.0))
+        base_u = g["measured_u"]
         if g["discrepancy_sd"] > factor * base_u:
             return False
     return True

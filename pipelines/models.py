@@ -486,6 +486,8 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
             step = np.linalg.solve(A, g)
         except np.linalg.LinAlgError:
             break
+        if float(step @ A @ step) < 1e-6:    # converged: a thousandth of a posterior sd
+            break
         # a step the curved response overshoots is halved (damped Gauss-Newton, Nocedal &
         # Wright 2006 sec. 10.3)
         for frac in (1.0, 0.5, 0.25, 0.125):
@@ -496,8 +498,6 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
             break
         step = frac * step
         th, f, ok, obj = th + step, f1, ok1, obj1
-        if float(step @ A @ step) < 1e-8:    # converged: the prediction smooth in the parameters
-            break
     out = f + J @ (th_m - th)
     return {k: float(v) for k, v in zip(keys, out)}, th
 

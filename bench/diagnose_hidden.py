@@ -68,6 +68,8 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
            "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
            "err_removed": best["error_removed_frac"] if best else float("nan"),
            "misfit_removed": best["misfit_removed_frac"] if best else float("nan"),
+           "excess_removed": best.get("excess_error_removed_frac", float("nan")) if best
+           else float("nan"),
            "dbic": best["delta_bic"] if best else float("nan"), "shape": ""}
     if effect in PHYSICS:
         row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
@@ -84,7 +86,7 @@ def _heldout(a) -> int:
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
-          f"{'err-':>5} {'misfit-':>7} {'dBIC':>7}")
+          f"{'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
         for label, values in strengths:
@@ -97,18 +99,23 @@ def _heldout(a) -> int:
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
                     print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
                           f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
-                          f"{pct(r['err_removed']):>5} {pct(r['misfit_removed']):>7} "
+                          f"{pct(r['err_removed']):>5} {pct(r['excess_removed']):>5} "
+                          f"{pct(r['misfit_removed']):>7} "
                           f"{r['dbic']:7.1f}  {r['shape'][:70]}", flush=True)
     right = sum(r["right"] for r in rows)
     inlib = [r for r in rows if r["effect"] in PHYSICS]
     first = sum(r.get("first", False) for r in inlib)
     seventy = sum(r.get("first", False) and r["err_removed"] >= 0.7 for r in inlib)
     worst = min((r["err_removed"] for r in inlib if r.get("first")), default=float("nan"))
+    xs70 = sum(r.get("first", False) and r["excess_removed"] >= 0.7 for r in inlib)
+    xworst = min((r["excess_removed"] for r in inlib if r.get("first")),
+                 default=float("nan"))
     own = (time.process_time() - c0) + sum(os.times()[2:4])
     other = max(0.0, busy_cpu_s() - b0 - own)
     print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
           f"{first}/{len(inlib)}, removing >= 70 % of the error {seventy}/{len(inlib)} (least "
-          f"{100 * worst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
+          f"{100 * worst:.0f} %), of the error beyond the noise {xs70}/{len(inlib)} (least "
+          f"{100 * xworst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
           f"{other:.0f} CPU s)")
     return 0
 

@@ -284,6 +284,40 @@ def rms_rel_error(table: pd.DataFrame, keys: pd.DataFrame) -> float:
     return float(np.sqrt(np.mean(e ** 2)))
 
 
+def noise_sq(table: pd.DataFrame, b) -> np.ndarray:
+    """Per row, the squared residual the noise alone leaves after the launch adjustment
+    (``pipelines.uncertainty.launch_adjusted`` with no discrepancy): for a throw's block with
+    noise D and launch part P the adjusted residual D (P + D)^-1 r has covariance
+    D - D (P + D)^-1 D (the conditional covariance of the noise given the sum, e.g. Searle,
+    Casella & McCulloch 1992 sec. 7.4); elsewhere the measured u squared."""
+    out = np.nan_to_num(table["measured_u"].to_numpy(float), nan=0.0) ** 2
+    for ii, C, P in zip(b.idx, b.cov, b.launch or [None] * len(b.idx)):
+        if P is None or not np.any(P):
+            continue
+        D = C - P
+        try:
+            out[ii] = np.diag(D - D @ np.linalg.solve(C, D))
+        except np.linalg.LinAlgError:
+            pass
+    return out
+
+
+def excess_rel_error(table: pd.DataFrame, keys: pd.DataFrame, nsq: np.ndarray) -> float:
+    """The root-mean-square relative error over ``keys`` beyond what the noise leaves
+    (``nsq``, from :func:`noise_sq`): sqrt(max(mean(e^2 - n^2) / m^2, 0)), the method-of-moments
+    estimate of the systematic part of the error (the noise's expected square subtracted, as
+    in a variance-components estimate, Searle, Casella & McCulloch 1992 sec. 3.5)."""
+    t = table.assign(_nsq=nsq)
+    sel = t.merge(keys[KEY], on=KEY)
+    e = sel["rel_error"].to_numpy(float)
+    m = sel["measured_mean"].to_numpy(float)
+    n2 = sel["_nsq"].to_numpy(float) / np.where(m != 0, m, np.nan) ** 2
+    ok = np.isfinite(e) & np.isfinite(n2)
+    if not ok.any():
+        return float("nan")
+    return float(math.sqrt(max(float(np.mean(e[ok] ** 2 - n2[ok])), 0.0)))
+
+
 STATUSES = ("found", "none_explains", "nothing_missing")
 
 
@@ -421,6 +455,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     # model (else the six launch frames' error, which no effect removes, hides what one does)
     adj = lambda f: launch_adjusted(f.table, f.blocks, f.s2)
     err_before = rms_rel_error(adj(base), keys)
+    xs_before = excess_rel_error(adj(base), keys, noise_sq(base.table, base.blocks))
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
         ef = dict(cand.parameters)
@@ -440,6 +475,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         else:
             p_f = float("nan")
         err_after = rms_rel_error(adj(f), keys)
+        xs_after = excess_rel_error(adj(f), keys, noise_sq(f.table, f.blocks))
         m0, m1 = misfit_size(base), misfit_size(f, base)
         shape = cand.shape(f.effect_params) if cand.shape is not None else ""
         entry = {
@@ -447,6 +483,10 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
             "parameters": f.effect_params, "refitted_baseline": f.params,
             "error_before": err_before, "error_after": err_after,
             "error_removed_frac": (1 - err_after / err_before) if err_before > 0 else 0.0,
+            # the same error beyond what the noise leaves: what an effect can remove
+            "excess_error_before": xs_before, "excess_error_after": xs_after,
+            "excess_error_removed_frac": (1 - xs_after / xs_before) if xs_before > 0
+            else float("nan"),
             "misfit_removed_frac": (1 - math.sqrt(m1 / m0)) if m0 > 0 else float("nan"),
             "delta_bic": f.bic - base.bic, "delta_aic": f.aic - base.aic,
             "p_value": p_lr, "p_value_f": p_f, "chi2": f.chi2, "gof_p": f.gof_p,

@@ -470,8 +470,7 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
         d = th - th_m
         return f, ok, float(np.sum(w * r * r) + d @ Ci @ d)
 
-    # warm start: the mode of the previous call, where it is better than the measured state
-    # (a fit's scan jumps across the range: its last mode may be far from this one)
+    # warm start (``LabModel.warm``): a given mode, where it is better than the measured state
     th = th_m.copy()
     f, ok, obj = at(th)
     if start is not None:
@@ -647,6 +646,11 @@ class LabModel:
         self.cut: dict = {}               # run_id -> t (s) its free flight starts after a collision
         # throws linearized about their most probable launch state (``_recentred``)
         self.recentre = True
+        # a mode warm-started from the previous call made the prediction depend on the fit's
+        # history (a scan across the range left modes the next call did not leave): a
+        # jet family's fit ended 87 BIC worse than the baseline it contains. From the measured
+        # state every call, the prediction is a function of the parameters alone.
+        self.warm = False
         self._J: dict = {}
         self._mode: dict = {}
 
@@ -688,7 +692,7 @@ class LabModel:
                 if jk not in self._J:
                     self._J[jk] = _launch_jacobian(o, effects, self._m)[1]
                 pred, self._mode[jk] = _recentred(o, effects, self._m, self._J[jk],
-                                                  self._mode.get(jk))
+                                                  self._mode.get(jk) if self.warm else None)
             else:
                 pred = _throw_predict(o, effects, self._m, state)
             pu = self._u_cache[key][0]

@@ -122,3 +122,18 @@ def test_constant_restitution_is_nothing_missing():
     # the bounce e's u is the pooled repeat scatter (1.2 % of e), not the vision's 0.0015
     g = d.baseline["error_model"]["groups"][0]
     assert g["group"] == "bounce:e" and g["measured_u"] > 0.004
+
+
+def test_a_fixed_form_mimicking_part_of_a_lift_is_not_found(diagnosed):
+    # a Magnus lift of gain 4 (set-up a, seed 900): the library's air jet takes over 79 % of
+    # its misfit beyond the noise with very strong evidence, but leaves a discrepancy the data
+    # support (likelihood ratio far above the chi2 quantile): the rest is not noise
+    from pipelines.heldout import DEFAULTS, Hidden
+
+    table, traj, _ = heldout_lab(Hidden("lift", {**DEFAULTS["lift"], "gain": 4.0}), "a", 900)
+    d = run_diagnosis(table, traj, Params())[0]
+    assert d.status == "none_explains", d.verdict
+    jet = next(r for r in d.ranked if r["effect"] == "air_jet")
+    assert jet["delta_bic"] < -10 and jet["misfit_removed_frac"] > 0.5
+    assert not jet["rest_is_noise"] and not jet["explains"]
+    assert jet["discrepancy_lr"] > 10 * d.baseline["discrepancy_critical"]

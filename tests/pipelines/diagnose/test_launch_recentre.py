@@ -7,7 +7,6 @@ sensitivities of the first model call (the baseline's), is then tens of mm off: 
 launch state's posterior mode, the true effect leaves the distance within its noise.
 """
 import numpy as np
-import pytest
 
 from kgsim.experiments import Params
 from pipelines.compare import compare

@@ -8,11 +8,12 @@ against the paper's calibrated parameters (``pipelines.diagnosis.run_diagnosis``
 status: ``found`` for drag, jet and restitution (the library holds that physics: the best
 candidate must be of it), ``none_explains`` for the Magnus lift (outside the library),
 ``nothing_missing`` for labs without an effect (throws and bounces). Per lab it prints the
-status, the best candidate, the share of the error removed (RMS relative error of the
-baseline's failing observables, each throw replayed from the launch state its data call for)
-and of the misfit beyond the noise (the fitted discrepancy); the last line counts the right
-statuses, the labs whose true physics ranked first and removed >= 70 % of the error, with the
-CPU other processes used (``kgsim.sysload``).
+status, the best candidate, the share of the error removed (``err-``: RMS relative error of
+the baseline's failing observables, each throw replayed from the launch state its data call
+for; ``xs-``: the same error beyond what the noise leaves, ``excess_error_removed_frac``) and
+of the misfit beyond the noise (``misfit-``: the fitted discrepancy); the last line counts the
+right statuses, the labs whose true physics ranked first and removed >= 70 % of the error
+(and of the error beyond the noise), with the CPU other processes used (``kgsim.sysload``).
 
 ``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
 the DEM) instead.

@@ -18,7 +18,7 @@ right statuses, the labs whose true physics ranked first and removed >= 70 % of 
 ``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
 the DEM) instead.
 
-    PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc]
+    PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
 """
 from __future__ import annotations
@@ -93,7 +93,7 @@ def _heldout(a) -> int:
         for label, values in strengths:
             for setup in a.setups:
                 for k in range(a.seeds):
-                    seed = 900 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
+                    seed = a.seed0 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
                     r = heldout_case(effect, values, setup, seed)
                     r["strength"] = label
                     rows.append(r)
@@ -159,6 +159,7 @@ def main(argv=None) -> int:
                     help="sample folders (hidden_1,...) instead of the held-out labs")
     ap.add_argument("--seeds", type=int, default=2, help="seeds per strength and set-up")
     ap.add_argument("--setups", default="abc")
+    ap.add_argument("--seed0", type=int, default=900, help="the first seed of set-up a")
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
     a = ap.parse_args(argv)

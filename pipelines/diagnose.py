@@ -517,9 +517,17 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         # the right direction, the wrong shape: nearly all of the misfit gone, a structure
         # left that the verdict states (found, with the shape mismatch said): only a family
         # whose fitted shape departs from the library's says how, so only it can be found so
+        # a family driven onto the edge of its range by a shape it cannot resolve (an outlet
+        # flow the data see only as a kick in the first centimetres: its speed to the top,
+        # its length and width to the bottom of their ranges) is found so only when the rest
+        # is noise and passes the predictive check; the verdict says its shape is unresolved
+        edge_ok = not entry["at_bound"] or (entry["rest_is_noise"] and f.check.p >= check_alpha)
         entry["explains_with_mismatch"] = bool(
             not entry["explains"] and entry["delta_bic"] < bic_strong and bool(shape) and
-            math.isfinite(mr) and mr >= mismatch_misfit_removed and not entry["at_bound"])
+            math.isfinite(mr) and mr >= mismatch_misfit_removed and edge_ok)
+        if entry["at_bound"] and shape:
+            entry["shape"] = (f"{shape}; {', '.join(entry['at_bound'])} at the edge of the "
+                              "family's range: the data resolve no more of its shape than that")
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}
     nparams = {c.name: len(c.parameters) for c in candidates}

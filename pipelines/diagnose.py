@@ -20,9 +20,10 @@ The procedure (what ``kg diagnose`` runs):
    difference below -10 is "very strong" evidence (Kass & Raftery 1995, sec. 3.2).
 5. Three verdicts (``status``): ``found`` when the best candidate has very strong evidence,
    removes at least half of the misfit beyond the noise (the fitted discrepancy, in units of
-   each group's noise) and leaves residuals that pass the predictive check, or, failing
-   that, removes at least 80 % of it and leaves a structure the verdict states as the
-   effect's shape mismatch (a family candidate says how its fitted shape departs from the
+   each group's noise) and leaves residuals that pass the test of step 3 (no trend left, the
+   discrepancy with the effect on not strongly supported: the rest is noise), or, failing
+   that, is a family that removes at least 80 % of it and leaves a structure the verdict
+   states as the effect's shape mismatch (it says how its fitted shape departs from the
    library's fixed one); ``none_explains`` when the baseline's residual
    is structured and no candidate both earns its evidence and removes the structure (the
    verdict says what the residual looks like: which variable, sign, size); ``nothing_missing``
@@ -283,6 +284,40 @@ def rms_rel_error(table: pd.DataFrame, keys: pd.DataFrame) -> float:
     return float(np.sqrt(np.mean(e ** 2)))
 
 
+def noise_sq(table: pd.DataFrame, b) -> np.ndarray:
+    """Per row, the squared residual the noise alone leaves after the launch adjustment
+    (``pipelines.uncertainty.launch_adjusted`` with no discrepancy): for a throw's block with
+    noise D and launch part P the adjusted residual D (P + D)^-1 r has covariance
+    D - D (P + D)^-1 D (the conditional covariance of the noise given the sum, e.g. Searle,
+    Casella & McCulloch 1992 sec. 7.4); elsewhere the measured u squared."""
+    out = np.nan_to_num(table["measured_u"].to_numpy(float), nan=0.0) ** 2
+    for ii, C, P in zip(b.idx, b.cov, b.launch or [None] * len(b.idx)):
+        if P is None or not np.any(P):
+            continue
+        D = C - P
+        try:
+            out[ii] = np.diag(D - D @ np.linalg.solve(C, D))
+        except np.linalg.LinAlgError:
+            pass
+    return out
+
+
+def excess_rel_error(table: pd.DataFrame, keys: pd.DataFrame, nsq: np.ndarray) -> float:
+    """The root-mean-square relative error over ``keys`` beyond what the noise leaves
+    (``nsq``, from :func:`noise_sq`): sqrt(max(mean(e^2 - n^2) / m^2, 0)), the method-of-moments
+    estimate of the systematic part of the error (the noise's expected square subtracted, as
+    in a variance-components estimate, Searle, Casella & McCulloch 1992 sec. 3.5)."""
+    t = table.assign(_nsq=nsq)
+    sel = t.merge(keys[KEY], on=KEY)
+    e = sel["rel_error"].to_numpy(float)
+    m = sel["measured_mean"].to_numpy(float)
+    n2 = sel["_nsq"].to_numpy(float) / np.where(m != 0, m, np.nan) ** 2
+    ok = np.isfinite(e) & np.isfinite(n2)
+    if not ok.any():
+        return float("nan")
+    return float(math.sqrt(max(float(np.mean(e[ok] ** 2 - n2[ok])), 0.0)))
+
+
 STATUSES = ("found", "none_explains", "nothing_missing")
 
 
@@ -350,8 +385,12 @@ def _disc_within_noise(f: Fit, factor: float = 1.0) -> bool:
     without it: an unstructured misfit no larger than the noise the data already carry
     (media whose errors the vision understates), not a missing effect."""
     from pipelines.uncertainty import per_test_u
+    # the measured u (the vision's, the track residuals, the repeat scatter), not the launch
+    # state's part: a throw is replayed about its most probable launch state
+    # (pipelines.models._recentred), so a launch error does not hide a misfit of 10 mm in a
+    # landing whose launch part is 30 mm
     for g in per_test_u(f.table, f.blocks, f.s2):
-        base_u = math.sqrt(max(g["total_u"] ** 2 - g["discrepancy_sd"] ** 2, 0.0))
+        base_u = g["measured_u"]
         if g["discrepancy_sd"] > factor * base_u:
             return False
     return True
@@ -416,6 +455,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     # model (else the six launch frames' error, which no effect removes, hides what one does)
     adj = lambda f: launch_adjusted(f.table, f.blocks, f.s2)
     err_before = rms_rel_error(adj(base), keys)
+    xs_before = excess_rel_error(adj(base), keys, noise_sq(base.table, base.blocks))
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
         ef = dict(cand.parameters)
@@ -435,6 +475,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
         else:
             p_f = float("nan")
         err_after = rms_rel_error(adj(f), keys)
+        xs_after = excess_rel_error(adj(f), keys, noise_sq(f.table, f.blocks))
         m0, m1 = misfit_size(base), misfit_size(f, base)
         shape = cand.shape(f.effect_params) if cand.shape is not None else ""
         entry = {
@@ -442,6 +483,10 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
             "parameters": f.effect_params, "refitted_baseline": f.params,
             "error_before": err_before, "error_after": err_after,
             "error_removed_frac": (1 - err_after / err_before) if err_before > 0 else 0.0,
+            # the same error beyond what the noise leaves: what an effect can remove
+            "excess_error_before": xs_before, "excess_error_after": xs_after,
+            "excess_error_removed_frac": (1 - xs_after / xs_before) if xs_before > 0
+            else float("nan"),
             "misfit_removed_frac": (1 - math.sqrt(m1 / m0)) if m0 > 0 else float("nan"),
             "delta_bic": f.bic - base.bic, "delta_aic": f.aic - base.aic,
             "p_value": p_lr, "p_value_f": p_f, "chi2": f.chi2, "gof_p": f.gof_p,
@@ -462,13 +507,27 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                              and len(ef) > 1]
         mr = entry["misfit_removed_frac"]
         most = (not math.isfinite(mr) or mr >= min_misfit_removed) and not entry["at_bound"]
+        # "the rest is consistent with noise": with the effect on, the model passes the test
+        # that says nothing_missing of a baseline (no trend left, and the discrepancy not
+        # itself strongly supported: likelihood ratio below the chi2 quantile); an effect
+        # that mimics part of another one's signature leaves a discrepancy the data support
+        entry["rest_is_noise"] = bool(f.discrepancy_lr < disc_crit)
         entry["explains"] = bool(entry["delta_bic"] < bic_strong and f.check.p >= check_alpha
-                                 and most)
+                                 and most and entry["rest_is_noise"])
         # the right direction, the wrong shape: nearly all of the misfit gone, a structure
-        # left that the verdict states (found, with the shape mismatch said)
+        # left that the verdict states (found, with the shape mismatch said): only a family
+        # whose fitted shape departs from the library's says how, so only it can be found so
+        # a family driven onto the edge of its range by a shape it cannot resolve (an outlet
+        # flow the data see only as a kick in the first centimetres: its speed to the top,
+        # its length and width to the bottom of their ranges) is found so only when the rest
+        # is noise and passes the predictive check; the verdict says its shape is unresolved
+        edge_ok = not entry["at_bound"] or (entry["rest_is_noise"] and f.check.p >= check_alpha)
         entry["explains_with_mismatch"] = bool(
-            not entry["explains"] and entry["delta_bic"] < bic_strong and
-            math.isfinite(mr) and mr >= mismatch_misfit_removed and not entry["at_bound"])
+            not entry["explains"] and entry["delta_bic"] < bic_strong and bool(shape) and
+            math.isfinite(mr) and mr >= mismatch_misfit_removed and edge_ok)
+        if entry["at_bound"] and shape:
+            entry["shape"] = (f"{shape}; {', '.join(entry['at_bound'])} at the edge of the "
+                              "family's range: the data resolve no more of its shape than that")
         ranked.append(entry)
     order = {c.name: i for i, c in enumerate(candidates)}
     nparams = {c.name: len(c.parameters) for c in candidates}

@@ -255,12 +255,6 @@ def measure_throw(points_px: np.ndarray, mm_per_px: float, outlet_px: tuple[floa
 
         sol = optimize.least_squares(res, p0, x_scale="jac")
         p = sol.x
-        dof = max(2 * len(t) - 5, 1)
-        s2b = max(float(sol.fun @ sol.fun) / dof, (px_sigma * s / 1000.0) ** 2)
-        try:
-            covb = np.linalg.inv(sol.jac.T @ sol.jac) * s2b
-        except np.linalg.LinAlgError:
-            covb = np.full((5, 5), np.nan)
 
         # launch velocity: air drag slows a light stalk along its path, so a drag-free fit
         # gives the mean speed, not the launch speed. Low-order polynomials in time (cubic with

@@ -154,7 +154,7 @@ class LabSummary:
             return cls.from_frame(obj)
         if isinstance(obj, (str, Path)):
             return cls.read_csv(obj)
-        raise TypeError(f"lab summary: expected a DataFrame, a CSV path or LabSummary")
+        raise TypeError("lab summary: expected a DataFrame, a CSV path or LabSummary")
 
     def find(self, test: str, observable: str, conditions: dict | None = None,
              required: bool = True) -> LabValue | None:

@@ -107,9 +107,6 @@ def bounce_extras(rec) -> dict:
     ex = ideal_camera_extras(t, h, pv.get("x_mm"), getattr(rec, "orientation_deg", None))
     out.update({k: ex[k] for k in BOUNCE_EXTRAS})
     return out
-    ex = series_extras(*cam, SIM_CAMERA_MM_PER_PX)
-    out.update({k: ex[k] for k in BOUNCE_EXTRAS})
-    return out
 
 
 def pile_extras(rec) -> dict:

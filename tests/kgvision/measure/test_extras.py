@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kgvision.errors import MeasurementFailure
-from kgvision.measure.extras import (PILE_SHAPE, bounce_extras, pile_shape,
+from kgvision.measure.extras import (bounce_extras, pile_shape,
                                      with_pile_extras)
 from kgvision.measure.funnel import measure_funnel
 from kgvision.records import PileRecord

@@ -9,7 +9,6 @@ import pandas as pd
 import pytest
 
 from kgvision import synth
-from kgvision.synth import _render as R
 
 
 # ----------------------------------------------------------------------------- motions

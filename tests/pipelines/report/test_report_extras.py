@@ -2,25 +2,12 @@
 trial has no value, from measurements.csv."""
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
 from pipelines.report import build_report, save_report
 from pipelines.report.example import write_example_out
-
-
-@pytest.fixture
-def no_figures(monkeypatch):
-    import matplotlib.pyplot as plt
-    from pipelines.report.sections import _common as _sections
-    ok, png = cv2.imencode(".png", np.zeros((1, 1, 3), np.uint8))
-
-    def fake(fig, dpi=100):
-        plt.close(fig)
-        return png.tobytes()
-    monkeypatch.setattr(_sections, "fig_to_png", fake)
 
 
 def test_extra_observables_table(tmp_path, no_figures):

@@ -225,7 +225,8 @@ def _pile(run, info, details):
     rec = with_pile_extras(rec, run.num("mm_per_px"), funnel=funnel)
     if rec and why:
         rec = rec.replace(flags=rec.flags + ("funnel_not_measured",),
-                          provenance=rec.provenance | {"extras_reasons": {"funnel_empty_s": why}})
+                          provenance=rec.provenance | {"extras_reasons": dict(
+                              rec.provenance.get("extras_reasons") or {}) | {"funnel_empty_s": why}})
     return rec
 
 

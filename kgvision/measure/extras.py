@@ -356,9 +356,19 @@ def with_pile_extras(rec, mm_per_px: float = math.nan, mm_per_px_u: float = 0.0,
     if why.startswith("physically impossible"):
         return MeasurementFailure(why, rec.run_id, {"record": rec})
     kw = dict(vals) | {k + "_u": v for k, v in us.items()}
+    # why a value is missing, for the report's "commonest reason" column: a user who sees
+    # "0 of 16 measured" should learn which runs.csv column would give it
+    reasons = {k: why for k, v in vals.items() if not math.isfinite(v) and why}
+    if not (math.isfinite(s) and s > 0):
+        reasons |= {k: "no mm_per_px for this photo in runs.csv (the shape in mm needs its scale)"
+                    for k, v in vals.items() if k.endswith("_mm") and not math.isfinite(v)}
     if funnel is not None:
         kw["funnel_empty_s"], kw["funnel_empty_s_u"] = (float(funnel[0]), float(funnel[1]))
-    return rec.replace(**kw)
+    else:
+        reasons["funnel_empty_s"] = "no funnel_media (a video of the funnel's outlet) in runs.csv"
+    pv = dict(rec.provenance or {})
+    pv["extras_reasons"] = dict(pv.get("extras_reasons") or {}) | reasons
+    return rec.replace(**kw, provenance=pv)
 
 
 # the ideal camera through which exact series (the DEM's, a generator's) are read: the one of

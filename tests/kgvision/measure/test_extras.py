@@ -129,6 +129,20 @@ def test_flat_silhouette_is_a_failure_with_its_reason():
     assert isinstance(f, MeasurementFailure) and "height 0 <= 0" in f.message
 
 
+def test_pile_without_scale_or_funnel_video_says_which_column_is_missing():
+    x = np.arange(-100.0, 101.0)          # a cone 40 px high, flanks 0.6 px per px
+    rec = PileRecord(run_id="p1", profile_x=x, profile_h=np.clip(40.0 - 0.6 * np.abs(x), 0, None))
+    out = with_pile_extras(rec)                     # no mm_per_px, no funnel video
+    why = out.provenance["extras_reasons"]
+    assert math.isnan(out.height_mm) and "mm_per_px" in why["height_mm"]
+    assert "mm_per_px" in why["flank_left_h50_mm"] and "funnel_media" in why["funnel_empty_s"]
+    # the ratio needs no scale: 40 px over the half width at 15 % of the height, 34 / 0.6 px
+    assert "height_ratio" not in why and abs(out.height_ratio - 40.0 * 0.6 / 34.0) < 0.005
+    scaled = with_pile_extras(rec, 0.5, funnel=(1.2, 0.02))
+    assert abs(scaled.height_mm - 20.0) < 0.3 and abs(scaled.base_width_mm - 60.0) < 0.5
+    assert scaled.funnel_empty_s == 1.2 and not scaled.provenance["extras_reasons"]
+
+
 def test_funnel_time_against_known_exits():
     t = np.arange(0, 4, 0.02)
     f = np.clip(t / 1.3, 0, 1) ** 1.2

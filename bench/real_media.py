@@ -98,10 +98,13 @@ def main(argv=None) -> int:
     ids = write_lab(lab, media)
     ov = lab / "overlays"
     c0, t0 = busy_cpu_s(), time.perf_counter()
+    own0 = sum(os.times()[:4])          # this process and its children
     res = measure_lab(lab, on_run=lambda run, rec, det: write_overlay(
         ov / f"{run.run_id}.png", run, rec, det))
     wall = time.perf_counter() - t0
-    other = busy_cpu_s() - c0 - time.process_time()
+    # what the machine was busy with beyond this process since the start (process_time
+    # alone counts this process's imports before it and none of its workers)
+    other = max(0.0, busy_cpu_s() - c0 - (sum(os.times()[:4]) - own0))
     recs = {r.run_id: r for r in res.records}
     fails = {f.run_id: f.message for f in res.failures}
     met = total = 0

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import os
 import time
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def values(test, cond, params, seed, obs):
 def main(argv=None):
     from kgsim.sysload import busy_cpu_s
     b0 = busy_cpu_s()
+    own0 = sum(os.times()[:4])          # this process and its children
     ap = argparse.ArgumentParser()
     ap.add_argument("--tests", default="slope,bounce,throw")
     a = ap.parse_args(argv)
@@ -116,7 +118,9 @@ def main(argv=None):
         df = pd.concat([old[~old["test"].isin(df["test"].unique())], df], ignore_index=True)
     df.to_csv(OUT, index=False)
     wall = time.perf_counter() - t0
-    other = busy_cpu_s() - b0 - time.process_time()
+    # what the machine was busy with beyond this process since the start (process_time
+    # alone counts this process's imports before it and none of its workers)
+    other = max(0.0, busy_cpu_s() - b0 - (sum(os.times()[:4]) - own0))
     print(f"sensitivity rows {len(df)} written to {OUT.name} in {wall:.0f} s; CPU used by other "
           f"processes {other:.0f} s over the run")
 

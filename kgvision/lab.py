@@ -312,48 +312,102 @@ def measure_run(run: kio.Run, keep_details: bool = False):
 
 
 def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
-                keep_details: bool = False, on_run=None) -> MeasureResult:
+                keep_details: bool = False, on_run=None, workers: int = 1) -> MeasureResult:
     """Measure every run of a lab folder (runs.csv + media, docs/lab_format.md).
 
     Raises UserError (listing every problem) if the folder does not pass ``check_lab``.
     A run that cannot be measured is in ``.failures`` with its reason; the others are still
     measured. ``on_run(run, record_or_failure, details)`` is called after each run (the CLI
     draws overlays there, so details need not be kept for all runs).
+
+    ``workers`` > 1 measures that many runs at once in worker processes (each run is measured
+    alone, so the records are the same, in the same order); ``on_run`` then runs in the
+    worker, and must be picklable (a module-level function, or a ``functools.partial`` of
+    one). ``keep_details`` measures in this process (the details hold frames).
     """
     runs = kio.read_manifest(Path(lab_dir))
     res = MeasureResult(runs=runs)
-    it = runs
+    bar = None
     if progress:
         from tqdm import tqdm
-        it = tqdm(runs, desc="measure", unit="run")
-    for run in it:
-        rec, det = measure_run(run, keep_details or on_run is not None)
-        if rec:
-            res.records.append(rec)
-        else:
-            res.failures.append(rec)
-        if on_run is not None:
-            on_run(run, rec, det)
-        if keep_details:
-            res.details[run.run_id] = det
+        bar = tqdm(total=len(runs), desc="measure", unit="run")
+    if workers > 1 and len(runs) > 1 and not keep_details:
+        recs = _measure_in_workers(runs, min(int(workers), len(runs)), on_run, bar)
+        for rec in recs:
+            (res.records if rec else res.failures).append(rec)
+    else:
+        for run in runs:
+            rec, det = measure_run(run, keep_details or on_run is not None)
+            if rec:
+                res.records.append(rec)
+            else:
+                res.failures.append(rec)
+            if on_run is not None:
+                on_run(run, rec, det)
+            if keep_details:
+                res.details[run.run_id] = det
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
     return res
 
 
+def _measure_task(run: kio.Run, on_run):
+    """Worker side of ``measure_lab(workers > 1)``: one run's record or failure (the details,
+    frames, stay in the worker, where ``on_run`` gets them)."""
+    rec, det = measure_run(run, on_run is not None)
+    if on_run is not None:
+        on_run(run, rec, det)
+    return rec
+
+
+def _measure_in_workers(runs: list, workers: int, on_run, bar) -> list:
+    """The records of ``runs`` in their order, measured ``workers`` at a time in "spawn"
+    processes (safe beside the OpenCV and OpenMP threads of this one). The largest media
+    go first, so a long video does not start last while the other workers idle."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    def size(run):
+        try:
+            m = Path(run.media)
+            return sum(f.stat().st_size for f in m.rglob("*")) if m.is_dir() else \
+                m.stat().st_size
+        except OSError:
+            return 0
+
+    order = sorted(range(len(runs)), key=lambda i: -size(runs[i]))
+    out: list = [None] * len(runs)
+    with ProcessPoolExecutor(max_workers=workers,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        futs = {pool.submit(_measure_task, runs[i], on_run): i for i in order}
+        for fut in as_completed(futs):
+            out[futs[fut]] = fut.result()
+            if bar is not None:
+                bar.update(1)
+    return out
+
+
+def _draw_overlay(out_dir: Path, run, rec, details) -> None:
+    """``write_measurements``' overlay of one run (module level: it runs in the workers)."""
+    from kgvision.overlay import write_overlay
+    write_overlay(Path(out_dir) / "overlays" / f"{run.run_id}.png", run, rec, details)
+
+
 def write_measurements(lab_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
-                       overlays: bool = True, progress: bool = False) -> MeasureResult:
-    """Measure a lab folder (``measure_lab``) and write what ``kg measure`` writes into
-    ``out_dir`` (created): ``measurements.csv``, ``trajectories.csv``, ``summary.csv``,
-    ``failures.csv`` and, with ``overlays``, ``overlays/<run_id>.png`` (what was detected,
-    drawn on the media). Returns the result; its ``.failures`` are the runs that could not be
-    measured."""
+                       overlays: bool = True, progress: bool = False,
+                       workers: int = 1) -> MeasureResult:
+    """Measure a lab folder (``measure_lab``; ``workers`` runs at once) and write what
+    ``kg measure`` writes into ``out_dir`` (created): ``measurements.csv``,
+    ``trajectories.csv``, ``summary.csv``, ``failures.csv`` and, with ``overlays``,
+    ``overlays/<run_id>.png`` (what was detected, drawn on the media). Returns the result;
+    its ``.failures`` are the runs that could not be measured."""
+    import functools
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-
-    def draw(run, rec, details):
-        from kgvision.overlay import write_overlay
-        write_overlay(out / "overlays" / f"{run.run_id}.png", run, rec, details)
-
-    res = measure_lab(lab_dir, progress=progress, on_run=draw if overlays else None)
+    draw = functools.partial(_draw_overlay, out) if overlays else None
+    res = measure_lab(lab_dir, progress=progress, on_run=draw, workers=workers)
     res.table().to_csv(out / "measurements.csv", index=False)
     res.trajectories().to_csv(out / "trajectories.csv", index=False)
     res.summary().to_csv(out / "summary.csv", index=False)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import shutil
 import time
 from pathlib import Path
@@ -64,10 +65,11 @@ def lab_stamp(lab: Path) -> str:
 
 
 def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
-                 overlays: bool = True) -> dict:
-    """``OUT/measurements.csv`` (+ trajectories, summary, failures, overlays): measured now,
-    copied from ``measurements``' folder, or reused from a previous run on the same lab.
-    Returns {"how": ..., "seconds": ...}."""
+                 overlays: bool = True, workers: int | None = None) -> dict:
+    """``OUT/measurements.csv`` (+ trajectories, summary, failures, overlays): measured now
+    (``workers`` runs at once, default one per core; 0 or 1: in this process; the same
+    records either way), copied from ``measurements``' folder, or reused from a previous run
+    on the same lab. Returns {"how": ..., "seconds": ...}."""
     import pandas as pd
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -112,8 +114,9 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
             return {"how": "reused from a previous run", "seconds": time.perf_counter() - t0}
     from kgvision.lab import print_measured, write_measurements
     print(f"[measure] measuring {lab} ...", flush=True)
-    rc = print_measured(write_measurements(lab, out, overlays=overlays, progress=progress),
-                        out)
+    nw = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+    rc = print_measured(write_measurements(lab, out, overlays=overlays, progress=progress,
+                                           workers=nw), out)
     from pipelines.campaign.fingerprint import vision_fingerprint
     stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_sha1": sha1,
                                  "runs_csv_sha256": digest, "kgvision_src": vision_fingerprint()}))
@@ -413,7 +416,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         if k in confirm and confirm[k] < low:
             raise UserError(f"--{k.replace('_', '-')}: expected {low} or more, got {confirm[k]}")
     t0 = time.perf_counter()
-    m_info = measure_into(lab, out, measurements, progress, overlays)
+    m_info = measure_into(lab, out, measurements, progress, overlays, workers)
     meas = pd.read_csv(out / "measurements.csv")
     traj_f = out / "trajectories.csv"
     traj = pd.read_csv(traj_f) if traj_f.is_file() else None

@@ -128,7 +128,7 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     print(f"kg demo: lab {lab} -> {out}")
 
     t = _stage(1, n, f"measure {lab}")
-    C.measure_into(lab, out, None, progress)
+    C.measure_into(lab, out, None, progress, workers=workers)
     times["measure"] = time.perf_counter() - t
 
     t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "

@@ -322,6 +322,10 @@ def _open_video(path: Path, gray: bool):
     return cv2.VideoCapture(str(path)), False
 
 
+# the longest run of frames ``sample`` decodes through rather than seek across (x264's
+# default keyframe interval: a seek costs up to that many decodes anyway)
+_SEEK_GAP = 250
+
 # containers whose frame count is their index's (exact); others' is an estimate from the
 # duration, and a stream may end a frame or two short of it
 EXACT_COUNT_EXT = (".avi", ".mp4", ".mov", ".m4v")
@@ -392,15 +396,28 @@ class _VideoSource(_Source):
         return frame if raw or not gray else _to_gray(frame)
 
     def sample(self, idx, gray):
+        # Read forward, seeking only across a long gap: a seek (CAP_PROP_POS_FRAMES) makes
+        # FFmpeg decode again from the keyframe before the target, which for a short clip
+        # encoded with one keyframe is every frame before it, so 36 seeks into a 280-frame
+        # bounce video decoded some 5,000 frames where reading on decodes 280 (grab: decode
+        # without the copy out). The pictures are the decoder's same output either way
+        # (tests/kgvision/io/test_sample_frames.py compares them with a seek per frame).
         cap, raw = _open_video(self.path, gray)
         out = []
+        pos = 0                       # the frame the next read returns (-1: unknown)
         try:
-            for i in idx:
-                cap.set(cv2.CAP_PROP_POS_FRAMES, int(i))
-                ok, frame = cap.read()
-                out.append(frame if not ok or raw or not gray else _to_gray(frame))
-                if not ok:
-                    out[-1] = None
+            for i in (int(j) for j in idx):
+                if pos < 0 or i < pos or i - pos > _SEEK_GAP:
+                    cap.set(cv2.CAP_PROP_POS_FRAMES, i)
+                    pos = i
+                ok = True
+                while ok and pos < i:
+                    ok = cap.grab()
+                    pos += 1
+                ok, frame = cap.read() if ok else (False, None)
+                pos = pos + 1 if ok else -1
+                out.append(None if not ok else
+                           frame if raw or not gray else _to_gray(frame))
         finally:
             cap.release()
         return out

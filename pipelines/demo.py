@@ -18,6 +18,7 @@ about half a minute: the test suite's check of the demo.
 from __future__ import annotations
 
 import csv
+import os
 import shutil
 import sys
 import time
@@ -103,6 +104,33 @@ def _stage(i: int, n: int, text: str) -> float:
     return time.perf_counter()
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished workers (os.times: user and system,
+    children counted once they are reaped, which the worker pools do when they close)."""
+    t = os.times()
+    return t[0] + t[1] + t[2] + t[3]
+
+
+class _Stages:
+    """Wall and CPU seconds of each stage of the demo (``provenance.json``'s
+    ``demo_stages``; ``stage_table`` lays them out)."""
+
+    def __init__(self):
+        self.rows: list[dict] = []
+        self._open = None
+
+    def start(self, name: str) -> None:
+        self.stop()
+        self._open = (name, time.perf_counter(), _cpu_s())
+
+    def stop(self) -> None:
+        if self._open is not None:
+            name, t, c = self._open
+            self.rows.append({"stage": name, "wall_s": round(time.perf_counter() - t, 2),
+                              "cpu_s": round(_cpu_s() - c, 2)})
+            self._open = None
+
+
 def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
              workers: int | None = None, progress: bool = True) -> Path:
     """measure -> calibrate (quick campaign) -> verify -> compare -> diagnose -> report on
@@ -127,10 +155,13 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     n = 6
     print(f"kg demo: lab {lab} -> {out}")
 
+    stages = _Stages()
+    stages.start("measure")
     t = _stage(1, n, f"measure {lab}")
     C.measure_into(lab, out, None, progress, workers=workers)
     times["measure"] = time.perf_counter() - t
 
+    stages.start("calibrate")
     t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
                      "stacking; simulator " + simulator + ")")
     print(_SIMULATOR_SAYS[simulator], flush=True)
@@ -146,6 +177,7 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
                                    report=False, campaign=campaign)
     times["calibrate"] = time.perf_counter() - t
 
+    stages.start("verify")
     t = _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "
                      "against the bench, the paper's Table 9)")
     ver = out / "verification.csv"
@@ -162,20 +194,25 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
         print("no confirmation runs")
     times["verify"] = time.perf_counter() - t
 
+    stages.start("compare")
     t = _stage(4, n, "compare model and measurement")
     state = {"lab": lab}
     _model_stage("compare", lab, out, state)
     times["compare"] = time.perf_counter() - t
 
+    stages.start("diagnose")
     t = _stage(5, n, "diagnose: which physical effect is missing")
     _model_stage("diagnose", lab, out, state)
     times["diagnose"] = time.perf_counter() - t
 
+    stages.start("report")
     t = _stage(6, n, "report")
     C.update_provenance(out, command="kg demo" + (" --tiny" if tiny else ""),
                         run_times_s={k: round(v, 1) for k, v in times.items()})
     rep = write_report(out)
     times["report"] = time.perf_counter() - t
+    stages.stop()
+    C.update_provenance(out, demo_stages=stages.rows)
 
     truth = (info.get("truth") or {}).get("parameters")
     print(f"\nreport: {rep}")
@@ -196,6 +233,45 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
             print(f"note: {w}")
     print(f"total {time.perf_counter() - t_all:.0f} s", file=sys.stderr)
     return rep
+
+
+def stage_table(out) -> list[str]:
+    """The demo's time, stage by stage (``OUT/provenance.json``'s ``demo_stages``), with the
+    calibrate stage split into its simulations (this session's runs in ``OUT/runs.sqlite``,
+    each run's wall time in its worker, by test), the rest of its CPU (worker start-up, numba
+    cache loading, the fits between steps) and the core-seconds its worker processes left
+    idle (workers x wall - CPU: a core waiting for the last run of a step, or for the fits;
+    on a loaded machine also the time other processes took)."""
+    import json
+    out = Path(out)
+    prov = json.loads((out / "provenance.json").read_text())
+    rows = prov.get("demo_stages") or []
+    sess = prov.get("campaign_session") or {}
+    lines = [f"{'stage':<24}{'wall s':>9}{'CPU s':>9}"]
+    for r in rows:
+        lines.append(f"{r['stage']:<24}{r['wall_s']:>9.1f}{r['cpu_s']:>9.1f}")
+        if r["stage"] != "calibrate" or not (out / "runs.sqlite").is_file():
+            continue
+        from pipelines.campaign.store import ResultStore
+        with ResultStore(out / "runs.sqlite") as st:
+            tab = st.table()
+        if "session" in tab and sess.get("started_at"):
+            tab = tab[tab["session"] == sess["started_at"]]
+        if tab.empty:
+            lines.append(f"{'  (no run simulated: all from the store)':<24}")
+            continue
+        by = tab.groupby("test")["wall_s"].agg(["count", "sum"])
+        sim = float(by["sum"].sum())
+        lines.append(f"{'  simulations':<24}{'':>9}{sim:>9.1f}   " + ", ".join(
+            f"{t} {int(c)} runs {v:.0f} s" for t, (c, v) in by.iterrows()))
+        lines.append(f"{'  the rest':<24}{'':>9}{r['cpu_s'] - sim:>9.1f}   worker start-up, "
+                     "numba caches, the fits between steps")
+        w = int(sess.get("workers") or 1)
+        lines.append(f"{'  idle cores':<24}{'':>9}{w * r['wall_s'] - r['cpu_s']:>9.1f}   "
+                     f"core-s of {w} workers x {r['wall_s']:.0f} s wall not used")
+    lines.append(f"{'total':<24}{sum(r['wall_s'] for r in rows):>9.1f}"
+                 f"{sum(r['cpu_s'] for r in rows):>9.1f}")
+    return lines
 
 
 def pinned_lines(result, truth: dict | None) -> list[str]:

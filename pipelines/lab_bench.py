@@ -72,6 +72,17 @@ class LabDEMBench:
             v += f":analytic[{','.join(self.analytic_tests)}]={AnalyticBench().version}"
         return v
 
+    # mean wall seconds of one quick run of each test on one core (the demo's 197 runs,
+    # 2026-12-18): only their order matters, for the runner's longest-first queue
+    # (pipelines.campaign.runner.Runner._longest_first) before the store has its own
+    TYPICAL_WALL_S = {"pile": 27.0, "throw": 11.0, "bounce": 2.5, "slope": 1.0}
+
+    def expected_wall_s(self, spec) -> float:
+        """About how long ``spec`` runs (seconds; 0 for a test given to the stand-in)."""
+        if spec.test in self.analytic_tests:
+            return 0.0
+        return self.TYPICAL_WALL_S.get(spec.test, 0.0)
+
     def lab_tilts(self, conditions: dict) -> list:
         """The lab's measured tilts replayed at ``conditions``: those of the same surface and
         release height, else of the same surface (the tilt does not depend on the height)."""

@@ -139,7 +139,7 @@ class Runner:
             for k in failed:
                 del done[k]
         self.stats.reused += len(done)
-        todo = {k: s for k, s in unique.items() if k not in done}
+        todo = self._longest_first({k: s for k, s in unique.items() if k not in done})
         if todo:
             bar = None
             if self.progress:
@@ -169,6 +169,25 @@ class Runner:
                     f"of the trial (first: {spec.test} seed {spec.seed}: {err.splitlines()[0]});"
                     " they are not stored, a rerun resumes and tries them again")
         return [done[k] for k in keys]
+
+    def _longest_first(self, todo: dict[str, RunSpec]) -> dict[str, RunSpec]:
+        """``todo`` in the order the workers should take it: the runs expected to take
+        longest first (a longest-processing-time schedule), so a long run does not start last
+        while the other workers idle at the end of the list. Expected wall time per test:
+        the mean of this store's finished runs of that test, else the simulator's
+        ``expected_wall_s(spec)`` when it has one; a run with no estimate keeps its place.
+        Only the order of execution changes: each run's result is a function of its spec
+        alone, and ``run`` returns the results in the order of its specs."""
+        if len(todo) < 2:
+            return todo
+        hint = getattr(self.sim.fn, "expected_wall_s", None)
+        seen = self.store.mean_wall_s()
+        def cost(spec):
+            if spec.test in seen:
+                return seen[spec.test]
+            return float(hint(spec)) if hint is not None else 0.0
+        order = sorted(todo.items(), key=lambda kv: -cost(kv[1]))   # stable: ties keep order
+        return dict(order)
 
     def _iter_results(self, todo: dict[str, RunSpec]):
         if self.scheduler is not None:

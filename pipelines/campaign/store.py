@@ -110,6 +110,13 @@ class ResultStore:
         return self._con.execute("SELECT COUNT(*) FROM runs WHERE status=?",
                                  (status,)).fetchone()[0]
 
+    def mean_wall_s(self) -> dict[str, float]:
+        """Mean wall time of the finished runs of each test ({test: seconds}; the runner
+        orders its queue by it)."""
+        return {t: float(w) for t, w in self._con.execute(
+            "SELECT test, AVG(wall_s) FROM runs WHERE status='ok' AND wall_s IS NOT NULL"
+            " GROUP BY test")}
+
     def keys(self) -> set[str]:
         return {k for (k,) in self._con.execute("SELECT key FROM runs")}
 

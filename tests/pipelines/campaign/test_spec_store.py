@@ -187,3 +187,38 @@ def test_runner_stores_failures_and_records(tmp_path):
         with Runner(sim, st, workers=0, progress=False, retry_failed=True) as r:
             r.run(specs)
             assert sim.calls == 6 and st.count("failed") == 2
+
+
+class _Timed:
+    """Runs nothing: records the order it is called in; a pile 'takes' 30 s, a slope 1 s
+    (``expected_wall_s``), and the stored wall time is what the runner measures."""
+    version = "timed-1"
+
+    def __init__(self):
+        self.calls = []
+
+    def expected_wall_s(self, spec):
+        return {"pile": 30.0, "slope": 1.0}[spec.test]
+
+    def __call__(self, spec):
+        self.calls.append((spec.test, spec.seed))
+        return {"angle_deg": 30.0 + spec.seed}
+
+
+def test_runner_starts_the_longest_runs_first_and_returns_in_spec_order(tmp_path):
+    from pipelines.campaign import Runner
+    sim = _Timed()
+    specs = [RunSpec("slope", {}, {}, s) for s in range(3)] + \
+        [RunSpec("pile", {}, {}, s) for s in range(2)]
+    with ResultStore(tmp_path / "r.sqlite") as st, \
+            Runner(sim, st, workers=0, progress=False) as r:
+        res = r.run(specs)
+        # the simulator's estimate: piles first, ties in their order
+        assert sim.calls == [("pile", 0), ("pile", 1), ("slope", 0), ("slope", 1), ("slope", 2)]
+        assert [x["angle_deg"] for x in res] == [30.0, 31.0, 32.0, 30.0, 31.0]
+        # once the store has finished runs, their mean wall time ranks the tests
+        st._con.execute("UPDATE runs SET wall_s = CASE test WHEN 'slope' THEN 50 ELSE 2 END")
+        assert st.mean_wall_s() == {"slope": 50.0, "pile": 2.0}
+        sim.calls.clear()
+        r.run([RunSpec("pile", {}, {}, 7), RunSpec("slope", {}, {}, 7)])
+        assert sim.calls == [("slope", 7), ("pile", 7)]

@@ -3,10 +3,10 @@
 Runs ``pipelines.demo.run_demo`` (what ``kg demo -o OUT`` runs; ``--tiny`` for the two-run
 subset) into a temporary folder (or ``--out``) and prints what the demo prints (the six
 parameters beside the truth, the confirmation), then the time of each stage
-(``pipelines.demo.stage_table``: wall and CPU of measure, calibrate (its simulations, the rest,
-the idle cores), verify, compare, diagnose, report), the sha256 of calibration.json, and on
-the last line the wall time, the CPU time of this process and its workers, and the CPU that
-other processes used meanwhile.
+(``pipelines.demo.stage_table``: wall and CPU of measure, calibrate (its simulations and the
+worker time without a run), verify, compare, diagnose, report), calibration.json's sha256,
+and on the last line the wall time, the CPU time of this process and its workers, and the
+CPU that other processes used meanwhile.
 
     python3 bench/demo_run.py [--tiny] [--workers N] [--out OUT]
 """

@@ -236,40 +236,39 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
 
 
 def stage_table(out) -> list[str]:
-    """The demo's time, stage by stage (``OUT/provenance.json``'s ``demo_stages``), with the
-    calibrate stage split into its simulations (this session's runs in ``OUT/runs.sqlite``,
-    each run's wall time in its worker, by test), the rest of its CPU (worker start-up, numba
-    cache loading, the fits between steps) and the core-seconds its worker processes left
-    idle (workers x wall - CPU: a core waiting for the last run of a step, or for the fits;
-    on a loaded machine also the time other processes took)."""
+    """The demo's time, stage by stage (``OUT/provenance.json``'s ``demo_stages``: wall, and
+    CPU of this process and its reaped workers), with the calibrate stage's worker time split
+    into its simulations (this session's runs in ``OUT/runs.sqlite``: each run's wall time in
+    its worker, by test; its CPU on a quiet machine) and the worker time with no run (workers
+    x wall - the runs: worker start-up, waiting for the fits between steps or for a step's
+    last run)."""
     import json
     out = Path(out)
     prov = json.loads((out / "provenance.json").read_text())
     rows = prov.get("demo_stages") or []
     sess = prov.get("campaign_session") or {}
-    lines = [f"{'stage':<24}{'wall s':>9}{'CPU s':>9}"]
+    lines = [f"{'stage':<26}{'wall s':>9}{'CPU s':>9}"]
     for r in rows:
-        lines.append(f"{r['stage']:<24}{r['wall_s']:>9.1f}{r['cpu_s']:>9.1f}")
+        lines.append(f"{r['stage']:<26}{r['wall_s']:>9.1f}{r['cpu_s']:>9.1f}")
         if r["stage"] != "calibrate" or not (out / "runs.sqlite").is_file():
             continue
         from pipelines.campaign.store import ResultStore
         with ResultStore(out / "runs.sqlite") as st:
             tab = st.table()
-        if "session" in tab and sess.get("started_at"):
+        if not tab.empty and sess.get("started_at"):
             tab = tab[tab["session"] == sess["started_at"]]
         if tab.empty:
-            lines.append(f"{'  (no run simulated: all from the store)':<24}")
+            lines.append("  no run simulated (all found in the store)")
             continue
         by = tab.groupby("test")["wall_s"].agg(["count", "sum"])
         sim = float(by["sum"].sum())
-        lines.append(f"{'  simulations':<24}{'':>9}{sim:>9.1f}   " + ", ".join(
-            f"{t} {int(c)} runs {v:.0f} s" for t, (c, v) in by.iterrows()))
-        lines.append(f"{'  the rest':<24}{'':>9}{r['cpu_s'] - sim:>9.1f}   worker start-up, "
-                     "numba caches, the fits between steps")
         w = int(sess.get("workers") or 1)
-        lines.append(f"{'  idle cores':<24}{'':>9}{w * r['wall_s'] - r['cpu_s']:>9.1f}   "
-                     f"core-s of {w} workers x {r['wall_s']:.0f} s wall not used")
-    lines.append(f"{'total':<24}{sum(r['wall_s'] for r in rows):>9.1f}"
+        span = float(sess.get("run_time_s") or r["wall_s"])
+        lines.append(f"  {len(tab)} simulations: {sim:.1f} worker-s (" + ", ".join(
+            f"{t} {int(c)} runs {v:.0f} s" for t, (c, v) in by.iterrows()) + ")")
+        lines.append(f"  workers without a run: {max(0.0, w * span - sim):.1f} worker-s of "
+                     f"{w} x {span:.0f} s (start-up, the fits, a step's last run)")
+    lines.append(f"{'total':<26}{sum(r['wall_s'] for r in rows):>9.1f}"
                  f"{sum(r['cpu_s'] for r in rows):>9.1f}")
     return lines
 

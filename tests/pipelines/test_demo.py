@@ -97,3 +97,27 @@ def test_demo_tiny_end_to_end(tmp_path, capsys):
     assert ver.loc["bounce_steel", "rel_error_pct"] < 3.0
     prov = json.loads((out / "provenance.json").read_text())
     assert {"measure", "calibrate", "verify", "compare", "diagnose"} <= set(prov["run_times_s"])
+    stages = [r["stage"] for r in prov["demo_stages"]]
+    assert stages == ["measure", "calibrate", "verify", "compare", "diagnose", "report"]
+    assert all(r["wall_s"] >= 0 and r["cpu_s"] >= 0 for r in prov["demo_stages"])
+
+
+def test_stage_table_splits_the_calibrate_stage(tmp_path):
+    # two workers for 10 s; runs of 3 + 5 s (bounce) and 8 s (pile) this session, one of an
+    # earlier session that is not counted: 16 worker-s simulating, 4 without a run
+    from pipelines.calibration import update_provenance
+    from pipelines.campaign import ResultStore, RunSpec
+    from pipelines.demo import stage_table
+    with ResultStore(tmp_path / "runs.sqlite", session="s1") as st:
+        for i, (test, w) in enumerate([("bounce", 3.0), ("bounce", 5.0), ("pile", 8.0)]):
+            st.put(f"k{i}", RunSpec(test, {}, {}, i), {"x": 1.0}, wall_s=w)
+    with ResultStore(tmp_path / "runs.sqlite", session="s0") as st:
+        st.put("old", RunSpec("pile", {}, {}, 9), {"x": 1.0}, wall_s=99.0)
+    update_provenance(tmp_path, campaign_session={"workers": 2, "started_at": "s1",
+                                                  "run_time_s": 10.0},
+                      demo_stages=[{"stage": "measure", "wall_s": 4.0, "cpu_s": 7.5},
+                                   {"stage": "calibrate", "wall_s": 10.5, "cpu_s": 17.0}])
+    lines = stage_table(tmp_path)
+    assert "3 simulations: 16.0 worker-s (bounce 2 runs 8 s, pile 1 runs 8 s)" in lines[3]
+    assert "without a run: 4.0 worker-s of 2 x 10 s" in lines[4]
+    assert lines[-1].split() == ["total", "14.5", "24.5"]

@@ -397,10 +397,10 @@ class _VideoSource(_Source):
 
     def sample(self, idx, gray):
         # Read forward, seeking only across a long gap: a seek (CAP_PROP_POS_FRAMES) makes
-        # FFmpeg decode again from the keyframe before the target, which for a short clip
-        # encoded with one keyframe is every frame before it, so 36 seeks into a 280-frame
-        # bounce video decoded some 5,000 frames where reading on decodes 280 (grab: decode
-        # without the copy out). The pictures are the decoder's same output either way
+        # FFmpeg decode again from the keyframe before the target, which in a short clip with
+        # few keyframes is most of the frames before it: the bounce measurement's 36 seeks
+        # into a 280-frame video cost 7 times what reading on costs (grab: decode without the
+        # copy out; sample_media's 93 videos, 459 s of seeking against 62 s). The pictures are the decoder's same output either way
         # (tests/kgvision/io/test_sample_frames.py compares them with a seek per frame).
         cap, raw = _open_video(self.path, gray)
         out = []

@@ -22,6 +22,9 @@ def add_arguments(parser):
                         help="output folder (created; existing files are overwritten)")
     parser.add_argument("--no-overlays", action="store_true", help="skip the overlay PNGs")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--workers", type=int, default=1, metavar="N",
+                        help="runs measured at once in worker processes (default 1; the same "
+                             "files either way)")
 
 
 def run(args) -> int:
@@ -31,5 +34,5 @@ def run(args) -> int:
 
     out = Path(args.out)
     res = write_measurements(args.lab, out, overlays=not args.no_overlays,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress, workers=max(1, args.workers))
     return print_measured(res, out)

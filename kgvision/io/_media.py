@@ -400,8 +400,9 @@ class _VideoSource(_Source):
         # FFmpeg decode again from the keyframe before the target, which in a short clip with
         # few keyframes is most of the frames before it: the bounce measurement's 36 seeks
         # into a 280-frame video cost 7 times what reading on costs (grab: decode without the
-        # copy out; sample_media's 93 videos, 459 s of seeking against 62 s). The pictures are the decoder's same output either way
-        # (tests/kgvision/io/test_sample_frames.py compares them with a seek per frame).
+        # copy out; sample_media's 93 videos, 459 s of seeking against 62 s). The pictures
+        # are the decoder's same output either way (tests/kgvision/io/test_sample_frames.py
+        # compares them with a seek per frame).
         cap, raw = _open_video(self.path, gray)
         out = []
         pos = 0                       # the frame the next read returns (-1: unknown)

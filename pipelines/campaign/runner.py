@@ -175,7 +175,7 @@ class Runner:
         longest first (a longest-processing-time schedule), so a long run does not start last
         while the other workers idle at the end of the list. Expected wall time per test:
         the mean of this store's finished runs of that test, else the simulator's
-        ``expected_wall_s(spec)`` when it has one; a run with no estimate keeps its place.
+        ``expected_wall_s(spec)`` when it has one; runs without an estimate go last, in order.
         Only the order of execution changes: each run's result is a function of its spec
         alone, and ``run`` returns the results in the order of its specs."""
         if len(todo) < 2:

@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 MIN_POINTS = 4
-RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
+RISE_MM, RISE_S = 2.0, 0.03     # a rise of 2 mm within 30 ms (and 2.5 frames): a rebound
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
 CENTROID_BIAS_PX = 0.04         # as kgvision.measure.bounce.analyse_track
 OFF_PLATE_MM = 20.0             # below the first contact by more: the stalk left the plate
@@ -49,24 +49,36 @@ TILT_U_DEG = 0.7
 BOUNCE_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 
 
+def rise_window_s(t) -> float:
+    """The time within which a rebound must rise ``RISE_MM`` after the contact: ``RISE_S``
+    (30 ms, a stalk's rebound at high speed) and at least 2.5 frame intervals of the series,
+    so that at a low frame rate (a phone's 30 fps: 33 ms between frames) two frames after
+    the contact are in it; with a fixed 30 ms no frame after the contact was, and a 30 fps
+    drop showed "no bounce"."""
+    t = np.asarray(t, float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return max(RISE_S, 2.5 * dt) if math.isfinite(dt) else RISE_S
+
+
 def contact_apex(t, h):
     """Indices ``(i_low, i_apex)`` into the time-sorted, finite series: the first contact
     (the first minimum after the release followed by a rise of at least ``RISE_MM`` within
-    ``RISE_S``: a rebound) and the apex (the highest point before the stalk is back at that
-    height, the second contact); ``None`` where the series shows no bounce."""
+    ``rise_window_s(t)``: a rebound) and the apex (the highest point before the stalk is
+    back at that height, the second contact); ``None`` where the series shows no bounce."""
     t, h = np.asarray(t, float), np.asarray(h, float)
     if len(h) < MIN_POINTS:
         return None
+    rise_s = rise_window_s(t)
     i0 = int(np.argmax(h[: max(1, len(h) // 2)]))
     i_low = None
     for i in range(i0, len(h)):
-        w = (t > t[i]) & (t <= t[i] + RISE_S)
+        w = (t > t[i]) & (t <= t[i] + rise_s)
         if w.any() and h[i] <= h[i:][: max(1, w.sum())].min() and h[w].max() > h[i] + RISE_MM:
             i_low = i
             break
     if i_low is None:
         return None
-    back = np.flatnonzero((t > t[i_low] + RISE_S) & (h <= h[i_low] + 0.5))
+    back = np.flatnonzero((t > t[i_low] + rise_s) & (h <= h[i_low] + 0.5))
     j = int(back[0]) if len(back) else len(h)
     return i_low, i_low + int(np.argmax(h[i_low:j]))
 

@@ -24,7 +24,6 @@ import math
 import numpy as np
 
 MIN_POINTS = 4
-RISE_MM, RISE_S = 2.0, 0.03     # a rebound rises 2 mm within 30 ms of the contact
 
 
 def unwrap_axis(angle_deg) -> np.ndarray:
@@ -53,7 +52,8 @@ def rebound_spin_deg_s(t_s, orientation_deg, t_contact_s, t_apex_s,
 def spin_from_series(t_s, height_mm, orientation_deg) -> float:
     """``rebound_spin_deg_s`` from a height and axis-angle series alone (what kg measure's
     trajectories.csv holds for a lab drop and a simulated record holds too): the first
-    contact at the lowest point, the apex at the highest point after it."""
+    contact and the apex by ``kgvision.measure.extras.contact_apex``."""
+    from kgvision.measure.extras import contact_apex
     if t_s is None or height_mm is None or orientation_deg is None:
         return math.nan
     t, h = np.asarray(t_s, float), np.asarray(height_mm, float)
@@ -63,20 +63,11 @@ def spin_from_series(t_s, height_mm, orientation_deg) -> float:
     t, h, a = t[order], h[order], np.asarray(orientation_deg, float)[order]
     ok = np.isfinite(h)
     t, h, a = t[ok], h[ok], a[ok]
-    # the first contact: the first minimum after the release followed by a rise of at least
-    # RISE_MM within RISE_S (a rebound); the apex: the highest point before the stalk is back
-    # at that height (the second contact)
-    i0 = int(np.argmax(h[: max(1, len(h) // 2)]))
-    for i in range(i0, len(h)):
-        w = (t > t[i]) & (t <= t[i] + RISE_S)
-        if w.any() and h[i] <= h[i:][: max(1, w.sum())].min() and h[w].max() > h[i] + RISE_MM:
-            i_low = i
-            break
-    else:
+    # the first contact and the apex as the lab's extras find them (one function for both)
+    ev = contact_apex(t, h)
+    if ev is None:
         return math.nan
-    back = np.flatnonzero((t > t[i_low] + RISE_S) & (h <= h[i_low] + 0.5))
-    j = int(back[0]) if len(back) else len(h)
-    i_apex = i_low + int(np.argmax(h[i_low:j]))
+    i_low, i_apex = ev
     return rebound_spin_deg_s(t, a, float(t[i_low]), float(t[i_apex]))
 
 

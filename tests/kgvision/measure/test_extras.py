@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kgvision.errors import MeasurementFailure
-from kgvision.measure.extras import (bounce_extras, pile_shape,
+from kgvision.measure.extras import (bounce_extras, contact_apex, pile_shape,
                                      with_pile_extras)
 from kgvision.measure.funnel import measure_funnel
 from kgvision.records import PileRecord
@@ -48,6 +48,33 @@ def test_bounce_extras_recover_an_exact_drop():
     ex2 = bounce_extras(t, h, -x, -a, 0.5)
     assert ex2["release_tilt_deg"] == pytest.approx(20.0, abs=0.01)
     assert ex2["rebound_vx_mps"] == pytest.approx(0.4, rel=1e-3)
+
+
+@pytest.mark.parametrize("fps", [30.0, 1000.0])
+def test_contact_and_apex_found_at_a_phones_and_a_high_speed_frame_rate(fps):
+    # a 30 fps phone has no frame within 30 ms after the contact: the rise window follows
+    # the frame interval, so the same drop is found at both rates
+    from pipelines.campaign.observables import spin_from_series
+    H0, e = 350.0, 0.6
+    t, h, x, a, _ = drop(H0=H0, e=e, fps=fps)
+    t1 = math.sqrt(2 * H0 / G)
+    t_apex = t1 + e * G * t1 / G
+    ev = contact_apex(t, h)
+    assert ev is not None
+    i_low, i_apex = ev
+    assert abs(t[i_low] - t1) <= 1.0 / fps
+    assert abs(t[i_apex] - t_apex) <= 0.5 / fps           # the sample nearest the vertex
+    ex = bounce_extras(t, h, x, a, 0.5)
+    assert "no bounce in the series" not in ex["reasons"].values()
+    assert ex["release_tilt_deg"] == pytest.approx(20.0, abs=0.01)
+    # the simulated side finds the same contact and apex (one function)
+    spin = spin_from_series(t, h, a)
+    assert spin == pytest.approx(900.0, rel=0.01)
+
+
+def test_a_fall_without_a_rebound_has_no_contact():
+    t = np.arange(0.0, 0.4, 1 / 30.0)
+    assert contact_apex(t, np.maximum(300.0 - 0.5 * G * t ** 2, 0.0)) is None
 
 
 def test_second_bounce_higher_than_its_fall_is_no_measurement():

@@ -36,6 +36,7 @@ other processes used during the run (kgsim.sysload).
 
     PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 1] [--truth-seeds 12]
         [--media-labs 6] [--marks 25] [--realistic 8] [--quick]
+        [--parts heldout,media,realistic] [--tests throw,bounce]
 """
 from __future__ import annotations
 
@@ -131,7 +132,7 @@ def _predictive(d, model, observed, folder, source):
                   "total_u": g.get("total_u", math.nan)} for g in em["groups"]]
 
 
-def heldout_part(truth_seeds, pred_seeds, setups, log):
+def heldout_part(truth_seeds, pred_seeds, setups, log, tests=("throw", "bounce")):
     from kgsim.experiments import Params
     from pipelines.diagnosis import run_diagnosis
     from pipelines.heldout import heldout_lab
@@ -140,14 +141,16 @@ def heldout_part(truth_seeds, pred_seeds, setups, log):
     rows, disc = [], []
     for ie, effect in enumerate((None, "drag", "jet", "lift", "restitution")):
         for js, (name, su) in enumerate(setups.items()):
-            tests = ("bounce",) if effect == "restitution" else ("throw",)
+            lab_tests = ("bounce",) if effect == "restitution" else ("throw",)
+            if lab_tests[0] not in tests:
+                continue
             for k in range(truth_seeds):
                 # a seed of pipelines.heldout draws a folder's lines, scale error and launch
                 # scatter whatever the effect and set-up: one seed per folder keeps the
                 # folders independent
                 seed = SEED0 + 100 * ie + 20 * js + k
                 folder = f"heldout:{effect or 'none'}:{name}:{seed}"
-                table, traj, truth = heldout_lab(effect, su, seed, tests)
+                table, traj, truth = heldout_lab(effect, su, seed, lab_tests)
                 observed, model = lab_model((table, traj), Params())
                 rows += _heldout_truth(observed, truth, folder)
                 if effect != "restitution" and k < pred_seeds:
@@ -306,9 +309,6 @@ def realistic_part(n_per_setup, log):
             err = rec.e - truth.loc[run.run_id, "e"]
             rows.append(_row("realistic", "truth", f"realistic:{run.run_id}", "bounce:e",
                              f"e@{setup}", err, u))
-            # beside it, the vision's own e_u alone (without the comparison's floor)
-            rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
-                             "bounce:e", f"e@{setup}", err, rec.e_u))
     return rows
 
 
@@ -345,6 +345,10 @@ def main(argv=None) -> int:
                     help="draws of the line marking and scale per DEM-made lab")
     ap.add_argument("--realistic", type=int, default=8,
                     help="realistic bounce videos per camera set-up")
+    ap.add_argument("--parts", default="heldout,media,realistic",
+                    help="which data to score, comma-separated (heldout, media, realistic)")
+    ap.add_argument("--tests", default="throw,bounce",
+                    help="the held-out labs' tests to score, comma-separated (throw, bounce)")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
                     help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
@@ -362,10 +366,15 @@ def main(argv=None) -> int:
     def log(s):
         print(s, flush=True)
 
-    rows, disc = heldout_part(a.truth_seeds, a.seeds, setups, log)
-    if a.media_labs:
+    parts = {x.strip() for x in a.parts.split(",")}
+    tests = tuple(x.strip() for x in a.tests.split(","))
+    if not parts <= {"heldout", "media", "realistic"} or not set(tests) <= {"throw", "bounce"}:
+        ap.error("--parts: heldout, media, realistic; --tests: throw, bounce")
+    rows, disc = (heldout_part(a.truth_seeds, a.seeds, setups, log, tests)
+                  if "heldout" in parts else ([], []))
+    if a.media_labs and "media" in parts and "throw" in tests:
         rows += media_part(a.media_labs, a.marks, log)
-    if a.realistic:
+    if a.realistic and "realistic" in parts:
         rows += realistic_part(a.realistic, log)
     df = pd.DataFrame(rows)
     if a.save:
@@ -377,12 +386,17 @@ def main(argv=None) -> int:
     print("\nper observable (group of observables):")
     tab = coverage_table(df, ["source", "kind", "group"])
     print(tab.to_string(index=False, formatters=fmt))
+    real = df[df.source == "realistic"]
+    if not real.empty:
+        print("\nrealistic bounce videos per camera set-up:")
+        print(coverage_table(real, ["quantity"]).to_string(index=False, formatters=fmt))
     print("\nper test:")
     per_test = coverage_table(df, ["source", "kind", "test"])
     print(per_test.to_string(index=False, formatters=fmt))
-    print("\nper station (held-out truth):")
-    st = coverage_table(df[(df.source == "heldout") & (df.kind == "truth")], ["quantity"])
-    print(st.to_string(index=False, formatters=fmt))
+    sel = df[(df.source == "heldout") & (df.kind == "truth") & (df.test == "throw")]
+    if not sel.empty:
+        print("\nper station (held-out truth):")
+        print(coverage_table(sel, ["quantity"]).to_string(index=False, formatters=fmt))
     if disc:
         dd = pd.DataFrame(disc)
         print("\nfitted model discrepancy sd per group (median over the diagnosed labs; "
@@ -393,8 +407,8 @@ def main(argv=None) -> int:
             float_format=lambda x: f"{x:.4g}"))
     own = time.process_time() - c0
     other = max(0.0, busy_cpu_s() - b0 - own)
-    # the figure: the intervals the comparison uses (the vision's own e_u is shown beside)
-    fig = tab[tab["kind"] != "truth_vision_u"]
+    # the figure: the intervals the comparison uses
+    fig = tab
     lo, hi = fig["coverage_pct"].min(), fig["coverage_pct"].max()
     out = fig[(fig["coverage_pct"] < 90) | (fig["coverage_pct"] > 98)]
     ok = "within" if out.empty else "outside: " + ", ".join(

@@ -717,13 +717,12 @@ class LabModel:
                                            "predicted_u"])
 
 
-# Floor of a run's e uncertainty. It was set when the DEM's e (first touch) and the lab's
-# (free-flight parabolas intersected) differed by up to 0.003 on one motion; since both use the
-# parabola construction (docs/lab_format.md) that gap is gone, and the vision's e on synthetic
-# media is within 1e-4. The floor is kept for real footage, whose errors synthetic media
-# understate (no lens distortion, shadows or depth of field; docs/status.md): the per-run e_u
-# the vision quotes (the fit's own scatter) is often ten times smaller than such errors.
-E_U_FLOOR = 0.004
+# A run's e uncertainty is the vision's own e_u (kgvision.measure.bounce.analyse_track: the
+# fit, its correlated residuals, each flight's centroid offset sized from the centroid's
+# wander in that run, the scale), with no floor: a fixed floor of 0.004 was 3-40 times the
+# error of realistic renders at 400-1000 fps (their 95 % intervals held the truth 100 % of
+# the time, bench/diagnosis_coverage.py), and the repeat scatter pooled over the conditions
+# (pool_repeat_scatter) already bounds a condition's u from below by what the data show.
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves
 # those out too: kgvision.measure.bounce.NOT_MEASURABLE_FLAGS): left out of the comparison,
@@ -763,7 +762,7 @@ def bounce_measured_table(table: pd.DataFrame):
         return (pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]),
                 [], excluded)
     eu = pd.to_numeric(b.get("e_u", pd.Series(np.nan, index=b.index)), errors="coerce")
-    b["e_u"] = np.sqrt(eu.fillna(0.0) ** 2 + E_U_FLOOR ** 2)
+    b["e_u"] = eu.fillna(0.0)
     obs = observables_from_measurements(b)
     obs = obs[obs["quantity"] == "e"].reset_index(drop=True)
     obs = pool_repeat_scatter(obs, float(np.mean(b["e_u"] ** 2)))

@@ -730,7 +730,8 @@ def _events(p):
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
                   provenance: dict | None = None, rebound_px: float = 3.0,
-                  centroid_bias_px: float = 0.04, rebound_mm: float = 3.0,
+                  centroid_bias_px: float = 0.04, wander_factor: float = 6.0,
+                  rebound_mm: float = 3.0,
                   second_mm: float = 1.0, second_px: float = 1.0, flight_mm: float = 0.5,
                   flight_px: float = 0.5,
                   min_flight_fraction: float = 0.3,
@@ -987,18 +988,31 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         u0_px = max(u0_px, float(np.std(b0, ddof=1)))
         u1_px = max(u1_px, float(np.std(b1, ddof=1)))
         e_u = max(e_u, float(np.std(be, ddof=1)))
-    # (3) centroid bias, type B: the centroid of a thresholded, blurred silhouette sits a
-    # fraction of a pixel off the stalk's centre of mass, by an amount that depends on its
-    # orientation, shading and blur; the stalk turns slowly in the fall and fast in the
-    # rebound, so each segment carries its own nearly constant offset that no residual
-    # shows. Each segment's parabola is shifted by an independent offset of standard
-    # uncertainty centroid_bias_px (0.04 px: the size of the errors left on synthetic trials
-    # with known truth, bench/vision_accuracy.py) and propagated to the heights and e.
-    if centroid_bias_px > 0:
+    # (3) centroid bias, type B (GUM, JCGM 100:2008, 4.3.1 and F.2.4.5: a systematic effect
+    # sized from what the data show of it): the centroid of a thresholded, blurred, shaded
+    # silhouette sits off the object's centre of mass by an amount that changes with its
+    # orientation, shading, blur and the shadows and paper lines near it. The fall and the
+    # rebound each carry their own offset (the stalk turns at the impact), and a parabola
+    # fit absorbs the offset's mean, slope and curvature over a segment: those move the
+    # vertex and the crossing, and no residual shows them. What the residuals do show is the
+    # rest of the same wander: their rms beyond the track's white noise (noise_px, from the
+    # third differences). Each segment's parabola is shifted by an independent offset of
+    # standard uncertainty hypot(centroid_bias_px, wander_factor * wander) and propagated to
+    # the heights and e. centroid_bias_px (0.04 px) is the size of the errors left on
+    # synthetic trials with known truth (bench/vision_accuracy.py), where the centroid
+    # hardly wanders; wander_factor (6) was set on 80 renders of kgvision.synth.realistic
+    # with known truth (seed 4242: the centroid wanders 0.05-0.2 px there and the errors of
+    # e are 5-7 times what a 0.04 px offset gives; factor 6: 97 % of the 62 measurable runs
+    # within 1.96 e_u) and checked on other seeds by bench/diagnosis_coverage.py
+    # (docs/diagnosis.md, "Held-out labs and coverage")
+    wander = [math.sqrt(max(float(np.mean(rk ** 2)) - noise_px ** 2, 0.0)) if len(rk) else 0.0
+              for rk in (r[:n1], r[n1:])]
+    offs = [math.hypot(centroid_bias_px, wander_factor * w) for w in wander]
+    if max(offs) > 0:
         dh = []
-        for k in (2, 4):                            # c1 (fall), c2 (rebound)
+        for k, off in zip((2, 4), offs):            # c1 (fall), c2 (rebound)
             dp = np.zeros(5)
-            dp[k] = centroid_bias_px
+            dp[k] = off
             eb = _events(p + dp)
             h0b, h1b = eb[3] - eb[1], eb[3] - eb[5]
             dh.append((h0b - h0_px, h1b - h1_px, math.sqrt(max(h1b / h0b, 0.0)) - e))
@@ -1040,7 +1054,9 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
                                               "frames_repeated": int(rep.sum()),
                                               "contact_seen_s": contact_s,
                                               "frames_trimmed": int(n_trim),
-                                              "flight_fraction": flight_fraction},
+                                              "flight_fraction": flight_fraction,
+                                              "centroid_wander_px": (float(wander[0]),
+                                                                     float(wander[1]))},
         H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,
         mm_per_px=s, mm_per_px_u=mm_per_px_u,
         t_release_s=ev[0] / fps, t_contact_s=ev[2] / fps, t_apex_s=ev[4] / fps,

@@ -730,7 +730,7 @@ def _events(p):
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
                   provenance: dict | None = None, rebound_px: float = 3.0,
-                  centroid_bias_px: float = 0.04, wander_factor: float = 6.0,
+                  centroid_bias_px: float = 0.04, wander_factor: float = 8.0,
                   rebound_mm: float = 3.0,
                   second_mm: float = 1.0, second_px: float = 1.0, flight_mm: float = 0.5,
                   flight_px: float = 0.5,
@@ -995,18 +995,21 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     # rebound each carry their own offset (the stalk turns at the impact), and a parabola
     # fit absorbs the offset's mean, slope and curvature over a segment: those move the
     # vertex and the crossing, and no residual shows them. What the residuals do show is the
-    # rest of the same wander: their rms beyond the track's white noise (noise_px, from the
-    # third differences). Each segment's parabola is shifted by an independent offset of
-    # standard uncertainty hypot(centroid_bias_px, wander_factor * wander) and propagated to
-    # the heights and e. centroid_bias_px (0.04 px) is the size of the errors left on
-    # synthetic trials with known truth (bench/vision_accuracy.py), where the centroid
-    # hardly wanders; wander_factor (6) was set on 80 renders of kgvision.synth.realistic
-    # with known truth (seed 4242: the centroid wanders 0.05-0.2 px there and the errors of
-    # e are 5-7 times what a 0.04 px offset gives; factor 6: 97 % of the 62 measurable runs
-    # within 1.96 e_u) and checked on other seeds by bench/diagnosis_coverage.py
+    # rest of the same wander, as the residuals' correlation from frame to frame: a wander
+    # that changes smoothly with the turn is alike over a few frames, white noise is not. Its
+    # variance is the residuals' mean autocovariance at lags 1-3 (the white noise's is zero
+    # there; Box & Jenkins 1976, sec. 2.1), its sd the wander. Each segment's parabola is
+    # shifted by an independent offset of standard uncertainty
+    # hypot(centroid_bias_px, wander_factor * wander), propagated to the heights and e.
+    # centroid_bias_px (0.04 px) is the size of the errors left on synthetic trials with
+    # known truth (bench/vision_accuracy.py), where the centroid hardly wanders;
+    # wander_factor (8) was set on 80 renders of kgvision.synth.realistic with known truth
+    # (seed 4242: the centroid wanders 0.03-0.2 px there and the errors of e are 5-10 times
+    # what a 0.04 px offset gives; factor 8: 95 % of the 62 measurable runs within 1.96 e_u,
+    # rms z 0.92) and checked on other seeds by bench/diagnosis_coverage.py
     # (docs/diagnosis.md, "Held-out labs and coverage")
-    wander = [math.sqrt(max(float(np.mean(rk ** 2)) - noise_px ** 2, 0.0)) if len(rk) else 0.0
-              for rk in (r[:n1], r[n1:])]
+    wander = [math.sqrt(max(float(np.mean([np.mean(rk[:-g] * rk[g:]) for g in (1, 2, 3)])),
+                            0.0)) if len(rk) > 4 else 0.0 for rk in (r[:n1], r[n1:])]
     offs = [math.hypot(centroid_bias_px, wander_factor * w) for w in wander]
     if max(offs) > 0:
         dh = []

@@ -272,8 +272,11 @@ def media_part(n_labs, marks, log):
     return rows
 
 
-def realistic_part(n_per_setup, log):
-    """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth."""
+def realistic_part(n_per_setup, log, lab=None, keep=None):
+    """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth;
+    ``lab``: a folder this function wrote before (its truth.csv beside the media) measured
+    again instead of rendering (the rendering is most of the time; the same seeds draw the
+    same videos)."""
     from kgvision.io import read_manifest
     from kgvision.lab import measure_run
     from kgvision.synth import realistic as RS
@@ -281,10 +284,16 @@ def realistic_part(n_per_setup, log):
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="kg_cov_r_") as tmp:
-        trials = [RS.setup_trial(name, f"{name}_s{k}",
-                                 np.random.default_rng([SEED0, 13, i, k]))
-                  for i, name in enumerate(RS.SETUPS) for k in range(n_per_setup)]
-        RS.write_realistic_lab(tmp, trials, seed=SEED0)
+        if lab is not None:
+            tmp = str(lab)
+        else:
+            trials = [RS.setup_trial(name, f"{name}_s{k}",
+                                     np.random.default_rng([SEED0, 13, i, k]))
+                      for i, name in enumerate(RS.SETUPS) for k in range(n_per_setup)]
+            RS.write_realistic_lab(tmp, trials, seed=SEED0)
+            if keep:
+                import shutil
+                shutil.copytree(tmp, keep, dirs_exist_ok=True)
         truth = pd.read_csv(Path(tmp) / "truth.csv").set_index("run_id")
         for run in read_manifest(tmp):
             try:
@@ -298,7 +307,8 @@ def realistic_part(n_per_setup, log):
             # the u the comparison gives one run's e (pipelines.models.bounce_measured_table)
             t1 = pd.DataFrame([{"run_id": run.run_id, "test": "bounce", "surface": "steel",
                                 "release_height_mm": run.num("release_height_mm"),
-                                "e": rec.e, "e_u": rec.e_u,
+                                "e": rec.e, "e_u": rec.e_u, "H0_mm": rec.H0_mm,
+                                "H1_mm": rec.H1_mm,
                                 "flags": ";".join(rec.flags)}])
             obs, _, excluded = bounce_measured_table(t1)
             if excluded or obs.empty:
@@ -309,6 +319,9 @@ def realistic_part(n_per_setup, log):
             err = rec.e - truth.loc[run.run_id, "e"]
             rows.append(_row("realistic", "truth", f"realistic:{run.run_id}", "bounce:e",
                              f"e@{setup}", err, u))
+            # beside it, the vision's own e_u alone (without the comparison's contact term)
+            rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
+                             "bounce:e", f"e@{setup}", err, rec.e_u))
     return rows
 
 
@@ -349,6 +362,9 @@ def main(argv=None) -> int:
                     help="which data to score, comma-separated (heldout, media, realistic)")
     ap.add_argument("--tests", default="throw,bounce",
                     help="the held-out labs' tests to score, comma-separated (throw, bounce)")
+    ap.add_argument("--realistic-lab", help="measure this realistic lab folder (written by "
+                    "an earlier sitting with --keep-realistic) instead of rendering one")
+    ap.add_argument("--keep-realistic", help="copy the rendered realistic lab folder here")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
                     help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
@@ -374,8 +390,8 @@ def main(argv=None) -> int:
                   if "heldout" in parts else ([], []))
     if a.media_labs and "media" in parts and "throw" in tests:
         rows += media_part(a.media_labs, a.marks, log)
-    if a.realistic and "realistic" in parts:
-        rows += realistic_part(a.realistic, log)
+    if (a.realistic or a.realistic_lab) and "realistic" in parts:
+        rows += realistic_part(a.realistic, log, a.realistic_lab, a.keep_realistic)
     df = pd.DataFrame(rows)
     if a.save:
         df.to_csv(a.save, index=False)
@@ -389,7 +405,7 @@ def main(argv=None) -> int:
     real = df[df.source == "realistic"]
     if not real.empty:
         print("\nrealistic bounce videos per camera set-up:")
-        print(coverage_table(real, ["quantity"]).to_string(index=False, formatters=fmt))
+        print(coverage_table(real, ["kind", "quantity"]).to_string(index=False, formatters=fmt))
     print("\nper test:")
     per_test = coverage_table(df, ["source", "kind", "test"])
     print(per_test.to_string(index=False, formatters=fmt))
@@ -407,8 +423,8 @@ def main(argv=None) -> int:
             float_format=lambda x: f"{x:.4g}"))
     own = time.process_time() - c0
     other = max(0.0, busy_cpu_s() - b0 - own)
-    # the figure: the intervals the comparison uses
-    fig = tab
+    # the figure: the intervals the comparison uses (the vision's own e_u is shown beside)
+    fig = tab[tab["kind"] != "truth_vision_u"]
     lo, hi = fig["coverage_pct"].min(), fig["coverage_pct"].max()
     out = fig[(fig["coverage_pct"] < 90) | (fig["coverage_pct"] > 98)]
     ok = "within" if out.empty else "outside: " + ", ".join(

@@ -717,12 +717,21 @@ class LabModel:
                                            "predicted_u"])
 
 
-# A run's e uncertainty is the vision's own e_u (kgvision.measure.bounce.analyse_track: the
+# A run's e uncertainty: the vision's own e_u (kgvision.measure.bounce.analyse_track: the
 # fit, its correlated residuals, each flight's centroid offset sized from the centroid's
-# wander in that run, the scale), with no floor: a fixed floor of 0.004 was 3-40 times the
-# error of realistic renders at 400-1000 fps (their 95 % intervals held the truth 100 % of
-# the time, bench/diagnosis_coverage.py), and the repeat scatter pooled over the conditions
-# (pool_repeat_scatter) already bounds a condition's u from below by what the data show.
+# wander in that run, the scale) and, in quadrature, the height of the first contact: the
+# crossing of the fall's and the rebound's parabolas, known to CONTACT_U_MM, propagated
+# through the run's own heights (GUM, JCGM 100:2008, 5.1.2: H0 and H1 are both measured from
+# the crossing z_c, so de/dz_c = e/2 (1/H1 - 1/H0)). The model's e is the DEM's centre of
+# mass read by an ideal camera (kgsim.experiments.bounce.lab_analysis), the lab's a
+# silhouette's centroid on video: on the DEM-made bounce videos of sample_media (hidden_2,
+# hidden_4, hidden_6; 250 fps, 1.2 mm/px) the vision's H0 and H1 are both high (H1 by
+# 0.4-0.9 mm), its e by 0.0007-0.0067, most at the lowest drops: the crossing sits about
+# half a millimetre low there, which no residual of a run shows. 0.5 mm was set with the
+# vision's wander term on those 12 drops and 80 realistic renders (seed 4242; see
+# analyse_track). It replaces a floor of 0.004 on e, 3-40 times the error of realistic
+# renders at 400-1000 fps and too small for a 100 mm drop on the DEM-made videos.
+CONTACT_U_MM = 0.5
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves
 # those out too: kgvision.measure.bounce.NOT_MEASURABLE_FLAGS): left out of the comparison,
@@ -762,7 +771,11 @@ def bounce_measured_table(table: pd.DataFrame):
         return (pd.DataFrame(columns=["test", "condition", "quantity", "mean", "std", "n", "u"]),
                 [], excluded)
     eu = pd.to_numeric(b.get("e_u", pd.Series(np.nan, index=b.index)), errors="coerce")
-    b["e_u"] = eu.fillna(0.0)
+    e = pd.to_numeric(b["e"], errors="coerce")
+    h0 = pd.to_numeric(b.get("H0_mm", pd.Series(np.nan, index=b.index)), errors="coerce")
+    h1 = pd.to_numeric(b.get("H1_mm", pd.Series(np.nan, index=b.index)), errors="coerce")
+    u_c = (e / 2 * CONTACT_U_MM * (1 / h1 - 1 / h0)).abs()
+    b["e_u"] = np.sqrt(eu.fillna(0.0) ** 2 + u_c.fillna(0.0) ** 2)
     obs = observables_from_measurements(b)
     obs = obs[obs["quantity"] == "e"].reset_index(drop=True)
     obs = pool_repeat_scatter(obs, float(np.mean(b["e_u"] ** 2)))

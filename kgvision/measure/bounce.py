@@ -730,7 +730,7 @@ def _events(p):
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
                   provenance: dict | None = None, rebound_px: float = 3.0,
-                  centroid_bias_px: float = 0.04, wander_factor: float = 8.0,
+                  centroid_bias_px: float = 0.04, wander_factor: float = 4.0,
                   rebound_mm: float = 3.0,
                   second_mm: float = 1.0, second_px: float = 1.0, flight_mm: float = 0.5,
                   flight_px: float = 0.5,
@@ -1003,10 +1003,12 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     # hypot(centroid_bias_px, wander_factor * wander), propagated to the heights and e.
     # centroid_bias_px (0.04 px) is the size of the errors left on synthetic trials with
     # known truth (bench/vision_accuracy.py), where the centroid hardly wanders;
-    # wander_factor (8) was set on 80 renders of kgvision.synth.realistic with known truth
-    # (seed 4242: the centroid wanders 0.03-0.2 px there and the errors of e are 5-10 times
-    # what a 0.04 px offset gives; factor 8: 95 % of the 62 measurable runs within 1.96 e_u,
-    # rms z 0.92) and checked on other seeds by bench/diagnosis_coverage.py
+    # wander_factor (4) was set on 80 renders of kgvision.synth.realistic with known truth
+    # (seed 4242: the centroid wanders 0.03-0.2 px there, the errors of e are 5-10 times
+    # what a 0.04 px offset gives) together with the first contact's height that the
+    # comparison adds (pipelines.models.CONTACT_U_MM): with both, 97 % of the 62 measurable
+    # runs lie within 1.96 u (82 % with this e_u alone), and 11 of the 12 DEM-made drops of
+    # sample_media; checked on other seeds by bench/diagnosis_coverage.py
     # (docs/diagnosis.md, "Held-out labs and coverage")
     wander = [math.sqrt(max(float(np.mean([np.mean(rk[:-g] * rk[g:]) for g in (1, 2, 3)])),
                             0.0)) if len(rk) > 4 else 0.0 for rk in (r[:n1], r[n1:])]

@@ -54,6 +54,80 @@ EXPECT = {"drag": "found", "jet": "found", "restitution": "found", "lift": "none
           "none": "nothing_missing", "none_bounce": "nothing_missing"}
 
 
+def truth_error(adjusted, keys, truth, prefix: str = "nf_") -> float:
+    """RMS relative model error over ``keys`` against the renderer's noise-free truth:
+    (prediction, each throw at the launch state its data call for) - (true observable), over
+    the true observable. ``prefix`` "nf_": the noise-free observable in the lab's frame
+    (``pipelines.heldout``: what the lab's procedure reads from the track without centroid
+    noise, through its lines and scale as marked); "": the physical truth (the folder's line
+    and scale errors and the distance's lack of fit then count as model error). The measured
+    value's own noise is not in either (no model can remove it); the launch state's estimate
+    from the data still is."""
+    import numpy as np
+
+    if adjusted is None or keys is None or truth is None or truth.empty:
+        return float("nan")
+    sel = adjusted.merge(keys, on=["test", "condition", "quantity"])
+    tr = truth.set_index("run_id")
+    # a bounce's condition is its surface and release height (the repeats' mean e): the true
+    # e of that height (the renderer's e before its trial-to-trial scatter)
+    e_at = {}
+    if "e" in tr.columns:
+        for r, e in tr["e"].dropna().items():
+            parts = str(r).split("_")
+            e_at[(parts[1], float(parts[2]))] = float(e)
+
+    def true_value(cond, q):
+        kv = dict(p.split("=", 1) for p in cond.split(";") if "=" in p)
+        if "run" in kv:
+            r, q = kv["run"], prefix + q
+            return tr.at[r, q] if q in tr.columns and r in tr.index else np.nan
+        if q == "e" and "release_height_mm" in kv:
+            return e_at.get((kv.get("surface"), float(kv["release_height_mm"])), np.nan)
+        return np.nan
+    tv = np.array([true_value(c, q) for c, q in zip(sel["condition"], sel["quantity"])], float)
+    rel = (sel["predicted"].to_numpy(float) - tv) / tv
+    rel = rel[np.isfinite(rel)]
+    return float(np.sqrt(np.mean(rel ** 2))) if len(rel) else float("nan")
+
+
+def true_launch_error(model, keys, truth, effect=None, effect_params=None,
+                      base_params=None) -> float:
+    """RMS relative model error over ``keys`` with each throw replayed from its TRUE launch
+    state (the renderer's, in the lab's frame) against the noise-free observables: the error
+    of the model itself, with neither the measurement's noise nor the launch fit's (which
+    takes up part of the noise) in it. ``effect``: the candidate switched on with its fitted
+    ``effect_params`` (None: the baseline), ``base_params`` the re-fitted baseline's."""
+    import numpy as np
+
+    from pipelines.models import _effects_list, _throw_predict
+
+    if keys is None or truth is None or "nf_x0_mm" not in truth or not model.throws:
+        return float("nan")
+    tr = truth.set_index("run_id")
+    want = {}
+    for c, q in zip(keys["condition"], keys["quantity"]):
+        if "run=" in c:
+            want.setdefault(c.split("run=")[1], []).append(q)
+    p = model.params_for(base_params or {})
+    ep = {**model.fixed.get(effect, {}), **(effect_params or {})} if effect else {}
+    effects = _effects_list(p, effect, ep)
+    rel = []
+    for o in model.throws:
+        if o.run_id not in want or o.run_id not in tr.index:
+            continue
+        row = tr.loc[o.run_id]
+        if abs(row["nf_t0_s"] - o.t0) > 1e-9:
+            continue                    # a replay from another frame: not comparable
+        state = (row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"])
+        pred = _throw_predict(o, effects, model._m, state)
+        for q in want[o.run_id]:
+            tv = row.get("nf_" + q, np.nan)
+            if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
+                rel.append((pred[q] - tv) / tv)
+    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+
+
 def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
     """Diagnose one held-out lab; returns the row the table prints."""
     from kgsim.experiments import Params
@@ -62,8 +136,8 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
 
     bounce = effect in ("restitution", "none_bounce")
     hid = None if effect.startswith("none") else Hidden(effect, dict(values))
-    table, traj, _ = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
-    d = run_diagnosis(table, traj, Params())[0]
+    table, traj, truth = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
+    d, _, model, _ = run_diagnosis(table, traj, Params())
     best = d.ranked[0] if d.ranked else None
     row = {"effect": effect, "setup": setup, "seed": seed, "status": d.status,
            "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
@@ -72,6 +146,20 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
            "excess_removed": best.get("excess_error_removed_frac", float("nan")) if best
            else float("nan"),
            "dbic": best["delta_bic"] if best else float("nan"), "shape": ""}
+    # the model error against the noise-free truth, before (the re-fitted baseline) and after
+    # (the best candidate); throws only (a bounce's truth is its e, no station)
+    for tag, prefix in (("truth", "nf_"), ("phys", "")):
+        tb = truth_error(d.adjusted.get(None), d.error_keys, truth, prefix)
+        ta = truth_error(d.adjusted.get(best["effect"]) if best else None, d.error_keys, truth,
+                         prefix)
+        row[f"{tag}_before"], row[f"{tag}_after"] = tb, ta
+        row[f"{tag}_removed"] = 1 - ta / tb if tb > 0 else float("nan")
+    # the model's own error: replayed from the true launch states
+    tb = true_launch_error(model, d.error_keys, truth, None, None, d.baseline["params"])
+    ta = (true_launch_error(model, d.error_keys, truth, best["effect"], best["parameters"],
+                            best["refitted_baseline"]) if best else float("nan"))
+    row["model_before"], row["model_after"] = tb, ta
+    row["model_removed"] = 1 - ta / tb if tb > 0 else float("nan")
     if effect in PHYSICS:
         row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
         row["shape"] = (best or {}).get("shape", "")
@@ -87,7 +175,7 @@ def _heldout(a) -> int:
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
-          f"{'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
+          f"{'err-':>5} {'xs-':>5} {'tru-':>5} {'misfit-':>7} {'dBIC':>7}")
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
         for label, values in strengths:
@@ -101,8 +189,10 @@ def _heldout(a) -> int:
                     print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
                           f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
                           f"{pct(r['err_removed']):>5} {pct(r['excess_removed']):>5} "
+                          f"{pct(r['truth_removed']):>5} "
                           f"{pct(r['misfit_removed']):>7} "
-                          f"{r['dbic']:7.1f}  {r['shape'][:70]}", flush=True)
+                          f"{r['dbic']:7.1f}  truth {100 * r['truth_before']:.3g} -> "
+                          f"{100 * r['truth_after']:.3g} %  {r['shape'][:70]}", flush=True)
     right = sum(r["right"] for r in rows)
     inlib = [r for r in rows if r["effect"] in PHYSICS]
     first = sum(r.get("first", False) for r in inlib)
@@ -111,12 +201,17 @@ def _heldout(a) -> int:
     xs70 = sum(r.get("first", False) and r["excess_removed"] >= 0.7 for r in inlib)
     xworst = min((r["excess_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
+    tr70 = sum(r.get("first", False) and r["truth_removed"] >= 0.7 for r in inlib)
+    tworst = min((r["truth_removed"] for r in inlib if r.get("first")),
+                 default=float("nan"))
     own = (time.process_time() - c0) + sum(os.times()[2:4])
     other = max(0.0, busy_cpu_s() - b0 - own)
     print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
           f"{first}/{len(inlib)}, removing >= 70 % of the error {seventy}/{len(inlib)} (least "
           f"{100 * worst:.0f} %), of the error beyond the noise {xs70}/{len(inlib)} (least "
-          f"{100 * xworst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
+          f"{100 * xworst:.0f} %), of the model error against the noise-free truth "
+          f"{tr70}/{len(inlib)} (least {100 * tworst:.0f} %) "
+          f"({time.perf_counter() - t0:.0f} s; other processes used "
           f"{other:.0f} CPU s)")
     return 0
 

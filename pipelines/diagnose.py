@@ -43,7 +43,7 @@ offer ``launch_covariance(condition, quantities)`` (see ``pipelines.uncertainty.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -331,9 +331,19 @@ class Diagnosis:
     trends: list
     status: str = "nothing_missing"
     summary: str = ""           # the verdict's first, plain sentence
+    # per model (None: the re-fitted baseline, else the candidate's name) its compare table
+    # with each throw moved to the launch state its data call for
+    # (``pipelines.uncertainty.launch_adjusted``), and the observables the error measures
+    # are taken over (the baseline's failing ones): for a bench that knows the noise-free
+    # truth (``bench/diagnose_hidden.py``). Not written to diagnosis.json.
+    adjusted: dict = field(default_factory=dict, repr=False)
+    error_keys: object = field(default=None, repr=False)
 
     def to_json(self) -> dict:
-        return asdict(self)
+        d = asdict(replace(self, adjusted={}, error_keys=None))
+        d.pop("adjusted", None)
+        d.pop("error_keys", None)
+        return d
 
 
 def describe_pattern(table: pd.DataFrame, max_statements: int = 3) -> str:
@@ -411,6 +421,14 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     ``gof_alpha`` is kept for the reported goodness of fit only; it decides nothing.
     """
     say = progress or (lambda s: None)
+    adjusted: dict = {}
+    error_keys: dict = {}
+
+    def _diag(*a, **k) -> Diagnosis:
+        d = Diagnosis(*a, **k)
+        d.adjusted, d.error_keys = adjusted, error_keys.get("keys")
+        return d
+
     say("re-fitting the baseline's own parameters on the tests present")
     base = fit_model(observed, model, base_params, free, None, None, max_nfev=max_nfev,
                      flag_alpha=flag_alpha)
@@ -441,7 +459,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                    f"{base.check.p:.2g}, worst trend: {base.check.statement}"
                    + (f"; fitted model discrepancy {disc_words}" if disc_words else "") +
                    "): no missing effect.")
-        return Diagnosis(ranked, None, verdict, baseline, failing[KEY].to_dict("records"),
+        return _diag(ranked, None, verdict, baseline, failing[KEY].to_dict("records"),
                          trends, "nothing_missing", summary)
 
     ranked: list = []
@@ -454,7 +472,9 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     # the error measure: each throw replayed from the launch state its data call for under the
     # model (else the six launch frames' error, which no effect removes, hides what one does)
     adj = lambda f: launch_adjusted(f.table, f.blocks, f.s2)
-    err_before = rms_rel_error(adj(base), keys)
+    adjusted[None] = adj(base)
+    error_keys["keys"] = keys[KEY].reset_index(drop=True)
+    err_before = rms_rel_error(adjusted[None], keys)
     xs_before = excess_rel_error(adj(base), keys, noise_sq(base.table, base.blocks))
     for cand in candidates:
         say(f"fitting candidate effect '{cand.name}'")
@@ -474,7 +494,8 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
             p_f = float(stats.f.sf(F, dk, dof1))
         else:
             p_f = float("nan")
-        err_after = rms_rel_error(adj(f), keys)
+        adjusted[cand.name] = adj(f)
+        err_after = rms_rel_error(adjusted[cand.name], keys)
         xs_after = excess_rel_error(adj(f), keys, noise_sq(f.table, f.blocks))
         m0, m1 = misfit_size(base), misfit_size(f, base)
         shape = cand.shape(f.effect_params) if cand.shape is not None else ""
@@ -563,7 +584,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                    f"delta BIC {best['delta_bic']:.1f}; what is left is that shape mismatch: "
                    f"{best['check']} (predictive check p = {best['check_p']:.2g}). "
                    f"Residual before: {pattern}.")
-        return Diagnosis(ranked, best["effect"], verdict, baseline,
+        return _diag(ranked, best["effect"], verdict, baseline,
                          failing[KEY].to_dict("records"), trends, "found", summary)
     if best is not None and best["explains"]:
         also = ""
@@ -580,7 +601,7 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
                    f"{100 * best['error_after']:.2f} %), delta BIC {best['delta_bic']:.1f}, "
                    f"likelihood-ratio p {_p(best['p_value'])}; what is left passes the "
                    f"predictive check (p = {best['check_p']:.2g}). Residual before: {pattern}.")
-        return Diagnosis(ranked, best["effect"], verdict, baseline,
+        return _diag(ranked, best["effect"], verdict, baseline,
                          failing[KEY].to_dict("records"), trends, "found", summary)
     strong = [r for r in ranked if r["delta_bic"] < bic_strong]
     if not strong and consistent and _disc_within_noise(base):
@@ -604,5 +625,5 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     verdict = (f"No candidate in the library explains the residual: {tail}. The residual's "
                f"pattern: {base.check.statement} (predictive check p = {base.check.p:.2g}); "
                f"{pattern}.")
-    return Diagnosis(ranked, None, verdict, baseline, failing[KEY].to_dict("records"), trends,
+    return _diag(ranked, None, verdict, baseline, failing[KEY].to_dict("records"), trends,
                      "none_explains", summary)

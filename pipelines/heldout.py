@@ -166,6 +166,39 @@ def _fly(h, su, vx, vy, wz, y_end, dt=1e-3):
     return np.array(out)
 
 
+def _noise_free(tr, tf, out_true, s_true, outlet, floor_px, su) -> dict:
+    """A throw's noise-free observables in the lab's frame (``nf_`` + the quantity): the
+    heights and times at the stations on the true track seen through the lab's lines and
+    scale, the distance by ``kgvision.measure.throw.measure_throw`` on the noise-free
+    centroids of the filmed frames."""
+    from kgvision.measure.throw import measure_throw
+
+    # the camera's pixels of the dense track, then the lab's mm (as heldout_lab maps them)
+    xl = (out_true[0] + tr[:, 1] * 1000 / s_true - outlet[0]) * su.mm_per_px
+    yl = (outlet[1] - out_true[1] + tr[:, 2] * 1000 / s_true) * su.mm_per_px
+    drop = (floor_px - outlet[1]) * su.mm_per_px
+    out = {}
+    for X in STATIONS_MM:
+        if X < xl[-1]:
+            out[f"nf_h_at_{X:g}mm"] = float(np.interp(X, xl, yl) + drop)
+            out[f"nf_t_at_{X:g}mm"] = float(np.interp(X, xl, tr[:, 0]))
+    px = out_true[0] + np.interp(tf, tr[:, 0], tr[:, 1]) * 1000 / s_true
+    py = out_true[1] - np.interp(tf, tr[:, 0], tr[:, 2]) * 1000 / s_true
+    rec = measure_throw(np.stack([px, py], 1), su.mm_per_px, tuple(outlet), floor_px, t_s=tf)
+    out["nf_distance_mm"] = float(getattr(rec, "distance_mm", math.nan))
+    # the true state at the first filmed frame in the lab's frame (mm, m/s), from which a
+    # model replayed without the launch fit's error is judged
+    k = 1000 / s_true * su.mm_per_px
+    out.update(nf_t0_s=float(tf[0]),
+               nf_x0_mm=(out_true[0] - outlet[0]) * su.mm_per_px
+               + float(np.interp(tf[0], tr[:, 0], tr[:, 1])) * k,
+               nf_y0_mm=(outlet[1] - out_true[1]) * su.mm_per_px
+               + float(np.interp(tf[0], tr[:, 0], tr[:, 2])) * k,
+               nf_vx=float(np.interp(tf[0], tr[:, 0], tr[:, 3])) * k / 1000,
+               nf_vy=float(np.interp(tf[0], tr[:, 0], tr[:, 4])) * k / 1000)
+    return out
+
+
 def heldout_lab(hidden: Hidden | str | None, setup: str | SetUp = "a", seed: int = 0,
                 tests=("throw",)):
     """``(table, trajectories, truth)`` of a held-out lab with ``hidden`` physics.
@@ -228,6 +261,13 @@ def heldout_lab(hidden: Hidden | str | None, setup: str | SetUp = "a", seed: int
                         row[f"h_at_{X:g}mm"] = (np.interp(X / 1000, tr[:, 1], tr[:, 2])
                                                 + drop_true) * 1000
                         row[f"t_at_{X:g}mm"] = float(np.interp(X / 1000, tr[:, 1], tr[:, 0]))
+                # the noise-free observables (nf_*): what the lab's own procedure reads from
+                # the track without centroid noise and wobble, in its frame (the lines and
+                # scale as it marked them) -- the measured value minus its noise, the target
+                # a model's prediction is judged against (the folder's line and scale errors
+                # are a measurement error no model removes, and the distance is the lab's
+                # quadratic's crossing, not the flight's)
+                row.update(_noise_free(tr, tf, out_true, s_true, outlet, floor_px, su))
                 truth.append(row)
     if "bounce" in tests:
         e0 = hidden.values.get("e0", 0.62)

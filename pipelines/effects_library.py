@@ -47,7 +47,8 @@ JET_HALF_WIDTH_M = JET_GEOMETRY["b0"] / 2
 
 def jet_shape(p: dict) -> str:
     """How a fitted outlet flow departs from the library's jet (empty: it does not, within
-    a factor 1.4 in decay length and 2 in width)."""
+    a factor 1.4 in decay length and 2 in width; the decay law is said where the fitted q is
+    far from a round jet's 1)."""
     L, w = p.get("L", JET_HALF_SPEED_M), p.get("w", JET_HALF_WIDTH_M)
     parts = []
     if L < JET_HALF_SPEED_M / 1.4:
@@ -56,6 +57,13 @@ def jet_shape(p: dict) -> str:
     elif L > JET_HALF_SPEED_M * 1.4:
         parts.append(f"decaying more slowly than the library's jet (its speed halves "
                      f"{L:.2f} m from the outlet, the library's {JET_HALF_SPEED_M:.2f} m)")
+    q = p.get("q", 1.0)
+    if q < 0.5:
+        parts.append(f"its speed falling off nearly exponentially with distance (as "
+                     f"distance^(-1/q), q = {q:.2f}; a free round jet's q is 1)")
+    elif q > 1.5:
+        parts.append(f"its speed falling off as slowly as a plane jet's (as distance^(-1/q), "
+                     f"q = {q:.2f})")
     if w > 2 * JET_HALF_WIDTH_M:
         parts.append(f"wider ({1000 * w:.0f} mm half-width at the outlet, the library's "
                      f"{1000 * JET_HALF_WIDTH_M:.0f} mm)")
@@ -114,10 +122,11 @@ LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
         "drag", drag_shape),
     LibraryEntry(
         "outlet_jet", {"U0": (6.0, 0.0, 60.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3),
-                       "cd": (1.0, 0.0, 5.0)},
+                       "cd": (1.0, 0.0, 5.0), "q": (1.0, 0.0, 2.0)},
         {}, ("throw",), (),
         "air blown out of the throwing chamber as a family: core speed U0, the distance L at "
-        "which its speed halves and its width w fitted, drag relative to the air", "jet",
+        "which its speed halves, its decay law (speed ~ distance^(-1/q): q = 1 a round jet, 2 "
+        "a plane jet, 0 exponential) and its width w fitted, drag relative to the air", "jet",
         jet_shape),
     LibraryEntry(
         "power_restitution", {"a": (0.0, -0.6, 0.8)}, {"v_ref": 2.62}, ("bounce",),

@@ -291,3 +291,75 @@ def heldout_lab(hidden: Hidden | str | None, setup: str | SetUp = "a", seed: int
     trajectories = (pd.concat(traj, ignore_index=True) if traj else
                     pd.DataFrame(columns=["run_id", "t_s", "x_mm", "y_mm"]))
     return table, trajectories, pd.DataFrame(truth)
+
+
+# ------------------------------------------------------------ judging a model by the truth
+
+def truth_error(adjusted, keys, truth, prefix: str = "nf_") -> float:
+    """RMS relative model error over ``keys`` against the renderer's noise-free truth:
+    (prediction, each throw at the launch state its data call for) - (true observable), over
+    the true observable. ``prefix`` "nf_": the noise-free observable in the lab's frame
+    (``pipelines.heldout``: what the lab's procedure reads from the track without centroid
+    noise, through its lines and scale as marked); "": the physical truth (the folder's line
+    and scale errors and the distance's lack of fit then count as model error). The measured
+    value's own noise is not in either (no model can remove it); the launch state's estimate
+    from the data still is."""
+    if adjusted is None or keys is None or truth is None or truth.empty:
+        return float("nan")
+    sel = adjusted.merge(keys, on=["test", "condition", "quantity"])
+    tr = truth.set_index("run_id")
+    # a bounce's condition is its surface and release height (the repeats' mean e): the true
+    # e of that height (the renderer's e before its trial-to-trial scatter)
+    e_at = {}
+    if "e" in tr.columns:
+        for r, e in tr["e"].dropna().items():
+            parts = str(r).split("_")
+            e_at[(parts[1], float(parts[2]))] = float(e)
+
+    def true_value(cond, q):
+        kv = dict(p.split("=", 1) for p in cond.split(";") if "=" in p)
+        if "run" in kv:
+            r, q = kv["run"], prefix + q
+            return tr.at[r, q] if q in tr.columns and r in tr.index else np.nan
+        if q == "e" and "release_height_mm" in kv:
+            return e_at.get((kv.get("surface"), float(kv["release_height_mm"])), np.nan)
+        return np.nan
+    tv = np.array([true_value(c, q) for c, q in zip(sel["condition"], sel["quantity"])], float)
+    rel = (sel["predicted"].to_numpy(float) - tv) / tv
+    rel = rel[np.isfinite(rel)]
+    return float(np.sqrt(np.mean(rel ** 2))) if len(rel) else float("nan")
+
+
+def true_launch_error(model, keys, truth, effect=None, effect_params=None,
+                      base_params=None) -> float:
+    """RMS relative model error over ``keys`` with each throw replayed from its TRUE launch
+    state (the renderer's, in the lab's frame) against the noise-free observables: the error
+    of the model itself, with neither the measurement's noise nor the launch fit's (which
+    takes up part of the noise) in it. ``effect``: the candidate switched on with its fitted
+    ``effect_params`` (None: the baseline), ``base_params`` the re-fitted baseline's."""
+    from pipelines.models import _effects_list, _throw_predict
+
+    if keys is None or truth is None or "nf_x0_mm" not in truth or not model.throws:
+        return float("nan")
+    tr = truth.set_index("run_id")
+    want = {}
+    for c, q in zip(keys["condition"], keys["quantity"]):
+        if "run=" in c:
+            want.setdefault(c.split("run=")[1], []).append(q)
+    p = model.params_for(base_params or {})
+    ep = {**model.fixed.get(effect, {}), **(effect_params or {})} if effect else {}
+    effects = _effects_list(p, effect, ep)
+    rel = []
+    for o in model.throws:
+        if o.run_id not in want or o.run_id not in tr.index:
+            continue
+        row = tr.loc[o.run_id]
+        if abs(row["nf_t0_s"] - o.t0) > 1e-9:
+            continue                    # a replay from another frame: not comparable
+        state = (row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"])
+        pred = _throw_predict(o, effects, model._m, state)
+        for q in want[o.run_id]:
+            tv = row.get("nf_" + q, np.nan)
+            if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
+                rel.append((pred[q] - tv) / tv)
+    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")

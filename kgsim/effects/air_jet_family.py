@@ -4,7 +4,7 @@ The library's ``air_jet`` is one fixed shape (Rajaratnam's plane jet from a 30 m
 speed halves 0.73 m from the outlet). A real outlet flow may decay faster or slower, or be
 wider, so this family lets the data set the shape. Centreline speed
 
-    u_m = U0 (1 + (2^q - 1) s / (q L))^(-1/q),
+    u_m = U0 (1 + (2^q - 1) s / L)^(-1/q),
 
 the self-similar power-law decay from a virtual origin, u_m ~ (s - s_0)^(-1/q) (Pope 2000,
 Turbulent Flows, sec. 5.1-5.2 and Table 5.1: 1/q = 1 for a round jet's far field, eq. 5.6;
@@ -35,7 +35,7 @@ def body_outlet_jet(U0, L, w, cd, q, rho_air, rho_p, kappa,
             um = U0 * math.exp(-0.6931471805599453 * px / Lh)   # the limit q -> 0
         else:
             # u_m(L) = U0 / 2 for every q
-            um = U0 * (1.0 + (2.0 ** q - 1.0) / q * px / Lh) ** (-1.0 / q)
+            um = U0 * (1.0 + (2.0 ** q - 1.0) * px / Lh) ** (-1.0 / q)
         bh = w + 0.10 * px
         ux = um * math.exp(-0.693 * (pz / bh) ** 2)
     vol = m / rho_p

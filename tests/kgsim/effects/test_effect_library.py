@@ -69,3 +69,31 @@ def test_plane_jet_centreline_decay():
     ux, uz = jet_velocity(10.0, 0.02, 0.0, 0.0, 0.0, 0.5, 0.0)
     assert ux == pytest.approx(10.0 * 2.47 * math.sqrt(0.02 / 0.5), rel=1e-12) and uz == 0.0
     assert jet_velocity(10.0, 0.02, 0.0, 0.0, 0.0, -0.5, 0.0) == (0.0, 0.0)
+
+
+def test_outlet_jet_family_decay_laws():
+    from kgsim.effects.air_jet_family import body_outlet_jet
+
+    U0, L, w, cd, rho, rho_p, kappa, m = 12.0, 0.2, 0.05, 1.0, 1.205, 600.0, 1.4, 0.003
+    area = kappa * (m / rho_p) ** (2.0 / 3.0)
+
+    def speed(q, s, z=0.0):
+        # a stalk at rest in the flow feels F = 1/2 rho C_d A u^2 along the flow
+        fx = body_outlet_jet(U0, L, w, cd, q, rho, rho_p, kappa, 0.0, m, s, 0.0, z,
+                             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)[0]
+        return math.sqrt(fx / (0.5 * rho * cd * area))
+
+    bh = w + 0.1 * L
+    for q in (0.0, 0.3, 1.0, 2.0):
+        # L is the distance at which the centreline speed halves, whatever the law
+        assert speed(q, L) == pytest.approx(U0 / 2, rel=1e-9)
+        # the Gaussian profile: half the centreline speed at the half-width
+        assert speed(q, L, bh) == pytest.approx(U0 / 4, rel=1e-3)
+    s = 0.7
+    # q = 1: a round jet's hyperbolic decay; q = 2: a plane jet's inverse square root; q = 0
+    # the exponential, and the power law tends to it as q -> 0
+    assert speed(1.0, s) == pytest.approx(U0 / (1 + s / L), rel=1e-9)
+    assert speed(2.0, s) == pytest.approx(U0 / math.sqrt(1 + 3 * s / L), rel=1e-9)
+    assert speed(0.0, s) == pytest.approx(U0 * 2.0 ** (-s / L), rel=1e-9)
+    assert speed(1e-4, s) == pytest.approx(speed(0.0, s), rel=1e-3)
+    assert speed(0.0, s) < speed(0.5, s) < speed(1.0, s) < speed(2.0, s)

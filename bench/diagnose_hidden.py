@@ -101,7 +101,7 @@ def _heldout(a) -> int:
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
-          f"{'err-':>5} {'xs-':>5} {'tru-':>5} {'misfit-':>7} {'dBIC':>7}")
+          f"{'mod-':>5} {'tru-':>5} {'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
         for label, values in strengths:
@@ -114,11 +114,14 @@ def _heldout(a) -> int:
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
                     print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
                           f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
+                          f"{pct(r['model_removed']):>5} {pct(r['truth_removed']):>5} "
                           f"{pct(r['err_removed']):>5} {pct(r['excess_removed']):>5} "
-                          f"{pct(r['truth_removed']):>5} "
-                          f"{pct(r['misfit_removed']):>7} "
-                          f"{r['dbic']:7.1f}  truth {100 * r['truth_before']:.3g} -> "
-                          f"{100 * r['truth_after']:.3g} %  {r['shape'][:70]}", flush=True)
+                          f"{pct(r['misfit_removed']):>7} {r['dbic']:7.1f}  model "
+                          f"{100 * r['model_before']:.3g} -> {100 * r['model_after']:.3g} %, "
+                          f"truth {100 * r['truth_before']:.3g} -> "
+                          f"{100 * r['truth_after']:.3g} %, physical "
+                          f"{100 * r['phys_before']:.3g} -> {100 * r['phys_after']:.3g} %  "
+                          f"{r['shape'][:70]}", flush=True)
     right = sum(r["right"] for r in rows)
     inlib = [r for r in rows if r["effect"] in PHYSICS]
     first = sum(r.get("first", False) for r in inlib)
@@ -127,17 +130,22 @@ def _heldout(a) -> int:
     xs70 = sum(r.get("first", False) and r["excess_removed"] >= 0.7 for r in inlib)
     xworst = min((r["excess_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
+    mo70 = sum(r.get("first", False) and r["model_removed"] >= 0.7 for r in inlib)
+    mworst = min((r["model_removed"] for r in inlib if r.get("first")),
+                 default=float("nan"))
     tr70 = sum(r.get("first", False) and r["truth_removed"] >= 0.7 for r in inlib)
     tworst = min((r["truth_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
     own = (time.process_time() - c0) + sum(os.times()[2:4])
     other = max(0.0, busy_cpu_s() - b0 - own)
     print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
-          f"{first}/{len(inlib)}, removing >= 70 % of the error {seventy}/{len(inlib)} (least "
+          f"{first}/{len(inlib)}, removing >= 70 % of the model error (true launch states, "
+          f"noise-free observables) {mo70}/{len(inlib)} (least {100 * mworst:.0f} %), of the "
+          f"launch-adjusted prediction's error against the noise-free observables "
+          f"{tr70}/{len(inlib)} (least {100 * tworst:.0f} %), of the raw error "
+          f"{seventy}/{len(inlib)} (least "
           f"{100 * worst:.0f} %), of the error beyond the noise {xs70}/{len(inlib)} (least "
-          f"{100 * xworst:.0f} %), of the model error against the noise-free truth "
-          f"{tr70}/{len(inlib)} (least {100 * tworst:.0f} %) "
-          f"({time.perf_counter() - t0:.0f} s; other processes used "
+          f"{100 * xworst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
           f"{other:.0f} CPU s)")
     return 0
 

@@ -74,6 +74,56 @@ def test_jet_family_says_the_shape_differs(diagnosed):
     assert fam["parameters"]["L"] < 0.5
 
 
+def test_noise_free_observables_and_true_launch_states():
+    """The renderer's noise-free observables (nf_*) and true launch states are in the lab's
+    frame: the measured values scatter about them within their u, and a drag-free replay from
+    the true launch states reproduces them on a lab with nothing missing (what the model
+    error against the truth is measured from)."""
+    from pipelines.heldout import true_launch_error
+    from pipelines.models import lab_model
+
+    for su in "abc":
+        table, traj, truth = heldout_lab(None, su, 5)
+        obs, model = lab_model((table, traj), Params())
+        tr = truth.set_index("run_id")
+        rid = obs["condition"].str.split("run=").str[1]
+        nf = np.array([tr.at[r, "nf_" + q] for r, q in zip(rid, obs["quantity"])])
+        z = (obs["mean"].to_numpy(float) - nf) / obs["u"].to_numpy(float)
+        assert 0.2 < np.sqrt(np.mean(z ** 2)) < 1.2
+        keys = obs[["test", "condition", "quantity"]]
+        # 0.06-0.1 % left on the heights: the folder's scale error scales the lab's g
+        assert true_launch_error(model, keys, truth) < 1.5e-3
+        t_keys = keys[keys["quantity"].str.startswith("t_at")]
+        assert true_launch_error(model, t_keys, truth) < 1e-5
+    # and it can fail: drag the model does not have leaves percents
+    table, traj, truth = heldout_lab("drag", "a", 5)
+    obs, model = lab_model((table, traj), Params())
+    assert true_launch_error(model, obs[["test", "condition", "quantity"]], truth) > 0.01
+
+
+def test_jet_model_error_against_the_truth_falls(diagnosed):
+    # the Done-when measure (docs/diagnosis.md): each throw replayed from its true launch
+    # state, before (the re-fitted baseline) and after the best candidate, against the
+    # noise-free observables, over the baseline's failing observables
+    from pipelines.effects_library import fixed_params
+    from pipelines.heldout import true_launch_error, truth_error
+    from pipelines.models import lab_model
+
+    d = diagnosed("jet")
+    table, traj, truth = heldout_lab("jet", "a", 0)
+    model = lab_model((table, traj), Params(), fixed_effect_params=fixed_params())[1]
+    best = d.ranked[0]
+    before = true_launch_error(model, d.error_keys, truth, None, None, d.baseline["params"])
+    after = true_launch_error(model, d.error_keys, truth, best["effect"], best["parameters"],
+                              best["refitted_baseline"])
+    assert before > 0.05 and after < 0.1 * before
+    # the launch-adjusted prediction against the same truth: the launch states fitted to the
+    # noisy data carry part of the noise into it (about half the error left here)
+    tb = truth_error(d.adjusted[None], d.error_keys, truth)
+    ta = truth_error(d.adjusted[best["effect"]], d.error_keys, truth)
+    assert tb > 0.003 and ta < 0.7 * tb
+
+
 def test_effect_outside_the_library_is_not_forced(diagnosed):
     d = diagnosed("lift")
     assert d.status == "none_explains" and d.missing_effect is None

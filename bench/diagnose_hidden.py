@@ -84,6 +84,10 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
     tb = true_launch_error(model, d.error_keys, truth, None, None, d.baseline["params"])
     ta = (true_launch_error(model, d.error_keys, truth, best["effect"], best["parameters"],
                             best["refitted_baseline"]) if best else float("nan"))
+    if bounce:
+        # a bounce has no launch state: its prediction is the model's own, and the model
+        # error is that prediction against the renderer's e before its trial scatter
+        tb, ta = row["truth_before"], row["truth_after"]
     row["model_before"], row["model_after"] = tb, ta
     row["model_removed"] = 1 - ta / tb if tb > 0 else float("nan")
     if effect in PHYSICS:

@@ -8,18 +8,25 @@ against the paper's calibrated parameters (``pipelines.diagnosis.run_diagnosis``
 status: ``found`` for drag, jet and restitution (the library holds that physics: the best
 candidate must be of it), ``none_explains`` for the Magnus lift (outside the library),
 ``nothing_missing`` for labs without an effect (throws and bounces). Per lab it prints the
-status, the best candidate, the share of the error removed (``err-``: RMS relative error of
-the baseline's failing observables, each throw replayed from the launch state its data call
-for; ``xs-``: the same error beyond what the noise leaves, ``excess_error_removed_frac``) and
-of the misfit beyond the noise (``misfit-``: the fitted discrepancy); the last line counts the
-right statuses, the labs whose true physics ranked first and removed >= 70 % of the error
-(and of the error beyond the noise), with the CPU other processes used (``kgsim.sysload``).
+status, the best candidate and the share of the error it removes, over the baseline's failing
+observables, by four measures: ``mod-`` the model's own error (each throw replayed from its
+TRUE launch state against the noise-free observables, ``pipelines.heldout.true_launch_error``;
+a bounce's predicted e against the renderer's e before its trial scatter): no noise in it,
+the measure docs/diagnosis.md judges by; ``tru-`` the diagnosis' prediction (each throw at the
+launch state its data call for) against the noise-free observables
+(``pipelines.heldout.truth_error``: the launch states fitted to noisy data carry part of the
+noise into it); ``err-`` the RMS relative error against the measured values (noise and all);
+``xs-`` the same beyond what the noise leaves (``excess_error_removed_frac``); and of the misfit
+beyond the noise (``misfit-``: the fitted discrepancy). The last line counts the right
+statuses and the labs whose true physics ranked first and removed >= 70 % of the error by each
+measure, with the CPU other processes used (``kgsim.sysload``).
 
 ``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
 the DEM) instead.
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
+        [--candidates air_jet --lift-gains 1,2,3]
 """
 from __future__ import annotations
 
@@ -54,7 +61,8 @@ EXPECT = {"drag": "found", "jet": "found", "restitution": "found", "lift": "none
           "none": "nothing_missing", "none_bounce": "nothing_missing"}
 
 
-def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
+def heldout_case(effect: str, values: dict, setup: str, seed: int,
+                 candidates: list | None = None) -> dict:
     """Diagnose one held-out lab; returns the row the table prints."""
     from kgsim.experiments import Params
     from pipelines.diagnosis import run_diagnosis
@@ -63,7 +71,7 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
     bounce = effect in ("restitution", "none_bounce")
     hid = None if effect.startswith("none") else Hidden(effect, dict(values))
     table, traj, truth = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
-    d, _, model, _ = run_diagnosis(table, traj, Params())
+    d, _, model, _ = run_diagnosis(table, traj, Params(), candidate_names=candidates)
     best = d.ranked[0] if d.ranked else None
     row = {"effect": effect, "setup": setup, "seed": seed, "status": d.status,
            "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
@@ -103,6 +111,10 @@ def _heldout(a) -> int:
 
     b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
+    cands = [c.strip() for c in a.candidates.split(",") if c.strip()] if a.candidates else None
+    if a.lift_gains:
+        STRENGTHS["lift"] = [(f"gain={g:g}", {"gain": g})
+                             for g in (float(v) for v in a.lift_gains.split(","))]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
           f"{'mod-':>5} {'tru-':>5} {'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
@@ -112,7 +124,7 @@ def _heldout(a) -> int:
             for setup in a.setups:
                 for k in range(a.seeds):
                     seed = a.seed0 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
-                    r = heldout_case(effect, values, setup, seed)
+                    r = heldout_case(effect, values, setup, seed, cands)
                     r["strength"] = label
                     rows.append(r)
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
@@ -195,6 +207,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed0", type=int, default=900, help="the first seed of set-up a")
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
+    ap.add_argument("--candidates", default=None,
+                    help="only these library candidates (e.g. air_jet for the lift's detection "
+                         "limit: a status other than nothing_missing is a detection)")
+    ap.add_argument("--lift-gains", default=None, help="the lift's gains, e.g. 1,2,3")
     a = ap.parse_args(argv)
     return _folders(a) if a.folders else _heldout(a)
 

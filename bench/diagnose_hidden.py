@@ -8,18 +8,25 @@ against the paper's calibrated parameters (``pipelines.diagnosis.run_diagnosis``
 status: ``found`` for drag, jet and restitution (the library holds that physics: the best
 candidate must be of it), ``none_explains`` for the Magnus lift (outside the library),
 ``nothing_missing`` for labs without an effect (throws and bounces). Per lab it prints the
-status, the best candidate, the share of the error removed (``err-``: RMS relative error of
-the baseline's failing observables, each throw replayed from the launch state its data call
-for; ``xs-``: the same error beyond what the noise leaves, ``excess_error_removed_frac``) and
-of the misfit beyond the noise (``misfit-``: the fitted discrepancy); the last line counts the
-right statuses, the labs whose true physics ranked first and removed >= 70 % of the error
-(and of the error beyond the noise), with the CPU other processes used (``kgsim.sysload``).
+status, the best candidate and the share of the error it removes, over the baseline's failing
+observables, by four measures: ``mod-`` the model's own error (each throw replayed from its
+TRUE launch state against the noise-free observables, ``pipelines.heldout.true_launch_error``;
+a bounce's predicted e against the renderer's e before its trial scatter): no noise in it,
+the measure docs/diagnosis.md judges by; ``tru-`` the diagnosis' prediction (each throw at the
+launch state its data call for) against the noise-free observables
+(``pipelines.heldout.truth_error``: the launch states fitted to noisy data carry part of the
+noise into it); ``err-`` the RMS relative error against the measured values (noise and all);
+``xs-`` the same beyond what the noise leaves (``excess_error_removed_frac``); and of the misfit
+beyond the noise (``misfit-``: the fitted discrepancy). The last line counts the right
+statuses and the labs whose true physics ranked first and removed >= 70 % of the error by each
+measure, with the CPU other processes used (``kgsim.sysload``).
 
 ``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
 the DEM) instead.
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
+        [--candidates air_jet --lift-gains 1,2,3]
 """
 from __future__ import annotations
 
@@ -54,16 +61,17 @@ EXPECT = {"drag": "found", "jet": "found", "restitution": "found", "lift": "none
           "none": "nothing_missing", "none_bounce": "nothing_missing"}
 
 
-def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
+def heldout_case(effect: str, values: dict, setup: str, seed: int,
+                 candidates: list | None = None) -> dict:
     """Diagnose one held-out lab; returns the row the table prints."""
     from kgsim.experiments import Params
     from pipelines.diagnosis import run_diagnosis
-    from pipelines.heldout import Hidden, heldout_lab
+    from pipelines.heldout import Hidden, heldout_lab, true_launch_error, truth_error
 
     bounce = effect in ("restitution", "none_bounce")
     hid = None if effect.startswith("none") else Hidden(effect, dict(values))
-    table, traj, _ = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
-    d = run_diagnosis(table, traj, Params())[0]
+    table, traj, truth = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
+    d, _, model, _ = run_diagnosis(table, traj, Params(), candidate_names=candidates)
     best = d.ranked[0] if d.ranked else None
     row = {"effect": effect, "setup": setup, "seed": seed, "status": d.status,
            "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
@@ -72,6 +80,24 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int) -> dict:
            "excess_removed": best.get("excess_error_removed_frac", float("nan")) if best
            else float("nan"),
            "dbic": best["delta_bic"] if best else float("nan"), "shape": ""}
+    # the model error against the noise-free truth, before (the re-fitted baseline) and after
+    # (the best candidate); throws only (a bounce's truth is its e, no station)
+    for tag, prefix in (("truth", "nf_"), ("phys", "")):
+        tb = truth_error(d.adjusted.get(None), d.error_keys, truth, prefix)
+        ta = truth_error(d.adjusted.get(best["effect"]) if best else None, d.error_keys, truth,
+                         prefix)
+        row[f"{tag}_before"], row[f"{tag}_after"] = tb, ta
+        row[f"{tag}_removed"] = 1 - ta / tb if tb > 0 else float("nan")
+    # the model's own error: replayed from the true launch states
+    tb = true_launch_error(model, d.error_keys, truth, None, None, d.baseline["params"])
+    ta = (true_launch_error(model, d.error_keys, truth, best["effect"], best["parameters"],
+                            best["refitted_baseline"]) if best else float("nan"))
+    if bounce:
+        # a bounce has no launch state: its prediction is the model's own, and the model
+        # error is that prediction against the renderer's e before its trial scatter
+        tb, ta = row["truth_before"], row["truth_after"]
+    row["model_before"], row["model_after"] = tb, ta
+    row["model_removed"] = 1 - ta / tb if tb > 0 else float("nan")
     if effect in PHYSICS:
         row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
         row["shape"] = (best or {}).get("shape", "")
@@ -85,24 +111,33 @@ def _heldout(a) -> int:
 
     b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
+    cands = [c.strip() for c in a.candidates.split(",") if c.strip()] if a.candidates else None
+    if a.lift_gains:
+        STRENGTHS["lift"] = [(f"gain={g:g}", {"gain": g})
+                             for g in (float(v) for v in a.lift_gains.split(","))]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
-          f"{'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
+          f"{'mod-':>5} {'tru-':>5} {'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
         for label, values in strengths:
             for setup in a.setups:
                 for k in range(a.seeds):
                     seed = a.seed0 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
-                    r = heldout_case(effect, values, setup, seed)
+                    r = heldout_case(effect, values, setup, seed, cands)
                     r["strength"] = label
                     rows.append(r)
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
                     print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
                           f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
+                          f"{pct(r['model_removed']):>5} {pct(r['truth_removed']):>5} "
                           f"{pct(r['err_removed']):>5} {pct(r['excess_removed']):>5} "
-                          f"{pct(r['misfit_removed']):>7} "
-                          f"{r['dbic']:7.1f}  {r['shape'][:70]}", flush=True)
+                          f"{pct(r['misfit_removed']):>7} {r['dbic']:7.1f}  model "
+                          f"{100 * r['model_before']:.3g} -> {100 * r['model_after']:.3g} %, "
+                          f"truth {100 * r['truth_before']:.3g} -> "
+                          f"{100 * r['truth_after']:.3g} %, physical "
+                          f"{100 * r['phys_before']:.3g} -> {100 * r['phys_after']:.3g} %  "
+                          f"{r['shape'][:70]}", flush=True)
     right = sum(r["right"] for r in rows)
     inlib = [r for r in rows if r["effect"] in PHYSICS]
     first = sum(r.get("first", False) for r in inlib)
@@ -111,10 +146,20 @@ def _heldout(a) -> int:
     xs70 = sum(r.get("first", False) and r["excess_removed"] >= 0.7 for r in inlib)
     xworst = min((r["excess_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
+    mo70 = sum(r.get("first", False) and r["model_removed"] >= 0.7 for r in inlib)
+    mworst = min((r["model_removed"] for r in inlib if r.get("first")),
+                 default=float("nan"))
+    tr70 = sum(r.get("first", False) and r["truth_removed"] >= 0.7 for r in inlib)
+    tworst = min((r["truth_removed"] for r in inlib if r.get("first")),
+                 default=float("nan"))
     own = (time.process_time() - c0) + sum(os.times()[2:4])
     other = max(0.0, busy_cpu_s() - b0 - own)
     print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
-          f"{first}/{len(inlib)}, removing >= 70 % of the error {seventy}/{len(inlib)} (least "
+          f"{first}/{len(inlib)}, removing >= 70 % of the model error (true launch states, "
+          f"noise-free observables) {mo70}/{len(inlib)} (least {100 * mworst:.0f} %), of the "
+          f"launch-adjusted prediction's error against the noise-free observables "
+          f"{tr70}/{len(inlib)} (least {100 * tworst:.0f} %), of the raw error "
+          f"{seventy}/{len(inlib)} (least "
           f"{100 * worst:.0f} %), of the error beyond the noise {xs70}/{len(inlib)} (least "
           f"{100 * xworst:.0f} %) ({time.perf_counter() - t0:.0f} s; other processes used "
           f"{other:.0f} CPU s)")
@@ -162,6 +207,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed0", type=int, default=900, help="the first seed of set-up a")
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
+    ap.add_argument("--candidates", default=None,
+                    help="only these library candidates (e.g. air_jet for the lift's detection "
+                         "limit: a status other than nothing_missing is a detection)")
+    ap.add_argument("--lift-gains", default=None, help="the lift's gains, e.g. 1,2,3")
     a = ap.parse_args(argv)
     return _folders(a) if a.folders else _heldout(a)
 

@@ -73,6 +73,20 @@ def half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags):
         b_L[b, 2] += h * b_torque[b, 2]
 
 
+SMALL_ANGLE = 0.015625   # 2^-6: below it the polynomials of _cos_sin_poly are exact to round-off
+
+
+@njit(cache=True)
+def _cos_sin_poly(x):
+    """(cos x, sin x) for |x| < SMALL_ANGLE: Taylor polynomials to x^8 and x^7, whose first
+    omitted term is below 2^-66 of the result there (a rotation's half angle per step is
+    ~1e-4 rad). Branch-free, so a loop over bodies vectorises; libm's sin and cos do not."""
+    x2 = x * x
+    s = x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0)))
+    c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0))))
+    return c, s
+
+
 @njit(cache=True)
 def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
     # exact free rotation about principal body axis k for time h (Dullweber, Leimkuhler &
@@ -92,13 +106,59 @@ def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
 
 
 @njit(cache=True)
+def _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h, amax):
+    """_rot_sub with _cos_sin_poly; amax becomes max(amax, |half angle|), for the caller to
+    check against SMALL_ANGLE."""
+    bx, by, bz = qrot_inv(q0, q1, q2, q3, Lx, Ly, Lz)
+    if k == 0:
+        x = 0.5 * (h * bx / I0)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, s, 0.0, 0.0)
+    elif k == 1:
+        x = 0.5 * (h * by / I1)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, 0.0, s, 0.0)
+    else:
+        x = 0.5 * (h * bz / I2)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, 0.0, 0.0, s)
+    return r0, r1, r2, r3, max(amax, abs(x))
+
+
+@njit(cache=True, error_model="numpy")
+def _split_rotate(m, dt, w):
+    """The Strang splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2) of m bodies, one per column of w
+    (rows: q 0-3, L 4-6, I 7-9; the new unit q goes to rows 0-3, the largest half angle to
+    row 10). Columns of independent bodies and no branch: the loop runs on SIMD lanes."""
+    for k in range(m):
+        q0, q1, q2, q3 = w[0, k], w[1, k], w[2, k], w[3, k]
+        Lx, Ly, Lz, I0, I1, I2 = w[4, k], w[5, k], w[6, k], w[7, k], w[8, k], w[9, k]
+        a = 0.0
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 2, dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt, a)
+        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        w[0, k], w[1, k], w[2, k], w[3, k], w[10, k] = q0 * nq, q1 * nq, q2 * nq, q3 * nq, a
+
+
+@njit(cache=True)
 def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
     drift_rotate_range(0, nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
 
 
 @njit(cache=True)
 def drift_rotate_range(b0, b1, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
-    """drift_rotate of bodies b0..b1-1 (each body on its own: a threaded caller splits them)."""
+    """drift_rotate of bodies b0..b1-1 (each body on its own: a threaded caller splits them).
+
+    The non-spherical bodies' rotations are gathered into columns and advanced together
+    (_split_rotate, on SIMD lanes); a body whose half angle in a step reaches SMALL_ANGLE (a
+    spin above ~2,700 rad/s at dt = 1.16e-5 s) is redone with libm's sin and cos."""
+    nmax = max(b1 - b0, 1)
+    w = np.empty((11, nmax))
+    idx = np.empty(nmax, np.int64)
+    m = 0
     for b in range(b0, b1):
         if b_flags[b] & 1:
             continue
@@ -112,14 +172,28 @@ def drift_rotate_range(b0, b1, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b
             # isotropic body (a sphere): omega = L/I is constant during the drift, one exact
             # rotation q <- exp(omega dt / 2) q (world-frame angular velocity)
             wx, wy, wz = Lx / I0, Ly / I0, Lz / I0
-            w = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if w > 0.0:
-                c = math.cos(0.5 * w * dt)
-                sn = math.sin(0.5 * w * dt) / w
+            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if wn > 0.0:
+                c = math.cos(0.5 * wn * dt)
+                sn = math.sin(0.5 * wn * dt) / wn
                 q0, q1, q2, q3 = qmul(c, sn * wx, sn * wy, sn * wz, q0, q1, q2, q3)
                 nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
                 b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = q0 * nq, q1 * nq, q2 * nq, q3 * nq
         elif Lx != 0.0 or Ly != 0.0 or Lz != 0.0:
+            idx[m] = b
+            w[0, m], w[1, m], w[2, m], w[3, m] = q0, q1, q2, q3
+            w[4, m], w[5, m], w[6, m] = Lx, Ly, Lz
+            w[7, m], w[8, m], w[9, m] = I0, I1, I2
+            m += 1
+    _split_rotate(m, dt, w)
+    for k in range(m):
+        b = idx[k]
+        if w[10, k] < SMALL_ANGLE:
+            b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = w[0, k], w[1, k], w[2, k], w[3, k]
+        else:
+            q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
+            Lx, Ly, Lz = b_L[b, 0], b_L[b, 1], b_L[b, 2]
+            I0, I1, I2 = b_inertia[b, 0], b_inertia[b, 1], b_inertia[b, 2]
             # symmetric (Strang) splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt)

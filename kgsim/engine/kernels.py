@@ -576,7 +576,7 @@ def build_plane_candidates(ns, s_pos, s_rad, skin, pl_cur, pl_wall, w_kin, sp_h,
 
 
 @njit(cache=True)
-def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h,
+def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h,
                           ow_start, ow_f, ow_h, bs):
     """Sphere-facet candidates (distance < r + skin), history carried over; brute force over
     facets with a bounding-sphere reject. Returns the count or -(needed).
@@ -591,6 +591,32 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
     total = 0
     for f in range(nf):
         bs[f, 0], bs[f, 1], bs[f, 2], bs[f, 3] = facet_radius(fa_type, fa_cur, f)
+    # each wall's box around its facets (a facet lies in the box of its corners): a sphere
+    # farther than r + skin outside it in one coordinate is farther than that from each of the
+    # wall's facets, so they are skipped at one test per wall (the pile's funnel is 72 of its 74
+    # facets and most spheres lie on the plate below it; its long triangles' bounding spheres
+    # reach the plate). The box is widened by a margin far above round-off, so it never skips
+    # a facet the exact test below would keep: the same candidates.
+    nw = 0
+    for f in range(nf):
+        nw = max(nw, fa_wall[f] + 1)
+    wbox = np.empty((max(nw, 1), 6))
+    for w in range(nw):
+        wbox[w, 0] = wbox[w, 1] = wbox[w, 2] = np.inf
+        wbox[w, 3] = wbox[w, 4] = wbox[w, 5] = -np.inf
+    for f in range(nf):
+        w = fa_wall[f]
+        for c in range(3):
+            if fa_type[f] == 0:      # triangle: its three corners
+                lo = min(fa_cur[f, c], fa_cur[f, 3 + c], fa_cur[f, 6 + c])
+                hi = max(fa_cur[f, c], fa_cur[f, 3 + c], fa_cur[f, 6 + c])
+            else:                    # rectangle: centre +- |half-edge u| +- |half-edge v|
+                e = abs(fa_cur[f, 3 + c]) + abs(fa_cur[f, 6 + c])
+                lo = fa_cur[f, c] - e
+                hi = fa_cur[f, c] + e
+            wbox[w, c] = min(wbox[w, c], lo)
+            wbox[w, 3 + c] = max(wbox[w, 3 + c], hi)
+    inw = np.zeros(max(nw, 1), np.int64)
     for sweep in range(2):
         if sweep == 1:
             if total > cap:
@@ -606,7 +632,13 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
             if sweep == 1:
                 wl_start[i] = n
             px, py, pz, r = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i]
+            m = (r + skin) * (1.0 + 1e-6) + 1e-9
+            for w in range(nw):
+                inw[w] = (px > wbox[w, 0] - m and px < wbox[w, 3] + m and py > wbox[w, 1] - m
+                          and py < wbox[w, 4] + m and pz > wbox[w, 2] - m and pz < wbox[w, 5] + m)
             for f in range(nf):
+                if inw[fa_wall[f]] == 0:
+                    continue
                 lim = bs[f, 3] + r + skin
                 dx = px - bs[f, 0]
                 dy = py - bs[f, 1]

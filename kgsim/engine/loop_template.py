@@ -351,7 +351,7 @@ _place_call = place_spheres
 
 @njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
-                       nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
+                       nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall,
                        wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask,
                        force):
     ns = s_pos.shape[0]
@@ -365,8 +365,8 @@ def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_nex
     if n < 0:
         ip[IP_NPAIRS] = -n
         return ST_GROW_PAIRS
-    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h,
-                              scr[0])
+    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f,
+                              ow_h, scr[0])
     if m < 0:
         ip[IP_NWCAND] = -m
         return ST_GROW_WALL
@@ -400,7 +400,7 @@ def run_steps(nsteps, EP, ip, gp, info,
         update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
         update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
-                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
                                 ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True)
         if st != ST_DONE:
             return st, 0
@@ -423,7 +423,7 @@ def run_steps(nsteps, EP, ip, gp, info,
             _place_call(ns, s_body, s_off, s_pos, b_pos, b_q)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
-                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
                                 ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False)
         if st != ST_DONE:
             return st, done

@@ -90,7 +90,7 @@ _PARALLEL = '''
 import numpy as np  # noqa: E402
 from numba import prange  # noqa: E402
 
-from kgsim.engine.kernels import drift_rotate_range, place_spheres_range  # noqa: E402
+from kgsim.engine.kernels import drift_rotate_range, place_spheres_disp_range  # noqa: E402
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -128,11 +128,15 @@ def _drift_parallel(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
 
 
 @njit(cache=True, parallel=True)
-def _place_parallel(ns, s_body, s_off, s_pos, b_pos, b_q):
+def _place_parallel(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
+    # each chunk's largest displacement, then the largest of them (a max is exact in any order)
     nch = 16
     cs = (ns + nch - 1) // nch
+    m = np.zeros(nch)
     for c in prange(nch):
-        place_spheres_range(min(ns, c * cs), min(ns, (c + 1) * cs), s_body, s_off, s_pos, b_pos, b_q)
+        m[c] = place_spheres_disp_range(min(ns, c * cs), min(ns, (c + 1) * cs), s_body, s_off, s_pos, b_pos, b_q,
+                                        s_pos0)
+    return m.max()
 
 
 _forces_call = _forces_parallel

@@ -253,6 +253,32 @@ def place_spheres_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q):
         s_pos[i, 2] = b_pos[b, 2] + rz
 
 
+@njit(cache=True)
+def place_spheres_disp(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
+    """place_spheres, returning max_displacement2 of the new centres (the rebuild test's
+    figure, found while the centres are in registers instead of in a second pass)."""
+    return place_spheres_disp_range(0, ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
+
+
+@njit(cache=True)
+def place_spheres_disp_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
+    m = 0.0
+    for i in range(i0, i1):
+        b = s_body[i]
+        rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
+        x = b_pos[b, 0] + rx
+        y = b_pos[b, 1] + ry
+        z = b_pos[b, 2] + rz
+        s_pos[i, 0], s_pos[i, 1], s_pos[i, 2] = x, y, z
+        dx = x - s_pos0[i, 0]
+        dy = y - s_pos0[i, 1]
+        dz = z - s_pos0[i, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d > m:
+            m = d
+    return m
+
+
 # ---------------------------------------------------------------- walls
 # w_kin row: px py pz (axis point), ax ay az (unit axis), omega [rad/s], vx vy vz, t0, t1
 @njit(cache=True)

@@ -39,7 +39,7 @@ from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
-    half_kick, drift_rotate, update_omega, update_spheres, place_spheres, update_walls, wall_point_velocity_s,
+    half_kick, drift_rotate, update_omega, update_spheres, place_spheres_disp, update_walls, wall_point_velocity_s,
     closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
     build_wall_candidates, build_plane_candidates, check_bodies)
 
@@ -346,17 +346,20 @@ def _sum_contacts(s_body, nl_start, nl_j, pl_cur, wl_start, cbuf, b_force, b_tor
 
 _forces_call = _forces_serial   # the threaded variant rebinds these three (kgsim.engine.codegen)
 _drift_call = drift_rotate
-_place_call = place_spheres
+_place_call = place_spheres_disp
 
 
 @njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
                        nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall,
                        wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask,
-                       force):
+                       force, ds2):
+    """ds2: max_displacement2 of the centres if the caller has it (place_spheres_disp), or < 0."""
     ns = s_pos.shape[0]
     skin = gp[GP_SKIN]
-    ds = math.sqrt(max_displacement2(ns, s_pos, s_pos0))
+    if ds2 < 0.0:
+        ds2 = max_displacement2(ns, s_pos, s_pos0)
+    ds = math.sqrt(ds2)
     df = max_facet_displacement(fa_type, fa_cur, fa_build)
     # a contact cannot be missed while 2 max|dx_sphere| < skin and max|dx_s| + max|dx_facet| < skin
     if not force and 2.0 * ds < skin and ds + df < skin:
@@ -401,7 +404,7 @@ def run_steps(nsteps, EP, ip, gp, info,
         update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True)
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True, -1.0)
         if st != ST_DONE:
             return st, 0
         b_force[:, :] = 0.0
@@ -413,6 +416,7 @@ def run_steps(nsteps, EP, ip, gp, info,
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         ip[IP_INIT] = 1
     done = 0
+    ds2 = -1.0      # a call that resumes an interrupted step measures the displacement itself
     while done < nsteps:
         if ip[IP_PHASE] == 0:
             half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
@@ -420,11 +424,11 @@ def run_steps(nsteps, EP, ip, gp, info,
             # time index: state at step s is at time s*dt (no accumulated round-off)
             gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
             update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
-            _place_call(ns, s_body, s_off, s_pos, b_pos, b_q)
+            ds2 = _place_call(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
                                 o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False)
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False, ds2)
         if st != ST_DONE:
             return st, done
         b_force[:, :] = 0.0

@@ -327,9 +327,19 @@ def _move_point(w_kin, w, th, dx, dy, dz, x, y, z):
 
 
 @njit(cache=True)
-def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall):
+def wall_static(w_kin, w):
+    """No rotation and no translation: the wall's current geometry is the same at every time."""
+    return w_kin[w, 6] == 0.0 and w_kin[w, 7] == 0.0 and w_kin[w, 8] == 0.0 and w_kin[w, 9] == 0.0
+
+
+@njit(cache=True)
+def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall, moving_only=False):
+    """Current plane and facet geometry at time t. moving_only skips the static walls (a caller
+    that has placed them once: their place does not depend on t; the pile's 74 facets are)."""
     for p in range(pl_ref.shape[0]):
         w = pl_wall[p]
+        if moving_only and wall_static(w_kin, w):
+            continue
         th, dx, dy, dz, act = wall_motion(w_kin, w, t)
         x, y, z = _move_point(w_kin, w, th, dx, dy, dz, pl_ref[p, 0], pl_ref[p, 1], pl_ref[p, 2])
         pl_cur[p, 0], pl_cur[p, 1], pl_cur[p, 2] = x, y, z
@@ -337,6 +347,8 @@ def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_
         pl_cur[p, 3], pl_cur[p, 4], pl_cur[p, 5] = x, y, z
     for f in range(fa_ref.shape[0]):
         w = fa_wall[f]
+        if moving_only and wall_static(w_kin, w):
+            continue
         th, dx, dy, dz, act = wall_motion(w_kin, w, t)
         npts = 3 if fa_type[f] == 0 else 1      # tri: 3 points + normal; rect: centre + 3 vectors
         for s in range(4):

@@ -423,7 +423,8 @@ def run_steps(nsteps, EP, ip, gp, info,
             _drift_call(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
             # time index: state at step s is at time s*dt (no accumulated round-off)
             gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
-            update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
+            # static walls are placed at this call's first step (one may have been added since)
+            update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall, done > 0)
             ds2 = _place_call(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,

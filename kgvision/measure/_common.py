@@ -7,6 +7,18 @@ import cv2
 import numpy as np
 
 
+def _lsq(A: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Least-squares coefficients of z on the columns of A. The basis here is a few low-order
+    monomials of coordinates in [-0.5, 0.5] (condition number ~1e2), so the normal equations
+    A^T A c = A^T z give lstsq's solution to ~1e-12 relative at a small part of its SVD's
+    time (a pile photo is flattened four times per view); a basis the kept pixels leave
+    (nearly) singular falls back to lstsq's minimum-norm solution."""
+    M = A.T @ A
+    if len(A) >= 4 * A.shape[1] and np.linalg.cond(M) < 1e10:
+        return np.linalg.solve(M, A.T @ z)
+    return np.linalg.lstsq(A, z, rcond=None)[0]
+
+
 def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
                          iters: int = 4) -> tuple[np.ndarray, float]:
     """Divide out a smooth illumination field; returns (relative contrast image, noise).
@@ -37,7 +49,7 @@ def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
         s_top = 1.4826 * float(np.median(np.abs(top - m_top))) + 1e-6
         keep &= (sy < 0.2 * h) | (np.abs(z - m_top) < max(6 * s_top, 0.15 * abs(m_top)))
     for _ in range(iters):
-        coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
+        coef = _lsq(A[keep], z[keep])
         r = z - A @ coef
         s = 1.4826 * np.median(np.abs(r[keep] - np.median(r[keep]))) + 1e-6
         new = np.abs(r - np.median(r[keep])) < 3 * s

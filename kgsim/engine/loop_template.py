@@ -168,10 +168,13 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
         smi = s_mat[i]
         msk = pl_mask[i]
-        for p in range(pl_cur.shape[0]):
-            rp = P0 + i * pl_cur.shape[0] + p
+        npl = pl_cur.shape[0]
+        for p in range(npl):
+            rp = P0 + i * npl + p
             if rec:
                 cbuf[rp, 0] = 0.0
+            elif npl <= 63 and (msk >> p) == 0:
+                break        # no candidate left for this sphere (most spheres have none)
             if p < 63 and (msk >> p) & 1 == 0:
                 continue     # out of reach until the next rebuild (build_plane_candidates)
             d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]

@@ -73,6 +73,20 @@ def half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags):
         b_L[b, 2] += h * b_torque[b, 2]
 
 
+SMALL_ANGLE = 0.015625   # 2^-6: below it the polynomials of _cos_sin_poly are exact to round-off
+
+
+@njit(cache=True)
+def _cos_sin_poly(x):
+    """(cos x, sin x) for |x| < SMALL_ANGLE: Taylor polynomials to x^8 and x^7, whose first
+    omitted term is below 2^-66 of the result there (a rotation's half angle per step is
+    ~1e-4 rad). Branch-free, so a loop over bodies vectorises; libm's sin and cos do not."""
+    x2 = x * x
+    s = x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0)))
+    c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0))))
+    return c, s
+
+
 @njit(cache=True)
 def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
     # exact free rotation about principal body axis k for time h (Dullweber, Leimkuhler &
@@ -92,13 +106,59 @@ def _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h):
 
 
 @njit(cache=True)
+def _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, k, h, amax):
+    """_rot_sub with _cos_sin_poly; amax becomes max(amax, |half angle|), for the caller to
+    check against SMALL_ANGLE."""
+    bx, by, bz = qrot_inv(q0, q1, q2, q3, Lx, Ly, Lz)
+    if k == 0:
+        x = 0.5 * (h * bx / I0)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, s, 0.0, 0.0)
+    elif k == 1:
+        x = 0.5 * (h * by / I1)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, 0.0, s, 0.0)
+    else:
+        x = 0.5 * (h * bz / I2)
+        c, s = _cos_sin_poly(x)
+        r0, r1, r2, r3 = qmul(q0, q1, q2, q3, c, 0.0, 0.0, s)
+    return r0, r1, r2, r3, max(amax, abs(x))
+
+
+@njit(cache=True, error_model="numpy")
+def _split_rotate(m, dt, w):
+    """The Strang splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2) of m bodies, one per column of w
+    (rows: q 0-3, L 4-6, I 7-9; the new unit q goes to rows 0-3, the largest half angle to
+    row 10). Columns of independent bodies and no branch: the loop runs on SIMD lanes."""
+    for k in range(m):
+        q0, q1, q2, q3 = w[0, k], w[1, k], w[2, k], w[3, k]
+        Lx, Ly, Lz, I0, I1, I2 = w[4, k], w[5, k], w[6, k], w[7, k], w[8, k], w[9, k]
+        a = 0.0
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 2, dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt, a)
+        q0, q1, q2, q3, a = _rot_sub_poly(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt, a)
+        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        w[0, k], w[1, k], w[2, k], w[3, k], w[10, k] = q0 * nq, q1 * nq, q2 * nq, q3 * nq, a
+
+
+@njit(cache=True)
 def drift_rotate(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
     drift_rotate_range(0, nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
 
 
 @njit(cache=True)
 def drift_rotate_range(b0, b1, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags):
-    """drift_rotate of bodies b0..b1-1 (each body on its own: a threaded caller splits them)."""
+    """drift_rotate of bodies b0..b1-1 (each body on its own: a threaded caller splits them).
+
+    The non-spherical bodies' rotations are gathered into columns and advanced together
+    (_split_rotate, on SIMD lanes); a body whose half angle in a step reaches SMALL_ANGLE (a
+    spin above ~2,700 rad/s at dt = 1.16e-5 s) is redone with libm's sin and cos."""
+    nmax = max(b1 - b0, 1)
+    w = np.empty((11, nmax))
+    idx = np.empty(nmax, np.int64)
+    m = 0
     for b in range(b0, b1):
         if b_flags[b] & 1:
             continue
@@ -112,14 +172,28 @@ def drift_rotate_range(b0, b1, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b
             # isotropic body (a sphere): omega = L/I is constant during the drift, one exact
             # rotation q <- exp(omega dt / 2) q (world-frame angular velocity)
             wx, wy, wz = Lx / I0, Ly / I0, Lz / I0
-            w = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if w > 0.0:
-                c = math.cos(0.5 * w * dt)
-                sn = math.sin(0.5 * w * dt) / w
+            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if wn > 0.0:
+                c = math.cos(0.5 * wn * dt)
+                sn = math.sin(0.5 * wn * dt) / wn
                 q0, q1, q2, q3 = qmul(c, sn * wx, sn * wy, sn * wz, q0, q1, q2, q3)
                 nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
                 b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = q0 * nq, q1 * nq, q2 * nq, q3 * nq
         elif Lx != 0.0 or Ly != 0.0 or Lz != 0.0:
+            idx[m] = b
+            w[0, m], w[1, m], w[2, m], w[3, m] = q0, q1, q2, q3
+            w[4, m], w[5, m], w[6, m] = Lx, Ly, Lz
+            w[7, m], w[8, m], w[9, m] = I0, I1, I2
+            m += 1
+    _split_rotate(m, dt, w)
+    for k in range(m):
+        b = idx[k]
+        if w[10, k] < SMALL_ANGLE:
+            b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3] = w[0, k], w[1, k], w[2, k], w[3, k]
+        else:
+            q0, q1, q2, q3 = b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3]
+            Lx, Ly, Lz = b_L[b, 0], b_L[b, 1], b_L[b, 2]
+            I0, I1, I2 = b_inertia[b, 0], b_inertia[b, 1], b_inertia[b, 2]
             # symmetric (Strang) splitting x(h/2) y(h/2) z(h) y(h/2) x(h/2)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 0, 0.5 * dt)
             q0, q1, q2, q3 = _rot_sub(q0, q1, q2, q3, Lx, Ly, Lz, I0, I1, I2, 1, 0.5 * dt)
@@ -179,6 +253,32 @@ def place_spheres_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q):
         s_pos[i, 2] = b_pos[b, 2] + rz
 
 
+@njit(cache=True)
+def place_spheres_disp(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
+    """place_spheres, returning max_displacement2 of the new centres (the rebuild test's
+    figure, found while the centres are in registers instead of in a second pass)."""
+    return place_spheres_disp_range(0, ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
+
+
+@njit(cache=True)
+def place_spheres_disp_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
+    m = 0.0
+    for i in range(i0, i1):
+        b = s_body[i]
+        rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
+        x = b_pos[b, 0] + rx
+        y = b_pos[b, 1] + ry
+        z = b_pos[b, 2] + rz
+        s_pos[i, 0], s_pos[i, 1], s_pos[i, 2] = x, y, z
+        dx = x - s_pos0[i, 0]
+        dy = y - s_pos0[i, 1]
+        dz = z - s_pos0[i, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d > m:
+            m = d
+    return m
+
+
 # ---------------------------------------------------------------- walls
 # w_kin row: px py pz (axis point), ax ay az (unit axis), omega [rad/s], vx vy vz, t0, t1
 @njit(cache=True)
@@ -227,9 +327,19 @@ def _move_point(w_kin, w, th, dx, dy, dz, x, y, z):
 
 
 @njit(cache=True)
-def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall):
+def wall_static(w_kin, w):
+    """No rotation and no translation: the wall's current geometry is the same at every time."""
+    return w_kin[w, 6] == 0.0 and w_kin[w, 7] == 0.0 and w_kin[w, 8] == 0.0 and w_kin[w, 9] == 0.0
+
+
+@njit(cache=True)
+def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall, moving_only=False):
+    """Current plane and facet geometry at time t. moving_only skips the static walls (a caller
+    that has placed them once: their place does not depend on t; the pile's 74 facets are)."""
     for p in range(pl_ref.shape[0]):
         w = pl_wall[p]
+        if moving_only and wall_static(w_kin, w):
+            continue
         th, dx, dy, dz, act = wall_motion(w_kin, w, t)
         x, y, z = _move_point(w_kin, w, th, dx, dy, dz, pl_ref[p, 0], pl_ref[p, 1], pl_ref[p, 2])
         pl_cur[p, 0], pl_cur[p, 1], pl_cur[p, 2] = x, y, z
@@ -237,6 +347,8 @@ def update_walls(t, w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_
         pl_cur[p, 3], pl_cur[p, 4], pl_cur[p, 5] = x, y, z
     for f in range(fa_ref.shape[0]):
         w = fa_wall[f]
+        if moving_only and wall_static(w_kin, w):
+            continue
         th, dx, dy, dz, act = wall_motion(w_kin, w, t)
         npts = 3 if fa_type[f] == 0 else 1      # tri: 3 points + normal; rect: centre + 3 vectors
         for s in range(4):
@@ -502,7 +614,7 @@ def build_plane_candidates(ns, s_pos, s_rad, skin, pl_cur, pl_wall, w_kin, sp_h,
 
 
 @njit(cache=True)
-def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h,
+def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h,
                           ow_start, ow_f, ow_h, bs):
     """Sphere-facet candidates (distance < r + skin), history carried over; brute force over
     facets with a bounding-sphere reject. Returns the count or -(needed).
@@ -517,6 +629,32 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
     total = 0
     for f in range(nf):
         bs[f, 0], bs[f, 1], bs[f, 2], bs[f, 3] = facet_radius(fa_type, fa_cur, f)
+    # each wall's box around its facets (a facet lies in the box of its corners): a sphere
+    # farther than r + skin outside it in one coordinate is farther than that from each of the
+    # wall's facets, so they are skipped at one test per wall (the pile's funnel is 72 of its 74
+    # facets and most spheres lie on the plate below it; its long triangles' bounding spheres
+    # reach the plate). The box is widened by a margin far above round-off, so it never skips
+    # a facet the exact test below would keep: the same candidates.
+    nw = 0
+    for f in range(nf):
+        nw = max(nw, fa_wall[f] + 1)
+    wbox = np.empty((max(nw, 1), 6))
+    for w in range(nw):
+        wbox[w, 0] = wbox[w, 1] = wbox[w, 2] = np.inf
+        wbox[w, 3] = wbox[w, 4] = wbox[w, 5] = -np.inf
+    for f in range(nf):
+        w = fa_wall[f]
+        for c in range(3):
+            if fa_type[f] == 0:      # triangle: its three corners
+                lo = min(fa_cur[f, c], fa_cur[f, 3 + c], fa_cur[f, 6 + c])
+                hi = max(fa_cur[f, c], fa_cur[f, 3 + c], fa_cur[f, 6 + c])
+            else:                    # rectangle: centre +- |half-edge u| +- |half-edge v|
+                e = abs(fa_cur[f, 3 + c]) + abs(fa_cur[f, 6 + c])
+                lo = fa_cur[f, c] - e
+                hi = fa_cur[f, c] + e
+            wbox[w, c] = min(wbox[w, c], lo)
+            wbox[w, 3 + c] = max(wbox[w, 3 + c], hi)
+    inw = np.zeros(max(nw, 1), np.int64)
     for sweep in range(2):
         if sweep == 1:
             if total > cap:
@@ -532,7 +670,13 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_
             if sweep == 1:
                 wl_start[i] = n
             px, py, pz, r = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i]
+            m = (r + skin) * (1.0 + 1e-6) + 1e-9
+            for w in range(nw):
+                inw[w] = (px > wbox[w, 0] - m and px < wbox[w, 3] + m and py > wbox[w, 1] - m
+                          and py < wbox[w, 4] + m and pz > wbox[w, 2] - m and pz < wbox[w, 5] + m)
             for f in range(nf):
+                if inw[fa_wall[f]] == 0:
+                    continue
                 lim = bs[f, 3] + r + skin
                 dx = px - bs[f, 0]
                 dy = py - bs[f, 1]

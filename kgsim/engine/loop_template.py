@@ -39,7 +39,7 @@ from kgsim.engine.kernels import (  # noqa: E402
     IP_STEP, IP_INIT, IP_PHASE, IP_NREBUILD, IP_NPAIRS, IP_NWCAND, IP_ROLL,
     GP_DT, GP_TIME, GP_SKIN, GP_OVERLAP, GP_VMAX, GP_ETAR, GP_KEMAX,
     ERR_OVERLAP, ST_DONE, ST_GROW_PAIRS, ST_GROW_WALL, ST_HEALTH,
-    half_kick, drift_rotate, update_omega, update_spheres, place_spheres, update_walls, wall_point_velocity_s,
+    half_kick, drift_rotate, update_omega, update_spheres, place_spheres_disp, update_walls, wall_point_velocity_s,
     closest_on_facet_s, max_displacement2, max_facet_displacement, build_pairs,
     build_wall_candidates, build_plane_candidates, check_bodies)
 
@@ -168,10 +168,13 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
         smi = s_mat[i]
         msk = pl_mask[i]
-        for p in range(pl_cur.shape[0]):
-            rp = P0 + i * pl_cur.shape[0] + p
+        npl = pl_cur.shape[0]
+        for p in range(npl):
+            rp = P0 + i * npl + p
             if rec:
                 cbuf[rp, 0] = 0.0
+            elif npl <= 63 and (msk >> p) == 0:
+                break        # no candidate left for this sphere (most spheres have none)
             if p < 63 and (msk >> p) & 1 == 0:
                 continue     # out of reach until the next rebuild (build_plane_candidates)
             d = (xi - pl_cur[p, 0]) * pl_cur[p, 3] + (yi - pl_cur[p, 1]) * pl_cur[p, 4] + (zi - pl_cur[p, 2]) * pl_cur[p, 5]
@@ -346,17 +349,20 @@ def _sum_contacts(s_body, nl_start, nl_j, pl_cur, wl_start, cbuf, b_force, b_tor
 
 _forces_call = _forces_serial   # the threaded variant rebinds these three (kgsim.engine.codegen)
 _drift_call = drift_rotate
-_place_call = place_spheres
+_place_call = place_spheres_disp
 
 
 @njit(cache=True, error_model="numpy")
 def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next,
-                       nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build,
+                       nl_start, nl_j, nl_h, o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall,
                        wl_start, wl_f, wl_h, ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask,
-                       force):
+                       force, ds2):
+    """ds2: max_displacement2 of the centres if the caller has it (place_spheres_disp), or < 0."""
     ns = s_pos.shape[0]
     skin = gp[GP_SKIN]
-    ds = math.sqrt(max_displacement2(ns, s_pos, s_pos0))
+    if ds2 < 0.0:
+        ds2 = max_displacement2(ns, s_pos, s_pos0)
+    ds = math.sqrt(ds2)
     df = max_facet_displacement(fa_type, fa_cur, fa_build)
     # a contact cannot be missed while 2 max|dx_sphere| < skin and max|dx_s| + max|dx_facet| < skin
     if not force and 2.0 * ds < skin and ds + df < skin:
@@ -365,8 +371,8 @@ def _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_nex
     if n < 0:
         ip[IP_NPAIRS] = -n
         return ST_GROW_PAIRS
-    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, wl_start, wl_f, wl_h, ow_start, ow_f, ow_h,
-                              scr[0])
+    m = build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_start, wl_f, wl_h, ow_start, ow_f,
+                              ow_h, scr[0])
     if m < 0:
         ip[IP_NWCAND] = -m
         return ST_GROW_WALL
@@ -400,8 +406,8 @@ def run_steps(nsteps, EP, ip, gp, info,
         update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
         update_spheres(ns, s_body, s_off, s_pos, s_vel, b_pos, b_q, b_vel, b_omega)
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
-                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True)
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, True, -1.0)
         if st != ST_DONE:
             return st, 0
         b_force[:, :] = 0.0
@@ -413,18 +419,20 @@ def run_steps(nsteps, EP, ip, gp, info,
         _body_effects(ep, gp[GP_TIME], nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torque, b_flags)
         ip[IP_INIT] = 1
     done = 0
+    ds2 = -1.0      # a call that resumes an interrupted step measures the displacement itself
     while done < nsteps:
         if ip[IP_PHASE] == 0:
             half_kick(nb, dt, b_vel, b_L, b_force, b_torque, b_mass, b_flags)
             _drift_call(nb, dt, b_pos, b_vel, b_q, b_L, b_omega, b_inertia, b_flags)
             # time index: state at step s is at time s*dt (no accumulated round-off)
             gp[GP_TIME] = (ip[IP_STEP] + 1) * dt
-            update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall)
-            _place_call(ns, s_body, s_off, s_pos, b_pos, b_q)
+            # static walls are placed at this call's first step (one may have been added since)
+            update_walls(gp[GP_TIME], w_kin, pl_ref, pl_cur, pl_wall, fa_type, fa_ref, fa_cur, fa_wall, done > 0)
+            ds2 = _place_call(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
             ip[IP_PHASE] = 1
         st = _rebuild_if_needed(ip, gp, s_pos, s_rad, s_body, s_pos0, cell_head, cell_next, nl_start, nl_j, nl_h,
-                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, wl_start, wl_f, wl_h,
-                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False)
+                                o_start, o_j, o_h, fa_type, fa_cur, fa_build, fa_wall, wl_start, wl_f, wl_h,
+                                ow_start, ow_f, ow_h, scr, pl_cur, pl_wall, w_kin, sp_h, pl_mask, False, ds2)
         if st != ST_DONE:
             return st, done
         b_force[:, :] = 0.0

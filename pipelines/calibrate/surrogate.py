@@ -253,10 +253,18 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             f.seeds.append(s.seed)
         return res
 
+    # a [tests.NAME] family may set its own initial_points and points_per_round: a bench
+    # whose trials scatter (the stalk row, the pile) needs more runs for its surrogate's mean
+    # than a deterministic one (the slope), at the same cost in trials
+    fam_cfg = {f.name: campaign.tests.get(f.name, {}) for f in fams}
+
+    def n_round(f):
+        return int(fam_cfg[f.name].get("points_per_round", per_round))
+
     # 1. initial designs
     for k, f in enumerate(fams):
         d = len(f.params) + len(f.cond_inputs)
-        n0 = cfg.get("initial_points", "auto")
+        n0 = fam_cfg[f.name].get("initial_points", cfg.get("initial_points", "auto"))
         n0 = 2 * d + 2 if n0 == "auto" else int(n0)
         U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
                                seed=seed0 + k).random(n0)
@@ -475,7 +483,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         cand = S[:: max(1, len(S) // 256)]
         added = 0
         for f in fams:
-            if len(keys) + per_round > budget:
+            npr = min(n_round(f), budget - len(keys))
+            if npr <= 0:
                 break
             score = np.zeros(len(cand))
             for ff, o, tg, m, v, ys, u2 in terms(gps, cand):
@@ -483,11 +492,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                     score += np.sum(v / u2, axis=1)
             if score.max() < stop_ratio:
                 continue
-            order = np.argsort(-score, kind="stable")[:per_round]
+            order = np.argsort(-score, kind="stable")[:npr]
             conds = [f.cond_levels[(len(f.X) + i) % len(f.cond_levels)]
-                     for i in range(per_round)]
+                     for i in range(npr)]
             run_points(f, cand[order], conds, f"round {rnd}")
-            added += per_round
+            added += npr
         if not added:
             break
         gps = fit_all()

@@ -34,8 +34,14 @@ BOUNCE_TRUTH_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
 # bounce trials per condition of the quick lab. A stalk's rebound depends on its tilt and, on
 # the stalk row, on where it lands (0.9 mm off the crest changes H1 by tens of mm): one drop per
 # surface cannot pin a restitution, so the quick lab films several (docs/virtual_tests.md)
-QUICK_BOUNCE_TRIALS = {"steel": 6, "stalk": 24}
+QUICK_BOUNCE_TRIALS = {"steel": 12, "stalk": 40}
 QUICK_SLOPE_TRIALS = 3      # slope videos of the quick lab (placement by hand varies)
+# piles of the quick lab, each photographed from every side and its funnel filmed. One pile's
+# angle scatters ~2.6 deg from pile to pile in the quick DEM against ~39 deg per unit of
+# stalk-stalk rolling friction (pipelines/data/sensitivity_dem_quick.csv): a one-pile lab leaves
+# that parameter's sd at 0.042 at any number of virtual trials, six piles bring the
+# identifiability plan's floor to ~0.03 (pipelines.campaign.plan.trials_to_pin, docs/campaign.md)
+QUICK_PILE_TRIALS = 6
 TILT_RANGE_DEG = 35.0       # in-plane release tilts drawn in +/- this (pipelines.lab_bench)
 
 
@@ -121,9 +127,14 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 runs.append(SlopeRun(run_id=rid, orientation=o, mu=rec.mu, video=True,
                                      motion=motion, shape=StalkShape(24.0, pv["diameter_mm"])))
                 truths[rid] = {"angle_deg": rec.angle_deg, "mu": rec.mu}
-        if "pile" in tests:
-            rid = f"dem_pile_{k + 1}"
-            rec = X.simulate("pile", {}, params, seed=s, quick=quick, run_id=rid,
+        npile = QUICK_PILE_TRIALS if quick else 1
+        for jp in range(npile if "pile" in tests else 0):
+            rid = f"dem_pile_{k * npile + jp + 1}"
+            # the first pile on the lab's historical seed; the others on seeds of the lab's
+            # own (as the slope's placements), not ones a calibration's runs could take
+            s_p = s if jp == 0 else int(np.random.SeedSequence([seed, k, jp, 98])
+                                        .generate_state(1)[0])
+            rec = X.simulate("pile", {}, params, seed=s_p, quick=quick, run_id=rid,
                              cache_dir=cache_dir)
             recs.append(rec)
             if rec:

@@ -54,3 +54,35 @@ def test_dem_lab_funnel_video_measures_the_dems_emptying_time(tmp_path):
     # the DEM samples its outflow every 20 ms: its own time is good to a sample
     truth = rec.provenance["funnel_empty_s"]
     assert abs(s - truth) < 2.5 * math.hypot(u, 0.02 / math.sqrt(12)), (s, u, truth)
+
+
+def test_quick_dem_lab_has_several_piles_on_seeds_of_its_own(monkeypatch):
+    # one pile cannot pin stalk-stalk rolling friction (its pile-to-pile scatter, 2.6 deg, is
+    # one draw): the quick lab builds QUICK_PILE_TRIALS piles, each on a seed of its own, each
+    # photographed from its views with its scale, the front view with the funnel's video
+    import kgsim.experiments as X
+    from pipelines.render_lab import from_dem as FD
+    seeds = []
+
+    def fake_simulate(test, cond, params, seed, quick, run_id, cache_dir=None):
+        assert test == "pile" and quick
+        seeds.append(seed)
+        rec = _record()
+        for v, a in zip(rec.provenance["views"], (28.0, 30.0)):
+            v.update(angle_left_deg=a, angle_right_deg=a)
+        rec.run_id, rec.angle_left_deg, rec.angle_right_deg = run_id, 28.0, 28.0
+        return rec
+
+    monkeypatch.setattr(X, "simulate", fake_simulate)
+    runs, truths, recs = FD.dem_runs(("pile",), quick=True, seed=5)
+    n = FD.QUICK_PILE_TRIALS
+    assert n >= 4 and len(recs) == n and len(set(seeds)) == n
+    assert seeds[0] == 5000                  # the first pile keeps the lab's historical seed
+    # calibration runs take seeds campaign.seed + offset + i (small numbers): none of the lab's
+    assert all(s > 10 ** 6 for s in seeds[1:])
+    ids = [r.extra["pile_id"] for r in runs]
+    assert sorted(set(ids)) == sorted(f"dem_pile_{i + 1}" for i in range(n))
+    assert all(ids.count(f"dem_pile_{i + 1}") == 2 for i in range(n))     # two views each
+    assert all(r.extra["mm_per_px"] == r.camera.mm_per_px > 0 for r in runs)
+    assert sum("funnel_media" in r.extra for r in runs) == n
+    assert sum("funnel_empty_s" in t for t in truths.values()) == n

@@ -103,15 +103,31 @@ def _stage(i: int, n: int, text: str) -> float:
     return time.perf_counter()
 
 
+# the demo's calibrators: the joint Gaussian-process campaign (every parameter at once from
+# every bench, pipelines.calibrate.surrogate) or the paper's sequential campaign
+# (pipelines.calibrate.sequential on campaign_dem.toml's steps)
+CALIBRATORS = {"joint": "joint", "paper": None}
+DEFAULT_CALIBRATOR = "joint"
+_CALIBRATOR_SAYS = {
+    "joint": "joint campaign: Gaussian-process surrogates of every bench, the posterior of all "
+             "six parameters by MCMC",
+    "paper": "the paper's sequential campaign: slope, bounce on steel, bounce on stalks, "
+             "stacking",
+}
+
+
 def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
-             workers: int | None = None, progress: bool = True) -> Path:
+             workers: int | None = None, progress: bool = True,
+             calibrator: str = DEFAULT_CALIBRATOR) -> Path:
     """measure -> calibrate (quick campaign) -> verify -> compare -> diagnose -> report on
     ``lab`` (default: the embedded ``sample_media/dem/``) into ``out``, printing each stage,
     then the six parameters beside the truth the lab was made with (or the paper's
-    calibrated set). ``tiny``: two runs of the lab, the plumbing in about half a minute.
-    ``simulator``: "dem", "mixed" or "analytic" (``pipelines.lab_bench``). Returns the
-    report's path. A later stage that fails is reported and skipped; the report shows it as
-    missing."""
+    calibrated set). ``tiny``: two runs of the lab, the plumbing in about half a minute (the
+    paper's sequential campaign whatever ``calibrator`` says: a joint campaign's surrogates
+    need more runs than two lab runs justify).
+    ``simulator``: "dem", "mixed" or "analytic" (``pipelines.lab_bench``). ``calibrator``:
+    "joint" (default) or "paper" (``CALIBRATORS``). Returns the report's path. A later stage
+    that fails is reported and skipped; the report shows it as missing."""
     from pipelines import calibration as C
     from pipelines.paper import CALIBRATED
     from pipelines.report import write_report
@@ -131,10 +147,15 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     C.measure_into(lab, out, None, progress)
     times["measure"] = time.perf_counter() - t
 
-    t = _stage(2, n, "calibrate (quick campaign: slope, bounce on steel, bounce on stalks, "
-                     "stacking; simulator " + simulator + ")")
+    if calibrator not in CALIBRATORS:
+        raise UserError(f"--calibrator: expected one of {', '.join(CALIBRATORS)}, got "
+                        f"{calibrator!r}")
+    if tiny:
+        calibrator = "paper"
+    t = _stage(2, n, f"calibrate (quick {_CALIBRATOR_SAYS[calibrator]}; simulator "
+                     f"{simulator})")
     print(_SIMULATOR_SAYS[simulator], flush=True)
-    campaign = None
+    campaign = CALIBRATORS[calibrator]
     if tiny:
         # the plumbing, not the accuracy: three sweep levels (a quadratic's minimum) and one
         # confirmation run per condition

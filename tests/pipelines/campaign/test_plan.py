@@ -165,3 +165,24 @@ def test_trial_scatter_is_the_tables_run_to_run_scatter():
     assert trial_scatter("bounce", "H1_mm", dict(stalk, release_height_mm=700)) == \
         pytest.approx(2 * 18.943, abs=1e-3)
     assert trial_scatter("bounce", "H2_mm", stalk) == 0.0
+
+
+def test_the_quick_dem_lab_carries_enough_to_pin_all_six_to_an_interval_of_015():
+    # kg synth --from-dem --quick's trial counts (pipelines.render_lab.from_dem): with six
+    # piles the linearised posterior reaches a 95 % interval of 0.15 for every parameter in
+    # tens of virtual trials (a lower bound); the one-pile lab could not at any number
+    from pipelines.campaign.config import default_campaign_path, load_campaign
+    from pipelines.campaign.plan import trials_to_pin
+    from pipelines.render_lab import from_dem as FD
+    bounds = load_campaign(default_campaign_path(), quick=True).bounds()
+    lab = {("slope", "orientation=transverse"): FD.QUICK_SLOPE_TRIALS,
+           ("bounce", "surface=steel;release_height_mm=350"): FD.QUICK_BOUNCE_TRIALS["steel"],
+           ("bounce", "surface=stalk;release_height_mm=350"): FD.QUICK_BOUNCE_TRIALS["stalk"],
+           ("pile", ""): FD.QUICK_PILE_TRIALS, ("throw", "rpm=500"): 8}
+    r = trials_to_pin(bounds, lab, target_sd=0.15 / 3.92, max_sims=300)
+    assert r["reached"] and r["total"] <= 40
+    # within 0.03 at 95 % (sd 0.0153) stays out of reach: the six piles' own scatter leaves
+    # stalk-stalk rolling friction at sd ~0.031 however many virtual trials
+    r2 = trials_to_pin(bounds, lab, max_sims=300)
+    assert not r2["reached"]
+    assert 0.025 < r2["sd"]["stalk_stalk_crf"] < 0.035

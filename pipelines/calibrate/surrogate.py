@@ -483,9 +483,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         cand = S[:: max(1, len(S) // 256)]
         added = 0
         for f in fams:
-            npr = min(n_round(f), budget - len(keys))
-            if npr <= 0:
+            if len(keys) >= budget:
                 break
+            npr = min(n_round(f), budget - len(keys))
+            if npr <= 0:            # a family that takes no runs after its design
+                continue
             score = np.zeros(len(cand))
             for ff, o, tg, m, v, ys, u2 in terms(gps, cand):
                 if ff is f:

@@ -92,3 +92,21 @@ def test_gp_calibration_json_is_the_same_twice(gp_run, tmp_path):
     res, out, lab = gp_run
     run_campaign(lab, AnalyticBench(), _campaign(), tmp_path, workers=2, progress=False)
     assert (tmp_path / "calibration.json").read_bytes() == (out / "calibration.json").read_bytes()
+
+
+def test_a_family_sets_its_own_design_size_and_runs_per_round(tmp_path):
+    # [tests.NAME] initial_points / points_per_round: a scattering bench (the stalk row, the
+    # pile) takes more runs a round than a deterministic one; 0 runs a round leaves a family
+    # its design and the confirmation
+    raw = _campaign()
+    raw["gp"].update(rounds=1, walkers=16, steps=40, burn=20, stop_ratio=0.0)
+    raw["tests"]["slope"].update(initial_points=5, points_per_round=0)
+    raw["tests"]["pile"].update(points_per_round=3)
+    lab = synthetic_lab(targets=TARGETS)
+    res = run_campaign(lab, AnalyticBench(), raw, tmp_path, workers=0, progress=False)
+    runs = res.tables["gp_runs"]
+    per = runs.groupby("family").size()
+    n_lab_levels = {"slope": 1, "pile": 1}
+    assert per["slope"] == 5 + n_lab_levels["slope"]         # design + confirmation
+    d_pile = len(raw["tests"]["pile"]["parameters"])
+    assert per["pile"] == (2 * d_pile + 2) + 3 + n_lab_levels["pile"]

@@ -11,7 +11,7 @@ HELP = ("the whole job on the embedded sample lab: measure, calibrate, verify, c
         "diagnose, report")
 EXAMPLE = """\
 kg demo -o out/demo                       # the DEM-made sample, every test in the DEM
-kg demo -o out/demo --calibrator paper    # the paper's sequential campaign instead
+kg demo -o out/demo --calibrator joint    # the joint GP campaign instead of the paper's
 kg demo -o out/demo --tiny                # the plumbing on two runs, about half a minute
 kg demo -o out/vis --lab sample_media --simulator mixed   # the vision-synth sample"""
 
@@ -28,10 +28,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="two runs of the lab (a steel bounce and a slope video; with --lab, "
                         "its first steel bounce and first slope run): the plumbing in about "
                         "half a minute")
-    p.add_argument("--calibrator", default="joint", choices=("joint", "paper"),
-                   help="joint (default): Gaussian-process surrogates of every bench and the "
-                        "posterior of all six at once; paper: the paper's sequential campaign "
-                        "(--tiny always runs the sequential one)")
+    from pipelines.demo import CALIBRATORS, DEFAULT_CALIBRATOR
+    p.add_argument("--calibrator", default=DEFAULT_CALIBRATOR, choices=tuple(CALIBRATORS),
+                   help="joint: Gaussian-process surrogates of every bench and the posterior "
+                        "of all six at once; paper: the paper's sequential campaign "
+                        f"(default: {DEFAULT_CALIBRATOR}; --tiny always runs the sequential "
+                        "one)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -107,7 +107,7 @@ def _stage(i: int, n: int, text: str) -> float:
 # every bench, pipelines.calibrate.surrogate) or the paper's sequential campaign
 # (pipelines.calibrate.sequential on campaign_dem.toml's steps)
 CALIBRATORS = {"joint": "joint", "paper": None}
-DEFAULT_CALIBRATOR = "joint"
+DEFAULT_CALIBRATOR = "paper"
 _CALIBRATOR_SAYS = {
     "joint": "joint campaign: Gaussian-process surrogates of every bench, the posterior of all "
              "six parameters by MCMC",
@@ -126,7 +126,7 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     paper's sequential campaign whatever ``calibrator`` says: a joint campaign's surrogates
     need more runs than two lab runs justify).
     ``simulator``: "dem", "mixed" or "analytic" (``pipelines.lab_bench``). ``calibrator``:
-    "joint" (default) or "paper" (``CALIBRATORS``). Returns the report's path. A later stage
+    "joint" or "paper" (``CALIBRATORS``, default ``DEFAULT_CALIBRATOR``). Returns the report's path. A later stage
     that fails is reported and skipped; the report shows it as missing."""
     from pipelines import calibration as C
     from pipelines.paper import CALIBRATED
@@ -152,7 +152,7 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
                         f"{calibrator!r}")
     if tiny:
         calibrator = "paper"
-    t = _stage(2, n, f"calibrate (quick {_CALIBRATOR_SAYS[calibrator]}; simulator "
+    t = _stage(2, n, f"calibrate (quick: {_CALIBRATOR_SAYS[calibrator]}; simulator "
                      f"{simulator})")
     print(_SIMULATOR_SAYS[simulator], flush=True)
     campaign = CALIBRATORS[calibrator]

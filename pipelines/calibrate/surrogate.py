@@ -31,7 +31,8 @@ gp``, the packaged campaign ``joint``), fitted as runs arrive.
 The campaign's ``[gp]`` table: ``initial_points`` ("auto": 2 d + 2 per family of d inputs),
 ``rounds``, ``points_per_round``, ``max_simulations``, ``walkers``, ``steps``, ``burn``,
 ``stop_ratio``, ``pinned_sd``; a ``[tests.NAME]`` family may map a lab observable to the
-simulated one it is compared with (``sim_observables``).
+simulated one it is compared with (``sim_observables``) and set its own ``initial_points`` and
+``points_per_round`` (0: its design and the confirmation only).
 """
 from __future__ import annotations
 

@@ -18,8 +18,19 @@ right statuses, the labs whose true physics ranked first and removed >= 70 % of 
 ``--folders hidden_1,...`` diagnoses the fixed sample folders (sample_media/hidden_*, made by
 the DEM) instead.
 
+``--realistic N`` diagnoses N bounce labs rendered to video by ``kgvision.synth.realistic``
+(perspective, lens distortion, rolling shutter, H.264/MJPG/cine, 30-1000 fps; one camera
+set-up per lab, in turn) and measured as ``kg measure`` does, with nothing hidden: each
+drop's e is the calibrated model's own (``pipelines.models.bounce_e`` with the paper's
+parameters) at its height; right: ``nothing_missing``. ``--realistic-hidden restitution``
+adds one lab per set-up whose e carries Thornton's (1997) speed dependence on top
+(``pipelines.heldout.thornton_e``, v_y 0.15 m/s, 1 at a 350 mm drop); right: ``found`` with
+viscoelastic_restitution first.
+
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
+    PYTHONPATH=$PWD python3 bench/diagnose_hidden.py --realistic 8 [--realistic-hidden
+        restitution] [--heights 150,300,500] [--repeats 2]
 """
 from __future__ import annotations
 
@@ -153,6 +164,101 @@ def _folders(a) -> int:
     return 0
 
 
+REALISTIC_SEED0 = 1400          # not a seed the vision's or the diagnosis' constants were set on
+THORNTON_VY = 0.15              # m/s, the strong held-out restitution strength
+
+
+def realistic_lab(out, setup: str, seed: int, heights, repeats: int, hidden=None) -> dict:
+    """Render one realistic bounce lab into ``out``: ``repeats`` drops per height in
+    ``heights`` (mm) through the camera set-up ``setup`` (``kgvision.synth.realistic.SETUPS``),
+    the other values of each trial drawn as ``setup_trial`` draws them. Each drop's e is the
+    calibrated model's at that height, times Thornton's speed dependence if ``hidden`` is
+    ``"restitution"``. Returns {run_id: e} (the rendered truth)."""
+    import dataclasses
+    import math
+
+    import numpy as np
+
+    from kgsim.experiments import Params
+    from kgvision.synth import realistic as RS
+    from pipelines.heldout import G, V_REF, thornton_e
+    from pipelines.models import BounceCond, bounce_e
+
+    p, trials, truth = Params(), [], {}
+    for h in heights:
+        e = bounce_e(BounceCond("steel", float(h)), p, [])[0]
+        if hidden == "restitution":
+            v = math.sqrt(2 * G * h / 1000)
+            e *= thornton_e(v, THORNTON_VY) / thornton_e(V_REF, THORNTON_VY)
+        for k in range(repeats):
+            rid = f"bounce_steel_{h:g}_{k + 1}"
+            tr = RS.setup_trial(setup, rid, np.random.default_rng([seed, int(h), k]))
+            trials.append(dataclasses.replace(tr, H0_mm=float(h), e=float(e)))
+            truth[rid] = float(e)
+    RS.write_realistic_lab(out, trials, seed=seed)
+    return truth
+
+
+def _realistic(a) -> int:
+    import pandas as pd
+
+    from kgsim.experiments import Params
+    from kgsim.sysload import busy_cpu_s
+    from kgvision.synth.realistic import SETUPS
+    from pipelines.diagnosis import run_diagnosis
+    from pipelines.models import measure_or_reuse
+
+    b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
+    heights = [float(x) for x in a.heights.split(",")]
+    cases = [(None, SETUPS[i % len(SETUPS)], REALISTIC_SEED0 + i) for i in range(a.realistic)]
+    if a.realistic_hidden:
+        if a.realistic_hidden != "restitution":
+            print("--realistic-hidden: only restitution", file=sys.stderr)
+            return 2
+        cases += [("restitution", s, REALISTIC_SEED0 + 100 + i) for i, s in enumerate(SETUPS)]
+    expect = {None: "nothing_missing", "restitution": "found"}
+    right = {None: [0, 0], "restitution": [0, 0]}
+    first = 0
+    for hidden, setup, seed in cases:
+        with tempfile.TemporaryDirectory(prefix="kg_real_diag_") as tmp:
+            lab, out = Path(tmp) / "lab", Path(tmp) / "out"
+            realistic_lab(lab, setup, seed, heights, a.repeats, hidden)
+            table, traj = measure_or_reuse(lab, out, progress=False)
+            fl = table.get("flags", pd.Series("", index=table.index)).fillna("").astype(str)
+            used = int((pd.to_numeric(table.get("e"), errors="coerce").notna()).sum())
+            try:
+                d, observed, model, _ = run_diagnosis(table, traj, Params())
+            except Exception as exc:                 # a lab with nothing measurable
+                print(f"{hidden or 'none':<12} {setup:<22} {seed}: refused ({exc})", flush=True)
+                right[hidden][1] += 1
+                continue
+        best = d.ranked[0] if d.ranked else None
+        ok = d.status == expect[hidden]
+        if hidden == "restitution":
+            is_first = bool(best) and best["effect"] == "viscoelastic_restitution"
+            first += is_first
+            ok = ok and is_first
+        right[hidden][0] += ok
+        right[hidden][1] += 1
+        flags = sorted({f for x in fl for f in x.split(";") if f})
+        print(f"{hidden or 'none':<12} {setup:<22} {seed}: {d.status:<16} "
+              f"{'ok' if ok else 'NO'} {used}/{len(table)} runs with e, "
+              f"{len(model.excluded)} left out"
+              + (f"; best {best['effect']} dBIC {best['delta_bic']:+.1f} error removed "
+                 f"{100 * best['error_removed_frac']:.0f} %" if best else "")
+              + (f"; flags {','.join(flags)}" if flags else ""), flush=True)
+    own = (time.process_time() - c0) + sum(os.times()[2:4])
+    other = max(0.0, busy_cpu_s() - b0 - own)
+    n_ok, n = right[None]
+    line = f"realistic bounce labs: nothing_missing in {n_ok} of {n} with nothing hidden"
+    if right["restitution"][1]:
+        line += (f", found with viscoelastic_restitution first in {right['restitution'][0]} "
+                 f"of {right['restitution'][1]} with a speed-dependent e")
+    print(line + f" ({time.perf_counter() - t0:.0f} s; other processes used {other:.0f} "
+          f"CPU s)")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--folders", default=None,
@@ -162,7 +268,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed0", type=int, default=900, help="the first seed of set-up a")
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
+    ap.add_argument("--realistic", type=int, default=0,
+                    help="realistic bounce video labs with nothing hidden (instead of the "
+                    "held-out labs)")
+    ap.add_argument("--realistic-hidden", default=None,
+                    help="restitution: one realistic lab per camera set-up with a "
+                    "speed-dependent e")
+    ap.add_argument("--heights", default="150,300,500", help="realistic labs' drops (mm)")
+    ap.add_argument("--repeats", type=int, default=2, help="realistic labs' drops per height")
     a = ap.parse_args(argv)
+    if a.realistic or a.realistic_hidden:
+        return _realistic(a)
     return _folders(a) if a.folders else _heldout(a)
 
 

@@ -25,7 +25,7 @@ drop's e is the calibrated model's own (``pipelines.models.bounce_e`` with the p
 parameters) at its height; right: ``nothing_missing``. ``--realistic-hidden restitution``
 adds one lab per set-up whose e carries Thornton's (1997) speed dependence on top
 (``pipelines.heldout.thornton_e``, v_y 0.15 m/s, 1 at a 350 mm drop); right: ``found`` with
-viscoelastic_restitution first.
+a restitution candidate first (viscoelastic_restitution or power_restitution).
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
@@ -235,7 +235,9 @@ def _realistic(a) -> int:
         best = d.ranked[0] if d.ranked else None
         ok = d.status == expect[hidden]
         if hidden == "restitution":
-            is_first = bool(best) and best["effect"] == "viscoelastic_restitution"
+            # the restitution physics first (viscoelastic_restitution or power_restitution,
+            # as the held-out table counts it)
+            is_first = bool(best) and best["physics"] == "restitution"
             first += is_first
             ok = ok and is_first
         right[hidden][0] += ok
@@ -252,7 +254,7 @@ def _realistic(a) -> int:
     n_ok, n = right[None]
     line = f"realistic bounce labs: nothing_missing in {n_ok} of {n} with nothing hidden"
     if right["restitution"][1]:
-        line += (f", found with viscoelastic_restitution first in {right['restitution'][0]} "
+        line += (f", found with a restitution candidate first in {right['restitution'][0]} "
                  f"of {right['restitution'][1]} with a speed-dependent e")
     print(line + f" ({time.perf_counter() - t0:.0f} s; other processes used {other:.0f} "
           f"CPU s)")

@@ -210,7 +210,8 @@ def _realistic(a) -> int:
 
     b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
     heights = [float(x) for x in a.heights.split(",")]
-    cases = [(None, SETUPS[i % len(SETUPS)], REALISTIC_SEED0 + i) for i in range(a.realistic)]
+    cases = [(None, SETUPS[i % len(SETUPS)], REALISTIC_SEED0 + i)
+             for i in range(a.realistic_from, a.realistic_from + a.realistic)]
     if a.realistic_hidden:
         if a.realistic_hidden != "restitution":
             print("--realistic-hidden: only restitution", file=sys.stderr)
@@ -273,6 +274,9 @@ def main(argv=None) -> int:
     ap.add_argument("--realistic", type=int, default=0,
                     help="realistic bounce video labs with nothing hidden (instead of the "
                     "held-out labs)")
+    ap.add_argument("--realistic-from", type=int, default=0,
+                    help="the first realistic lab's index (seed 1400 + index; a sitting "
+                    "split in parts draws the same labs)")
     ap.add_argument("--realistic-hidden", default=None,
                     help="restitution: one realistic lab per camera set-up with a "
                     "speed-dependent e")

@@ -724,13 +724,16 @@ class LabModel:
 # through the run's own heights (GUM, JCGM 100:2008, 5.1.2: H0 and H1 are both measured from
 # the crossing z_c, so de/dz_c = e/2 (1/H1 - 1/H0)). The model's e is the DEM's centre of
 # mass read by an ideal camera (kgsim.experiments.bounce.lab_analysis), the lab's a
-# silhouette's centroid on video: on the DEM-made bounce videos of sample_media (hidden_2,
-# hidden_4, hidden_6; 250 fps, 1.2 mm/px) the vision's H0 and H1 are both high (H1 by
-# 0.4-0.9 mm), its e by 0.0007-0.0067, most at the lowest drops: the crossing sits about
-# half a millimetre low there, which no residual of a run shows. 0.5 mm was set with the
-# vision's wander term on those 12 drops and 80 realistic renders (seed 4242; see
-# analyse_track). It replaces a floor of 0.004 on e, 3-40 times the error of realistic
-# renders at 400-1000 fps and too small for a 100 mm drop on the DEM-made videos.
+# silhouette's centroid on video. On ten fresh DEM-made bounce videos (nothing hidden, seeds 5
+# and 6, 100-600 mm, truth by the crossing definition) the vision's H0 errs by -0.49 to
+# +0.07 mm, its H1 by -0.31 to +0.40 mm, its e by -0.0010 to +0.0019; the vision's e_u alone
+# covers 9 of 10 (rms z 1.87), with this term 10 of 10 (rms z 0.54). 0.5 mm was first set on
+# the DEM-made drops of sample_media's hidden_2/4/6 and 80 realistic renders (seed 4242; see
+# analyse_track); those folders' bounce truth rows still hold first-touch heights (written
+# before the DEM truth took the crossing definition), which made their crossing look 0.5 mm
+# low, so the size is an upper figure to be set again once those rows are regenerated
+# (docs/diagnosis.md). It replaces a floor of 0.004 on e, 3-40 times the error of realistic
+# renders at 400-1000 fps.
 CONTACT_U_MM = 0.5
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves

@@ -99,9 +99,8 @@ _SIMULATOR_SAYS = {
 }
 
 
-def _stage(i: int, n: int, text: str) -> float:
+def _stage(i: int, n: int, text: str) -> None:
     print(f"\n=== [{i}/{n}] {text}   (at {time.perf_counter() - _T0[0]:.0f} s)", flush=True)
-    return time.perf_counter()
 
 
 def _cpu_s() -> float:
@@ -167,15 +166,13 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
         raise UserError(f"{lab}: not a lab folder (no runs.csv)")
     if tiny:
         lab = tiny_lab(lab, out / "tiny_lab", tiny_runs(lab))
-    times = {}
     n = 6
     print(f"kg demo: lab {lab} -> {out}")
 
     stages = _Stages()
     stages.start("measure")
-    t = _stage(1, n, f"measure {lab}")
+    _stage(1, n, f"measure {lab}")
     C.measure_into(lab, out, None, progress, workers=workers)
-    times["measure"] = time.perf_counter() - t
 
     stages.start("calibrate")
     if calibrator not in CALIBRATORS:
@@ -183,8 +180,8 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
                         f"{calibrator!r}")
     if tiny:
         calibrator = "paper"
-    t = _stage(2, n, f"calibrate (quick: {_CALIBRATOR_SAYS[calibrator]}; simulator "
-                     f"{simulator})")
+    _stage(2, n, f"calibrate (quick: {_CALIBRATOR_SAYS[calibrator]}; simulator "
+                 f"{simulator})")
     print(_SIMULATOR_SAYS[simulator], flush=True)
     campaign = CALIBRATORS[calibrator]
     if tiny:
@@ -196,11 +193,10 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     result, info = C.calibrate_lab(lab, out, quick=True, workers=workers,
                                    simulator=simulator, progress=progress,
                                    report=False, campaign=campaign)
-    times["calibrate"] = time.perf_counter() - t
 
     stages.start("verify")
-    t = _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "
-                     "against the bench, the paper's Table 9)")
+    _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "
+                 "against the bench, the paper's Table 9)")
     ver = out / "verification.csv"
     if ver.is_file():
         import pandas as pd
@@ -213,25 +209,21 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
         print(summary(v))
     else:
         print("no confirmation runs")
-    times["verify"] = time.perf_counter() - t
 
     stages.start("compare")
-    t = _stage(4, n, "compare model and measurement")
+    _stage(4, n, "compare model and measurement")
     state = {"lab": lab}
     _model_stage("compare", lab, out, state)
-    times["compare"] = time.perf_counter() - t
 
     stages.start("diagnose")
-    t = _stage(5, n, "diagnose: which physical effect is missing")
+    _stage(5, n, "diagnose: which physical effect is missing")
     _model_stage("diagnose", lab, out, state)
-    times["diagnose"] = time.perf_counter() - t
 
     stages.start("report")
-    t = _stage(6, n, "report")
+    _stage(6, n, "report")
     C.update_provenance(out, command="kg demo" + (" --tiny" if tiny else ""),
-                        run_times_s={k: round(v, 1) for k, v in times.items()})
+                        run_times_s={r["stage"]: round(r["wall_s"], 1) for r in stages.rows})
     rep = write_report(out)
-    times["report"] = time.perf_counter() - t
     stages.stop()
     C.update_provenance(out, demo_stages=stages.rows)
 

@@ -113,6 +113,7 @@ class Scene:
             self.set_effect("gravity", gx=gravity[0], gy=gravity[1], gz=gravity[2])
         self._run = None
         self._run_key = None
+        self.n_free_steps = 0       # steps done by kgsim.freeflight (run_sampled), of self.step
         H = K.H
         z3 = np.zeros((0, 3))
         self.a = {
@@ -431,6 +432,112 @@ class Scene:
             if self.kinetic_energy() < ke_threshold:
                 return True
         return False
+
+    def run_sampled(self, sample_steps, bodies, free_flight: bool = True):
+        """Advance to the last of ``sample_steps`` (absolute step indices, increasing, after
+        the current step), recording the centres and orientations of ``bodies`` after each.
+
+        Returns ``(positions (n, nb, 3), orientations (n, nb, 4))``. With ``free_flight``,
+        stretches where ``free_flight_steps`` proves that no free body can touch anything
+        go through ``kgsim.freeflight.flight_steps``: the engine's step without the contact
+        search, so the same numbers bit for bit; all other steps run in the engine. Without
+        it, the engine steps from sample to sample (what ``run_steps`` with a callback does).
+        """
+        from kgsim import freeflight as FF
+        self._prepare()
+        a = self.a
+        steps = np.asarray(sample_steps, np.int64).reshape(-1)
+        if steps.size and (steps[0] <= self.step or np.any(np.diff(steps) <= 0)):
+            raise UserError("run_sampled: sample steps must increase and lie after the current step")
+        bodies = np.asarray(bodies, np.int64).reshape(-1)
+        P = np.empty((steps.size, bodies.size, 3))
+        Q = np.empty((steps.size, bodies.size, 4))
+        col = np.full(self.n_bodies, -1, np.int64)
+        col[bodies] = np.arange(bodies.size)
+        g = self._flight_gravity() if free_flight else None
+        ptr, wait, backoff = 0, 0, 1
+        while ptr < steps.size:
+            if g is not None and wait == 0 and a["ip"][K.IP_INIT] == 1 and a["ip"][K.IP_PHASE] == 0:
+                n = self.free_flight_steps(int(steps[-1]) - self.step)
+                if n > 0:
+                    done, ptr = FF.flight_steps(n, a["gp"][K.GP_DT], g[0], g[1], g[2], self.step, steps, ptr,
+                                                col, P, Q, a["b_pos"], a["b_q"], a["b_vel"], a["b_L"],
+                                                a["b_omega"], a["b_mass"], a["b_inertia"], a["b_force"],
+                                                a["b_torque"], a["b_flags"])
+                    if done > 0:
+                        a["ip"][K.IP_STEP] += done
+                        a["gp"][K.GP_TIME] = a["ip"][K.IP_STEP] * a["gp"][K.GP_DT]
+                        self.n_free_steps += done
+                        self._place_spheres()
+                        backoff = 1
+                        continue
+                # in reach of something: engine steps, the next test after `wait` samples
+                # (doubling up to 8 while it keeps failing; each test costs a clearance pass)
+                wait, backoff = backoff, min(2 * backoff, 8)
+            self._advance(int(steps[ptr]) - self.step)
+            P[ptr] = a["b_pos"][bodies]
+            Q[ptr] = a["b_q"][bodies]
+            ptr += 1
+            wait = max(wait - 1, 0)
+        return P, Q
+
+    def _flight_gravity(self):
+        """(gx, gy, gz) when free flight may be used (no body force but gravity), else None."""
+        for name in self.effects:
+            if name != "gravity" and EFFECTS[name].kind == "body":
+                return None
+        return tuple(self.effects.get("gravity", (0.0, 0.0, 0.0)))
+
+    def free_flight_steps(self, limit: int) -> int:
+        """How many of the next ``limit`` steps no free body can touch a wall or another body
+        (a conservative bound, kgsim.freeflight), keeping a clearance of at least half the
+        skin; 0 while any is within the skin of something, or a plane moves."""
+        from kgsim import freeflight as FF
+        a = self.a
+        free = (a["b_flags"] & 1) == 0
+        if limit <= 0 or not free.any() or self._flight_gravity() is None or self.ke_limit:
+            return 0
+        t = self.time
+        kin = a["w_kin"]
+        moving = ((kin[:, 6] != 0.0) | np.any(kin[:, 7:10] != 0.0, axis=1)) & (t < kin[:, 11])
+        if moving.any():
+            if np.any(moving[a["pl_wall"]]):
+                return 0
+            K.update_walls(t, kin, a["pl_ref"], a["pl_cur"], a["pl_wall"], a["fa_type"], a["fa_ref"], a["fa_cur"],
+                           a["fa_wall"], True)
+        sb = a["s_body"]
+        c = FF.clearance(free[sb], a["s_pos"], a["s_rad"], sb, a["pl_cur"], a["fa_type"], a["fa_cur"])
+        skin = float(a["gp"][K.GP_SKIN])
+        if not c > skin:
+            return 0
+        # the bound of each free body, the worst of them (kgsim.freeflight's note)
+        speed = float(np.sqrt(np.max(np.sum(a["b_vel"][free] ** 2, axis=1))))
+        rho = np.zeros(len(free))
+        np.maximum.at(rho, sb, np.linalg.norm(a["s_off"], axis=1))
+        Lm = np.linalg.norm(a["b_L"], axis=1) / np.min(a["b_inertia"], axis=1)
+        rot = float(np.max(math.sqrt(3.0) * Lm[free] * rho[free]))
+        gn = float(np.linalg.norm(self._flight_gravity()))
+        k = 2.0 if free.sum() > 1 else 1.0
+        vw = 0.0
+        if moving.any():
+            f = a["fa_cur"]
+            for w in np.flatnonzero(moving):
+                sel = a["fa_wall"] == w
+                if not sel.any():
+                    continue
+                p0 = kin[w, 0:3]
+                tri = a["fa_type"][sel] == 0
+                ff = f[sel]
+                r_tri = np.max(np.linalg.norm(ff[tri][:, [[0, 1, 2], [3, 4, 5], [6, 7, 8]]] - p0, axis=2),
+                               initial=0.0)
+                r_rect = np.max(np.linalg.norm(ff[~tri][:, 0:3] - p0, axis=1) + np.linalg.norm(ff[~tri][:, 3:6], axis=1)
+                                + np.linalg.norm(ff[~tri][:, 6:9], axis=1), initial=0.0)
+                vw = max(vw, float(np.linalg.norm(kin[w, 7:10]) + abs(kin[w, 6]) * max(r_tri, r_rect)))
+        T = FF.safe_time(c - 0.5 * skin, k * speed + vw, k * gn, k * rot)
+        if gn > 0.0:
+            # the speed stays under the health check's limit (flight_steps does not check it)
+            T = min(T, max(0.0, 0.99 * self.vmax - speed) / gn)
+        return int(min(limit, math.floor(T / self.dt))) if math.isfinite(T) else int(limit)
 
     # ------------------------------------------------------------------ reading
     time = property(lambda self: float(self.a["ip"][K.IP_STEP] * self.a["gp"][K.GP_DT]))

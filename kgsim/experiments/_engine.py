@@ -71,7 +71,8 @@ def materials_for(params: Params):
 
 def engine_info(bench: "Bench") -> dict:
     sc = bench.scene
-    return {"dt_s": sc.dt, "steps": sc.step, "n_bodies": sc.n_bodies, "n_spheres": sc.n_spheres,
+    return {"dt_s": sc.dt, "steps": sc.step, "free_flight_steps": sc.n_free_steps,
+            "n_bodies": sc.n_bodies, "n_spheres": sc.n_spheres,
             "rolling": sc.materials.rolling, "effects": sorted(sc.effects)}
 
 
@@ -182,6 +183,33 @@ class Bench:
             sc.run_steps(n)
             if callback(self):
                 return
+
+    def sample_steps(self, duration, every_s) -> np.ndarray:
+        """The steps after which ``run(duration, every_s, callback)`` calls its callback (every
+        ``every_s`` rounded to whole steps, the last at the end), from the current step."""
+        sc = self.scene
+        dt = sc.dt
+        t_end = sc.time + duration
+        k = max(1, int(round(every_s / dt)))
+        last = int(math.ceil(t_end / dt - 1e-9))
+        out = []
+        s = sc.step
+        while s * dt < t_end - 0.5 * dt:
+            n = min(k, last - s)
+            if n <= 0:
+                break
+            s += n
+            out.append(s)
+        return np.asarray(out, np.int64)
+
+    def record(self, duration, every_s, bodies, free_flight=True):
+        """``run(duration, every_s, ...)`` recording the centres and orientations of ``bodies``
+        where ``run`` would call its callback: ``(t (n,), positions (n, nb, 3), quaternions
+        (n, nb, 4))``. ``free_flight``: contact-free stretches go through kgsim.freeflight
+        (``Scene.run_sampled``: the engine's step without the contact search, same numbers)."""
+        steps = self.sample_steps(duration, every_s)
+        P, Q = self.scene.run_sampled(steps, bodies, free_flight=free_flight)
+        return steps * self.scene.dt, P, Q
 
     # ------------------------------------------------------------- reading
     time = property(lambda self: self.scene.time)

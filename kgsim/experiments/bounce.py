@@ -62,6 +62,11 @@ class BounceConfig:
     # for 0.656 at the engine's 0.15, 0.6562 at 0.05; for e = 0.523, H1 is 1.6 % low at 0.05
     # and 0.5 % at 0.02 (docs/virtual_tests.md). One body: the small step is cheap.
     dt_fraction: float = 0.02
+    # contact-free stretches (the fall, the flight after each rebound) stepped by
+    # kgsim.freeflight: the engine's own step without the contact search, the same numbers
+    # (docs/virtual_tests.md, "How a drop is stepped"); False steps every sample in the engine
+    # with a callback (the reference bench/bounce_speed.py compares with)
+    free_flight: bool = True
 
     def __post_init__(self):
         if self.surface not in SURFACES:
@@ -149,27 +154,14 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
     T_fall = math.sqrt(2 * config.H0_mm / 1000.0 / 9.81)
     duration = T_fall + config.after_contact_s
     dt_s = 1.0 / config.sample_hz
-    ts, zs, xs_, gaps, angs = [], [], [], [], []
-
-    def sample(b):
-        p = b.position(k)
-        sp = b.sphere_positions(k)
-        if surf_c is None:
-            gap = float(np.min(sp[:, 2] - tpl.radii)) - surface_top
-        else:
-            d = np.linalg.norm(sp[:, None, :] - surf_c[None, :, :], axis=2)
-            gap = float(np.min(d - tpl.radii[:, None] - surf_r[None, :]))
-        ax = quat_rotate(b.quaternion(k), [1.0, 0.0, 0.0])
-        ts.append(b.time)
-        zs.append(p[2])
-        xs_.append(p[0])
-        gaps.append(gap)
-        angs.append(math.degrees(math.atan2(ax[2], ax[0])))
-
-    bench.run(duration, every_s=dt_s, callback=sample)
-    t = np.asarray(ts)
-    z = np.asarray(zs)
-    h = bounce_heights(t, z, np.asarray(gaps))
+    if config.free_flight:
+        t, P, Q = bench.record(duration, dt_s, [k])
+        t, z, xs_, gaps, angs = _sample_series(t, P[:, 0], Q[:, 0], tpl, surface_top, surf_c,
+                                               surf_r)
+    else:
+        t, z, xs_, gaps, angs = _run_with_callback(bench, k, duration, dt_s, tpl, surface_top,
+                                                   surf_c, surf_r)
+    h = bounce_heights(t, z, gaps)
     run_id = run_id or f"sim-bounce-{config.surface}-{config.H0_mm:g}-s{seed}"
     cond = {"surface": config.surface, "release_height_mm": config.H0_mm}
     prov = {"seed": seed, "params": params.to_dict(), "config": _cfg_dict(config),
@@ -200,6 +192,47 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         t_release_s=lab["t_release_s"], t_contact_s=lab["t_contact_s"],
         t_apex_s=lab["t_apex_s"], t_s=t, height_mm=(z * 1000.0 - lab["z_contact_mm"]),
         orientation_deg=np.asarray(angs))
+
+
+def _run_with_callback(bench, k, duration, dt_s, tpl, surface_top, surf_c, surf_r):
+    """The drop stepped in the engine throughout, a Python callback reading each sample."""
+    ts, zs, xs_, gaps, angs = [], [], [], [], []
+
+    def sample(b):
+        p = b.position(k)
+        sp = b.sphere_positions(k)
+        if surf_c is None:
+            gap = float(np.min(sp[:, 2] - tpl.radii)) - surface_top
+        else:
+            d = np.linalg.norm(sp[:, None, :] - surf_c[None, :, :], axis=2)
+            gap = float(np.min(d - tpl.radii[:, None] - surf_r[None, :]))
+        ax = quat_rotate(b.quaternion(k), [1.0, 0.0, 0.0])
+        ts.append(b.time)
+        zs.append(p[2])
+        xs_.append(p[0])
+        gaps.append(gap)
+        angs.append(math.degrees(math.atan2(ax[2], ax[0])))
+
+    bench.run(duration, every_s=dt_s, callback=sample)
+    return np.asarray(ts), np.asarray(zs), np.asarray(xs_), np.asarray(gaps), np.asarray(angs)
+
+
+def _sample_series(t, pos, q, tpl, surface_top, surf_c, surf_r):
+    """The series ``_run_with_callback``'s callback forms, from recorded centres ``pos``
+    (n, 3) and orientations ``q`` (n, 4), with the same arithmetic: sphere centres as the
+    engine places them, the gap's norm as numpy.linalg.norm forms it, the axis angle from
+    the rotation matrix's first column (quat_rotate of (1, 0, 0))."""
+    from kgsim.freeflight import gap_to_spheres, sphere_series
+    sp = sphere_series(pos, q, np.ascontiguousarray(tpl.centers, float))
+    if surf_c is None:
+        gaps = np.min(sp[:, :, 2] - tpl.radii, axis=1) - surface_top
+    else:
+        gaps = gap_to_spheres(sp, np.asarray(tpl.radii, float), surf_c, surf_r)
+    w, x, y, zq = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    a0 = 1 - 2 * (y * y + zq * zq)
+    a2 = 2 * (x * zq - w * y)
+    angs = np.array([math.degrees(math.atan2(u, v)) for u, v in zip(a2.tolist(), a0.tolist())])
+    return np.asarray(t, float), pos[:, 2].copy(), pos[:, 0].copy(), gaps, angs
 
 
 def lab_analysis(t, x_m, z_m, ang_deg, h=None, fps: float = 1000.0,

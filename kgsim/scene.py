@@ -433,15 +433,17 @@ class Scene:
                 return True
         return False
 
-    def run_sampled(self, sample_steps, bodies, free_flight: bool = True):
+    def run_sampled(self, sample_steps, bodies, free_flight: bool = True, stop=None):
         """Advance to the last of ``sample_steps`` (absolute step indices, increasing, after
         the current step), recording the centres and orientations of ``bodies`` after each.
 
-        Returns ``(positions (n, nb, 3), orientations (n, nb, 4))``. With ``free_flight``,
-        stretches where ``free_flight_steps`` proves that no free body can touch anything
-        go through ``kgsim.freeflight.flight_steps``: the engine's step without the contact
-        search, so the same numbers bit for bit; all other steps run in the engine. Without
-        it, the engine steps from sample to sample (what ``run_steps`` with a callback does).
+        Returns ``(positions (n, nb, 3), orientations (n, nb, 4))``. ``stop(positions of
+        bodies at a sample)`` may return True to end the run at that sample (n is then its
+        index + 1), as a ``run_steps`` callback may. With ``free_flight``, stretches where
+        ``free_flight_steps`` proves that no free body can touch anything go through
+        ``kgsim.freeflight.flight_steps``: the engine's step without the contact search, so
+        the same numbers bit for bit; all other steps run in the engine. Without it, the
+        engine steps from sample to sample (what ``run_steps`` with a callback does).
         """
         from kgsim import freeflight as FF
         self._prepare()
@@ -455,30 +457,56 @@ class Scene:
         col = np.full(self.n_bodies, -1, np.int64)
         col[bodies] = np.arange(bodies.size)
         g = self._flight_gravity() if free_flight else None
+        state = ("b_pos", "b_q", "b_vel", "b_L", "b_omega", "b_force", "b_torque")
+        # what a clearance test costs against a sample stepped in the engine, by operation
+        # counts (not by a clock, so which steps fly does not depend on the machine's load): a
+        # sphere-facet or sphere-sphere distance ~1/7 of an engine sphere-step. A stretch is
+        # flown when it saves several tests' worth of engine steps; after a failed test the
+        # next waits 1, 2, 4, ... samples, up to `cap`.
+        k = int(np.median(np.diff(np.concatenate([[self.step], steps])))) if steps.size else 1
+        nsf = int(np.sum(((a["b_flags"] & 1) == 0)[a["s_body"]]))
+        ratio = nsf * (len(a["fa_type"]) + len(a["pl_cur"]) + self.n_spheres) / (7.0 * k * max(self.n_spheres, 1))
+        n_min = max(k, int(math.ceil(4.0 * ratio * k)))
+        cap = max(8, int(math.ceil(16.0 * ratio)))
         ptr, wait, backoff = 0, 0, 1
         while ptr < steps.size:
+            if g is not None and a["ip"][K.IP_INIT] == 0 and steps[ptr] - self.step > 1:
+                self._advance(1)        # the engine's set-up step: walls placed, first forces
             if g is not None and wait == 0 and a["ip"][K.IP_INIT] == 1 and a["ip"][K.IP_PHASE] == 0:
                 n = self.free_flight_steps(int(steps[-1]) - self.step)
-                if n > 0:
-                    done, ptr = FF.flight_steps(n, a["gp"][K.GP_DT], g[0], g[1], g[2], self.step, steps, ptr,
-                                                col, P, Q, a["b_pos"], a["b_q"], a["b_vel"], a["b_L"],
-                                                a["b_omega"], a["b_mass"], a["b_inertia"], a["b_force"],
-                                                a["b_torque"], a["b_flags"])
+                if n >= min(n_min, int(steps[-1]) - self.step):
+                    step0, ptr0 = self.step, ptr
+                    keep = {k: a[k].copy() for k in state} if stop is not None else None
+                    args = (a["b_pos"], a["b_q"], a["b_vel"], a["b_L"], a["b_omega"], a["b_mass"],
+                            a["b_inertia"], a["b_force"], a["b_torque"], a["b_flags"])
+                    done, ptr = FF.flight_steps(n, a["gp"][K.GP_DT], g[0], g[1], g[2], step0, steps, ptr,
+                                                col, P, Q, *args)
                     if done > 0:
+                        hit = next((r for r in range(ptr0, ptr) if stop(P[r])), None) if stop else None
+                        if hit is not None:
+                            # stopped at a sample inside the stretch: the same stretch again, to
+                            # that sample (deterministic: the same numbers)
+                            for k in state:
+                                a[k][...] = keep[k]
+                            done, ptr = FF.flight_steps(int(steps[hit]) - step0, a["gp"][K.GP_DT], g[0], g[1],
+                                                        g[2], step0, steps, ptr0, col, P, Q, *args)
                         a["ip"][K.IP_STEP] += done
                         a["gp"][K.GP_TIME] = a["ip"][K.IP_STEP] * a["gp"][K.GP_DT]
                         self.n_free_steps += done
                         self._place_spheres()
+                        if hit is not None:
+                            return P[:hit + 1], Q[:hit + 1]
                         backoff = 1
                         continue
                 # in reach of something: engine steps, the next test after `wait` samples
-                # (doubling up to 8 while it keeps failing; each test costs a clearance pass)
-                wait, backoff = backoff, min(2 * backoff, 8)
+                wait, backoff = backoff, min(2 * backoff, cap)
             self._advance(int(steps[ptr]) - self.step)
             P[ptr] = a["b_pos"][bodies]
             Q[ptr] = a["b_q"][bodies]
             ptr += 1
             wait = max(wait - 1, 0)
+            if stop is not None and stop(P[ptr - 1]):
+                return P[:ptr], Q[:ptr]
         return P, Q
 
     def _flight_gravity(self):

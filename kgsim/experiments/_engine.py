@@ -202,14 +202,26 @@ class Bench:
             out.append(s)
         return np.asarray(out, np.int64)
 
-    def record(self, duration, every_s, bodies, free_flight=True):
-        """``run(duration, every_s, ...)`` recording the centres and orientations of ``bodies``
-        where ``run`` would call its callback: ``(t (n,), positions (n, nb, 3), quaternions
-        (n, nb, 4))``. ``free_flight``: contact-free stretches go through kgsim.freeflight
-        (``Scene.run_sampled``: the engine's step without the contact search, same numbers)."""
+    def record(self, duration, every_s, bodies, free_flight=True, first=False, stop=None):
+        """``run(duration, every_s, callback, first)`` recording the centres and orientations
+        of ``bodies`` where ``run`` would call its callback: ``(t (n,), positions (n, nb, 3),
+        quaternions (n, nb, 4))``; ``stop(positions (nb, 3))`` returning True ends the run at
+        that sample, as the callback's True does. ``free_flight``: contact-free stretches go
+        through kgsim.freeflight (``Scene.run_sampled``: the engine's step without the
+        contact search, the same numbers)."""
+        sc = self.scene
+        bodies = np.asarray(bodies, np.int64)
+        if first:
+            sc._prepare()
+            t0, P0, Q0 = sc.time, sc.positions[bodies].copy(), sc.orientations[bodies].copy()
+            if stop is not None and stop(P0):
+                return np.array([t0]), P0[None], Q0[None]
         steps = self.sample_steps(duration, every_s)
-        P, Q = self.scene.run_sampled(steps, bodies, free_flight=free_flight)
-        return steps * self.scene.dt, P, Q
+        P, Q = sc.run_sampled(steps, bodies, free_flight=free_flight, stop=stop)
+        t = steps[:len(P)] * sc.dt
+        if first:
+            return np.concatenate([[t0], t]), np.concatenate([P0[None], P]), np.concatenate([Q0[None], Q])
+        return t, P, Q
 
     # ------------------------------------------------------------- reading
     time = property(lambda self: self.scene.time)

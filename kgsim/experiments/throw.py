@@ -61,6 +61,10 @@ class ThrowConfig:
     camera_fps: float = 240.0
     sample_hz: float = 2000.0
     max_s: float = 2.5
+    # once every stalk is out and clear of the bench, the flights are stepped by
+    # kgsim.freeflight (the engine's step without the contact search, the same numbers);
+    # False steps every sample in the engine with a callback (bench/bounce_speed.py)
+    free_flight: bool = True
 
     def __post_init__(self):
         if not 0 < self.rpm <= 3000:
@@ -219,18 +223,25 @@ def run_throw(config: ThrowConfig = ThrowConfig(), params: Params = Params(), se
     z_land = out[2] - config.drop_mm / 1000
     dt_s = 1.0 / config.sample_hz
     n = bench.n_clumps
-    hist_t, hist_p, hist_q = [], [], []
 
-    def sample(b):
-        p = b.positions().copy()
-        hist_t.append(b.time)
-        hist_p.append(p)
-        hist_q.append(b.quaternions().copy())
+    def landed(p):
         # done when every stalk that left the duct is below the landing level and no stalk
         # is left in the bench
         return bool(np.all((p[:, 2] < z_land - 0.03) | (p[:, 0] > out[0] + 2.0)))
 
-    bench.run(config.max_s, every_s=dt_s, callback=sample)
+    if config.free_flight:
+        hist_t, hist_p, hist_q = bench.record(config.max_s, dt_s, np.arange(n), stop=landed)
+    else:
+        hist_t, hist_p, hist_q = [], [], []
+
+        def sample(b):
+            p = b.positions().copy()
+            hist_t.append(b.time)
+            hist_p.append(p)
+            hist_q.append(b.quaternions().copy())
+            return landed(p)
+
+        bench.run(config.max_s, every_s=dt_s, callback=sample)
     tracks, dense = _tracks(np.asarray(hist_t), np.stack(hist_p), np.stack(hist_q), out,
                             z_land, config.camera_fps)
     run_id = run_id or f"sim-throw-{config.rpm:g}rpm-s{seed}"
@@ -282,11 +293,13 @@ def _tracks(t, P, Q, out, z_land, fps, past_m: float = 0.04):
 
 def fly(launches, params: Params = Params(), drop_mm: float = 150.0, fps: float = 240.0,
         run_id: str = "sim-flight", max_s: float = 3.0,
-        conditions: dict | None = None) -> ThrowRecord | MeasurementFailure:
+        conditions: dict | None = None, free_flight: bool = True) -> ThrowRecord | MeasurementFailure:
     """Replay launch states (``LaunchState``) in free flight to the landing level.
 
     Each stalk flies alone (lanes 1 m apart across the view, so they never touch) under gravity
-    and the engine's active body-force effects (``params.effects``).
+    and the engine's active body-force effects (``params.effects``). With gravity alone and
+    ``free_flight``, the flights are stepped by kgsim.freeflight (the engine's step without
+    the contact search: the same numbers); other body forces are stepped in the engine.
     """
     t_wall = time.perf_counter()
     launches = list(launches)
@@ -299,15 +312,12 @@ def fly(launches, params: Params = Params(), drop_mm: float = 150.0, fps: float 
         bench.add_clump(tpls[ls.template], p, np.asarray(ls.quat, float),
                         vel=_lab_to_sim(ls.vel_mps), omega=_lab_to_sim(ls.spin_rad_s))
     z_land = -drop_mm / 1000.0
-    hist_t, hist_p = [], []
 
-    def sample(b):
-        p = b.positions().copy()
-        hist_t.append(b.time)
-        hist_p.append(p)
+    def landed(p):
         return bool(np.all(p[:, 2] < z_land - 0.02))
 
-    bench.run(max_s, every_s=min(1.0 / fps, 1e-3), callback=sample, first=True)
+    hist_t, hist_p, _ = bench.record(max_s, min(1.0 / fps, 1e-3), np.arange(bench.n_clumps),
+                                     free_flight=free_flight, first=True, stop=landed)
     t = np.asarray(hist_t)
     P = np.stack(hist_p)
     tracks = []

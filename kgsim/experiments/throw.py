@@ -61,9 +61,10 @@ class ThrowConfig:
     camera_fps: float = 240.0
     sample_hz: float = 2000.0
     max_s: float = 2.5
-    # once every stalk is out and clear of the bench, the flights are stepped by
-    # kgsim.freeflight (the engine's step without the contact search, the same numbers);
-    # False steps every sample in the engine with a callback (bench/bounce_speed.py)
+    # while no stalk can touch anything (the first fall into the funnel, the last flights
+    # once every stalk is clear of the bench) the steps go through kgsim.freeflight (the
+    # engine's step without the contact search, the same numbers); False steps every sample
+    # in the engine with a callback (bench/bounce_speed.py compares the two)
     free_flight: bool = True
 
     def __post_init__(self):

@@ -6,10 +6,11 @@ the same records.
     python3 bench/bounce_speed.py --drops 40 --throws 0
 
 Each drop is ``kgsim.experiments.run_bounce`` run twice in this process, one after the other:
-``BounceConfig(free_flight=False)`` (the engine steps the whole 0.27 s fall and 0.40 s after
-contact and a Python callback reads each 5000 Hz sample) and ``free_flight=True`` (the
-contact-free stretches go through ``kgsim.freeflight``, the engine's own step without the
-contact search). The drops cycle over the steel plate and the stalk row, release heights 300,
+``BounceConfig(free_flight=False, row_body="per_stalk")`` (the engine steps the whole 0.27 s
+fall and 0.40 s after contact, a Python callback reads each 5000 Hz sample, the stalk row is
+nine fixed bodies) and the defaults ``free_flight=True, row_body="one"`` (the contact-free
+stretches go through ``kgsim.freeflight``, the engine's own step without the contact search;
+the row is one fixed body, so its stalks' touching neighbours leave the contact search). The drops cycle over the steel plate and the stalk row, release heights 300,
 350, 400 mm, random and level orientations, seeds 0, 1, ... A warm-up drop of each kind and
 path runs first, untimed (numba's compiled code is loaded then). Throws are
 ``run_throw(config_for("throw", {"rpm": ...}, quick=True))`` with ``free_flight`` off and on.
@@ -116,7 +117,8 @@ def main() -> int:
 
     for surf in ("steel", "stalk"):        # warm-up: numba's compiled code loaded, untimed
         for ff in (False, True):
-            run_bounce(BounceConfig(H0_mm=100.0, surface=surf, free_flight=ff), seed=99)
+            run_bounce(BounceConfig(H0_mm=100.0, surface=surf, free_flight=ff,
+                                    row_body="one" if ff else "per_stalk"), seed=99)
     b0 = busy_cpu_s()
     c0 = sum(os.times()[:2])
     worst: dict = {}
@@ -127,7 +129,9 @@ def main() -> int:
         for ff in (False, True):
             t0 = time.perf_counter()
             recs[ff] = run_bounce(BounceConfig(H0_mm=H, surface=surf, orientation=ori,
-                                               free_flight=ff), seed=seed)
+                                               free_flight=ff,
+                                               row_body="one" if ff else "per_stalk"),
+                                  seed=seed)
             wall[ff] = time.perf_counter() - t0
             tot[ff] += wall[ff]
         d = compare(bounce_values(recs[False]), bounce_values(recs[True]), worst)

@@ -67,8 +67,16 @@ class BounceConfig:
     # (docs/virtual_tests.md, "How a drop is stepped"); False steps every sample in the engine
     # with a callback (the reference bench/bounce_speed.py compares with)
     free_flight: bool = True
+    # the fixed row as "one" body of all its stalks' spheres, or one body "per_stalk". A fixed
+    # body is a wall to its contacts (infinite mass, at rest), so the contacts are the same
+    # and the spheres in the same places (_row_template); one body leaves the row's own
+    # touching neighbours out of the contact search (pairs within a body are never
+    # contacts), which were most of the pairs it tests each step
+    row_body: str = "one"
 
     def __post_init__(self):
+        if self.row_body not in ("one", "per_stalk"):
+            raise UserError(f"bounce row_body {self.row_body!r}: expected 'one' or 'per_stalk'")
         if self.surface not in SURFACES:
             raise UserError(f"bounce surface {self.surface!r}: expected one of {SURFACES}")
         if not self.H0_mm > 0:
@@ -134,8 +142,11 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         xs = (np.arange(config.row_count) - (config.row_count - 1) / 2) * D
         bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.3, 0.15))
         surf_c, surf_r = [], []
+        if config.row_body == "one":
+            bench.add_clump(_row_template(params, rt, xs, z_row, rq), (0.0, 0.0, 0.0), fixed=True)
         for x in xs:
-            bench.add_clump(rt, (x, 0.0, z_row), rq, fixed=True)
+            if config.row_body != "one":
+                bench.add_clump(rt, (x, 0.0, z_row), rq, fixed=True)
             surf_c.append(rbody + [x, 0.0, z_row])
             surf_r.append(rt.radii)
         surf_c = np.concatenate(surf_c)
@@ -192,6 +203,22 @@ def run_bounce(config: BounceConfig = BounceConfig(), params: Params = Params(),
         t_release_s=lab["t_release_s"], t_contact_s=lab["t_contact_s"],
         t_apex_s=lab["t_apex_s"], t_s=t, height_mm=(z * 1000.0 - lab["z_contact_mm"]),
         orientation_deg=np.asarray(angs))
+
+
+def _row_template(params, rt, xs, z_row, rq):
+    """The fixed row as one template placed at the origin unrotated: the sphere centres the
+    engine gives the row's stalks added one by one (read back from a scene built so, so they
+    are the same numbers), their radii; mass and inertia those of the stalks together (a fixed
+    body's are never used)."""
+    from kgsim.shapes import Template
+    sc = E.Bench(params, templates=[rt]).scene
+    for x in xs:
+        sc.add_body(rt, (x, 0.0, z_row), tuple(rq), fixed=True)
+    n = len(xs)
+    return Template(name=f"row_of_{n}_{rt.name}", centers=sc.sphere_positions.copy(),
+                    radii=np.tile(rt.radii, n), mass_per_density=n * rt.mass_per_density,
+                    inertia_per_density=n * np.asarray(rt.inertia_per_density, float),
+                    material=rt.material, solid={"row_of": rt.name, "count": n})
 
 
 def _run_with_callback(bench, k, duration, dt_s, tpl, surface_top, surf_c, surf_r):

@@ -74,3 +74,16 @@ def test_flight_replay_is_the_same_with_and_without_free_flight():
     assert a.distance_mm == b.distance_mm and 500 < a.distance_mm < 1500
     np.testing.assert_array_equal(a.x_mm, b.x_mm)
     np.testing.assert_array_equal(a.y_mm, b.y_mm)
+
+
+def test_stalk_row_as_one_body_with_free_flight_gives_the_same_record():
+    cfg = dict(H0_mm=60.0, surface="stalk", orientation="level", after_contact_s=0.08)
+    exact = run_bounce(BounceConfig(free_flight=False, row_body="per_stalk", **cfg), seed=1)
+    fast = run_bounce(BounceConfig(**cfg), seed=1)
+    assert exact and fast
+    assert exact.provenance["engine"]["n_bodies"] == 10 and fast.provenance["engine"]["n_bodies"] == 2
+    assert abs(exact.H0_mm - 60.0) < 3.0 and 0.1 < exact.e < 0.9
+    for k in ("H0_mm", "H1_mm", "e", "t_contact_s", "t_apex_s"):
+        assert math.isclose(getattr(fast, k), getattr(exact, k), rel_tol=1e-12, abs_tol=1e-15), k
+    for k in ("t_s", "height_mm", "orientation_deg"):
+        np.testing.assert_allclose(getattr(fast, k), getattr(exact, k), rtol=1e-12, atol=1e-12)

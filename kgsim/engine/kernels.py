@@ -537,9 +537,65 @@ def build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, 
         cell_next[q] = i
         sx[q], sy[q], sz[q], sr[q], sb[q] = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
     cap = nl_j.shape[0]
-    # one sweep that counts and fills (a count-then-fill pair of sweeps searched the cells
-    # twice): the old list is kept for the history transfer first, and if the new list does
-    # not fit, the sweep goes on counting only and the old list is put back
+    # the search visits each pair of cells once (half stencil: a cell with itself and its 13
+    # neighbours after it in z, y, x order, the same 27-cell neighbourhood) and keeps a pair
+    # within r_i + r_j + skin. The list is the full-stencil search's, in its order: a sphere's
+    # partners j > i came in cell order, ascending in each cell, i.e. by j's place in the
+    # counting sort; each row is put back in that order below. The distance test is the same
+    # arithmetic for (i, j) and (j, i) (squares of negated differences, r_i + r_j = r_j + r_i),
+    # so the same pairs pass it.
+    qpos = np.empty(ns, np.int64)
+    for q in range(ns):
+        qpos[cell_next[q]] = q
+    bi_ = np.empty(cap, np.int64)
+    bj_ = np.empty(cap, np.int64)
+    n = 0
+    nxy = nx * ny
+    for c in range(ncell):
+        a0, a1 = cstart[c], cstart[c + 1]
+        if a0 == a1:
+            continue
+        cz = c // nxy
+        cy = (c - cz * nxy) // nx
+        cx = c - cz * nxy - cy * nx
+        x0 = max(cx - 1, 0)
+        x1 = min(cx + 2, nx)
+        for qa in range(a0, a1):
+            xa, ya, za, ra, ba = sx[qa], sy[qa], sz[qa], sr[qa], sb[qa]
+            ia = cell_next[qa]
+            for r in range(5):
+                # r = 0: the rest of this cell and the next one in x; 1: the row y + 1;
+                # 2-4: the rows y - 1, y, y + 1 of the layer z + 1
+                if r == 0:
+                    q0, q1 = qa + 1, cstart[(cz * ny + cy) * nx + x1]
+                elif r == 1:
+                    if cy + 1 >= ny:
+                        continue
+                    row = (cz * ny + cy + 1) * nx
+                    q0, q1 = cstart[row + x0], cstart[row + x1]
+                else:
+                    ey = cy + r - 3
+                    if cz + 1 >= nz or ey < 0 or ey >= ny:
+                        continue
+                    row = ((cz + 1) * ny + ey) * nx
+                    q0, q1 = cstart[row + x0], cstart[row + x1]
+                for qb in range(q0, q1):
+                    if sb[qb] != ba:
+                        dx = sx[qb] - xa
+                        dy = sy[qb] - ya
+                        dz = sz[qb] - za
+                        rc = ra + sr[qb] + skin
+                        if dx * dx + dy * dy + dz * dz < rc * rc:
+                            if n < cap:
+                                ib = cell_next[qb]
+                                if ia < ib:
+                                    bi_[n], bj_[n] = ia, ib
+                                else:
+                                    bi_[n], bj_[n] = ib, ia
+                            n += 1
+    if n > cap:
+        return -n       # nothing changed: the caller grows the lists and calls again
+    # the old list is kept for the history transfer
     nold = nl_start[ns]
     for i in range(ns + 1):
         o_start[i] = nl_start[i]
@@ -547,45 +603,37 @@ def build_pairs(ns, s_pos, s_rad, s_body, skin, cell_head, cell_next, nl_start, 
         o_j[k] = nl_j[k]
         for h in range(nl_h.shape[1]):
             o_h[k, h] = nl_h[k, h]
-    n = 0
+    # rows by i (a counting sort), each row by its partners' place in the cell order
+    for i in range(ns + 1):
+        nl_start[i] = 0
+    for k in range(n):
+        nl_start[bi_[k] + 1] += 1
     for i in range(ns):
-        nl_start[i] = n
-        xi, yi, zi, ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
-        cx = int((xi - lox) / cs)
-        cy = int((yi - loy) / cs)
-        cz = int((zi - loz) / cs)
-        x0 = max(cx - 1, 0)
-        x1 = min(cx + 2, nx)
-        for ez in range(max(cz - 1, 0), min(cz + 2, nz)):
-            for ey in range(max(cy - 1, 0), min(cy + 2, ny)):
-                row = (ez * ny + ey) * nx
-                for q in range(cstart[row + x0], cstart[row + x1]):
-                    j = cell_next[q]
-                    if j > i and sb[q] != bi:
-                        dx = sx[q] - xi
-                        dy = sy[q] - yi
-                        dz = sz[q] - zi
-                        rc = ri + sr[q] + skin
-                        if dx * dx + dy * dy + dz * dz < rc * rc:
-                            if n < cap:
-                                nl_j[n] = j
-                                for h in range(nl_h.shape[1]):
-                                    nl_h[n, h] = 0.0
-                                for k in range(o_start[i], o_start[i + 1]):
-                                    if o_j[k] == j:
-                                        for h in range(nl_h.shape[1]):
-                                            nl_h[n, h] = o_h[k, h]
-                                        break
-                            n += 1
-    if n > cap:
-        for i in range(ns + 1):
-            nl_start[i] = o_start[i]
-        for k in range(nold):
-            nl_j[k] = o_j[k]
+        nl_start[i + 1] += nl_start[i]
+    fill = nl_start[:ns].copy()
+    for k in range(n):
+        i = bi_[k]
+        nl_j[fill[i]] = bj_[k]
+        fill[i] += 1
+    for i in range(ns):
+        k0, k1 = nl_start[i], nl_start[i + 1]
+        for k in range(k0 + 1, k1):
+            j = nl_j[k]
+            qj = qpos[j]
+            m = k - 1
+            while m >= k0 and qpos[nl_j[m]] > qj:
+                nl_j[m + 1] = nl_j[m]
+                m -= 1
+            nl_j[m + 1] = j
+        for k in range(k0, k1):
+            j = nl_j[k]
             for h in range(nl_h.shape[1]):
-                nl_h[k, h] = o_h[k, h]
-        return -n
-    nl_start[ns] = n
+                nl_h[k, h] = 0.0
+            for ko in range(o_start[i], o_start[i + 1]):
+                if o_j[ko] == j:
+                    for h in range(nl_h.shape[1]):
+                        nl_h[k, h] = o_h[ko, h]
+                    break
     return n
 
 
@@ -655,6 +703,15 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_s
             wbox[w, c] = min(wbox[w, c], lo)
             wbox[w, 3 + c] = max(wbox[w, 3 + c], hi)
     inw = np.zeros(max(nw, 1), np.int64)
+    # the facets in runs of one wall (a mesh's facets are consecutive): a wall out of reach
+    # skips its run at one test instead of one per facet, in the same facet order
+    run_start = np.empty(nf + 1, np.int64)
+    nrun = 0
+    for f in range(nf):
+        if f == 0 or fa_wall[f] != fa_wall[f - 1]:
+            run_start[nrun] = f
+            nrun += 1
+    run_start[nrun] = nf
     for sweep in range(2):
         if sweep == 1:
             if total > cap:
@@ -674,38 +731,40 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_s
             for w in range(nw):
                 inw[w] = (px > wbox[w, 0] - m and px < wbox[w, 3] + m and py > wbox[w, 1] - m
                           and py < wbox[w, 4] + m and pz > wbox[w, 2] - m and pz < wbox[w, 5] + m)
-            for f in range(nf):
-                if inw[fa_wall[f]] == 0:
+            for ru in range(nrun):
+                f0 = run_start[ru]
+                if inw[fa_wall[f0]] == 0:
                     continue
-                lim = bs[f, 3] + r + skin
-                dx = px - bs[f, 0]
-                dy = py - bs[f, 1]
-                dz = pz - bs[f, 2]
-                if dx * dx + dy * dy + dz * dz > lim * lim:
-                    continue
-                lim = r + skin
-                # the distance to the facet's plane bounds the distance to the facet from
-                # below: a sphere farther than lim from the plane is no candidate (the margin
-                # keeps round-off from dropping one the exact test below would keep). The funnel's
-                # long triangles have large bounding spheres, so most spheres in the funnel
-                # pass the test above and end here.
-                dpl = (px - fa_cur[f, 0]) * fa_cur[f, 9] + (py - fa_cur[f, 1]) * fa_cur[f, 10] + (pz - fa_cur[f, 2]) * fa_cur[f, 11]
-                if abs(dpl) > lim * (1.0 + 1e-9):
-                    continue
-                qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
-                                                     fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
-                                                     fa_cur[f, 8], px, py, pz)
-                if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < lim * lim:
-                    if sweep == 1:
-                        wl_f[n] = f
-                        for h in range(wl_h.shape[1]):
-                            wl_h[n, h] = 0.0
-                        for k in range(ow_start[i], ow_start[i + 1]):
-                            if ow_f[k] == f:
-                                for h in range(wl_h.shape[1]):
-                                    wl_h[n, h] = ow_h[k, h]
-                                break
-                    n += 1
+                for f in range(f0, run_start[ru + 1]):
+                    lim = bs[f, 3] + r + skin
+                    dx = px - bs[f, 0]
+                    dy = py - bs[f, 1]
+                    dz = pz - bs[f, 2]
+                    if dx * dx + dy * dy + dz * dz > lim * lim:
+                        continue
+                    lim = r + skin
+                    # the distance to the facet's plane bounds the distance to the facet from
+                    # below: a sphere farther than lim from the plane is no candidate (the margin
+                    # keeps round-off from dropping one the exact test below would keep). The funnel's
+                    # long triangles have large bounding spheres, so most spheres in the funnel
+                    # pass the test above and end here.
+                    dpl = (px - fa_cur[f, 0]) * fa_cur[f, 9] + (py - fa_cur[f, 1]) * fa_cur[f, 10] + (pz - fa_cur[f, 2]) * fa_cur[f, 11]
+                    if abs(dpl) > lim * (1.0 + 1e-9):
+                        continue
+                    qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
+                                                         fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
+                                                         fa_cur[f, 8], px, py, pz)
+                    if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < lim * lim:
+                        if sweep == 1:
+                            wl_f[n] = f
+                            for h in range(wl_h.shape[1]):
+                                wl_h[n, h] = 0.0
+                            for k in range(ow_start[i], ow_start[i + 1]):
+                                if ow_f[k] == f:
+                                    for h in range(wl_h.shape[1]):
+                                        wl_h[n, h] = ow_h[k, h]
+                                    break
+                        n += 1
         total = n
     wl_start[ns] = total
     return total

@@ -748,12 +748,13 @@ def build_wall_candidates(ns, s_pos, s_rad, skin, fa_type, fa_cur, fa_wall, wl_s
                     # keeps round-off from dropping one the exact test below would keep). The funnel's
                     # long triangles have large bounding spheres, so most spheres in the funnel
                     # pass the test above and end here.
-                    dpl = (px - fa_cur[f, 0]) * fa_cur[f, 9] + (py - fa_cur[f, 1]) * fa_cur[f, 10] + (pz - fa_cur[f, 2]) * fa_cur[f, 11]
+                    dpl = ((px - fa_cur[f, 0]) * fa_cur[f, 9] + (py - fa_cur[f, 1]) * fa_cur[f, 10]
+                           + (pz - fa_cur[f, 2]) * fa_cur[f, 11])
                     if abs(dpl) > lim * (1.0 + 1e-9):
                         continue
-                    qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
-                                                         fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
-                                                         fa_cur[f, 8], px, py, pz)
+                    qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2],
+                                                         fa_cur[f, 3], fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6],
+                                                         fa_cur[f, 7], fa_cur[f, 8], px, py, pz)
                     if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < lim * lim:
                         if sweep == 1:
                             wl_f[n] = f

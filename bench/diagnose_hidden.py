@@ -34,7 +34,7 @@ adds one lab per set-up whose e carries Thornton's (1997) speed dependence on to
 a restitution candidate first (viscoelastic_restitution or power_restitution).
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
-        [--effects drag,jet,restitution,lift,none,none_bounce] [--quick]
+        [--effects drag,jet,restitution,lift,none,none_bounce] [--quick] [--strengths k_shape=3]
         [--candidates air_jet --lift-gains 1,2,3]
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py --realistic 8 [--realistic-hidden
         restitution] [--heights 150,300,500] [--repeats 2]
@@ -77,7 +77,8 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int,
     """Diagnose one held-out lab; returns the row the table prints."""
     from kgsim.experiments import Params
     from pipelines.diagnosis import run_diagnosis
-    from pipelines.heldout import Hidden, heldout_lab, true_launch_error, truth_error
+    from pipelines.heldout import (Hidden, heldout_lab, own_launch_error, true_launch_error,
+                                  truth_error)
 
     bounce = effect in ("restitution", "none_bounce")
     hid = None if effect.startswith("none") else Hidden(effect, dict(values))
@@ -109,6 +110,14 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int,
         tb, ta = row["truth_before"], row["truth_after"]
     row["model_before"], row["model_after"] = tb, ta
     row["model_removed"] = 1 - ta / tb if tb > 0 else float("nan")
+    # the model's error from the launch state it reads itself from the noise-free launch frames
+    ob = own_launch_error(model, d.error_keys, truth, None, None, d.baseline["params"])
+    oa = (own_launch_error(model, d.error_keys, truth, best["effect"], best["parameters"],
+                           best["refitted_baseline"]) if best else float("nan"))
+    if bounce:
+        ob, oa = tb, ta
+    row["own_before"], row["own_after"] = ob, oa
+    row["own_removed"] = 1 - oa / ob if ob > 0 else float("nan")
     if effect in PHYSICS:
         row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
         row["shape"] = (best or {}).get("shape", "")
@@ -128,9 +137,12 @@ def _heldout(a) -> int:
                              for g in (float(v) for v in a.lift_gains.split(","))]
     rows = []
     print(f"{'hidden':<12} {'strength':<20} su seed {'status':<16} ok {'best':<26} "
-          f"{'mod-':>5} {'tru-':>5} {'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
+          f"{'own-':>5} {'mod-':>5} {'tru-':>5} {'err-':>5} {'xs-':>5} {'misfit-':>7} {'dBIC':>7}")
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
+        if a.strengths:
+            want = {w.strip() for w in a.strengths.split(",")}
+            strengths = [s for s in strengths if s[0] in want or s[0] == "-"]
         for label, values in strengths:
             for setup in a.setups:
                 for k in range(a.seeds):
@@ -141,9 +153,11 @@ def _heldout(a) -> int:
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
                     print(f"{effect:<12} {label:<20} {setup:<2} {seed:<4} {r['status']:<16} "
                           f"{'ok' if r['right'] else 'NO':<2} {r['best']:<26} "
+                          f"{pct(r['own_removed']):>5} "
                           f"{pct(r['model_removed']):>5} {pct(r['truth_removed']):>5} "
                           f"{pct(r['err_removed']):>5} {pct(r['excess_removed']):>5} "
-                          f"{pct(r['misfit_removed']):>7} {r['dbic']:7.1f}  model "
+                          f"{pct(r['misfit_removed']):>7} {r['dbic']:7.1f}  own "
+                          f"{100 * r['own_before']:.3g} -> {100 * r['own_after']:.3g} %, model "
                           f"{100 * r['model_before']:.3g} -> {100 * r['model_after']:.3g} %, "
                           f"truth {100 * r['truth_before']:.3g} -> "
                           f"{100 * r['truth_after']:.3g} %, physical "
@@ -160,13 +174,17 @@ def _heldout(a) -> int:
     mo70 = sum(r.get("first", False) and r["model_removed"] >= 0.7 for r in inlib)
     mworst = min((r["model_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
+    ow70 = sum(r.get("first", False) and r["own_removed"] >= 0.7 for r in inlib)
+    oworst = min((r["own_removed"] for r in inlib if r.get("first")), default=float("nan"))
     tr70 = sum(r.get("first", False) and r["truth_removed"] >= 0.7 for r in inlib)
     tworst = min((r["truth_removed"] for r in inlib if r.get("first")),
                  default=float("nan"))
     own = (time.process_time() - c0) + sum(os.times()[2:4])
     other = max(0.0, busy_cpu_s() - b0 - own)
     print(f"held-out labs: right status {right}/{len(rows)}; true physics first "
-          f"{first}/{len(inlib)}, removing >= 70 % of the model error (true launch states, "
+          f"{first}/{len(inlib)}, removing >= 70 % of the model error (launch states the "
+          f"model reads from the noise-free launch frames, noise-free observables) "
+          f"{ow70}/{len(inlib)} (least {100 * oworst:.0f} %), of the model error (true launch states, "
           f"noise-free observables) {mo70}/{len(inlib)} (least {100 * mworst:.0f} %), of the "
           f"launch-adjusted prediction's error against the noise-free observables "
           f"{tr70}/{len(inlib)} (least {100 * tworst:.0f} %), of the raw error "
@@ -316,6 +334,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed0", type=int, default=900, help="the first seed of set-up a")
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
+    ap.add_argument("--strengths", default=None,
+                    help="only these strengths, by label (e.g. k_shape=3,gain=6; a sitting "
+                         "split in parts)")
     ap.add_argument("--candidates", default=None,
                     help="only these library candidates (e.g. air_jet for the lift's detection "
                          "limit: a status other than nothing_missing is a detection)")

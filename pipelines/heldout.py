@@ -48,6 +48,7 @@ AREA = math.pi / 4 * D_V ** 2
 PHI = 0.868                    # sphericity of that cylinder
 V_REF = 2.62                   # 350 mm free fall
 STATIONS_MM = (200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0)
+N_LAUNCH_FRAMES = 6            # the frames the lab's launch fit uses (pipelines.models.N_LAUNCH_POINTS)
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,15 @@ def _noise_free(tr, tf, out_true, s_true, outlet, floor_px, su) -> dict:
                + float(np.interp(tf[0], tr[:, 0], tr[:, 2])) * k,
                nf_vx=float(np.interp(tf[0], tr[:, 0], tr[:, 3])) * k / 1000,
                nf_vy=float(np.interp(tf[0], tr[:, 0], tr[:, 4])) * k / 1000)
+    # the noise-free centroids of the launch frames the lab reads a launch state from
+    # (pipelines.models.N_LAUNCH_POINTS of them), in the lab's frame (mm): the launch state a
+    # model itself would read from them is what own_launch_error replays from
+    for j in range(min(N_LAUNCH_FRAMES, len(tf))):
+        out[f"nf_lt{j}"] = float(tf[j])
+        out[f"nf_lx{j}"] = (out_true[0] - outlet[0]) * su.mm_per_px + \
+            float(np.interp(tf[j], tr[:, 0], tr[:, 1])) * k
+        out[f"nf_ly{j}"] = (outlet[1] - out_true[1]) * su.mm_per_px + \
+            float(np.interp(tf[j], tr[:, 0], tr[:, 2])) * k
     return out
 
 
@@ -358,6 +368,66 @@ def true_launch_error(model, keys, truth, effect=None, effect_params=None,
             continue                    # a replay from another frame: not comparable
         state = (row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"])
         pred = _throw_predict(o, effects, model._m, state)
+        for q in want[o.run_id]:
+            tv = row.get("nf_" + q, np.nan)
+            if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
+                rel.append((pred[q] - tv) / tv)
+    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+
+
+def own_launch_error(model, keys, truth, effect=None, effect_params=None,
+                     base_params=None) -> float:
+    """RMS relative model error over ``keys`` with each throw replayed from the launch state
+    the model itself reads from the noise-free launch frames, against the noise-free
+    observables.
+
+    :func:`true_launch_error` replays from the renderer's state at the first filmed frame.
+    Where a flow acts within the launch frames that state is not what the data can tell: the
+    frames fix the track, and a model whose push over them differs (a narrower, faster jet)
+    fits them from another state at the first frame; the split between the state and the
+    push is then unidentified, and the true state charges the model for it. Here each
+    throw's state (x0, y0, vx, vy at the first frame) is the least-squares fit of the model's
+    own replay (the candidate on) to the renderer's noise-free centroids of the launch frames
+    (``nf_lt*``, ``nf_lx*``, ``nf_ly*``: the frames the lab's launch fit uses, without their
+    noise); the observables beyond them are then predicted and compared. No noise is in it,
+    and the stations and the distance do not enter the launch state."""
+    from scipy import optimize
+
+    from pipelines.models import _effects_list, _throw_predict, flight
+
+    if keys is None or truth is None or "nf_lx0" not in truth or not model.throws:
+        return float("nan")
+    tr = truth.set_index("run_id")
+    want = {}
+    for c, q in zip(keys["condition"], keys["quantity"]):
+        if "run=" in c:
+            want.setdefault(c.split("run=")[1], []).append(q)
+    p = model.params_for(base_params or {})
+    ep = {**model.fixed.get(effect, {}), **(effect_params or {})} if effect else {}
+    effects = _effects_list(p, effect, ep)
+    rel = []
+    for o in model.throws:
+        if o.run_id not in want or o.run_id not in tr.index:
+            continue
+        row = tr.loc[o.run_id]
+        if abs(row["nf_t0_s"] - o.t0) > 1e-9:
+            continue
+        js = [j for j in range(N_LAUNCH_FRAMES) if f"nf_lx{j}" in row and
+              np.isfinite(row[f"nf_lx{j}"])]
+        tl = np.array([row[f"nf_lt{j}"] for j in js], float)
+        xl = np.array([row[f"nf_lx{j}"] for j in js], float)
+        yl = np.array([row[f"nf_ly{j}"] for j in js], float)
+
+        def res(th):
+            f = flight(effects, th[0], th[1], th[2], th[3], t0=o.t0,
+                       z_end_mm=-o.drop_mm - 300.0, m=model._m)
+            return np.concatenate([np.interp(tl, f[:, 0], f[:, 1]) - xl,
+                                   np.interp(tl, f[:, 0], f[:, 2]) - yl])
+        th0 = np.array([row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"]], float)
+        # mm and m/s: a velocity step of 1e-3 m/s against a position step of 1e-3 mm
+        fit = optimize.least_squares(res, th0, x_scale=np.array([1.0, 1.0, 0.01, 0.01]),
+                                     diff_step=1e-6, xtol=1e-10, ftol=1e-12, max_nfev=60)
+        pred = _throw_predict(o, effects, model._m, tuple(fit.x))
         for q in want[o.run_id]:
             tv = row.get("nf_" + q, np.nan)
             if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):

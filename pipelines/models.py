@@ -114,6 +114,19 @@ def _flight_module(effects: list):
     src = _FLIGHT_TEMPLATE.format(names=", ".join(e.name for e, _ in body) or "none",
                                   imports="\n".join(imports), calls="\n".join(calls) or
                                   "    pass", g=G)
+    # numba's cache of the generated flight does not notice a change in a kernel it calls
+    # (it checks the generated file only): the kernels' own source is part of the key, so an
+    # edited kernel with the same parameter count gets a fresh module, not stale machine code
+    import inspect
+
+    def digest(k):
+        try:
+            return hashlib.sha1(inspect.getsource(getattr(k, "py_func", k)).encode()
+                                ).hexdigest()[:12]
+        except (OSError, TypeError):      # no source to read (built at run time)
+            return "nosource"
+    src = src.rstrip("\n") + "\n\n# kernel sources: " + \
+        (" ".join(digest(e.kernel) for e, _ in body) or "none") + "\n"
     key = "kgcal_flight_" + hashlib.sha1(src.encode()).hexdigest()[:16]
     if key not in _FLIGHTS:
         path = cache_dir() / f"{key}.py"

@@ -79,8 +79,11 @@ def test_noise_free_observables_and_true_launch_states():
     frame: the measured values scatter about them within their u, and a drag-free replay from
     the true launch states reproduces them on a lab with nothing missing (what the model
     error against the truth is measured from)."""
-    from pipelines.heldout import true_launch_error
-    from pipelines.models import lab_model
+    from pipelines.heldout import N_LAUNCH_FRAMES, own_launch_error, true_launch_error
+    from pipelines.models import N_LAUNCH_POINTS, lab_model
+
+    # the launch frames the model's own launch state is read from are the lab's
+    assert N_LAUNCH_FRAMES == N_LAUNCH_POINTS
 
     for su in "abc":
         table, traj, truth = heldout_lab(None, su, 5)
@@ -95,10 +98,15 @@ def test_noise_free_observables_and_true_launch_states():
         assert true_launch_error(model, keys, truth) < 1.5e-3
         t_keys = keys[keys["quantity"].str.startswith("t_at")]
         assert true_launch_error(model, t_keys, truth) < 1e-5
+        # the launch state the drag-free model reads from the noise-free launch frames is
+        # the true one: the same error
+        assert own_launch_error(model, keys, truth) < 1.5e-3
+        assert own_launch_error(model, t_keys, truth) < 1e-5
     # and it can fail: drag the model does not have leaves percents
     table, traj, truth = heldout_lab("drag", "a", 5)
     obs, model = lab_model((table, traj), Params())
     assert true_launch_error(model, obs[["test", "condition", "quantity"]], truth) > 0.01
+    assert own_launch_error(model, obs[["test", "condition", "quantity"]], truth) > 0.01
 
 
 def test_jet_model_error_against_the_truth_falls(diagnosed):

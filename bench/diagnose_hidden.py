@@ -34,7 +34,7 @@ adds one lab per set-up whose e carries Thornton's (1997) speed dependence on to
 a restitution candidate first (viscoelastic_restitution or power_restitution).
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
-        [--effects drag,jet,restitution,lift,none,none_bounce] [--quick] [--strengths k_shape=3]
+        [--effects drag,jet,restitution,lift,none,none_bounce] [--quick] [--strengths 'k_shape=3;gain=6']
         [--candidates air_jet --lift-gains 1,2,3]
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py --realistic 8 [--realistic-hidden
         restitution] [--heights 150,300,500] [--repeats 2]
@@ -141,7 +141,7 @@ def _heldout(a) -> int:
     for effect in effects:
         strengths = STRENGTHS[effect][:1] if a.quick else STRENGTHS[effect]
         if a.strengths:
-            want = {w.strip() for w in a.strengths.split(",")}
+            want = {w.strip() for w in a.strengths.split(";")}
             strengths = [s for s in strengths if s[0] in want or s[0] == "-"]
         for label, values in strengths:
             for setup in a.setups:
@@ -335,8 +335,8 @@ def main(argv=None) -> int:
     ap.add_argument("--effects", default=",".join(STRENGTHS))
     ap.add_argument("--quick", action="store_true", help="the renderer's default strength only")
     ap.add_argument("--strengths", default=None,
-                    help="only these strengths, by label (e.g. k_shape=3,gain=6; a sitting "
-                         "split in parts)")
+                    help="only these strengths, by label, separated by ';' (e.g. "
+                         "'k_shape=3;U0=8,L=0.5,w=0.1'; a sitting split in parts)")
     ap.add_argument("--candidates", default=None,
                     help="only these library candidates (e.g. air_jet for the lift's detection "
                          "limit: a status other than nothing_missing is a detection)")

@@ -9,7 +9,10 @@ status: ``found`` for drag, jet and restitution (the library holds that physics:
 candidate must be of it), ``none_explains`` for the Magnus lift (outside the library),
 ``nothing_missing`` for labs without an effect (throws and bounces). Per lab it prints the
 status, the best candidate and the share of the error it removes, over the baseline's failing
-observables, by four measures: ``mod-`` the model's own error (each throw replayed from its
+observables, by five measures: ``own-`` the model's error with each throw replayed from the
+launch state the model itself reads from the noise-free launch frames
+(``pipelines.heldout.own_launch_error``: nothing the data cannot tell charged to it); ``mod-``
+the model's own error (each throw replayed from its
 TRUE launch state against the noise-free observables, ``pipelines.heldout.true_launch_error``;
 a bounce's predicted e against the renderer's e before its trial scatter): no noise in it,
 the measure docs/diagnosis.md judges by; ``tru-`` the diagnosis' prediction (each throw at the

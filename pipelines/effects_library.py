@@ -48,7 +48,7 @@ JET_HALF_WIDTH_M = JET_GEOMETRY["b0"] / 2
 def jet_shape(p: dict) -> str:
     """How a fitted outlet flow departs from the library's jet (empty: it does not, within
     a factor 1.4 in decay length and 2 in width; the decay law is said where the fitted q is
-    far from a round jet's 1, the spreading where S is far from a free jet's 0.1)."""
+    far from a round jet's 1)."""
     L, w = p.get("L", JET_HALF_SPEED_M), p.get("w", JET_HALF_WIDTH_M)
     parts = []
     if L < JET_HALF_SPEED_M / 1.4:
@@ -64,12 +64,6 @@ def jet_shape(p: dict) -> str:
     elif q > 1.5:
         parts.append(f"its speed falling off as slowly as a plane jet's (as distance^(-1/q), "
                      f"q = {q:.2f})")
-    S = p.get("S", 0.1)
-    if S < 0.05:
-        parts.append(f"keeping nearly its outlet width (spreading rate {S:.3f}; a free "
-                     f"jet's far field spreads at 0.1)")
-    elif S > 0.18:
-        parts.append(f"spreading faster than a free jet (rate {S:.2f}, a free jet's 0.1)")
     if w > 2 * JET_HALF_WIDTH_M:
         parts.append(f"wider ({1000 * w:.0f} mm half-width at the outlet, the library's "
                      f"{1000 * JET_HALF_WIDTH_M:.0f} mm)")
@@ -127,14 +121,12 @@ LIBRARY: dict[str, LibraryEntry] = {e.effect: e for e in (
         "air drag with a fitted law, F ~ C_d |v|^n (n = 2 Newton, 1 linear), C_d at 3 m/s",
         "drag", drag_shape),
     LibraryEntry(
-        "outlet_jet", {"K": (1.44, 0.0, 50.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3),
-                       "cd": (1.0, 0.0, 5.0), "q": (1.0, 0.0, 2.0), "S": (0.1, 0.0, 0.25)},
+        "outlet_jet", {"U0": (6.0, 0.0, 60.0), "L": (0.3, 0.02, 2.0), "w": (0.04, 0.005, 0.3),
+                       "cd": (1.0, 0.0, 5.0), "q": (1.0, 0.0, 2.0)},
         {}, ("throw",), (),
-        "air blown out of the throwing chamber as a family: its momentum flux K = U0^2 w (U0 "
-        "the core speed), the distance L at "
+        "air blown out of the throwing chamber as a family: core speed U0, the distance L at "
         "which its speed halves, its decay law (speed ~ distance^(-1/q): q = 1 a round jet, 2 "
-        "a plane jet, 0 exponential), its width w and spreading rate S fitted, drag relative "
-        "to the air", "jet",
+        "a plane jet, 0 exponential) and its width w fitted, drag relative to the air", "jet",
         jet_shape),
     LibraryEntry(
         "power_restitution", {"a": (0.0, -0.6, 0.8)}, {"v_ref": 2.62}, ("bounce",),

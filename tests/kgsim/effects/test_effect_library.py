@@ -77,10 +77,9 @@ def test_outlet_jet_family_decay_laws():
     U0, L, w, cd, rho, rho_p, kappa, m = 12.0, 0.2, 0.05, 1.0, 1.205, 600.0, 1.4, 0.003
     area = kappa * (m / rho_p) ** (2.0 / 3.0)
 
-    def speed(q, s, z=0.0, S=0.1):
+    def speed(q, s, z=0.0):
         # a stalk at rest in the flow feels F = 1/2 rho C_d A u^2 along the flow
-        # the family's strength is K = U0^2 w (its momentum flux)
-        fx = body_outlet_jet(U0 * U0 * w, L, w, cd, q, S, rho, rho_p, kappa, 0.0, m, s, 0.0, z,
+        fx = body_outlet_jet(U0, L, w, cd, q, rho, rho_p, kappa, 0.0, m, s, 0.0, z,
                              0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)[0]
         return math.sqrt(fx / (0.5 * rho * cd * area))
 
@@ -90,11 +89,6 @@ def test_outlet_jet_family_decay_laws():
         assert speed(q, L) == pytest.approx(U0 / 2, rel=1e-9)
         # the Gaussian profile: half the centreline speed at the half-width
         assert speed(q, L, bh) == pytest.approx(U0 / 4, rel=1e-3)
-    # the half-width spreads as w + S s: at S = 0 it stays the outlet's w everywhere, at
-    # S = 0.2 it has grown by 0.2 s
-    for S in (0.0, 0.2):
-        assert speed(0.0, L, w + S * L, S) == pytest.approx(U0 / 4, rel=1e-3)
-    assert speed(0.0, L, w, 0.0) < speed(0.0, L, w, 0.1)
     s = 0.7
     # q = 1: a round jet's hyperbolic decay; q = 2: a plane jet's inverse square root; q = 0
     # the exponential, and the power law tends to it as q -> 0

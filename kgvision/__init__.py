@@ -1,4 +1,8 @@
 """kgvision: lab media (high-speed frames, photos) to measurement records."""
+# first: numba's cache folder is named by the sources before numba is imported (why: there)
+from kgvision import _numba_cache
+
+_numba_cache.configure()
 from kgvision.errors import MeasurementFailure, Problem, UserError
 from kgvision.records import BounceRecord, PileRecord, SlopeRecord, ThrowRecord
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import shutil
 import sys
 import time
@@ -237,7 +238,7 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
               "vision synth (kgvision.synth), which renders motions, not contacts, so it has no "
               "true contact parameters")
     print(C.parameter_table(result, truth, None if truth else dict(CALIBRATED)))
-    for line in pinned_lines(result, truth):
+    for line in pinned_lines(result, truth, campaign):
         print(line)
     nsim = result.provenance.get("n_simulations", {})
     print("simulations: " + ", ".join(f"{k} {v}" for k, v in nsim.items()))
@@ -286,10 +287,11 @@ def stage_table(out) -> list[str]:
     return lines
 
 
-def pinned_lines(result, truth: dict | None) -> list[str]:
+def pinned_lines(result, truth: dict | None, campaign=None) -> list[str]:
     """Which parameters the data pin down (a step of the campaign inverted or optimised them
-    from the lab's numbers) and which keep a start value or come out unidentified; with a
-    truth, which truths lie inside their 95 % intervals."""
+    from the lab's numbers, or the joint posterior's sd is small) and which keep a start value
+    or come out unidentified; which observable pinned each (``pinned_by``); with a truth, which
+    truths lie inside their 95 % intervals."""
     import math
     pars = result.parameters
     pinned = [n for n, p in pars.items() if p.pinned_by_data]
@@ -297,6 +299,11 @@ def pinned_lines(result, truth: dict | None) -> list[str]:
     out = [f"pinned down by the data: {', '.join(pinned) or 'none'}",
            f"not pinned (start value, or the data do not identify it): "
            f"{', '.join(loose) or 'none'}"]
+    by = pinned_by(result, campaign)
+    if by:
+        w = max(len(n) for n in by)
+        out.append("which observable pinned which parameter:")
+        out += [f"  {n:<{w}}  by {by[n]}" for n in pinned if n in by]
     if truth:
         inside, outside = [], []
         for n in pinned:
@@ -307,6 +314,43 @@ def pinned_lines(result, truth: dict | None) -> list[str]:
                    f"{', '.join(inside) or 'none'}"
                    + (f"; outside: {', '.join(outside)}" if outside else ""))
     return out
+
+
+# the joint calibrator's note per pinned parameter (pipelines.calibrate.surrogate: the
+# observables whose Fisher information at the estimate pins it, alone or jointly)
+_GP_PINNED = re.compile(r"^gp: (?P<name>\w+) = \S+ \+- \S+ pinned by (?P<by>.+)$")
+
+
+def pinned_by(result, campaign=None) -> dict:
+    """{parameter: the observable(s) that pinned it} for the pinned parameters of ``result``.
+    The joint calibrator (method ``gp``) names them itself, from each observable's Fisher
+    information at the estimate (its ``pinned by`` notes, ``tables/gp_pinned_by.csv``); for
+    the sequential campaign it is the lab value the parameter's step inverted or optimised
+    (the step's test, observable and condition in ``campaign``: a path, a dict or None for
+    ``pipelines/data/campaign_dem.toml``)."""
+    pars = result.parameters
+    if result.method == "gp":
+        found = {}
+        for w in result.warnings:
+            m = _GP_PINNED.match(w)
+            if m and m["name"] in pars and pars[m["name"]].pinned_by_data:
+                found[m["name"]] = m["by"]
+        return found
+    from pipelines import calibration as C
+    from pipelines.campaign import load_campaign
+    from pipelines.campaign.lab import format_condition
+    steps = {s["name"]: s for s in load_campaign(
+        campaign if campaign is not None else C.default_campaign(), quick=True).steps}
+    found = {}
+    for n, p in pars.items():
+        step = steps.get(p.source.split(":", 1)[1]) if p.source.startswith("sequential:") \
+            else None
+        if not p.pinned_by_data or step is None:
+            continue
+        cond = format_condition(step.get("conditions") or {})
+        found[n] = (f"{step['test']} {step['observable']}" + (f" [{cond}]" if cond else "")
+                    + f" (step {step['name']})")
+    return found
 
 
 def strobe_runs(lab: Path) -> list[str]:

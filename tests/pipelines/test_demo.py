@@ -121,3 +121,31 @@ def test_stage_table_splits_the_calibrate_stage(tmp_path):
     assert "3 simulations: 16.0 worker-s (bounce 2 runs 8 s, pile 1 runs 8 s)" in lines[3]
     assert "without a run: 4.0 worker-s of 2 x 10 s" in lines[4]
     assert lines[-1].split() == ["total", "14.5", "24.5"]
+
+
+def test_the_joint_calibrators_pinned_parameters_name_their_observables(tmp_path):
+    # the joint (GP) calibrator on the analytic bench (the paper's calibrated set as the
+    # truth, no DEM: seconds): every parameter it pins gets a line naming the observable(s)
+    # whose information pinned it, from the calibrator's own account (pinned_by_table)
+    import copy
+    import tomllib
+
+    from pipelines.campaign import run_campaign
+    from pipelines.campaign.analytic import PAPER_TARGETS, AnalyticBench, synthetic_lab
+    from pipelines.campaign.config import default_campaign_path
+    from pipelines.demo import pinned_by, pinned_lines
+    from pipelines.paper import CALIBRATED
+    raw = copy.deepcopy(tomllib.loads(default_campaign_path().read_text()))
+    raw["campaign"]["calibrators"] = ["gp"]
+    raw["identifiability"] = {"enabled": False}
+    raw["gp"] = {"max_simulations": 60, "rounds": 1, "walkers": 16, "steps": 60, "burn": 30}
+    res = run_campaign(synthetic_lab(targets=PAPER_TARGETS), AnalyticBench(), raw, tmp_path,
+                       workers=0, progress=False)
+    pinned = [n for n, p in res.parameters.items() if p.pinned_by_data]
+    by = pinned_by(res)
+    assert pinned and set(by) == set(pinned)
+    # the slope angle is the one observable of stalk-steel static friction
+    assert "stalk_steel_csf" in pinned and "slope angle_deg" in by["stalk_steel_csf"]
+    lines = pinned_lines(res, dict(CALIBRATED))
+    i = lines.index("which observable pinned which parameter:")
+    assert [ln.split()[0] for ln in lines[i + 1:i + 1 + len(pinned)]] == pinned

@@ -26,9 +26,9 @@ from pathlib import Path
 _PACKAGES = ("kgvision", "kgsim", "pipelines")
 
 
-def sources_hash() -> str:
+def sources_hash(root: Path | None = None) -> str:
     """sha1 (16 hex) of the relative paths and bytes of every .py file of the distribution."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
     h = hashlib.sha1()
     for pkg in _PACKAGES:
         base = root / pkg

@@ -443,7 +443,24 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     p_flags = float(stats.binom.sf(len(failing) - 1, base.n, flag_alpha)) if len(failing) \
         else 1.0
     baseline["p_flags_by_chance"] = p_flags
-    consistent = base.check.p >= check_alpha
+    # one observable far outside its interval: a count of flags swamps it (a 5-sigma row among
+    # 24 is one flag, binomial p 0.7), so the largest |z| is tested on its own against the
+    # Bonferroni critical value at ``alpha`` over the n observables (the max-|z| test of n
+    # independent normals, e.g. Miller 1981, Simultaneous Statistical Inference, sec. 2.3)
+    zs = np.abs(base.table["z"].to_numpy(float))
+    zs = np.where(np.isfinite(zs), zs, 0.0)
+    z_crit = float(stats.norm.isf(alpha / (2 * max(base.n, 1))))
+    i_max = int(np.argmax(zs)) if len(zs) else -1
+    z_max = float(zs[i_max]) if len(zs) else 0.0
+    baseline["max_abs_z"], baseline["max_abs_z_critical"] = z_max, z_crit
+    outlier = z_max >= z_crit
+    out_words = ""
+    if outlier:
+        r = base.table.iloc[i_max]
+        out_words = (f"{r['test']} {r['quantity']} at {r['condition']} lies {z_max:.1f} sigma "
+                     f"off (above the Bonferroni critical {z_crit:.2f} over {base.n})")
+        baseline["outlier"] = out_words
+    consistent = base.check.p >= check_alpha and not outlier
     small_disc = base.discrepancy_lr < disc_crit
     disc_words = "; ".join(f"{g['group']} {g['discrepancy_sd']:.3g}" for g in
                            baseline["error_model"]["groups"] if g["discrepancy_sd"] > 0)
@@ -620,6 +637,8 @@ def diagnose(observed: pd.DataFrame, model: ModelFn, base_params: dict, free: di
     else:
         tail = (f"none improves the evidence (best, {best['effect']}: delta BIC "
                 f"{best['delta_bic']:.1f})")
+    if outlier:
+        tail += f"; {out_words}"
     summary = ("No candidate in the library explains the residual: something is missing that "
                "the library does not hold.")
     verdict = (f"No candidate in the library explains the residual: {tail}. The residual's "

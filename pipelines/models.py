@@ -16,8 +16,10 @@ predicted_u`` for the observables of a lab folder:
 * bounces: the DEM impact of the stalk (``kgsim`` Hertz-Mindlin with the restitution and
   normal-force effects on), started just above the surface with the speed of the free fall
   from the release height (the fall and the rise integrated as above with the body forces),
-  level, as the hidden-effect labs drop it. Observable: ``e`` at each (surface, release
-  height).
+  at each drop's measured release tilt (``pipelines.lab_bench.release_tilts``, the tilts the
+  calibration replays; level where the video shows none), H0 and H1 counted from the
+  crossing of the fall's and the rebound's parabolas as the lab counts them. Observable:
+  ``e`` at each (surface, release height), the mean over the condition's drops.
 
 The predicted uncertainty of a throw observable propagates the launch state's fit covariance
 through the replay (first order, finite differences; GUM, JCGM 100:2008, sec. 5.1.2).
@@ -542,34 +544,104 @@ def throw_measured_table(obs: list[ThrowObs]) -> pd.DataFrame:
 
 @dataclass(frozen=True)
 class BounceCond:
+    """A bounce condition of the lab and the release tilts (deg) of its measured drops.
+
+    ``tilts``: each drop's release tilt as the vision measured it (``pipelines.lab_bench
+    .release_tilts``, the tilts the calibration replays); empty for a condition whose tilts
+    were not measured, which is then dropped level."""
     surface: str
     H0_mm: float
+    tilts: tuple = ()
+
+
+# the release tilt's standard uncertainty replayed with it (deg): kgvision.measure.extras
+# .TILT_U_DEG, the silhouette axis' bias per drop. Near a level impact the rebound changes by
+# a third within a degree (a level stalk strikes with its whole length, a tilted one with one
+# end and turns), so each drop's e is the mean over its tilt's uncertainty (Gauss-Hermite,
+# TILT_QUAD points, Abramowitz & Stegun 25.4.46) and its spread is the model's u
+TILT_U_DEG = 0.7
+TILT_QUAD = 5
+# the DEM impact is run at these tilts (deg: every half degree within 3 deg of level, where
+# e(tilt) turns fastest, every degree to 40, every 5 beyond) and e linearly interpolated
+# between them, so a condition costs as many impacts as nodes lie in its drops' range, not
+# drops x quadrature points. e(tilt) is rough where the striking end's second contact comes
+# and goes (steel 4-9 deg, the stalk row 20-30 deg: e moves by 0.05-0.1 within a degree);
+# the quadrature's spread over the tilt's uncertainty carries that into the model's u
+TILT_NODES_DEG = tuple(float(t) for t in np.r_[np.arange(0.0, 3.0, 0.5), np.arange(3.0, 40.0),
+                                               np.arange(40.0, 91.0, 5.0)])
 
 
 def bounce_e(cond: BounceCond, params, body_effects: list, template: str = "medium",
-             dt_fraction: float = 0.05, gap_mm: float = 0.5) -> tuple[float, float]:
-    """(e, H1_mm) of a level drop from ``cond.H0_mm`` (lowest point above the surface).
+             dt_fraction: float = 0.05, gap_mm: float = 0.5,
+             tilt_deg: float = 0.0) -> tuple[float, float]:
+    """(e, H1_mm) of a drop from ``cond.H0_mm`` (lowest point above the surface) with its axis
+    tilted ``tilt_deg`` from the horizontal in the camera's plane (0: level).
 
     The fall and the rise are point-mass flights with the body effects; the impact is the DEM
     (Hertz-Mindlin with the contact effects of ``params``), run from ``gap_mm`` above the
-    surface until the stalk leaves it and moves up."""
-    from kgsim.experiments import _engine as E
-    from kgsim.experiments.bounce import quat_axis_angle, quat_rotate
+    surface until the stalk has been off the surface ``FREE_S`` while moving up. H0, H1 and e
+    are the lab's (``kgsim.experiments.bounce.lab_analysis``, docs/lab_format.md): first
+    contact where the fall's and the rebound's free-flight parabolas of the centroid meet, not
+    where the stalk first touches; a stalk striking with one end goes on falling while it
+    turns, so the crossing lies below the touch (0.4-0.6 mm for a level drop, mm for a tilted
+    one) and both heights are counted from it.
 
+    The impact is run at the free-fall speed and cached per (surface, tilt, contact
+    parameters); the body forces' smaller impact speed (a few per cent) scales the exit
+    speed, Hertz-Mindlin's damping giving a restitution that does not depend on the impact
+    speed (Tsuji, Tanaka & Ishida 1992, Powder Technol. 71:239) -- a contact effect that makes
+    it depend on the speed (viscoelastic restitution, cohesion) is a contact parameter of the
+    cache's key, and run at that speed."""
     m = stalk_mass(template)
     H0 = cond.H0_mm / 1000
     fall = _fall_speed(body_effects, H0 - gap_mm / 1000, m)
-    tpl = E.template(template)
-    contact_params = params.replace(effects=tuple(
+    v_free = math.sqrt(2 * G * (H0 - gap_mm / 1000))
+    contact = params.replace(effects=tuple(
         e for e in params.effects if _kind(e if isinstance(e, str) else e[0]) != "body"))
+    key = (cond.surface, float(tilt_deg), repr(contact), round(v_free, 9), template,
+           dt_fraction, gap_mm)
+    if key not in _IMPACTS:
+        if len(_IMPACTS) > 20000:
+            _IMPACTS.clear()
+        _IMPACTS[key] = _impact(cond.surface, tilt_deg, contact, v_free, template,
+                                dt_fraction, gap_mm)
+    z_e, v_e, t_e = _IMPACTS[key]
+    if not v_e > 0:
+        return 0.0, 0.0
+    v_e *= fall / v_free
+    # the apex of the rise (the flight stops when vz <= 0)
+    r = _run_flight(body_effects, m, 0.0, z_e, 0.0, v_e, 0.0, 0.0, -1e9, 2e-4, 100000, True)
+    apex = float(r[:, 2].max())
+    # the parabolas of the fall (through the start state, t = 0) and of the rebound (through
+    # the exit state at t_e), curvature g: z_s - v_f t = z_e + v_e (t - t_e) - g t_e (t - t_e / 2)
+    z_s = gap_mm / 1000
+    t_c = (z_s - z_e + v_e * t_e + 0.5 * G * t_e ** 2) / (fall + v_e + G * t_e)
+    z_c = z_s - fall * t_c - 0.5 * G * t_c ** 2
+    H0_lab = H0 - z_c
+    H1 = (apex - z_c) * 1000
+    return math.sqrt(max(H1, 0.0) / (H0_lab * 1000)), H1
+
+
+_IMPACTS: dict = {}
+
+
+def _impact(surface, tilt_deg, contact_params, v_in, template, dt_fraction, gap_mm):
+    """The DEM impact of a stalk tilted ``tilt_deg`` arriving at ``v_in`` (m/s) from ``gap_mm``
+    above the surface: ``(z_e, v_e, t_e)``, the centroid's height above its first-touch height
+    (m), its upward speed and the time since the start (s) once it has left the surface."""
+    from kgsim.experiments import _engine as E
+    from kgsim.experiments.bounce import orientation_quat, quat_axis_angle, quat_rotate
+
+    tpl = E.template(template)
     bench = E.Bench(contact_params, templates=[tpl], dt_fraction=dt_fraction)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
+    q = orientation_quat((float(tilt_deg), 0.0), None)
     body = quat_rotate(q, tpl.centers)
     lowest = float(np.min(body[:, 2] - tpl.radii))
-    if cond.surface == "steel":
+    surf_c = surf_r = None
+    if surface == "steel":
         bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.15, 0.15))
         top = 0.0
-    elif cond.surface == "stalk":
+    elif surface == "stalk":
         rt = E.template("medium")
         bench.add_template(rt)
         D = 2.0 * float(np.max(np.hypot(rt.centers[:, 1], rt.centers[:, 2]) + rt.radii))
@@ -577,31 +649,79 @@ def bounce_e(cond: BounceCond, params, body_effects: list, template: str = "medi
         rbody = quat_rotate(rq, rt.centers)
         z_row = -float(np.min(rbody[:, 2] - rt.radii))
         bench.plate(centre=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), half_size=(0.3, 0.15))
+        surf_c = []
         for xr in (np.arange(9) - 4) * D:
             bench.add_clump(rt, (xr, 0.0, z_row), rq, fixed=True)
+            surf_c.append(rbody + [xr, 0.0, z_row])
+        surf_c = np.concatenate(surf_c)
+        surf_r = np.tile(rt.radii, 9)
         top = float(np.max(rbody[:, 2] + rt.radii)) + z_row
     else:
-        raise UserError(f"bounce surface {cond.surface!r}: expected steel or stalk")
+        raise UserError(f"bounce surface {surface!r}: expected steel or stalk")
     z_touch = top - lowest                      # centroid height at first touch
-    k = bench.add_clump(tpl, (0.0, 0.0, z_touch + gap_mm / 1000), q, vel=(0.0, 0.0, -fall))
-    touched = {"c": False}
+    k = bench.add_clump(tpl, (0.0, 0.0, z_touch + gap_mm / 1000), q, vel=(0.0, 0.0, -v_in))
+    st = {"touched": False, "free_since": None}
+
+    def gap(b):
+        sp = b.sphere_positions(k)
+        if surf_c is None:
+            return float(np.min(sp[:, 2] - tpl.radii)) - top
+        d = np.linalg.norm(sp[:, None, :] - surf_c[None, :, :], axis=2)
+        return float(np.min(d - tpl.radii[:, None] - surf_r[None, :]))
 
     def done(b):
-        p = b.position(k)
-        v = b.scene.velocities[k]
-        if p[2] < z_touch:
-            touched["c"] = True
-        return touched["c"] and v[2] > 0 and p[2] > z_touch + 1e-4
-    bench.run(0.05, every_s=2e-4, callback=done)
+        # free when no sphere touches (a tilted stalk's second end may strike after the
+        # first has left: the rebound is the flight after the last contact)
+        if gap(b) <= 0.0:
+            st["touched"] = True
+            st["free_since"] = None
+            return False
+        if not st["touched"]:
+            return False
+        if st["free_since"] is None:
+            st["free_since"] = b.time
+        return b.scene.velocities[k][2] > 0 and b.time - st["free_since"] >= FREE_S
+    bench.run(0.15, every_s=2e-4, callback=done)
     p = bench.position(k)
     v = bench.scene.velocities[k]
-    if v[2] <= 0:
-        return 0.0, 0.0
-    # the apex of the rise (the flight stops when vz <= 0)
-    r = _run_flight(body_effects, m, 0.0, float(p[2] - z_touch), 0.0, float(v[2]), 0.0, 0.0,
-                    -1e9, 2e-4, 100000, True)
-    H1 = float(r[:, 2].max()) * 1000
-    return math.sqrt(max(H1, 0.0) / cond.H0_mm), H1
+    return float(p[2] - z_touch), float(v[2]), float(bench.time)
+
+
+FREE_S = 0.004      # off the surface this long while rising: the rebound's free flight
+
+
+def bounce_e_tilts(cond: BounceCond, params, body_effects: list, cache: dict | None = None,
+                   **kw) -> tuple[float, float]:
+    """(e, u) predicted for the mean of ``cond``'s drops: each drop replayed at its measured
+    release tilt (``cond.tilts``; level where none was measured), averaged over the tilt's
+    uncertainty ``TILT_U_DEG``; u is the spread that uncertainty leaves on the mean (the
+    drops' tilt errors independent). e between tilts is interpolated from the impacts at
+    ``TILT_NODES_DEG``. ``cache``: {(surface, H0, tilt): e} for one parameter set."""
+    cache = {} if cache is None else cache
+
+    def at(t):
+        key = (cond.surface, cond.H0_mm, t)
+        if key not in cache:
+            cache[key] = bounce_e(cond, params, body_effects, tilt_deg=t, **kw)[0]
+        return cache[key]
+
+    if not cond.tilts:
+        # no tilt measured: the level drop of the hidden-effect labs' protocol
+        return at(0.0), 0.0
+    # an axis tilt and its mirror image drop alike (the bench is symmetric)
+    tilts = np.abs(np.asarray(cond.tilts, float))
+    x, w = np.polynomial.hermite_e.hermegauss(TILT_QUAD)
+    w = w / w.sum()
+    pts = np.abs(tilts[:, None] + TILT_U_DEG * x[None, :])         # drops x quadrature
+    nodes = np.asarray(TILT_NODES_DEG)
+    i0 = max(int(np.searchsorted(nodes, pts.min(), "right")) - 1, 0)
+    i1 = min(int(np.searchsorted(nodes, pts.max(), "left")), len(nodes) - 1)
+    nn = nodes[i0:i1 + 1]
+    ee = np.array([at(float(t)) for t in nn])
+    es = np.interp(pts, nn, ee) if len(nn) > 1 else np.full(pts.shape, ee[0])
+    mu = es @ w                                                     # per drop
+    var = ((es - mu[:, None]) ** 2) @ w
+    return float(mu.mean()), float(math.sqrt(var.sum()) / len(tilts))
 
 
 def _kind(name):
@@ -659,6 +779,7 @@ class LabModel:
         self.warm = False
         self._J: dict = {}
         self._mode: dict = {}
+        self._bounce_cache: dict = {}
 
     def launch_covariance(self, condition: str, quantities) -> np.ndarray | None:
         """The launch state's covariance propagated to a throw's observables (J C J', the
@@ -708,11 +829,25 @@ class LabModel:
         if self.bounce:
             pc = p.replace(effects=tuple((n, tuple(sorted(v.items()))) if v else n
                                          for n, v in effects))
+            # the DEM impacts of one parameter set, per (surface, height, tilt): a fit that
+            # returns to a setting, and drops of equal tilts, share them
             for c in self.bounce:
-                e, H1 = bounce_e(c, pc, effects)
+                # a drop meets one surface: the other surface's contact parameters do not
+                # change its impact (a fit that moves one restitution keeps the other's)
+                other = "stalk_stalk_" if c.surface == "steel" else "stalk_steel_"
+                ck = repr(({k: v for k, v in pc.to_dict().items() if not k.startswith(other)},
+                           effects, c.surface))
+                if ck not in self._bounce_cache:
+                    if len(self._bounce_cache) > 512:
+                        self._bounce_cache.clear()
+                    self._bounce_cache[ck] = {}
+                cache = self._bounce_cache[ck]
+                # each drop at its measured release tilt (pipelines.lab_bench.release_tilts,
+                # as the calibration replays them), the condition's mean over its drops
+                e, u = bounce_e_tilts(c, pc, effects, cache)
                 cond = f"surface={c.surface};release_height_mm={c.H0_mm:g}"
                 rows.append({"test": "bounce", "condition": cond, "quantity": "e",
-                             "predicted": e, "predicted_u": 0.0})
+                             "predicted": e, "predicted_u": u})
         return pd.DataFrame(rows, columns=["test", "condition", "quantity", "predicted",
                                            "predicted_u"])
 
@@ -724,17 +859,15 @@ class LabModel:
 # through the run's own heights (GUM, JCGM 100:2008, 5.1.2: H0 and H1 are both measured from
 # the crossing z_c, so de/dz_c = e/2 (1/H1 - 1/H0)). The model's e is the DEM's centre of
 # mass read by an ideal camera (kgsim.experiments.bounce.lab_analysis), the lab's a
-# silhouette's centroid on video. On ten fresh DEM-made bounce videos (nothing hidden, seeds 5
-# and 6, 100-600 mm, truth by the crossing definition) the vision's H0 errs by -0.49 to
-# +0.07 mm, its H1 by -0.31 to +0.40 mm, its e by -0.0010 to +0.0019; the vision's e_u alone
-# covers 9 of 10 (rms z 1.87), with this term 10 of 10 (rms z 0.54). 0.5 mm was first set on
-# the DEM-made drops of sample_media's hidden_2/4/6 and 80 realistic renders (seed 4242; see
-# analyse_track); those folders' bounce truth rows still hold first-touch heights (written
-# before the DEM truth took the crossing definition), which made their crossing look 0.5 mm
-# low, so the size is an upper figure to be set again once those rows are regenerated
-# (docs/diagnosis.md). It replaces a floor of 0.004 on e, 3-40 times the error of realistic
-# renders at 400-1000 fps.
-CONTACT_U_MM = 0.5
+# silhouette's centroid on video. Sized on fifteen fresh DEM-made bounce videos that nothing
+# else was tuned on (pipelines.render_lab.hidden.write_hidden_lab, nothing hidden, seeds 21-23,
+# drops of 100-600 mm, truth by the crossing definition; 14 measured, one flagged): the
+# vision's H0 errs by -0.59 to +0.17 mm (rms 0.23), its H1 by -0.12 to +0.34 mm (rms 0.17),
+# its e by -0.0001 to +0.0012; the vision's e_u alone covers 11 of 14 (rms z 1.48, largest
+# |z| 3.0), with 0.2 mm 14 of 14 (rms z 0.88, largest 1.65); rms z is 1 at 0.16 mm. The
+# 0.5 mm this replaced was set against sample_media hidden_2/4/6 truth rows that held
+# first-touch heights (since rewritten by the crossing definition, docs/diagnosis.md).
+CONTACT_U_MM = 0.2
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves
 # those out too: kgvision.measure.bounce.NOT_MEASURABLE_FLAGS): left out of the comparison,
@@ -757,9 +890,11 @@ def pool_repeat_scatter(obs: pd.DataFrame, u2_run: float) -> pd.DataFrame:
     return out
 
 
-def bounce_measured_table(table: pd.DataFrame):
+def bounce_measured_table(table: pd.DataFrame, trajectories: pd.DataFrame | None = None):
     """Bounce observables (e per surface and release height), their conditions and the runs
-    left out as unreliable ``[(run_id, flags)]``."""
+    left out as unreliable ``[(run_id, flags)]``. With ``trajectories`` (the axis angle per
+    frame), each condition carries the release tilts of its kept drops
+    (``pipelines.lab_bench.release_tilts``), which the model replays."""
     from pipelines.compare import observables_from_measurements
 
     b = table[table["test"] == "bounce"]
@@ -784,8 +919,13 @@ def bounce_measured_table(table: pd.DataFrame):
     obs = pool_repeat_scatter(obs, float(np.mean(b["e_u"] ** 2)))
     conds = []
     ok = pd.to_numeric(b["e"], errors="coerce").notna()
+    tilts = {}
+    if trajectories is not None:
+        from pipelines.lab_bench import release_tilts
+        tilts = {(s, float(h)): t for s, h, t in release_tilts(b[ok], trajectories)}
     for _, r in b[ok].drop_duplicates(["surface", "release_height_mm"]).iterrows():
-        conds.append(BounceCond(str(r["surface"]), float(r["release_height_mm"])))
+        key = (str(r["surface"]), float(r["release_height_mm"]))
+        conds.append(BounceCond(key[0], key[1], tuple(tilts.get(key, ()))))
     return obs, conds, excluded
 
 
@@ -799,7 +939,7 @@ def lab_model(result, base=None, stations=STATIONS_MM, fixed_effect_params=None)
     cut: dict = {}
     throws = (throw_observations(traj, table, stations, cut=cut)
               if (table["test"] == "throw").any() else [])
-    bobs, bconds, excluded = bounce_measured_table(table)
+    bobs, bconds, excluded = bounce_measured_table(table, traj)
 
     parts = [d for d in (throw_measured_table(throws), bobs) if not d.empty]
     observed = (pd.concat(parts, ignore_index=True) if parts else bobs)

@@ -394,6 +394,7 @@ class Track:
     found: list = field(default_factory=list)
     border: list = field(default_factory=list)
     length: list = field(default_factory=list)
+    area: list = field(default_factory=list)     # the silhouette's (weighted) area, px^2
     # frames that repeat the previous one (no new exposure: left out of every fit)
     repeat: list = field(default_factory=list)
     # the tracks that moved but were not the object, with the reason (for the overlay)
@@ -408,6 +409,7 @@ class Track:
         self.found.append(d.found)
         self.border.append(d.at_border)
         self.length.append(d.length_px)
+        self.area.append(d.area)
 
     def arrays(self):
         return (np.asarray(self.x, float), np.asarray(self.y, float),
@@ -727,6 +729,35 @@ def _events(p):
     return np.array([t_rel, y_rel, t_c, y_c, t_ap, y_ap])
 
 
+# the silhouette's elongation length^2 / area, with length = sqrt(12 lambda_1) from its second
+# moments (Detection.length_px): L / W for an L x W rectangle (a side-on stalk section,
+# 24 x 18.3 mm: 1.31; 24 x 21 mm: 1.14), 0.955 for a disc. It is read where the object
+# hardly moves, about the rebound's apex (and after the release where the apex is not seen):
+# in the fall a ball's blur along its path stretches it (a 40 mm ball at 2.8 m/s and a
+# 1/250 s exposure looks 1.2 times as long as wide), near the apex (|v| < 0.25 m/s) by a few
+# per cent. Below ROUND_ELONGATION the blob has no long axis and its angle is not reported
+ROUND_ELONGATION = 1.07
+STILL_S = 0.025          # |t - t_apex| (or t - t_release) within this: |v| < g * STILL_S
+
+
+def silhouette_elongation(track: Track, frames) -> float:
+    """Median ``length_px^2 / area`` over ``frames`` (indices into the track) where the
+    object is seen whole; NaN where none is, or the track has no areas (one built from
+    centroids alone)."""
+    L = np.asarray(track.length, float)
+    A = np.asarray(track.area, float)
+    if len(A) != len(L) or not len(L):
+        return math.nan
+    f = np.asarray([i for i in frames if 0 <= i < len(L)], int)
+    if not len(f):
+        return math.nan
+    ok = (np.asarray(track.found, bool)[f] & ~np.asarray(track.border, bool)[f]
+          & np.isfinite(L[f]) & (A[f] > 0))
+    if not ok.any():
+        return math.nan
+    return float(np.median(L[f][ok] ** 2 / A[f][ok]))
+
+
 def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float = 0.0,
                   run_id: str = "", conditions: dict | None = None,
                   provenance: dict | None = None, rebound_px: float = 3.0,
@@ -1039,7 +1070,22 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
     height = np.full(n_all, np.nan)
     height[frame_no] = np.where(found, (ev[3] - y) * s, np.nan)
     angle = np.full(n_all, np.nan)
-    angle[frame_no] = np.where(found, ang, np.nan)
+    # the frames about the apex, else after the release, where the object is nearly still
+    w = max(1, int(STILL_S * fps))
+    elong = math.nan
+    for lo, hi in ((ev[4] - w, ev[4] + w), (ev[0], ev[0] + 2 * w)):
+        near = frame_no[(frame_no >= lo) & (frame_no <= hi)] if math.isfinite(lo) else []
+        elong = silhouette_elongation(track, near)
+        if math.isfinite(elong):
+            break
+    axis_withheld = None
+    if math.isfinite(elong) and elong < ROUND_ELONGATION:
+        # a near-round silhouette (a ball) has no long axis: its moments' angle is that of
+        # the blur and the noise, not an orientation (65 deg on a real ping-pong drop)
+        axis_withheld = (f"near-round silhouette (length^2/area {elong:.2f} < "
+                         f"{ROUND_ELONGATION:g}): no axis to measure")
+    else:
+        angle[frame_no] = np.where(found, ang, np.nan)
     xpos = np.full(n_all, np.nan)
     xpos[frame_no] = np.where(found, x * s, np.nan)
     fall_f, seg_f = frame_no[fall], frame_no[seg]
@@ -1061,7 +1107,9 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
                                               "frames_trimmed": int(n_trim),
                                               "flight_fraction": flight_fraction,
                                               "centroid_wander_px": (float(wander[0]),
-                                                                     float(wander[1]))},
+                                                                     float(wander[1])),
+                                              "silhouette_elongation": elong,
+                                              "axis_withheld": axis_withheld},
         H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,
         mm_per_px=s, mm_per_px_u=mm_per_px_u,
         t_release_s=ev[0] / fps, t_contact_s=ev[2] / fps, t_apex_s=ev[4] / fps,

@@ -217,6 +217,10 @@ def with_bounce_extras(rec):
         return rec
     ex = bounce_extras(rec.t_s, rec.height_mm, rec.x_mm, rec.orientation_deg, rec.mm_per_px,
                        rec.mm_per_px_u if math.isfinite(rec.mm_per_px_u) else 0.0)
+    withheld = (rec.provenance or {}).get("axis_withheld")
+    if withheld:
+        # the analysis withheld the axis (kgvision.measure.bounce.ROUND_ELONGATION): say why
+        ex["reasons"]["release_tilt_deg"] = withheld
     kw = {k: ex[k] for k in BOUNCE_EXTRAS} | {k + "_u": ex[k + "_u"] for k in BOUNCE_EXTRAS}
     return rec.replace(**kw, provenance=dict(rec.provenance) | {
         "extras_reasons": dict(ex["reasons"])})

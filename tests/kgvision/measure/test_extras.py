@@ -202,3 +202,50 @@ def test_manifest_names_a_missing_funnel_video(tmp_path):
     assert any("funnel_media" in p and "none.avi" in p and "row 1" in p for p in probs), probs
     assert any("mm_per_px" in p and "row 2" in p for p in probs), probs
 
+
+
+def _silhouette_track(length_px, area_px, tilt_deg, fps=500.0, mm_per_px=0.5, H0=300.0,
+                      e=0.6):
+    """A drop's track as the tracker reports it: a centroid on two parabolas and a blob of
+    the given second-moment length and area at a fixed axis angle."""
+    from kgvision.measure.bounce import Detection, Track
+    g = 9810.0
+    tc = math.sqrt(2 * H0 / g)
+    v1 = e * math.sqrt(2 * g * H0)
+    t = np.arange(-0.05, tc + 2 * v1 / g * 0.9, 1 / fps)
+    z = np.where(t < 0, H0, np.where(t < tc, H0 - 0.5 * g * t ** 2,
+                                     v1 * (t - tc) - 0.5 * g * (t - tc) ** 2))
+    tr = Track()
+    for zi in z:
+        tr.add(Detection(True, 200.0, 900.0 - zi / mm_per_px, area_px, tilt_deg, length_px,
+                         False))
+    return tr, fps, mm_per_px
+
+
+@pytest.mark.parametrize("shape, withheld", [("disc", True), ("square", True),
+                                             ("stalk", False), ("thick_stalk", False)])
+def test_release_tilt_withheld_for_a_near_round_silhouette(shape, withheld):
+    from kgvision.measure.bounce import ROUND_ELONGATION, analyse_track
+    from kgvision.measure.extras import with_bounce_extras
+    D = 40.0                                     # px
+    length, area = {"disc": (math.sqrt(12 / 16) * D, math.pi * D * D / 4),
+                    "square": (D, D * D),
+                    "stalk": (48.0, 48.0 * 36.6),          # 24 x 18.3 mm side-on at 0.5 mm/px
+                    "thick_stalk": (48.0, 48.0 * 42.0)}[shape]  # 24 x 21 mm
+    tr, fps, s = _silhouette_track(length, area, 65.0)
+    rec = with_bounce_extras(analyse_track(tr, fps, s))
+    assert rec, rec
+    el = rec.provenance["silhouette_elongation"]
+    assert el == pytest.approx(length ** 2 / area, rel=1e-9)
+    assert (el < ROUND_ELONGATION) == withheld
+    if withheld:
+        # no axis: no angle series, no tilt, and the reason says why
+        assert np.isnan(rec.orientation_deg).all()
+        assert math.isnan(rec.release_tilt_deg)
+        assert "near-round" in rec.provenance["extras_reasons"]["release_tilt_deg"]
+        assert "near-round" in rec.provenance["axis_withheld"]
+    else:
+        assert rec.release_tilt_deg == pytest.approx(65.0, abs=1e-6)
+        assert rec.provenance["axis_withheld"] is None
+    # the heights do not depend on the blob's shape
+    assert rec.e == pytest.approx(0.6, abs=2e-3)

@@ -3,7 +3,8 @@
 * the point-mass flight replay vs the analytic parabola (no effect) and vs the DEM's free flight
   (``kgsim.experiments.fly``) with quadratic drag and with the air jet;
 * the launch state and station observables recovered from an exact parabola;
-* the bounce impact replay vs the full DEM bounce test (a level stalk dropped 350 mm);
+* the bounce impact replay vs the full DEM bounce test (a stalk dropped 350 mm level and at
+  a 20 deg tilt), and the lab model replaying each drop's measured tilt;
 * the ledger's versions; the hidden-effect spec parser's errors.
 """
 import math
@@ -93,6 +94,42 @@ def test_bounce_replay_matches_the_full_dem_bounce():
     e_slow = bounce_e(BounceCond("steel", 100.0), pv, [])[0]
     e_fast = bounce_e(BounceCond("steel", 600.0), pv, [])[0]
     assert e_slow > e + 0.02 and e_fast < e - 0.005
+
+
+def test_bounce_replay_at_a_measured_tilt_is_the_full_dem_bounce():
+    """A tilted stalk strikes with one end and turns: its e is far from a level drop's (here
+    0.42 against 0.47), and the lab model replays each drop at the tilt its video shows."""
+    from kgsim.experiments import run_bounce
+    from kgsim.experiments.bounce import BounceConfig
+    from pipelines.models import bounce_measured_table, lab_model
+    p = Params()
+    full = run_bounce(BounceConfig(H0_mm=350.0, surface="steel", orientation=(20.0, 0.0),
+                                   after_contact_s=0.25), p, seed=1)
+    e20, _ = bounce_e(BounceCond("steel", 350.0), p, [], tilt_deg=20.0)
+    e0, _ = bounce_e(BounceCond("steel", 350.0), p, [])
+    assert e20 == pytest.approx(full.e, abs=0.004)
+    assert e0 - e20 > 0.04
+    # two drops whose fall shows the axis at -20 and +20 deg (a mirror image drops alike),
+    # one whose tracker gave no axis: the model predicts their mean at the measured tilts
+    table = pd.DataFrame({"run_id": ["b1", "b2", "b3"], "test": "bounce", "surface": "steel",
+                          "release_height_mm": 350.0, "H0_mm": 350.6, "H1_mm": 61.0,
+                          "e": full.e, "e_u": 0.002, "flags": ""})
+    t = np.linspace(0.0, 0.3, 61)
+    h = np.where(t < 0.267, 350.0 - 4905.0 * t ** 2, 5.0)
+    traj = pd.concat([pd.DataFrame({"run_id": r, "test": "bounce", "t_s": t, "height_mm": h,
+                                    "orientation_deg": a})
+                      for r, a in (("b1", -20.0), ("b2", 20.0), ("b3", np.nan))])
+    obs, model = lab_model((table, traj))
+    assert model.bounce == [BounceCond("steel", 350.0, (-20.0, 20.0))]
+    pred = model({}, None, {})
+    e_pred, u_pred = pred["predicted"].iloc[0], pred["predicted_u"].iloc[0]
+    # the mean over the tilt's 0.7 deg uncertainty: near the impact at 20 deg, far from level
+    assert e_pred == pytest.approx(full.e, abs=0.01)
+    assert 0.0 < u_pred < 0.01
+    assert obs["mean"].iloc[0] == pytest.approx(full.e)
+    # without the tilts (no axis series) the condition is dropped level, as before
+    _, conds, _ = bounce_measured_table(table)
+    assert conds == [BounceCond("steel", 350.0)]
 
 
 def test_ledger_versions(tmp_path):

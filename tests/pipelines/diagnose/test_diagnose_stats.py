@@ -107,6 +107,17 @@ def test_chance_flags_are_not_a_missing_effect():
     assert d.baseline["p_flags_by_chance"] < 1e-3 and len(d.ranked) == 2
 
 
+def test_one_observable_far_off_is_not_swamped_by_the_count():
+    # one of seven off by 5 sigma: one flag, as a count of flags by chance (binomial p 0.30),
+    # but beyond the Bonferroni critical |z| over seven (3.19 at alpha 0.01): not nothing
+    d = diagnose(_exact_lab([0, 0, 0, 5, 0, 0, 0]), _model, {"eta": 0.8}, FREE, CANDIDATES)
+    assert d.baseline["n_failing"] == 1 and d.baseline["p_flags_by_chance"] > 0.2
+    assert d.baseline["max_abs_z_critical"] == pytest.approx(3.19, abs=0.01)
+    assert d.baseline["max_abs_z"] > d.baseline["max_abs_z_critical"]
+    assert d.status != "nothing_missing" and len(d.ranked) == 2
+    assert "rpm=550" in d.baseline["outlier"] and "rpm=550" in d.verdict
+
+
 def test_indistinguishable_candidates_name_the_simpler_and_say_so():
     def model(bp, effect, ep):
         if effect == "drag_twin":        # the same physics as quadratic drag, one more parameter

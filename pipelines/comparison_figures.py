@@ -137,7 +137,7 @@ def bounce_series(model, traj, path):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from pipelines.models import _effects_list, bounce_e
+    from pipelines.models import _effects_list, bounce_e_tilts
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     p = model.params_for({})
@@ -152,7 +152,10 @@ def bounce_series(model, traj, path):
             h = g["height_mm"].to_numpy(float)
             t = g["t_s"].to_numpy(float)
             ax.plot(t, h, ".", ms=2, color=col, label=f"lab {c.surface} {c.H0_mm:g} mm")
-            e, H1 = bounce_e(c, p, effects)
+            # the model's e for the condition's drops at their measured tilts (as the
+            # comparison's), its rebound height from e = sqrt(H1 / H0)
+            e, _ = bounce_e_tilts(c, p, effects)
+            H1 = e * e * c.H0_mm
             # model: fall from the release to the touch, rise to H1 (free flight, g only),
             # the touch placed where the lab's height first reaches the surface
             near = np.flatnonzero(h < 0.02 * c.H0_mm + 1.0)

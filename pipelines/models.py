@@ -554,19 +554,18 @@ class BounceCond:
     tilts: tuple = ()
 
 
-# the release tilt's standard uncertainty replayed with it (deg): kgvision.measure.extras
-# .TILT_U_DEG, the silhouette axis' bias per drop. Near a level impact the rebound changes by
-# a third within a degree (a level stalk strikes with its whole length, a tilted one with one
-# end and turns), so each drop's e is the mean over its tilt's uncertainty (Gauss-Hermite,
-# TILT_QUAD points, Abramowitz & Stegun 25.4.46) and its spread is the model's u
-TILT_U_DEG = 0.7
-TILT_QUAD = 5
+# The release tilt is replayed as measured. Its standard uncertainty (kgvision.measure.extras
+# .TILT_U_DEG, 0.7 deg) is not propagated: near a level impact e changes by a third within
+# two degrees (a level stalk strikes with its whole length, a tilted one with one end and
+# turns), so a drop made level (a jig; the hidden-effect labs' 0.3 deg) and measured at
+# 0.5 deg would be given a u of 0.01-0.03 and a mean 0.007 low from tilts it never had; a
+# condition with repeats carries its drops' tilt errors in their pooled scatter instead.
 # the DEM impact is run at these tilts (deg: every half degree within 3 deg of level, where
 # e(tilt) turns fastest, every degree to 40, every 5 beyond) and e linearly interpolated
 # between them, so a condition costs as many impacts as nodes lie in its drops' range, not
 # drops x quadrature points. e(tilt) is rough where the striking end's second contact comes
 # and goes (steel 4-9 deg, the stalk row 20-30 deg: e moves by 0.05-0.1 within a degree);
-# the quadrature's spread over the tilt's uncertainty carries that into the model's u
+# a condition's drops, at their several tilts, average it
 TILT_NODES_DEG = tuple(float(t) for t in np.r_[np.arange(0.0, 3.0, 0.5), np.arange(3.0, 40.0),
                                                np.arange(40.0, 91.0, 5.0)])
 
@@ -693,10 +692,10 @@ FREE_S = 0.004      # off the surface this long while rising: the rebound's free
 def bounce_e_tilts(cond: BounceCond, params, body_effects: list, cache: dict | None = None,
                    **kw) -> tuple[float, float]:
     """(e, u) predicted for the mean of ``cond``'s drops: each drop replayed at its measured
-    release tilt (``cond.tilts``; level where none was measured), averaged over the tilt's
-    uncertainty ``TILT_U_DEG``; u is the spread that uncertainty leaves on the mean (the
-    drops' tilt errors independent). e between tilts is interpolated from the impacts at
-    ``TILT_NODES_DEG``. ``cache``: {(surface, H0, tilt): e} for one parameter set."""
+    release tilt (``cond.tilts``; level where none was measured), e between tilts
+    interpolated from the impacts at ``TILT_NODES_DEG``; u is 0 (the DEM is deterministic;
+    the tilt's own error is left to the repeat scatter, see above). ``cache``: {(surface,
+    H0, tilt): e} for one parameter set."""
     cache = {} if cache is None else cache
 
     def at(t):
@@ -710,18 +709,13 @@ def bounce_e_tilts(cond: BounceCond, params, body_effects: list, cache: dict | N
         return at(0.0), 0.0
     # an axis tilt and its mirror image drop alike (the bench is symmetric)
     tilts = np.abs(np.asarray(cond.tilts, float))
-    x, w = np.polynomial.hermite_e.hermegauss(TILT_QUAD)
-    w = w / w.sum()
-    pts = np.abs(tilts[:, None] + TILT_U_DEG * x[None, :])         # drops x quadrature
     nodes = np.asarray(TILT_NODES_DEG)
-    i0 = max(int(np.searchsorted(nodes, pts.min(), "right")) - 1, 0)
-    i1 = min(int(np.searchsorted(nodes, pts.max(), "left")), len(nodes) - 1)
+    i0 = max(int(np.searchsorted(nodes, tilts.min(), "right")) - 1, 0)
+    i1 = min(int(np.searchsorted(nodes, tilts.max(), "left")), len(nodes) - 1)
     nn = nodes[i0:i1 + 1]
     ee = np.array([at(float(t)) for t in nn])
-    es = np.interp(pts, nn, ee) if len(nn) > 1 else np.full(pts.shape, ee[0])
-    mu = es @ w                                                     # per drop
-    var = ((es - mu[:, None]) ** 2) @ w
-    return float(mu.mean()), float(math.sqrt(var.sum()) / len(tilts))
+    es = np.interp(tilts, nn, ee) if len(nn) > 1 else np.full(tilts.shape, ee[0])
+    return float(es.mean()), 0.0
 
 
 def _kind(name):

@@ -123,9 +123,9 @@ def test_bounce_replay_at_a_measured_tilt_is_the_full_dem_bounce():
     assert model.bounce == [BounceCond("steel", 350.0, (-20.0, 20.0))]
     pred = model({}, None, {})
     e_pred, u_pred = pred["predicted"].iloc[0], pred["predicted_u"].iloc[0]
-    # the mean over the tilt's 0.7 deg uncertainty: near the impact at 20 deg, far from level
-    assert e_pred == pytest.approx(full.e, abs=0.01)
-    assert 0.0 < u_pred < 0.01
+    # the impact at the measured 20 deg (a node of the tilt grid), far from level
+    assert e_pred == pytest.approx(e20, abs=1e-9) and e_pred == pytest.approx(full.e, abs=0.004)
+    assert u_pred == 0.0
     assert obs["mean"].iloc[0] == pytest.approx(full.e)
     # without the tilts (no axis series) the condition is dropped level, as before
     _, conds, _ = bounce_measured_table(table)

@@ -560,6 +560,11 @@ class BounceCond:
 # turns), so a drop made level (a jig; the hidden-effect labs' 0.3 deg) and measured at
 # 0.5 deg would be given a u of 0.01-0.03 and a mean 0.007 low from tilts it never had; a
 # condition with repeats carries its drops' tilt errors in their pooled scatter instead.
+# A measured tilt within LEVEL_WITHIN_DEG (2.5 of those uncertainties) of level is a level
+# drop as far as the video can tell, and is replayed level: a hidden_2 drop made within
+# 0.3 deg of level read 1.6 deg, whose replay put its e 0.025 (40 u) low.
+TILT_U_DEG = 0.7
+LEVEL_WITHIN_DEG = 2.5 * TILT_U_DEG
 # the DEM impact is run at these tilts (deg: every half degree within 3 deg of level, where
 # e(tilt) turns fastest, every degree to 40, every 5 beyond) and e linearly interpolated
 # between them, so a condition costs as many impacts as nodes lie in its drops' range, not
@@ -709,6 +714,7 @@ def bounce_e_tilts(cond: BounceCond, params, body_effects: list, cache: dict | N
         return at(0.0), 0.0
     # an axis tilt and its mirror image drop alike (the bench is symmetric)
     tilts = np.abs(np.asarray(cond.tilts, float))
+    tilts = np.where(tilts < LEVEL_WITHIN_DEG, 0.0, tilts)
     nodes = np.asarray(TILT_NODES_DEG)
     i0 = max(int(np.searchsorted(nodes, tilts.min(), "right")) - 1, 0)
     i1 = min(int(np.searchsorted(nodes, tilts.max(), "left")), len(nodes) - 1)

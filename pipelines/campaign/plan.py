@@ -181,3 +181,95 @@ def trial_scatter(test: str, observable: str, conditions: dict) -> float:
     if "release_height_mm" in conditions and "release_height_mm" in g["cond"]:
         scale = float(conditions["release_height_mm"]) / float(g["cond"]["release_height_mm"])
     return float(g["noise"]) * scale
+
+
+# Benches a lab could add that pin the rolling frictions directly. kgsim's rolling friction is
+# the constant directional torque ``tau = mu_r R* F_n`` against the rolling direction
+# (``kgsim.contact.rolling.cdt_torque``, EDEM "type A" / LIGGGHTS ``cdt``). A stalk (radius R)
+# laid across a tilting plate, free to roll, starts to roll when the gravity torque about its
+# contact line, ``m g sin(theta) R``, exceeds the resisting torque ``mu_r R* m g cos(theta)``:
+# on steel ``R* = R`` (a sphere on a plane), so ``tan(theta) = mu_r``; on two parallel stalks
+# glued to the plate as rails (sphere on sphere of the same radius, ``R* = R / 2``) ``tan(theta)
+# = mu_r / 2``. The onset angle's sensitivity is ``d theta / d mu_r = k cos^2(theta)`` rad per
+# unit (k = 1 or 1/2). Neither bench is in the paper (its slope test pins two stalks together
+# so that they cannot roll: kgsim.experiments.slope), kgsim.experiments has no such trial yet,
+# and the trial scatter is assumed, not measured (a hand placement's ~0.3 deg, the slope
+# videos' angle uncertainty; the rails' sphere chain adds bumps a cylinder would not have).
+ROLL_BENCHES = (("surface=steel", "stalk_steel_crf", 1.0), ("surface=stalk", "stalk_stalk_crf", 0.5))
+ROLL_ONSET_SD_DEG = 0.3
+
+
+def roll_onset_rows(bounds: dict, at: dict | None = None,
+                    scatter_deg: float = ROLL_ONSET_SD_DEG) -> pd.DataFrame:
+    """Sensitivity-table rows (``sensitivity_table``'s columns) of the planned rolling-onset
+    benches (``ROLL_BENCHES``, test ``roll``, observable ``roll_onset_deg``), the gradient
+    ``k cos^2(atan(k mu_r))`` in deg per unit at ``at`` (default: each box's middle)."""
+    rows = []
+    for cond, par, k in ROLL_BENCHES:
+        if par not in bounds:
+            continue
+        mu = float(at[par]) if at and par in at else 0.5 * sum(bounds[par])
+        g = math.degrees(k * math.cos(math.atan(k * mu)) ** 2)
+        for p in bounds:
+            rows.append({"test": "roll", "condition": cond, "observable": "roll_onset_deg",
+                         "parameter": p, "per_unit": g if p == par else 0.0,
+                         "noise_sd": float(scatter_deg), "n_runs": 0,
+                         "source": "analytic: CDT rolling onset tan(theta) = k mu_r "
+                                   "(kgsim.contact.rolling.cdt_torque; pipelines.campaign.plan)"})
+    return pd.DataFrame(rows)
+
+
+def pinning_report(bounds: dict, lab_trials: dict, budgets=(100, 400), *,
+                   halfwidth: float = 0.03, interval: float = 0.15,
+                   table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Per parameter and virtual-trial budget: the linearised posterior sd
+    (``trials_to_pin``'s greedy allocation, capped at the budget), whether the 95 %
+    half-width is at most ``halfwidth`` and the 95 % interval at most ``interval`` wide, the
+    chance that the estimate lands within ``halfwidth`` of the truth (``2 Phi(halfwidth / sd)
+    - 1``, the posterior taken as Gaussian and unbiased), and the observable that pins it most:
+    the one whose removal widens the parameter's sd most (``sd_without``; a share of the
+    Fisher information's diagonal would credit an observable whose information another
+    parameter's direction takes up, e.g. the slope angle's small stalk-steel rolling
+    friction term beside its static friction)."""
+    from scipy.stats import norm
+
+    from pipelines.identifiability import _box_prior_sd, _posterior
+
+    names = tuple(bounds)
+    tab = sensitivity_table() if table is None else table
+    groups = _groups(tab)
+    rows = []
+    for budget in budgets:
+        r = trials_to_pin(bounds, lab_trials, target_sd=1e-9, max_sims=int(budget), table=tab)
+        G, sd, label = [], [], []
+        for g in groups:
+            b = (g["test"], g["condition"])
+            if b not in lab_trials:
+                continue
+            nl, ns = max(int(lab_trials[b]), 1), r["sims"].get(b, 0)
+            lab2 = g["noise"] ** 2 + VISION_SD.get(g["observable"], 0.0) ** 2
+            if b[0] == "bounce":
+                lab2 += REPLAYED_TILT_SD.get(g["observable"], 0.0) ** 2
+            s2 = lab2 / nl + (g["noise"] ** 2 / ns if ns else math.inf)
+            if not math.isfinite(s2):
+                continue
+            G.append([g["gradient"].get(p, 0.0) for p in names])
+            sd.append(math.sqrt(max(s2, 1e-24)))
+            label.append(f"{g['test']}[{g['condition']}] {g['observable']}" if g["condition"]
+                         else f"{g['test']} {g['observable']}")
+        G, sd = np.array(G).reshape(len(G), len(names)), np.array(sd)
+        p0 = _box_prior_sd(bounds, names)
+        C, _ = _posterior(G, sd, p0)
+        without = np.array([np.sqrt(np.diag(_posterior(np.delete(G, i, axis=0),
+                                                       np.delete(sd, i), p0)[0]))
+                            for i in range(len(G))]).reshape(len(G), len(names))
+        for j, p in enumerate(names):
+            s = float(np.sqrt(C[j, j]))
+            top = int(np.argmax(without[:, j])) if len(G) else -1
+            rows.append({"budget": int(budget), "simulations": r["total"], "parameter": p,
+                         "sd": s, "pinned_halfwidth": bool(1.96 * s <= halfwidth),
+                         "interval_ok": bool(3.92 * s <= interval),
+                         "p_within": float(2 * norm.cdf(halfwidth / s) - 1),
+                         "pinned_most_by": label[top] if top >= 0 else "",
+                         "sd_without": float(without[top, j]) if top >= 0 else math.nan})
+    return pd.DataFrame(rows)

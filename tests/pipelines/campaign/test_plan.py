@@ -186,3 +186,62 @@ def test_the_quick_dem_lab_carries_enough_to_pin_all_six_to_an_interval_of_015()
     r2 = trials_to_pin(bounds, lab, max_sims=300)
     assert not r2["reached"]
     assert 0.025 < r2["sd"]["stalk_stalk_crf"] < 0.035
+
+
+def _quick_lab_trials():
+    from pipelines.render_lab import from_dem as FD
+    return {("slope", "orientation=transverse"): FD.QUICK_SLOPE_TRIALS,
+            ("bounce", "surface=steel;release_height_mm=350"): FD.QUICK_BOUNCE_TRIALS["steel"],
+            ("bounce", "surface=stalk;release_height_mm=350"): FD.QUICK_BOUNCE_TRIALS["stalk"],
+            ("pile", ""): FD.QUICK_PILE_TRIALS, ("throw", "rpm=500"): 8}
+
+
+def test_pinning_report_says_which_observable_pins_which_parameter_and_what_stays_open():
+    from pipelines.campaign.config import load_campaign
+    from pipelines.campaign.plan import pinning_report
+    bounds = load_campaign("joint", quick=True).bounds()
+    rep = pinning_report(bounds, _quick_lab_trials(), budgets=(100, 400))
+    r100 = rep[rep.budget == 100].set_index("parameter")
+    r400 = rep[rep.budget == 400].set_index("parameter")
+    # the slope's angle pins stalk-steel static friction, the steel drops' H1 the restitution
+    assert r100.loc["stalk_steel_csf", "pinned_most_by"].startswith("slope")
+    assert "surface=steel" in r100.loc["stalk_steel_cr", "pinned_most_by"]
+    assert r100.loc["stalk_steel_cr", "pinned_most_by"].endswith("H1_mm")
+    # stalk-steel rolling friction: the steel drops' spin (5010 deg/s per unit) above all
+    assert r100.loc["stalk_steel_crf", "pinned_most_by"].endswith("surface=steel;"
+                                                                  "release_height_mm=350] "
+                                                                  "rebound_spin_deg_s")
+    # stalk-stalk rolling friction: the pile's angle, and the six piles' scatter leaves it
+    # above a 95 % half-width of 0.03 at 100 and at 400 virtual trials (sd ~0.03)
+    assert r100.loc["stalk_stalk_crf", "pinned_most_by"] == "pile angle_deg"
+    for r in (r100, r400):
+        assert not r.loc["stalk_stalk_crf", "pinned_halfwidth"]
+        assert 0.028 < r.loc["stalk_stalk_crf", "sd"] < 0.036
+        assert r["interval_ok"].all()          # every 95 % interval could be <= 0.15 wide
+    # more trials help, but less and less: the lab's own trials bound the sd
+    assert (r400["sd"] <= r100["sd"] + 1e-12).all()
+    assert r400.loc["stalk_stalk_crf", "sd"] > 0.9 * r100.loc["stalk_stalk_crf", "sd"]
+    # and the probability of landing within 0.03 follows the sd
+    assert r100.loc["stalk_steel_csf", "p_within"] > 0.999
+    assert 0.55 < r100.loc["stalk_stalk_crf", "p_within"] < 0.75
+
+
+def test_a_rolling_onset_bench_would_pin_both_rolling_frictions():
+    # CDT rolling onset tan(theta) = k mu_r: d theta / d mu_r = k cos^2(theta) rad per unit
+    from pipelines.campaign.config import load_campaign
+    from pipelines.campaign.plan import pinning_report, roll_onset_rows, sensitivity_table
+    bounds = load_campaign("joint", quick=True).bounds()
+    rows = roll_onset_rows(bounds, at={"stalk_steel_crf": 0.15, "stalk_stalk_crf": 0.07})
+    g = rows[rows.per_unit != 0].set_index("parameter")["per_unit"]
+    assert g["stalk_steel_crf"] == pytest.approx(math.degrees(1 / (1 + 0.15 ** 2)))
+    assert g["stalk_stalk_crf"] == pytest.approx(math.degrees(0.5 / (1 + 0.035 ** 2)))
+    table = pd.concat([sensitivity_table(), roll_onset_rows(bounds)], ignore_index=True)
+    lab = {**_quick_lab_trials(), ("roll", "surface=steel"): 3, ("roll", "surface=stalk"): 3}
+    r = pinning_report(bounds, lab, budgets=(100,), table=table).set_index("parameter")
+    for p, bench in (("stalk_steel_crf", "roll[surface=steel]"),
+                     ("stalk_stalk_crf", "roll[surface=stalk]")):
+        assert r.loc[p, "pinned_halfwidth"] and r.loc[p, "pinned_most_by"].startswith(bench)
+    # the stalk row's restitution and the stalk-stalk static friction stay open: the lab's
+    # 40 stalk-row drops and six piles bound them
+    assert not r.loc["stalk_stalk_cr", "pinned_halfwidth"]
+    assert not r.loc["stalk_stalk_csf", "pinned_halfwidth"]

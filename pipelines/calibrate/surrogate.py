@@ -30,9 +30,12 @@ gp``, the packaged campaign ``joint``), fitted as runs arrive.
 
 The campaign's ``[gp]`` table: ``initial_points`` ("auto": 2 d + 2 per family of d inputs),
 ``rounds``, ``points_per_round``, ``max_simulations``, ``walkers``, ``steps``, ``burn``,
-``stop_ratio``, ``pinned_sd``; a ``[tests.NAME]`` family may map a lab observable to the
-simulated one it is compared with (``sim_observables``) and set its own ``initial_points`` and
-``points_per_round`` (0: its design and the confirmation only).
+``stop_ratio``, ``pinned_sd``, ``stage_sd``; a ``[tests.NAME]`` family may map a lab
+observable to the simulated one it is compared with (``sim_observables``), set its own
+``initial_points`` and ``points_per_round`` (0: its design and the confirmation only), and a
+``stage`` (default 1): a family of a later stage is designed after the earlier ones have run,
+over their posterior's mean +- ``stage_sd`` (4) sd per parameter (``gp_design_stages.csv``),
+so an expensive bench does not spend its design on what the cheap ones already pin.
 """
 from __future__ import annotations
 
@@ -262,21 +265,38 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     def n_round(f):
         return int(fam_cfg[f.name].get("points_per_round", per_round))
 
-    # 1. initial designs
-    for k, f in enumerate(fams):
+    # 1. initial designs. A family of a later ``stage`` ([tests.NAME] stage = 2: the pile and
+    # the throw, a trial of which costs 10-25 drops) is designed after the earlier stages have
+    # run, over the part of the box their posterior leaves (``design_box``): what the cheap
+    # benches pin (the slope's stalk-steel static friction, to +-0.006) is then not spread over
+    # its whole box in the expensive one's design, where it would be a nuisance input of the
+    # surrogate (the pile's angle moves 30 deg per unit of it) that a dozen noisy piles cannot
+    # resolve beside the three parameters only the pile sees (the paper calibrates the slope
+    # first for the same reason)
+    def stage_of(f):
+        return int(fam_cfg[f.name].get("stage", 1))
+
+    def design(k, f, box=None):
         d = len(f.params) + len(f.cond_inputs)
         n0 = fam_cfg[f.name].get("initial_points", cfg.get("initial_points", "auto"))
         n0 = 2 * d + 2 if n0 == "auto" else int(n0)
         U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
                                seed=seed0 + k).random(n0)
         P = np.tile(start, (n0, 1))
-        P[:, [names.index(q) for q in f.params]] = U
+        P[:, [names.index(q) for q in f.params]] = scaled(f, U, box)
         run_points(f, P, [f.cond_levels[i % len(f.cond_levels)] for i in range(n0)], "design")
 
-    # a family whose failed runs (a stalk-row drop that did not rebound) left its first
-    # observable fewer finished runs than a GP of its inputs needs, plus one, gets more
-    # space-filling points (after every family's design, so the designs' seeds stay put)
-    for k, f in enumerate(fams):
+    def scaled(f, U, box):
+        if box is None:
+            return U
+        a = np.array([box[0][names.index(q)] for q in f.params])
+        b = np.array([box[1][names.index(q)] for q in f.params])
+        return a + (b - a) * U
+
+    def design_more(k, f, box=None):
+        """A family whose failed runs (a stalk-row drop that did not rebound) left its first
+        observable fewer finished runs than a GP of its inputs needs, plus one, gets more
+        space-filling points (after its stage's designs, so the designs' seeds stay put)."""
         need = len(f.params) + len(extra_cols(f)) + 3
         for extra in range(3):
             done = int(np.isfinite([y[f.observables[0]] for y in f.Y]).sum())
@@ -286,9 +306,17 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             U = qmc.LatinHypercube(len(f.params), optimization="random-cd",
                                    seed=seed0 + 50 + 10 * k + extra).random(n_add)
             P = np.tile(start, (n_add, 1))
-            P[:, [names.index(q) for q in f.params]] = U
+            P[:, [names.index(q) for q in f.params]] = scaled(f, U, box)
             run_points(f, P, [f.cond_levels[(len(f.X) + i) % len(f.cond_levels)]
                               for i in range(n_add)], "design, more")
+
+    stages = sorted({stage_of(f) for f in fams})
+    for k, f in enumerate(fams):
+        if stage_of(f) == stages[0]:
+            design(k, f)
+    for k, f in enumerate(fams):
+        if stage_of(f) == stages[0]:
+            design_more(k, f)
 
     # lab targets per family and observable: normalised conditions, means, u^2
     _tcache: dict = {}
@@ -357,6 +385,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         _tcache.clear()
         gps = {}
         for f in fams:
+            if not f.X:             # a later stage's family, not designed yet
+                continue
             X = np.array(f.X, float).reshape(len(f.X), len(f.params) + len(extra_cols(f)))
             Zp = X[:, :len(f.params)]
             Z = np.hstack([Zp, cond_norm(f, X[:, len(f.params):])])
@@ -468,6 +498,31 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         q = lo + span * np.quantile(S, [0.025, 0.975], axis=0)
         return val, sd, q
 
+    def design_box(S):
+        """The design box (normalised) the posterior sample ``S`` of the earlier stages
+        leaves: per parameter its mean +- ``stage_sd`` (default 4) sd, clipped to the box,
+        where that is narrower than the box; the whole box for a parameter the earlier
+        stages do not see (their posterior is then the box's uniform prior)."""
+        k_sd = float(cfg.get("stage_sd", 4.0))
+        m, sd_ = S.mean(axis=0), S.std(axis=0, ddof=1)
+        a, b = np.clip(m - k_sd * sd_, 0.0, 1.0), np.clip(m + k_sd * sd_, 0.0, 1.0)
+        return a, b
+
+    stage_boxes = []
+    for st in stages[1:]:
+        S0, _ = sample(fit_all(), -st)
+        box = design_box(S0)
+        stage_boxes.append({"stage": st, **{f"{n}_lo": float(lo[i] + span[i] * box[0][i])
+                                            for i, n in enumerate(names)},
+                            **{f"{n}_hi": float(lo[i] + span[i] * box[1][i])
+                               for i, n in enumerate(names)}})
+        for k, f in enumerate(fams):
+            if stage_of(f) == st:
+                design(k, f, box)
+        for k, f in enumerate(fams):
+            if stage_of(f) == st:
+                design_more(k, f, box)
+
     trace = []
     # the confirmation runs (one per lab condition of every family) count in max_simulations
     budget = max_sims - sum(len(f.cond_levels) for f in fams)
@@ -574,6 +629,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
               "gp_correlation": pd.DataFrame(corr, index=names, columns=names)
               .reset_index(names="parameter"),
               "gp_confirm": pd.DataFrame(conf_rows), "gp_pinned_by": pd.DataFrame(by_rows)}
+    if stage_boxes:
+        tables["gp_design_stages"] = pd.DataFrame(stage_boxes)
     return CalibrationResult("gp", est, len(keys), tables, warnings, conf_rows)
 
 

@@ -110,3 +110,31 @@ def test_a_family_sets_its_own_design_size_and_runs_per_round(tmp_path):
     assert per["slope"] == 5 + n_lab_levels["slope"]         # design + confirmation
     d_pile = len(raw["tests"]["pile"]["parameters"])
     assert per["pile"] == (2 * d_pile + 2) + 3 + n_lab_levels["pile"]
+
+
+def test_a_later_stage_is_designed_inside_what_the_earlier_stages_leave(tmp_path):
+    # [tests.pile] stage = 2: the pile's design comes after the slope and the drops have run,
+    # over their posterior's mean +- 4 sd; the slope pins stalk-steel static friction, so the
+    # pile's design spans a sliver of its box, while the stacking parameters only the pile
+    # sees keep their whole box
+    raw = _campaign()
+    raw["gp"].update(rounds=0, walkers=16, steps=60, burn=30)
+    raw["tests"]["pile"]["stage"] = 2
+    lab = synthetic_lab(targets=TARGETS)
+    res = run_campaign(lab, AnalyticBench(), raw, tmp_path, workers=0, progress=False)
+    runs = res.tables["gp_runs"].query("family == 'pile'")
+    box = res.tables["gp_design_stages"].iloc[0]
+    lo, hi = raw["parameters"]["stalk_steel_csf"]["bounds"]
+    csf_runs = lo + (hi - lo) * runs["stalk_steel_csf"].to_numpy(float)
+    assert box["stalk_steel_csf_hi"] - box["stalk_steel_csf_lo"] < 0.1 * (hi - lo)
+    assert (csf_runs >= box["stalk_steel_csf_lo"] - 1e-9).all()
+    assert (csf_runs <= box["stalk_steel_csf_hi"] + 1e-9).all()
+    assert box["stalk_steel_csf_lo"] - 1e-9 <= CALIBRATED["stalk_steel_csf"] \
+        <= box["stalk_steel_csf_hi"] + 1e-9
+    for n in ("stalk_stalk_csf", "stalk_stalk_crf"):
+        a, b = raw["parameters"][n]["bounds"]
+        assert box[f"{n}_lo"] == pytest.approx(a) and box[f"{n}_hi"] == pytest.approx(b)
+    # and the stacking parameters are still recovered
+    for n in ("stalk_steel_csf", "stalk_stalk_csf", "stalk_stalk_crf"):
+        p = res.parameters[n]
+        assert abs(p.value - CALIBRATED[n]) < 0.03, (n, p)

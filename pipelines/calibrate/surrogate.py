@@ -274,7 +274,11 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
     # resolve beside the three parameters only the pile sees (the paper calibrates the slope
     # first for the same reason)
     def stage_of(f):
-        return int(fam_cfg[f.name].get("stage", 1))
+        st = fam_cfg[f.name].get("stage", 1)
+        if isinstance(st, bool) or not isinstance(st, int) or st < 1:
+            raise UserError(f"{campaign.source}: [tests.{f.name}] stage: expected a positive "
+                            f"integer, got {st!r}")
+        return st
 
     def design(k, f, box=None):
         d = len(f.params) + len(f.cond_inputs)

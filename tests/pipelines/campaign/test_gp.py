@@ -138,3 +138,12 @@ def test_a_later_stage_is_designed_inside_what_the_earlier_stages_leave(tmp_path
     for n in ("stalk_steel_csf", "stalk_stalk_csf", "stalk_stalk_crf"):
         p = res.parameters[n]
         assert abs(p.value - CALIBRATED[n]) < 0.03, (n, p)
+
+
+def test_a_stage_that_is_not_a_positive_integer_is_named(tmp_path):
+    from kgvision.errors import UserError
+    raw = _campaign()
+    raw["tests"]["pile"]["stage"] = "two"
+    with pytest.raises(UserError, match=r"\[tests.pile\] stage: expected a positive integer"):
+        run_campaign(synthetic_lab(targets=TARGETS), AnalyticBench(), raw, tmp_path, workers=0,
+                     progress=False)

@@ -159,6 +159,13 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
         getattr(bench, "orientation", None) == "lab" and getattr(bench, "bounce_tilts", ())))
     for line in plan.lines():
         (log or (lambda s: None))(f"[identifiability] {line}")
+    # which observable pins which parameter at the campaign's budget of virtual trials
+    from .plan import lab_trial_counts, pinning_lines, pinning_report
+    budget = int(camp.raw.get("gp", {}).get("max_simulations", 100))
+    trials = lab_trial_counts(lab)
+    pins = pinning_report(camp.bounds(), trials, budgets=(budget,)) if trials else None
+    for line in pinning_lines(pins) if pins is not None else []:
+        (log or (lambda s: None))(f"[identifiability] {line}")
     with ResultStore(out / STORE_NAME, session=started) as store, \
             Runner(sim, store, scheduler=scheduler, workers=workers, progress=progress) as runner:
         tables: dict = {}
@@ -196,6 +203,8 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
           "pins_alone": ";".join(plan.pins_alone[o.name]),
           **{f"d_{p}": o.gradient.get(p, 0.0) for p in plan.parameters}}
          for o in plan.observables])
+    if pins is not None:
+        tables["pinning_report"] = pins
     main.tables = tables
     main.identifiability = plan.to_dict()
     write_tables(tables, out / "tables")

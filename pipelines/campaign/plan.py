@@ -273,3 +273,31 @@ def pinning_report(bounds: dict, lab_trials: dict, budgets=(100, 400), *,
                          "pinned_most_by": label[top] if top >= 0 else "",
                          "sd_without": float(without[top, j]) if top >= 0 else math.nan})
     return pd.DataFrame(rows)
+
+
+def lab_trial_counts(lab, table: pd.DataFrame | None = None) -> dict:
+    """``{(test, condition): trials}`` of the lab, in the sensitivity table's bench names
+    (``pinning_report``'s ``lab_trials``): per bench the largest trial count of the lab's
+    values that match it (a pile's ``n`` counts its piles, not its photos)."""
+    groups = _groups(sensitivity_table() if table is None else table)
+    out: dict = {}
+    for v in lab.values:
+        g = _match(groups, v.test, v.observable, v.conditions)
+        if g is None:
+            continue
+        b = (g["test"], g["condition"])
+        out[b] = max(out.get(b, 0), int(v.n))
+    return out
+
+
+def pinning_lines(report: pd.DataFrame) -> list[str]:
+    """``pinning_report``'s rows as the lines ``kg calibrate`` prints before any run."""
+    out = []
+    for budget, g in report.groupby("budget", sort=True):
+        parts = [f"{r.parameter} sd {r.sd:.3f} ({r.pinned_most_by})" for r in g.itertuples()]
+        out.append(f"at {budget} virtual trials: " + "; ".join(parts))
+        open_ = [r.parameter for r in g.itertuples() if not r.pinned_halfwidth]
+        if open_:
+            out.append(f"  a 95 % half-width of 0.03 is out of reach at {budget} for "
+                       + ", ".join(open_))
+    return out

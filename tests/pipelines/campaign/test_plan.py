@@ -245,3 +245,23 @@ def test_a_rolling_onset_bench_would_pin_both_rolling_frictions():
     # 40 stalk-row drops and six piles bound them
     assert not r.loc["stalk_stalk_cr", "pinned_halfwidth"]
     assert not r.loc["stalk_stalk_csf", "pinned_halfwidth"]
+
+
+def test_kg_calibrate_prints_which_observable_pins_which_parameter_before_any_run():
+    from pipelines.campaign.config import load_campaign
+    from pipelines.campaign.plan import lab_trial_counts, pinning_lines, pinning_report
+    rows = [("slope", "angle_deg", "", 29.3, 0.15, 3),
+            ("bounce", "H1_mm", "release_height_mm=350;surface=steel", 48.7, 24.0, 12),
+            ("bounce", "rebound_spin_deg_s", "release_height_mm=350;surface=steel", 3689, 1409, 12),
+            ("bounce", "H1_mm", "release_height_mm=350;surface=stalk", 84.0, 49.4, 40),
+            ("pile", "angle_deg", "", 30.0, 2.8, 6), ("pile", "funnel_empty_s", "", 0.82, 0.1, 6)]
+    lab = LabSummary.coerce(pd.DataFrame(rows, columns=["test", "observable", "condition",
+                                                        "mean", "std", "n"]))
+    trials = lab_trial_counts(lab)
+    assert trials[("pile", "")] == 6
+    assert trials[("bounce", "surface=stalk;release_height_mm=350")] == 40
+    rep = pinning_report(load_campaign("joint", quick=True).bounds(), trials, budgets=(100,))
+    lines = pinning_lines(rep)
+    assert lines[0].startswith("at 100 virtual trials: stalk_steel_csf sd 0.00")
+    assert "stalk_stalk_crf sd 0.03" in lines[0] and "(pile angle_deg)" in lines[0]
+    assert "out of reach at 100" in lines[1] and "stalk_stalk_crf" in lines[1]

@@ -252,13 +252,16 @@ def realistic_lab(out, setup: str, seed: int, heights, repeats: int, hidden=None
 
     p, trials, truth = Params(), [], {}
     for h in heights:
-        e = bounce_e(BounceCond("steel", float(h)), p, [])[0]
-        if hidden == "restitution":
-            v = math.sqrt(2 * G * h / 1000)
-            e *= thornton_e(v, THORNTON_VY) / thornton_e(V_REF, THORNTON_VY)
         for k in range(repeats):
             rid = f"bounce_steel_{h:g}_{k + 1}"
             tr = RS.setup_trial(setup, rid, np.random.default_rng([seed, int(h), k]))
+            # the model's e at the drop's own release tilt, as kg diagnose replays it from the
+            # measured tilt (a stalk set-up renders tilted drops; a ball has angle0_deg 0)
+            e = bounce_e(BounceCond("steel", float(h)), p, [],
+                         tilt_deg=abs(float(tr.angle0_deg)))[0]
+            if hidden == "restitution":
+                v = math.sqrt(2 * G * h / 1000)
+                e *= thornton_e(v, THORNTON_VY) / thornton_e(V_REF, THORNTON_VY)
             trials.append(dataclasses.replace(tr, H0_mm=float(h), e=float(e)))
             truth[rid] = float(e)
     RS.write_realistic_lab(out, trials, seed=seed)

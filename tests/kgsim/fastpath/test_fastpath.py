@@ -25,7 +25,9 @@ def _bounce(dt, drop=True):
     box = SphereBox([[0.0, 0.0, z0]], [[0.0, 0.0, v0]], RADIUS, STALK, STEEL, STALK_STALK,
                     STALK_STEEL, FLOOR, dt=dt, threads=1)
     if drop:
-        box.run(int(0.2 / dt))
+        # in one call up to 3 ms before the touch at sqrt(2 h / g) = 0.267 s (each run(1) below
+        # costs a call; the free fall is the same steps either way)
+        box.run(int((math.sqrt(2 * 0.35 / 9.81) - 0.003) / dt))
     vin = None
     while True:
         z_prev, v_prev = box.positions[0, 2] - RADIUS, box.velocities[0, 2]

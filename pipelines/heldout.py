@@ -347,10 +347,24 @@ def true_launch_error(model, keys, truth, effect=None, effect_params=None,
     of the model itself, with neither the measurement's noise nor the launch fit's (which
     takes up part of the noise) in it. ``effect``: the candidate switched on with its fitted
     ``effect_params`` (None: the baseline), ``base_params`` the re-fitted baseline's."""
-    from pipelines.models import _effects_list, _throw_predict
+    from pipelines.models import _throw_predict
 
     if keys is None or truth is None or "nf_x0_mm" not in truth or not model.throws:
         return float("nan")
+    effects, rows = _replays(model, keys, truth, effect, effect_params, base_params)
+    rel = []
+    for o, row, qs in rows:
+        state = (row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"])
+        _score(_throw_predict(o, effects, model._m, state), row, qs, rel)
+    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+
+
+def _replays(model, keys, truth, effect, effect_params, base_params):
+    """The effects of the model to replay (the candidate on with ``effect_params``, or the
+    baseline) and, per throw that ``keys`` names and the truth holds from the same first
+    frame, (throw, its truth row, its quantities)."""
+    from pipelines.models import _effects_list
+
     tr = truth.set_index("run_id")
     want = {}
     for c, q in zip(keys["condition"], keys["quantity"]):
@@ -359,20 +373,23 @@ def true_launch_error(model, keys, truth, effect=None, effect_params=None,
     p = model.params_for(base_params or {})
     ep = {**model.fixed.get(effect, {}), **(effect_params or {})} if effect else {}
     effects = _effects_list(p, effect, ep)
-    rel = []
+    rows = []
     for o in model.throws:
         if o.run_id not in want or o.run_id not in tr.index:
             continue
         row = tr.loc[o.run_id]
         if abs(row["nf_t0_s"] - o.t0) > 1e-9:
             continue                    # a replay from another frame: not comparable
-        state = (row["nf_x0_mm"], row["nf_y0_mm"], row["nf_vx"], row["nf_vy"])
-        pred = _throw_predict(o, effects, model._m, state)
-        for q in want[o.run_id]:
-            tv = row.get("nf_" + q, np.nan)
-            if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
-                rel.append((pred[q] - tv) / tv)
-    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+        rows.append((o, row, want[o.run_id]))
+    return effects, rows
+
+
+def _score(pred, row, quantities, rel) -> None:
+    """Append each quantity's relative error against the noise-free truth (``nf_`` + q)."""
+    for q in quantities:
+        tv = row.get("nf_" + q, np.nan)
+        if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
+            rel.append((pred[q] - tv) / tv)
 
 
 def own_launch_error(model, keys, truth, effect=None, effect_params=None,
@@ -393,25 +410,13 @@ def own_launch_error(model, keys, truth, effect=None, effect_params=None,
     and the stations and the distance do not enter the launch state."""
     from scipy import optimize
 
-    from pipelines.models import _effects_list, _throw_predict, flight
+    from pipelines.models import _throw_predict, flight
 
     if keys is None or truth is None or "nf_lx0" not in truth or not model.throws:
         return float("nan")
-    tr = truth.set_index("run_id")
-    want = {}
-    for c, q in zip(keys["condition"], keys["quantity"]):
-        if "run=" in c:
-            want.setdefault(c.split("run=")[1], []).append(q)
-    p = model.params_for(base_params or {})
-    ep = {**model.fixed.get(effect, {}), **(effect_params or {})} if effect else {}
-    effects = _effects_list(p, effect, ep)
+    effects, rows = _replays(model, keys, truth, effect, effect_params, base_params)
     rel = []
-    for o in model.throws:
-        if o.run_id not in want or o.run_id not in tr.index:
-            continue
-        row = tr.loc[o.run_id]
-        if abs(row["nf_t0_s"] - o.t0) > 1e-9:
-            continue
+    for o, row, qs in rows:
         js = [j for j in range(N_LAUNCH_FRAMES) if f"nf_lx{j}" in row and
               np.isfinite(row[f"nf_lx{j}"])]
         tl = np.array([row[f"nf_lt{j}"] for j in js], float)
@@ -427,9 +432,5 @@ def own_launch_error(model, keys, truth, effect=None, effect_params=None,
         # mm and m/s: a velocity step of 1e-3 m/s against a position step of 1e-3 mm
         fit = optimize.least_squares(res, th0, x_scale=np.array([1.0, 1.0, 0.01, 0.01]),
                                      diff_step=1e-6, xtol=1e-10, ftol=1e-12, max_nfev=60)
-        pred = _throw_predict(o, effects, model._m, tuple(fit.x))
-        for q in want[o.run_id]:
-            tv = row.get("nf_" + q, np.nan)
-            if q in pred and np.isfinite(pred[q]) and np.isfinite(tv):
-                rel.append((pred[q] - tv) / tv)
+        _score(_throw_predict(o, effects, model._m, tuple(fit.x)), row, qs, rel)
     return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")

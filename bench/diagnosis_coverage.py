@@ -79,7 +79,7 @@ def _row(source, kind, folder, group, quantity, err, u):
     """One interval: covered where |err| <= 1.96 u; ``z = err / u`` kept for the rms."""
     z = err / u if u > 0 else math.inf
     return {"source": source, "kind": kind, "folder": folder, "group": group,
-            "quantity": quantity, "covered": bool(abs(z) <= Z95), "z": z}
+            "quantity": quantity, "covered": bool(abs(z) <= Z95), "z": z, "err": err, "u": u}
 
 
 def _heldout_truth(observed, truth, folder):
@@ -272,25 +272,51 @@ def media_part(n_labs, marks, log):
     return rows
 
 
-def realistic_part(n_per_setup, log, lab=None, keep=None):
+def realistic_trials(n_per_setup, seed=SEED0):
+    """The realistic bench's trials: ``n_per_setup`` of each kgvision.synth.realistic set-up,
+    their free values drawn from ``seed`` (the same seed draws the same trials)."""
+    from kgvision.synth import realistic as RS
+
+    return [RS.setup_trial(name, f"{name}_s{k}", np.random.default_rng([seed, 13, i, k]))
+            for i, name in enumerate(RS.SETUPS) for k in range(n_per_setup)]
+
+
+def _realistic_extras_truth(tr) -> dict:
+    """The extras of a realistic trial's motion as the ideal camera reads them
+    (``kgvision.measure.extras.ideal_camera_extras``: heights above the first contact's
+    centroid, the same definitions as the vision's)."""
+    from kgvision.measure.extras import ideal_camera_extras
+    from kgvision.synth import realistic as RS
+
+    m = RS.trial_motion(tr)
+    y = np.asarray(m.y_mm, float)
+    dy = np.diff(y)
+    i0 = int(np.flatnonzero(dy < 0)[0])
+    ic = i0 + int(np.flatnonzero(dy[i0:] > 0)[0])
+    ex = ideal_camera_extras(m.t_s, y - y[ic], m.x_mm,
+                             None if tr.scene.obj == "ball" else m.angle_deg)
+    return {k: ex[k] for k in ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")}
+
+
+def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=None):
     """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth;
     ``lab``: a folder this function wrote before (its truth.csv beside the media) measured
     again instead of rendering (the rendering is most of the time; the same seeds draw the
-    same videos)."""
+    same videos). ``runs_out``: a list that receives one dict per measured run (the record's
+    values, u and provenance beside the truth), for the per-term analysis."""
     from kgvision.io import read_manifest
     from kgvision.lab import measure_run
     from kgvision.synth import realistic as RS
     from pipelines.models import bounce_measured_table
 
     rows = []
+    trials = realistic_trials(n_per_setup, seed)
+    extras_truth = {tr.run_id: _realistic_extras_truth(tr) for tr in trials}
     with tempfile.TemporaryDirectory(prefix="kg_cov_r_") as tmp:
         if lab is not None:
             tmp = str(lab)
         else:
-            trials = [RS.setup_trial(name, f"{name}_s{k}",
-                                     np.random.default_rng([SEED0, 13, i, k]))
-                      for i, name in enumerate(RS.SETUPS) for k in range(n_per_setup)]
-            RS.write_realistic_lab(tmp, trials, seed=SEED0)
+            RS.write_realistic_lab(tmp, trials, seed=seed)
             if keep:
                 import shutil
                 shutil.copytree(tmp, keep, dirs_exist_ok=True)
@@ -316,12 +342,195 @@ def realistic_part(n_per_setup, log, lab=None, keep=None):
                 continue
             u = float(obs["u"].iloc[0])
             setup = run.run_id.rsplit("_s", 1)[0]
+            if runs_out is not None:
+                tr = truth.loc[run.run_id]
+                runs_out.append({"run_id": run.run_id, "setup": setup, "flags": ";".join(rec.flags),
+                                 "u_comparison": u}
+                                | {k: getattr(rec, k) for k in (
+                                    "H0_mm", "H0_mm_u", "H1_mm", "H1_mm_u", "e", "e_u",
+                                    "mm_per_px", "mm_per_px_u", "t_release_s", "t_contact_s",
+                                    "t_apex_s", "release_tilt_deg", "release_tilt_deg_u",
+                                    "rebound_vx_mps", "rebound_vx_mps_u", "H2_mm", "H2_mm_u",
+                                    "e2", "e2_u")}
+                                | {"prov_" + k: v for k, v in rec.provenance.items()
+                                   if isinstance(v, (int, float, str, tuple))}
+                                | {"true_" + k: tr[k] for k in tr.index})
             err = rec.e - truth.loc[run.run_id, "e"]
             rows.append(_row("realistic", "truth", f"realistic:{run.run_id}", "bounce:e",
                              f"e@{setup}", err, u))
             # beside it, the vision's own e_u alone (without the comparison's contact term)
             rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
                              "bounce:e", f"e@{setup}", err, rec.e_u))
+            # the record's other observables against the motion's own (the heights against
+            # truth.csv; the tilt, the rebound's horizontal speed and the second bounce as
+            # the ideal camera reads them from the rendered motion, kgvision.measure.extras)
+            tru = {"H0_mm": truth.loc[run.run_id, "H0_mm"],
+                   "H1_mm": truth.loc[run.run_id, "H1_mm"]} | extras_truth.get(run.run_id, {})
+            for q in ("H0_mm", "H1_mm", "release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2"):
+                v, uq, tv = (getattr(rec, q, math.nan), getattr(rec, q + "_u", math.nan),
+                             tru.get(q, math.nan))
+                if all(map(math.isfinite, (v, uq, tv))):
+                    rows.append(_row("realistic", "truth", f"realistic:{run.run_id}",
+                                     f"bounce:{q}", f"{q}@{setup}", v - tv, uq))
+    return rows
+
+
+# ----------------------------------------------------------------- DEM-made slope videos
+
+def _slope_cameras():
+    from kgvision.synth import SlopeCamera
+
+    # two cameras unlike the DEM lab's 30 fps / 1.0 mm/px / 480 x 320 px (kg synth --from-dem):
+    # a finer, faster one and a coarse, noisy one with harder compression
+    return {"s1": SlopeCamera(width_px=680, height_px=420, mm_per_px=0.7, hinge_x_px=628.0,
+                              hinge_y_px=350.3, fps=60.0, noise_sigma=0.010, jpeg_quality=90),
+            "s2": SlopeCamera(width_px=340, height_px=240, mm_per_px=1.4, hinge_x_px=310.2,
+                              hinge_y_px=200.7, fps=25.0, noise_sigma=0.02, jpeg_quality=70)}
+
+
+def slope_part(n_seeds, log):
+    """DEM slopes (kgsim.experiments.run_slope, the quick lab's protocol: a tilt of 3 deg/s
+    from 3 deg below the friction angle, the pair sliding 40 mm) rendered as videos by two
+    other cameras and measured by the vision; truth: the DEM's onset angle."""
+    from kgsim import experiments as X
+    from kgvision.lab import measure_lab
+    from kgvision.synth import SlopeMotion, SlopeRun, StalkShape, write_lab
+
+    params = X.Params()
+    cams = _slope_cameras()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kg_cov_s_") as tmp:
+        runs, truth = [], {}
+        for k in range(n_seeds):
+            for j, o in enumerate(("transverse", "longitudinal", "oblique")):
+                rid = f"slope_{o}_{k}"
+                # the hand's placement from a seed of this bench's own
+                s_lab = int(np.random.SeedSequence([SEED0, k, j, 97]).generate_state(1)[0])
+                cfg = dataclasses.replace(X.config_for("slope", {"orientation": o}, True,
+                                                       params), stop_slide_mm=40.0)
+                rec = X.run_slope(cfg, params, seed=s_lab, run_id=rid)
+                if not rec:
+                    log(f"  slope {rid}: the DEM run failed ({rec})")
+                    continue
+                pv = rec.provenance
+                t = np.asarray(rec.t_s)
+                slide = np.where(t < rec.t_onset_s, 0.0, np.clip(np.asarray(pv["slip_mm"]), 0,
+                                                                   None))
+                motion = SlopeMotion(t, np.asarray(rec.plate_angle_deg), slide,
+                                     t_onset_s=rec.t_onset_s)
+                for cname, cam in cams.items():
+                    runs.append(SlopeRun(run_id=f"{rid}_{cname}", orientation=o, mu=rec.mu,
+                                         video=True, motion=motion, camera=cam,
+                                         shape=StalkShape(24.0, pv["diameter_mm"])))
+                    truth[f"{rid}_{cname}"] = rec.angle_deg
+        lab = Path(tmp) / "slope"
+        write_lab(lab, runs, seed=SEED0)
+        res = measure_lab(lab, progress=False)
+        for r in res.records:
+            if r.test != "slope":
+                continue
+            if not math.isfinite(getattr(r, "angle_deg", math.nan)):
+                log(f"  slope {r.run_id}: not measured")
+                continue
+            cname = r.run_id.rsplit("_", 1)[1]
+            rows.append(_row("dem_slope", "truth", f"dem_slope:{r.run_id}", "slope:angle_deg",
+                             f"angle_deg@{cname}", r.angle_deg - truth[r.run_id],
+                             r.angle_deg_u))
+        log(f"  DEM-made slope videos: {len(runs)} videos, {len(rows)} measured")
+    return rows
+
+
+# ----------------------------------------------------------------- DEM-made pile photos
+
+PILE_QUANTITIES = ("angle_deg", "angle_left_deg", "angle_right_deg", "height_mm",
+                   "base_width_mm", "height_ratio", "flank_left_h25_mm", "flank_left_h50_mm",
+                   "flank_left_h75_mm", "flank_right_h25_mm", "flank_right_h50_mm",
+                   "flank_right_h75_mm", "funnel_empty_s")
+
+
+def _pile_cameras(prof):
+    """Two cameras unlike the DEM lab's 0.42 mm/px photo (pipelines.render_lab.from_dem):
+    a finer one and a coarse, noisy one with harder compression, each framing the whole
+    silhouette; and two funnel cameras unlike its 250 fps."""
+    from kgvision.synth import PileCamera
+    from kgvision.synth._funnel import FunnelCamera
+
+    out = {}
+    for name, s, noise, q in (("p1", 0.30, 0.008, 95), ("p2", 0.65, 0.02, 75)):
+        half = max(180.0, float(np.max(np.abs(prof.x_mm))) + 20.0)
+        width = int(np.ceil(2 * (half + 15.0) / s))
+        height = int(np.ceil(160.0 / s)) + 60
+        out[name] = PileCamera(width_px=width, height_px=height, mm_per_px=s,
+                               plate_row_px=height - 40.3, x_center_px=width / 2.0,
+                               plate_halfwidth_mm=half, noise_sigma=noise, jpeg_quality=q,
+                               n_protruding=0)
+    funnel = {"p1": FunnelCamera(fps=500.0, mm_per_px=0.4, width_px=200, height_px=125,
+                                 noise_sigma=1.5),
+              "p2": FunnelCamera(fps=120.0, mm_per_px=0.7, width_px=92, height_px=58,
+                                 noise_sigma=3.0)}
+    return out, funnel
+
+
+def pile_part(n_piles, log):
+    """Quick DEM piles (kgsim.experiments pile, the quick lab's protocol) photographed from
+    each of their views by two other cameras, their funnel's outlet filmed by two other
+    cameras, measured by the vision; truth: what the pile code measures on the DEM's exact
+    silhouette (pipelines.render_lab.from_dem.DemPileProfile) and the DEM's emptying time."""
+    from kgsim import experiments as X
+    from kgvision.lab import measure_lab
+    from kgvision.measure.extras import PILE_SHAPE, pile_shape
+    from kgvision.synth import PileRun, write_lab
+    from kgvision.synth._funnel import exit_times, render_funnel_video, write_video
+    from pipelines.render_lab.from_dem import DemPileProfile
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kg_cov_p_") as tmp:
+        lab = Path(tmp) / "pile"
+        runs, truth, funnels = [], {}, []
+        for k in range(n_piles):
+            pid = f"pile{k}"
+            rec = X.simulate("pile", {}, X.Params(), seed=SEED0 + k, quick=True, run_id=pid)
+            if not rec:
+                log(f"  pile {pid}: the DEM run failed ({rec})")
+                continue
+            views = DemPileProfile.views_of(rec)
+            cams, fcams = _pile_cameras(views[0])
+            for cname, cam in cams.items():
+                for j, prof in enumerate(views):
+                    rid = f"{pid}_{cname}_view{j + 1}"
+                    extra = {"pile_id": f"{pid}_{cname}", "mm_per_px": cam.mm_per_px}
+                    if j == 0:
+                        extra["funnel_media"] = f"pile/{pid}_{cname}_funnel.avi"
+                        funnels.append((rec, fcams[cname], extra["funnel_media"], rid))
+                    runs.append(PileRun(run_id=rid, profile=prof, camera=cam, extra=extra))
+                    shape = pile_shape(prof.x_mm, prof.h_mm, 1.0, cam.mm_per_px)[0]
+                    truth[rid] = {"angle_left_deg": prof.angle_left_deg,
+                                  "angle_right_deg": prof.angle_right_deg,
+                                  "angle_deg": 0.5 * (prof.angle_left_deg
+                                                      + prof.angle_right_deg)} | {
+                        q: shape[q] for q in PILE_SHAPE}
+                    if j == 0:
+                        truth[rid]["funnel_empty_s"] = float(
+                            rec.provenance.get("funnel_empty_s", math.nan))
+        write_lab(lab, runs, seed=SEED0)
+        for rec, fcam, path, rid in funnels:
+            fo = np.asarray(rec.provenance.get("funnel_out_fraction", ()), float).reshape(-1, 2)
+            ex = exit_times(fo[:, 0], fo[:, 1], int(rec.provenance.get("n_stalks", 0)))
+            rng = np.random.default_rng([SEED0, len(path), 7])
+            write_video(lab / path, render_funnel_video(ex, fcam, rng), fcam.fps)
+        res = measure_lab(lab, progress=False)
+        for r in res.records:
+            if r.test != "pile" or r.run_id not in truth:
+                continue
+            cname = r.run_id.split("_")[1]
+            for q in PILE_QUANTITIES:
+                v, uq = getattr(r, q, math.nan), getattr(r, q + "_u", math.nan)
+                tv = truth[r.run_id].get(q, math.nan)
+                if all(map(math.isfinite, (v, uq, tv))):
+                    rows.append(_row("dem_pile", "truth", f"dem_pile:{r.run_id}",
+                                     f"pile:{q}", f"{q}@{cname}", v - tv, uq))
+        log(f"  DEM-made pile photos: {len(runs)} photos, {len(res.records)} measured, "
+            f"{len(rows)} intervals")
     return rows
 
 
@@ -358,13 +567,23 @@ def main(argv=None) -> int:
                     help="draws of the line marking and scale per DEM-made lab")
     ap.add_argument("--realistic", type=int, default=8,
                     help="realistic bounce videos per camera set-up")
-    ap.add_argument("--parts", default="heldout,media,realistic",
-                    help="which data to score, comma-separated (heldout, media, realistic)")
+    ap.add_argument("--slope-seeds", type=int, default=8,
+                    help="DEM slopes per orientation (each filmed by two cameras)")
+    ap.add_argument("--piles", type=int, default=1,
+                    help="quick DEM piles (each photographed from its 16 views by two "
+                    "cameras; minutes of CPU each)")
+    ap.add_argument("--parts", default="heldout,media,realistic,slope,pile",
+                    help="which data to score, comma-separated (heldout, media, realistic, "
+                    "slope, pile)")
     ap.add_argument("--tests", default="throw,bounce",
                     help="the held-out labs' tests to score, comma-separated (throw, bounce)")
     ap.add_argument("--realistic-lab", help="measure this realistic lab folder (written by "
                     "an earlier sitting with --keep-realistic) instead of rendering one")
     ap.add_argument("--keep-realistic", help="copy the rendered realistic lab folder here")
+    ap.add_argument("--realistic-seed", type=int, default=SEED0,
+                    help="the seed that draws the realistic trials (default %(default)s)")
+    ap.add_argument("--save-runs", help="write each measured realistic run (values, u, "
+                    "provenance, truth; CSV) here")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
                     help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
@@ -384,14 +603,23 @@ def main(argv=None) -> int:
 
     parts = {x.strip() for x in a.parts.split(",")}
     tests = tuple(x.strip() for x in a.tests.split(","))
-    if not parts <= {"heldout", "media", "realistic"} or not set(tests) <= {"throw", "bounce"}:
-        ap.error("--parts: heldout, media, realistic; --tests: throw, bounce")
+    if not parts <= {"heldout", "media", "realistic", "slope", "pile"} or \
+            not set(tests) <= {"throw", "bounce"}:
+        ap.error("--parts: heldout, media, realistic, slope, pile; --tests: throw, bounce")
     rows, disc = (heldout_part(a.truth_seeds, a.seeds, setups, log, tests)
                   if "heldout" in parts else ([], []))
     if a.media_labs and "media" in parts and "throw" in tests:
         rows += media_part(a.media_labs, a.marks, log)
     if (a.realistic or a.realistic_lab) and "realistic" in parts:
-        rows += realistic_part(a.realistic, log, a.realistic_lab, a.keep_realistic)
+        runs_out = []
+        rows += realistic_part(a.realistic, log, a.realistic_lab, a.keep_realistic,
+                               a.realistic_seed, runs_out)
+        if a.save_runs:
+            pd.DataFrame(runs_out).to_csv(a.save_runs, index=False)
+    if a.slope_seeds and "slope" in parts:
+        rows += slope_part(a.slope_seeds, log)
+    if a.piles and "pile" in parts:
+        rows += pile_part(a.piles, log)
     df = pd.DataFrame(rows)
     if a.save:
         df.to_csv(a.save, index=False)

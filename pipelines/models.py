@@ -881,6 +881,33 @@ class LabModel:
 # 0.5 mm this replaced was set against sample_media hidden_2/4/6 truth rows that held
 # first-touch heights (since rewritten by the crossing definition, docs/diagnosis.md).
 CONTACT_U_MM = 0.2
+# The contact term's distribution: the crossing is read from parabolas fitted to the free
+# flight on either side of the contact, and the frames left out at the contact (those within
+# 10 ms of it and those the flight tolerance trims) fall wherever the frame clock puts them
+# against the instant of contact, a phase uniform over one frame interval; what the crossing
+# misses grows with that gap. Only its bounds are known, so it is rectangular (GUM, JCGM
+# 100:2008, 4.3.7), of half-width sqrt(3) CONTACT_U_MM (the same standard uncertainty). Its
+# coverage interval is not 1.96 u: see bounce_e_interval.
+CONTACT_HALF_MM = math.sqrt(3.0) * CONTACT_U_MM
+
+
+def bounce_e_interval(e, e_u, H0_mm, H1_mm, p: float = 0.95) -> tuple[float, float]:
+    """``(u, half_width)`` of one run's e: the standard uncertainty the comparison uses and
+    the half-width of its coverage interval of probability ``p``. The vision's ``e_u`` (fit,
+    correlated residuals, centroid offsets: many small terms, normal) and the contact term
+    (rectangular, ``CONTACT_HALF_MM`` through de/dz_c = e/2 (1/H1 - 1/H0)) are propagated
+    each with its own distribution and the interval taken from their convolution
+    (``pipelines.uncertainty.coverage_halfwidth``; GUM Supplement 1, JCGM 101:2008), between
+    1.96 u (the vision's term alone) and 1.645 u (the contact's alone)."""
+    from pipelines.uncertainty import coverage_halfwidth
+
+    vals = [float(v) for v in (e, e_u, H0_mm, H1_mm)]
+    if not all(map(math.isfinite, vals)) or vals[2] <= 0 or vals[3] <= 0:
+        return math.nan, math.nan
+    e, e_u, h0, h1 = vals
+    a = abs(e / 2 * CONTACT_HALF_MM * (1 / h1 - 1 / h0))
+    return math.hypot(e_u, a / math.sqrt(3.0)), coverage_halfwidth(e_u, a, p)
+
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves
 # those out too: kgvision.measure.bounce.NOT_MEASURABLE_FLAGS): left out of the comparison,

@@ -363,3 +363,42 @@ def per_test_u(table: pd.DataFrame, b: Blocks, s2: np.ndarray) -> list[dict]:
                     "discrepancy_sd": float(math.sqrt(s2[g])),
                     "total_u": float(np.sqrt(np.median(tot))) if tot else math.nan})
     return out
+
+
+# ------------------------------------------------------------------ coverage intervals
+
+def _p_within(h: float, sigma: float, a: float) -> float:
+    """P(|X + Y| <= h) for X ~ N(0, sigma^2) and Y rectangular on [-a, a] (independent):
+    the mean over Y of Phi((h - y)/sigma) - Phi((-h - y)/sigma), in closed form with
+    int Phi(t) dt = t Phi(t) + phi(t)."""
+    if a <= 0:
+        return float(2 * stats.norm.cdf(h / sigma) - 1) if sigma > 0 else float(h >= 0)
+    if sigma <= 0:
+        return min(h / a, 1.0)
+
+    def F(t):                                    # antiderivative of Phi
+        return t * stats.norm.cdf(t) + stats.norm.pdf(t)
+
+    s = sigma
+    # int_{-a}^{a} Phi((h - y)/s) dy = s [F((h + a)/s) - F((h - a)/s)], and the same with -h
+    return float(s * (F((h + a) / s) - F((h - a) / s) - F((-h + a) / s) + F((-h - a) / s))
+                 / (2 * a))
+
+
+def coverage_halfwidth(sigma: float, a: float, p: float = 0.95) -> float:
+    """Half-width of the shortest coverage interval of probability ``p`` for an output that
+    is the sum of a normal term (standard uncertainty ``sigma``) and a rectangular one
+    (half-width ``a``): the GUM Supplement 1 way (JCGM 101:2008, 5.3 and 7.7: the output's
+    distribution from those of the inputs, here their convolution in closed form, and the
+    interval from it; symmetric and unimodal, so the shortest interval is the
+    probabilistically symmetric one), not ``1.96 u``, which holds for a normal output only.
+    Between ``1.96 sigma`` (``a = 0``) and ``p a`` (``sigma = 0``; 1.645 u for the
+    rectangle alone, u = a / sqrt(3))."""
+    sigma, a = abs(float(sigma)), abs(float(a))
+    if not (math.isfinite(sigma) and math.isfinite(a)):
+        return math.nan
+    if sigma == 0 and a == 0:
+        return 0.0
+    hi = 1.959963984540054 * sigma + a
+    return float(optimize.brentq(lambda h: _p_within(h, sigma, a) - p, 0.0, hi + 1e-12,
+                                 xtol=1e-12 * max(hi, 1e-300)))

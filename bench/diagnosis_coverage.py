@@ -75,11 +75,14 @@ def _setups():
     return s
 
 
-def _row(source, kind, folder, group, quantity, err, u):
-    """One interval: covered where |err| <= 1.96 u; ``z = err / u`` kept for the rms."""
+def _row(source, kind, folder, group, quantity, err, u, half=None):
+    """One interval: covered where |err| <= ``half``, the interval's half-width (1.96 u, a
+    normal's, where it is not given); ``z = err / u`` kept for the rms."""
     z = err / u if u > 0 else math.inf
+    half = Z95 * u if half is None else half
     return {"source": source, "kind": kind, "folder": folder, "group": group,
-            "quantity": quantity, "covered": bool(abs(z) <= Z95), "z": z, "err": err, "u": u}
+            "quantity": quantity, "covered": bool(abs(err) <= half), "z": z, "err": err,
+            "u": u, "k": half / u if u > 0 else math.nan}
 
 
 def _heldout_truth(observed, truth, folder):
@@ -298,7 +301,8 @@ def _realistic_extras_truth(tr) -> dict:
     return {k: ex[k] for k in ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")}
 
 
-def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=None):
+def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=None,
+                   share=(0, 1)):
     """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth;
     ``lab``: a folder this function wrote before (its truth.csv beside the media) measured
     again instead of rendering (the rendering is most of the time; the same seeds draw the
@@ -307,7 +311,7 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
     from kgvision.io import read_manifest
     from kgvision.lab import measure_run
     from kgvision.synth import realistic as RS
-    from pipelines.models import bounce_measured_table
+    from pipelines.models import bounce_e_interval, bounce_measured_table
 
     rows = []
     trials = realistic_trials(n_per_setup, seed)
@@ -321,7 +325,9 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
                 import shutil
                 shutil.copytree(tmp, keep, dirs_exist_ok=True)
         truth = pd.read_csv(Path(tmp) / "truth.csv").set_index("run_id")
-        for run in read_manifest(tmp):
+        for i_run, run in enumerate(read_manifest(tmp)):
+            if i_run % share[1] != share[0]:
+                continue                    # another process' share (--realistic-share)
             try:
                 rec, _ = measure_run(run)
             except Exception as exc:                        # refused as a whole
@@ -356,8 +362,14 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
                                    if isinstance(v, (int, float, str, tuple))}
                                 | {"true_" + k: tr[k] for k in tr.index})
             err = rec.e - truth.loc[run.run_id, "e"]
+            # its coverage interval: each term with its own distribution (the contact's
+            # rectangular), pipelines.models.bounce_e_interval
+            _u, half = bounce_e_interval(rec.e, rec.e_u, rec.H0_mm, rec.H1_mm)
             rows.append(_row("realistic", "truth", f"realistic:{run.run_id}", "bounce:e",
-                             f"e@{setup}", err, u))
+                             f"e@{setup}", err, u, half))
+            # beside it, the same u taken as a normal's (1.96 u)
+            rows.append(_row("realistic", "truth_normal_1.96u", f"realistic:{run.run_id}",
+                             "bounce:e", f"e@{setup}", err, u))
             # beside it, the vision's own e_u alone (without the comparison's contact term)
             rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
                              "bounce:e", f"e@{setup}", err, rec.e_u))
@@ -584,6 +596,11 @@ def main(argv=None) -> int:
                     help="the seed that draws the realistic trials (default %(default)s)")
     ap.add_argument("--save-runs", help="write each measured realistic run (values, u, "
                     "provenance, truth; CSV) here")
+    ap.add_argument("--realistic-share", default="0/1", metavar="K/N",
+                    help="measure only the realistic runs K, K+N, K+2N, ... (to measure "
+                    "a kept lab in N processes; --tables-from joins their --save files)")
+    ap.add_argument("--tables-from", help="print the tables from these --save files "
+                    "(comma-separated) instead of running anything")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
                     help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
@@ -606,14 +623,19 @@ def main(argv=None) -> int:
     if not parts <= {"heldout", "media", "realistic", "slope", "pile"} or \
             not set(tests) <= {"throw", "bounce"}:
         ap.error("--parts: heldout, media, realistic, slope, pile; --tests: throw, bounce")
+    if a.tables_from:
+        parts, disc = set(), []
+        rows = pd.concat([pd.read_csv(f) for f in a.tables_from.split(",")],
+                         ignore_index=True).to_dict("records")
     rows, disc = (heldout_part(a.truth_seeds, a.seeds, setups, log, tests)
-                  if "heldout" in parts else ([], []))
+                  if "heldout" in parts else (rows if a.tables_from else [], []))
     if a.media_labs and "media" in parts and "throw" in tests:
         rows += media_part(a.media_labs, a.marks, log)
     if (a.realistic or a.realistic_lab) and "realistic" in parts:
         runs_out = []
+        k, n = (int(v) for v in a.realistic_share.split("/"))
         rows += realistic_part(a.realistic, log, a.realistic_lab, a.keep_realistic,
-                               a.realistic_seed, runs_out)
+                               a.realistic_seed, runs_out, (k, n))
         if a.save_runs:
             pd.DataFrame(runs_out).to_csv(a.save_runs, index=False)
     if a.slope_seeds and "slope" in parts:
@@ -652,7 +674,7 @@ def main(argv=None) -> int:
     own = time.process_time() - c0
     other = max(0.0, busy_cpu_s() - b0 - own)
     # the figure: the intervals the comparison uses (the vision's own e_u is shown beside)
-    fig = tab[tab["kind"] != "truth_vision_u"]
+    fig = tab[~tab["kind"].isin(("truth_vision_u", "truth_normal_1.96u"))]
     lo, hi = fig["coverage_pct"].min(), fig["coverage_pct"].max()
     out = fig[(fig["coverage_pct"] < 90) | (fig["coverage_pct"] > 98)]
     ok = "within" if out.empty else "outside: " + ", ".join(

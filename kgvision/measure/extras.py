@@ -41,6 +41,7 @@ MIN_POINTS = 4
 RISE_MM, RISE_S = 2.0, 0.03     # a rise of 2 mm within 30 ms (and 2.5 frames): a rebound
 AFTER_CONTACT_S = 0.010         # the rebound flight is taken from 10 ms after the contact
 CENTROID_BIAS_PX = 0.04         # as kgvision.measure.bounce.analyse_track
+WANDER_FACTOR = 4.0             # as analyse_track's wander_factor
 OFF_PLATE_MM = 20.0             # below the first contact by more: the stalk left the plate
 
 # the silhouette axis' bias per drop: 0.64 deg rms over the drops of a DEM-made lab
@@ -97,6 +98,29 @@ def release_tilt(t, h, a, i_low):
     med = float(np.median(ang))
     sig = 1.4826 * float(np.median(np.abs(ang - med)))
     return med, math.hypot(1.2533 * sig / math.sqrt(len(ang)), TILT_U_DEG)
+
+
+def fall_drift(t, h, x, i_low):
+    """``(k, se)``: the slope of x (mm) against the height h (mm) over the free fall (the
+    frames before the first contact, below 95 % and above 5 % of the release height), a
+    least-squares line with its standard error; ``(0, 0)`` with fewer than MIN_POINTS frames
+    or no height span."""
+    t, h, x = (np.asarray(v, float) for v in (t, h, x))
+    top = float(np.nanmax(h[:i_low + 1])) if i_low >= 0 else math.nan
+    sel = (np.arange(len(h)) < i_low) & np.isfinite(x) & np.isfinite(h)
+    if not math.isfinite(top) or top <= 0:
+        return 0.0, 0.0
+    sel &= (h < 0.95 * top) & (h > 0.05 * top)
+    if sel.sum() < MIN_POINTS:
+        return 0.0, 0.0
+    hh, xx = h[sel], x[sel]
+    sxx = float(np.sum((hh - hh.mean()) ** 2))
+    if sxx <= 0:
+        return 0.0, 0.0
+    k = float(np.sum((hh - hh.mean()) * (xx - xx.mean())) / sxx)
+    res = xx - xx.mean() - k * (hh - hh.mean())
+    s2 = float(np.sum(res ** 2)) / max(len(hh) - 2, 1)
+    return k, math.sqrt(s2 / sxx)
 
 
 def rebound_vx(t, x, t_contact, t_apex):
@@ -157,7 +181,7 @@ def second_bounce(t, h, i_apex, mm_per_px: float, fps: float):
 
 
 def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
-                  mm_per_px_u: float = 0.0) -> dict:
+                  mm_per_px_u: float = 0.0, centroid_offset_px: float = CENTROID_BIAS_PX) -> dict:
     """``release_tilt_deg``, ``rebound_vx_mps``, ``H2_mm``, ``e2`` with their ``_u`` (one
     standard uncertainty) and ``reasons`` (observable -> why it has no value) from a bounce's
     series on a common frame clock ``t_s`` (NaN heights where the stalk is not seen whole).
@@ -186,13 +210,22 @@ def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
     out["release_tilt_deg"], out["release_tilt_deg_u"] = release_tilt(tf, hf, af, i_low)
     if not math.isfinite(out["release_tilt_deg"]):
         reasons["release_tilt_deg"] = "fewer than 3 frames of the fall with an axis angle"
-    vx, vx_u = rebound_vx(tf, xf, float(tf[i_low]), float(tf[i_apex]))
+    # the image's vertical against gravity: a drop released from rest falls along gravity, so
+    # the fall's drift across the rows per mm of height (k) is the camera's roll (or the
+    # grid's turn) seen in the track. In the rebound that roll turns the vertical rise into an
+    # apparent horizontal speed k dh/dt (0.8 deg of roll and a 0.8 m/s rise: 11 mm/s), so the
+    # rebound's x is taken less k h, and k's standard error enters the u through the rise
+    k, k_se = fall_drift(tf, hf, xf, i_low)
+    vx, vx_u = rebound_vx(tf, xf - k * hf, float(tf[i_low]), float(tf[i_apex]))
+    rise = (float(hf[i_apex] - hf[i_low]) / float(tf[i_apex] - tf[i_low]) / 1000.0
+            if tf[i_apex] > tf[i_low] else 0.0)
+    vx_u = math.hypot(vx_u, k_se * rise)
     rel = mm_per_px_u / mm_per_px if mm_per_px > 0 and math.isfinite(mm_per_px_u) else 0.0
     # type B: the silhouette's centroid off the stalk's by up to CENTROID_BIAS_PX, an amount
     # that turns with the stalk (kgvision.measure.bounce.analyse_track's centroid_bias_px):
     # two independent offsets at the ends of the flight's span
     span = float(tf[i_apex] - tf[i_low]) - AFTER_CONTACT_S
-    u_bias = (math.sqrt(2) * CENTROID_BIAS_PX * mm_per_px / span / 1000.0
+    u_bias = (math.sqrt(2) * centroid_offset_px * mm_per_px / span / 1000.0
               if span > 0 and math.isfinite(mm_per_px) else 0.0)
     out["rebound_vx_mps"] = vx
     out["rebound_vx_mps_u"] = math.sqrt(vx_u ** 2 + u_bias ** 2 + (vx * rel) ** 2)
@@ -215,8 +248,13 @@ def with_bounce_extras(rec):
     ``provenance["extras_reasons"]``. A failure passes through."""
     if not rec or getattr(rec, "test", "") != "bounce" or rec.t_s is None:
         return rec
+    # the centroid's offset as the bounce's own u sizes it from the run's wander in the
+    # rebound (analyse_track: hypot(centroid_bias_px, wander_factor * wander)), the same
+    # silhouette across the rows as along them
+    wander = (rec.provenance or {}).get("centroid_wander_px") or (0.0, 0.0)
+    off = math.hypot(CENTROID_BIAS_PX, WANDER_FACTOR * float(wander[-1]))
     ex = bounce_extras(rec.t_s, rec.height_mm, rec.x_mm, rec.orientation_deg, rec.mm_per_px,
-                       rec.mm_per_px_u if math.isfinite(rec.mm_per_px_u) else 0.0)
+                       rec.mm_per_px_u if math.isfinite(rec.mm_per_px_u) else 0.0, off)
     withheld = (rec.provenance or {}).get("axis_withheld")
     if withheld:
         # the analysis withheld the axis (kgvision.measure.bounce.ROUND_ELONGATION): say why

@@ -249,3 +249,23 @@ def test_release_tilt_withheld_for_a_near_round_silhouette(shape, withheld):
         assert rec.provenance["axis_withheld"] is None
     # the heights do not depend on the blob's shape
     assert rec.e == pytest.approx(0.6, abs=2e-3)
+
+
+def test_rebound_speed_of_a_rolled_camera_is_the_drops_own():
+    """A camera rolled by 1 deg turns the vertical rise into an apparent sideways speed of
+    ~15 mm/s; the fall (released from rest, so vertical) shows the roll, and the rebound's
+    speed comes back to 0.05 m/s within its u."""
+    t, h, x, a, _ = drop(vx=0.05)
+    r = math.radians(1.0)
+    xr, hr = x * math.cos(r) + h * math.sin(r), h * math.cos(r) - x * math.sin(r)
+    hr = hr - hr[np.argmin(np.where(t < 0.3, hr, np.inf))]
+    ex = bounce_extras(t, hr, xr, a, 0.5)
+    assert ex["rebound_vx_mps"] == pytest.approx(0.05, abs=2e-3)
+    # the old reading (x alone) was off by the roll's 15 mm/s; the fall's drift removes it
+    from kgvision.measure.extras import fall_drift, rebound_vx, contact_apex
+    i_low, i_apex = contact_apex(t, hr)
+    vx_raw, _ = rebound_vx(t, xr, t[i_low], t[i_apex])
+    assert abs(vx_raw - 0.05) > 0.01
+    k, se = fall_drift(t, hr, xr, i_low)
+    assert k == pytest.approx(math.tan(r), rel=0.02) and se < 1e-3
+    assert abs(ex["rebound_vx_mps"] - 0.05) < 2 * ex["rebound_vx_mps_u"] + 1e-3

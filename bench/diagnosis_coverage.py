@@ -14,7 +14,14 @@ two camera set-ups, d and e, defined here and not looked at while choosing):
   scale error (the tracked points through ``measure_throw`` again, as ``kg measure`` calls
   it), which the renderer itself leaves exact;
 * ``realistic``: bounce videos of ``kgvision.synth.realistic`` (perspective, lens distortion,
-  rolling shutter, H.264/MJPG/cine; 30-1000 fps), measured by the vision, one e per run.
+  rolling shutter, H.264/MJPG/cine; 30-1000 fps), measured by the vision: per run its e
+  (the interval of ``pipelines.models.bounce_e_interval``: each term with its own
+  distribution), H0, H1, release tilt, rebound vx, H2 and e2 against the rendered motion's;
+* ``slope``: DEM slopes (the quick lab's protocol) filmed by two other cameras and measured
+  by the vision; truth the DEM's onset angle;
+* ``pile``: quick DEM piles photographed from each of their views by two other cameras and
+  their funnel filmed by two; the angles, height, base width, height ratio, flanks and the
+  emptying time against the DEM silhouette's and the DEM's.
 
 Kinds of interval, per group of observables (throw heights and times at the stations, throw
 distance, bounce e):
@@ -36,7 +43,9 @@ other processes used during the run (kgsim.sysload).
 
     PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 1] [--truth-seeds 12]
         [--media-labs 6] [--marks 25] [--realistic 8] [--quick]
-        [--parts heldout,media,realistic] [--tests throw,bounce]
+        [--slope-seeds 8] [--piles 1] [--realistic-seed 700] [--realistic-share K/N]
+        [--parts heldout,media,realistic,slope,pile] [--tests throw,bounce]
+        [--tables-from a.csv,b.csv]
 """
 from __future__ import annotations
 
@@ -603,7 +612,8 @@ def main(argv=None) -> int:
                     "(comma-separated) instead of running anything")
     ap.add_argument("--save", help="write every interval (CSV) here")
     ap.add_argument("--quick", action="store_true",
-                    help="a small run (2 truth seeds, set-ups a and d, no media): minutes")
+                    help="a small run (2 truth seeds, set-ups a and d, one slope seed, no "
+                    "media, realistic renders or pile): minutes")
     a = ap.parse_args(argv)
     if not 0 < a.truth_seeds <= 20 or a.seeds > a.truth_seeds:
         ap.error("--truth-seeds: 1-20, and --seeds at most --truth-seeds")
@@ -613,7 +623,7 @@ def main(argv=None) -> int:
     setups = _setups()
     if a.quick:
         setups = {k: setups[k] for k in "ad"}
-        a.truth_seeds, a.media_labs, a.realistic = 2, 0, 0
+        a.truth_seeds, a.media_labs, a.realistic, a.slope_seeds, a.piles = 2, 0, 0, 1, 0
 
     def log(s):
         print(s, flush=True)

@@ -315,7 +315,8 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
     """Bounce videos of kgvision.synth.realistic, one e per run against the render's truth;
     ``lab``: a folder this function wrote before (its truth.csv beside the media) measured
     again instead of rendering (the rendering is most of the time; the same seeds draw the
-    same videos). ``runs_out``: a list that receives one dict per measured run (the record's
+    same videos: give the ``n_per_setup`` and ``seed`` it was written with, which also draw
+    the extras' truth). ``runs_out``: a list that receives one dict per measured run (the record's
     values, u and provenance beside the truth), for the per-term analysis."""
     from kgvision.io import read_manifest
     from kgvision.lab import measure_run

@@ -9,7 +9,9 @@ Units are in the field names (mm, deg, s, m/s); definitions follow ``docs/lab_fo
 * pile: angle to the horizontal of a straight line fitted to each flank's edge points;
 * throw: horizontal distance from the outlet to where the fitted trajectory crosses the
   landing level;
-* slope: ``mu = tan(angle)`` (paper Eq. 1).
+* slope: ``mu = tan(angle)`` (paper Eq. 1);
+* roll: the plate angle at which one free stalk laid across the tilting plate starts to roll
+  (kgcal's rolling-onset test on the slope bench, docs/lab_format.md).
 
 ``to_row()`` gives the flat dict written to ``measurements.csv``: ``run_id``, ``test``,
 ``source``, the conditions, the measured values under the column names of ``truth.csv``,
@@ -24,7 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-TESTS = ("bounce", "slope", "pile", "throw")
+TESTS = ("bounce", "slope", "pile", "throw", "roll")
 
 
 @dataclass(frozen=True)
@@ -186,8 +188,24 @@ class ThrowRecord(_Record):
     values_: ClassVar[tuple] = ("distance_mm", "launch_speed_mps", "launch_angle_deg")
 
 
+@dataclass(frozen=True)
+class RollRecord(_Record):
+    """Rolling onset: the plate angle where the free stalk's turn about its own axis passes the
+    threshold (docs/lab_format.md, "roll"); ``surface`` steel or stalk (rails)."""
+
+    roll_onset_deg: float = math.nan
+    roll_onset_deg_u: float = math.nan
+    t_onset_s: float = math.nan
+    # plate angle per sample (video or simulation)
+    t_s: np.ndarray | None = field(default=None, repr=False, compare=False)
+    plate_angle_deg: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    test: ClassVar[str] = "roll"
+    values_: ClassVar[tuple] = ("roll_onset_deg",)
+
+
 RECORD_TYPES = {"bounce": BounceRecord, "slope": SlopeRecord, "pile": PileRecord,
-                "throw": ThrowRecord}
+                "throw": ThrowRecord, "roll": RollRecord}
 
 # truth.csv columns of the contract, per test
 TRUTH_COLUMNS = {
@@ -195,4 +213,5 @@ TRUTH_COLUMNS = {
     "slope": ("angle_deg", "mu"),
     "pile": ("angle_left_deg", "angle_right_deg", "angle_deg"),
     "throw": ("distance_mm", "launch_speed_mps", "launch_angle_deg"),
+    "roll": ("roll_onset_deg",),
 }

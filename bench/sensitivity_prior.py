@@ -43,7 +43,17 @@ PLAN = {
                 ["H1_mm", "rebound_spin_deg_s"], None, (0, 1, 2)) for s in ("steel", "stalk")],
     "throw": [("rpm=500", {"rpm": 500}, ["distance_mm", "launch_speed_mps", "launch_angle_deg"],
                ["stalk_steel_csf", "stalk_steel_crf", "stalk_steel_cr"], (0, 1))],
+    # the rolling onset (kgsim.experiments.roll): a steel-plate trial has no stalk-stalk
+    # contact and a rails trial no steel one, so only its own pair's three parameters enter
+    "roll": [("surface=steel", {"surface": "steel"}, ["roll_onset_deg"],
+              ["stalk_steel_crf", "stalk_steel_csf", "stalk_steel_cr"], (0, 1, 2)),
+             ("surface=stalk", {"surface": "stalk"}, ["roll_onset_deg"],
+              ["stalk_stalk_crf", "stalk_stalk_csf", "stalk_stalk_cr"], (0, 1, 2, 3, 4, 5))],
 }
+# the rolling onset is measured where the stalk rolls: its static friction above the onset's
+# tangent (0.45-0.62 on steel, 0.44-0.50 on rails over the boxes); at the campaign's start
+# (0.40) it slides first. The roll rows are taken at these static frictions
+ROLL_AT = {"stalk_steel_csf": 0.65, "stalk_stalk_csf": 0.60}
 TILTS = (-20.0, 5.0, 25.0)       # bounce release tilts (deg), one per seed, replayed on both sides
 
 # the stacking design of docs/virtual_tests.md ("The design (12 runs ...)"): coded slopes per
@@ -78,7 +88,7 @@ def main(argv=None):
     b0 = busy_cpu_s()
     own0 = sum(os.times()[:4])          # this process and its children
     ap = argparse.ArgumentParser()
-    ap.add_argument("--tests", default="slope,bounce,throw")
+    ap.add_argument("--tests", default="slope,bounce,throw,roll")
     a = ap.parse_args(argv)
     camp = load_campaign(ROOT / "pipelines" / "data" / "campaign_dem.toml")
     start, bounds = camp.start(), camp.bounds()
@@ -87,6 +97,7 @@ def main(argv=None):
     for test in a.tests.split(","):
         for cname, cond, obs, pars, seeds in PLAN[test]:
             pars = pars or list(start)
+            start = dict(camp.start(), **(ROLL_AT if test == "roll" else {}))
             base = [values(test, cond, start, s, obs)
                     for s in (NOISE_SEEDS if test == "bounce" else seeds)]
             noise = {o: float(np.nanstd([b[o] for b in base], ddof=1)) for o in obs}

@@ -24,7 +24,7 @@ from kgvision.records import RECORD_TYPES, TRUTH_COLUMNS
 # conditions that group trials in the paper's tables (the order of
 # pipelines.compare.CONDITION_COLUMNS: the condition keys of both are the same strings)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": ("orientation",),
-            "pile": (), "throw": ("rpm",)}
+            "pile": (), "throw": ("rpm",), "roll": ("surface",)}
 
 # a runs.csv column named like a measured value is the operator's instrument reading (slope
 # angle_deg read off the plate's protractor): it is kept, renamed, next to the measured value
@@ -74,7 +74,7 @@ class MeasureResult:
             for r in self.runs:
                 cond += [k for k in run_conditions(r) if k not in cond]
             vals = []
-            for test in ("bounce", "slope", "pile", "throw"):
+            for test in ("bounce", "slope", "pile", "throw", "roll"):
                 for q in TRUTH_COLUMNS[test]:
                     vals += [c for c in (q, q + "_u") if c not in vals]
             head = list(dict.fromkeys(["run_id", "test", "source"] + cond + vals))
@@ -97,7 +97,7 @@ class MeasureResult:
                 d = {"x_mm": r.x_mm, "y_mm": r.y_mm}
                 if r.t_s is not None:
                     d["t_s"] = r.t_s
-            elif r.test == "slope" and r.t_s is not None:
+            elif r.test in ("slope", "roll") and r.t_s is not None:
                 d = {"t_s": r.t_s, "plate_angle_deg": r.plate_angle_deg}
             elif r.test == "pile" and r.profile_x is not None:
                 d = {"x_px": r.profile_x, "height_px": r.profile_h}
@@ -291,7 +291,20 @@ def _slope(run, info, details):
     return rec
 
 
-_MEASURE = {"bounce": _bounce, "pile": _pile, "throw": _throw, "slope": _slope}
+def _roll(run, info, details):
+    fps = _fps(run, info)
+    if not math.isfinite(fps):
+        return MeasurementFailure("no frame rate for the tilting-plate video "
+                                  "(runs.csv column 'fps')", run.run_id)
+    rec = M.measure_roll_video(kio.iter_frames(run.media), fps, run.run_id,
+                               run_conditions(run), {"media": str(run.media), "fps": fps})
+    k = int(round(rec.t_onset_s * fps)) if rec else 0
+    frames = list(kio.iter_frames(run.media, gray=False, start=k, stop=k + 1))
+    details["image"] = frames[0] if frames else None
+    return rec
+
+
+_MEASURE = {"bounce": _bounce, "pile": _pile, "throw": _throw, "slope": _slope, "roll": _roll}
 
 
 def measure_run(run: kio.Run, keep_details: bool = False):

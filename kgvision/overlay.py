@@ -223,7 +223,20 @@ def draw_failure(run, failure, details=None) -> np.ndarray:
     return img
 
 
-_DRAW = {"bounce": draw_bounce, "pile": draw_pile, "throw": draw_throw, "slope": draw_slope}
+def draw_roll(rec, details):
+    """The frame at the onset of rolling, the plate angle there written on it."""
+    img = details.get("image")
+    if img is None:
+        img = np.zeros((240, 320, 3), np.uint8)
+    img = img.copy()
+    cv2.putText(img, f"roll onset {rec.roll_onset_deg:.2f} +- {rec.roll_onset_deg_u:.2f} deg "
+                f"({rec.conditions.get('surface', '')})", (10, 24), cv2.FONT_HERSHEY_SIMPLEX,
+                0.6, (40, 40, 220), 2, cv2.LINE_AA)
+    return img
+
+
+_DRAW = {"bounce": draw_bounce, "pile": draw_pile, "throw": draw_throw, "slope": draw_slope,
+         "roll": draw_roll}
 
 
 def draw_overlay(run, result, details) -> np.ndarray:

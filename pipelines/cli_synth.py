@@ -50,6 +50,9 @@ def _run_from_dem(args, out) -> int:
     from pipelines.render_lab.from_dem import ALL_TESTS, write_dem_lab
 
     tests = tuple(t.strip() for t in str(args.tests).split(",") if t.strip())
+    if set(tests) == set(V.TESTS):
+        # the default --tests (kgvision's four): a DEM-made lab carries the rolling onset too
+        tests = tests + ("roll",)
     bad = [t for t in tests if t not in ALL_TESTS]
     if bad or not tests:
         raise UserError(f"--tests: unknown test(s) {', '.join(bad) or '(none given)'}; "

@@ -1,4 +1,5 @@
-"""The four bench tests of the paper as virtual experiments in the DEM.
+"""The four bench tests of the paper as virtual experiments in the DEM, and kgcal's rolling
+onset on the slope bench (``roll``: one free stalk across the tilting plate).
 
 Each test is a frozen config dataclass (geometry as data, the paper's values as defaults,
 documented choices where the paper gives none) and a ``run_*`` function that returns the same
@@ -22,14 +23,16 @@ from kgvision.errors import UserError
 from ._params import CALIBRATED, PARAMETER_NAMES, Params
 from .bounce import BounceConfig, run_bounce
 from .pile import PileConfig, filled_funnel, run_pile
+from .roll import RollConfig, run_roll
 from .slope import SlopeConfig, pinned_pair, run_slope
 from .throw import LaunchState, ThrowConfig, fly, run_throw
 
 __all__ = ["CALIBRATED", "PARAMETER_NAMES", "Params", "BounceConfig", "PileConfig",
-           "SlopeConfig", "ThrowConfig", "LaunchState", "run_bounce", "run_pile", "run_slope",
+           "SlopeConfig", "ThrowConfig", "LaunchState", "RollConfig", "run_bounce", "run_pile",
+           "run_slope", "run_roll",
            "run_throw", "fly", "filled_funnel", "pinned_pair", "simulate", "config_for"]
 
-TESTS = ("bounce", "slope", "pile", "throw")
+TESTS = ("bounce", "slope", "pile", "throw", "roll")
 
 # conditions (runs.csv column names) -> config fields
 _COND = {
@@ -39,7 +42,14 @@ _COND = {
               "tilt_rate_deg_s": "tilt_rate_deg_s"},
     "pile": {"n_stalks": "n_stalks"},
     "throw": {"rpm": "rpm", "n_stalks": "n_stalks", "drop_mm": "drop_mm"},
+    "roll": {"surface": "surface", "template": "template", "tilt_rate_deg_s": "tilt_rate_deg_s"},
 }
+# quick roll: the slow tilt starts this far below the lowest onset the parameter box gives
+# (23.8 deg on stalk rails at stalk-stalk rolling friction 0.01, 24.4 deg on steel at 0.05:
+# docs/virtual_tests.md, "Rolling onset"); the stalk settles on the flat plate first, so the
+# onset does not depend on where the slow tilt starts (sd 0.03 deg over 5 placements at start
+# 15 and 21 deg, the same values)
+ROLL_QUICK_START_DEG = 20.0
 
 
 def config_for(test: str, conditions: dict | None = None, quick: bool = False,
@@ -69,6 +79,13 @@ def config_for(test: str, conditions: dict | None = None, quick: bool = False,
             kw.setdefault("start_deg", max(0.0, math.degrees(math.atan(mu)) - 3.0))
             kw.setdefault("tilt_rate_deg_s", 3.0)
         return SlopeConfig(**kw)
+    if test == "roll":
+        if quick:
+            kw.setdefault("start_deg", ROLL_QUICK_START_DEG)
+            kw.setdefault("tilt_rate_deg_s", 3.0)
+        if "tilt_rate_deg_s" in kw:
+            kw["tilt_rate_deg_s"] = float(kw["tilt_rate_deg_s"])
+        return RollConfig(**kw)
     if test == "pile":
         from .pile import QUICK
         base = QUICK if quick else PileConfig()
@@ -88,7 +105,7 @@ def simulate(test: str, conditions: dict | None = None, params: Params | dict | 
 
     Parameters
     ----------
-    test : {"bounce", "slope", "pile", "throw"}
+    test : {"bounce", "slope", "pile", "throw", "roll"}
     conditions : dict
         The trial's runs.csv conditions (``surface``, ``release_height_mm``, ``orientation``,
         ``rpm``; see ``_COND``), plus a few size keys (``n_stalks``).
@@ -106,5 +123,5 @@ def simulate(test: str, conditions: dict | None = None, params: Params | dict | 
         params = Params.from_dict(params)
     cfg = config_for(test, conditions, quick, params)
     runner = {"bounce": run_bounce, "slope": run_slope, "pile": run_pile,
-              "throw": run_throw}[test]
+              "throw": run_throw, "roll": run_roll}[test]
     return runner(cfg, params, seed=seed, run_id=run_id, **kw)

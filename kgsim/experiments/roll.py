@@ -69,8 +69,17 @@ class RollConfig:
     stop_roll_deg: float = 30.0
     stop_travel_mm: float = 8.0
     sample_hz: float = 200.0
-    rail_length_mm: float = 120.0
-    placement_sd_deg: float = 2.0       # the hand's error of the stalk's turn and yaw
+    rail_length_mm: float = 80.0
+    # the rails' filling: the template's cross-section every rail_pitch_mm along the axis.
+    # At the template's own pitch (6.75 mm for the medium stalk) the rail's top is a chain of
+    # 1.5 mm deep valleys and the onset depends on where the stalk lies on it (sd 0.85 deg
+    # over 5 placements, docs/virtual_tests.md); a third of it leaves 0.14 mm
+    rail_pitch_mm: float = 2.25
+    # the hand's placement errors: the stalk's turn about its axis and its yaw (sd, deg) and
+    # its offset along the hinge (uniform, +- mm)
+    turn_sd_deg: float = 2.0
+    yaw_sd_deg: float = 2.0
+    offset_mm: float = 1.0
 
     def __post_init__(self):
         if self.surface not in SURFACES:
@@ -83,13 +92,14 @@ class RollConfig:
                             "expected 0 <= start_deg < max_deg <= 80")
 
 
-def rail(tpl, length_m: float, name: str = "rail"):
-    """A long stalk: ``tpl``'s cross-section (its spheres at one axial station) repeated along
-    the axis (body x) at the template's own axial pitch over ``length_m``: a stalk section
-    glued to the plate, long enough for the free stalk to roll on."""
+def rail(tpl, length_m: float, pitch_m: float, name: str = "rail"):
+    """A long stalk: ``tpl``'s cross-section (its spheres at the middle axial station)
+    repeated along the axis (body x) every ``pitch_m`` over ``length_m``: a stalk section
+    glued to the plate, long enough for the free stalk to roll on (fixed: its mass does not
+    enter)."""
     from kgsim.shapes import Template
     xs = np.unique(np.round(tpl.centers[:, 0], 9))
-    pitch = float(np.min(np.diff(xs))) if len(xs) > 1 else 2 * float(np.max(tpl.radii))
+    pitch = float(pitch_m)
     sec = np.abs(tpl.centers[:, 0] - xs[len(xs) // 2]) < 1e-9
     n = max(int(round(length_m / pitch)), 2)
     stations = (np.arange(n) - (n - 1) / 2) * pitch
@@ -127,14 +137,14 @@ def run_roll(config: RollConfig = RollConfig(), params: Params = Params(), seed:
     L_plate = 0.30
     bench_tpl = None
     if config.surface == "stalk":
-        bench_tpl = rail(tpl, config.rail_length_mm / 1000.0)
+        bench_tpl = rail(tpl, config.rail_length_mm / 1000.0, config.rail_pitch_mm / 1000.0)
         templates.append(bench_tpl)
     bench = E.Bench(params, templates=templates)
     bench.plate((0.0, L_plate / 2, 0.0), (0.0, 0.0, 1.0), (0.125, L_plate / 2))
     # the stalk across the slope (body x = world x), turned about its axis so that two lobes
     # rest on the surface (45 deg for the four-lobed templates), plus the hand's errors
-    turn = math.radians(45.0 + rng.normal(0, config.placement_sd_deg))
-    yaw = math.radians(rng.normal(0, config.placement_sd_deg))
+    turn = math.radians(45.0 + config.turn_sd_deg * rng.normal())
+    yaw = math.radians(config.yaw_sd_deg * rng.normal())
     q = quat_mul(quat_axis_angle((0, 0, 1), yaw), quat_axis_angle((1, 0, 0), turn))
     body = quat_rotate(q, tpl.centers)
     y0 = 0.15 + rng.uniform(-0.01, 0.01)
@@ -153,7 +163,7 @@ def run_roll(config: RollConfig = RollConfig(), params: Params = Params(), seed:
         # rest the stalk on the rails' top: its lowest sphere just touching the highest
         base_z = float(np.max(rails_c[:, 2] + rails_r))
     z0 = base_z - float(np.min(body[:, 2] - tpl.radii)) - 1e-5
-    x0 = rng.uniform(-0.001, 0.001)
+    x0 = config.offset_mm / 1000.0 * rng.uniform(-1, 1)
     k = bench.add_clump(tpl, (x0, y0, z0), q)
     a0 = math.radians(config.start_deg)
     rate = math.radians(config.tilt_rate_deg_s)

@@ -31,6 +31,8 @@ NEEDED = {
     "slope": (),
     "pile": (),
     "throw": ("mm_per_px", "outlet_x_px", "outlet_y_px", "floor_y_px"),
+    # roll: on which surface the free stalk rolls (its onset measures a different friction)
+    "roll": ("surface",),
 }
 SCALE_BAR = ("scale_x1_px", "scale_y1_px", "scale_x2_px", "scale_y2_px", "scale_mm")
 PARALLAX = ("camera_distance_mm", "grid_offset_mm")
@@ -145,7 +147,7 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                     ok = False
                     continue
                 values[name] = v
-            elif name in TEXT_CHOICES and text and test in ("bounce", "slope"):
+            elif name in TEXT_CHOICES and text and test in ("bounce", "slope", "roll"):
                 if text not in TEXT_CHOICES[name]:
                     problems.append(Problem(fname, f"unknown {name} '{text}' (expected one of "
                                                    f"{', '.join(TEXT_CHOICES[name])})",
@@ -217,11 +219,21 @@ def _scan(lab: Path) -> tuple[list[Run], list[Problem]]:
                 problems.append(Problem(fname, msg, row=r, column="media"))
                 ok = False
             elif (info.kind == "folder" and "fps" not in values and
-                  (test in ("bounce", "throw") or
+                  (test in ("bounce", "throw", "roll") or
                    (test == "slope" and "angle_deg" not in values))):
                 problems.append(Problem(fname, f"fps is required: media {media} is a frame "
                                                "folder (no frame rate in it)", row=r,
                                         column="fps"))
+                ok = False
+            elif test == "roll" and info.kind == "image":
+                problems.append(Problem(fname, "a roll run needs a video (or frame folder) of "
+                                               f"the tilting plate, got a single image {media}",
+                                        row=r, column="media"))
+                ok = False
+            elif test == "roll" and "angle_deg" in values:
+                problems.append(Problem(fname, "angle_deg given for a roll run: its onset is "
+                                               "measured from the video (leave it blank or "
+                                               "drop the column)", row=r, column="angle_deg"))
                 ok = False
             elif test == "bounce" and info.kind == "image":
                 problems.append(Problem(fname, "a bounce run needs a video or frame folder, "

@@ -19,7 +19,9 @@ Limits and their reasons:
 * throw: the landing point lies ahead of the outlet in the direction of travel, and the
   ballistic fit's g within 10 % (the tolerance stated for throws:
   ``kgvision.measure.throw``);
-* slope: an onset angle strictly between 0 and 90 deg (mu = tan(angle) finite, positive).
+* slope: an onset angle strictly between 0 and 90 deg (mu = tan(angle) finite, positive);
+* roll: an onset angle strictly between 0 and 90 deg (a stalk on a level plate has no
+  reason to roll; past 90 deg it hangs).
 """
 from __future__ import annotations
 
@@ -79,5 +81,10 @@ def gate(rec):
         a = rec.angle_deg
         if math.isfinite(a) and not 0.0 < a < 90.0:
             return _fail(rec, f"implausible slope onset at {a:.2f} deg (must lie between "
+                              "0 and 90 deg)")
+    elif test == "roll":
+        a = rec.roll_onset_deg
+        if math.isfinite(a) and not 0.0 < a < 90.0:
+            return _fail(rec, f"implausible rolling onset at {a:.2f} deg (must lie between "
                               "0 and 90 deg)")
     return rec

@@ -15,21 +15,22 @@ Example
 >>> truth = synth.write_lab("/tmp/lab", runs[:1], seed=1)      # doctest: +SKIP
 """
 from ._bounce import BounceCamera, bounce_background, render_bounce
-from ._lab import (BounceRun, PileRun, SlopeRun, ThrowRun, default_campaign, random_shape,
+from ._lab import (BounceRun, PileRun, RollRun, SlopeRun, ThrowRun, default_campaign, random_shape,
                    render_run, run_rng, write_lab)
 from ._motion import (BounceMotion, Motion, PileProfile, SlopeMotion, StalkShape,
                       ballistic_range_mm, bounce_motion, bounce_truth, slope_motion,
                       speed_for_range, throw_motion, throw_truth)
 from ._pile import PileCamera, pile_mask, render_pile
+from ._roll import RollCamera, RollMotion, render_roll_video, roll_motion
 from ._slope import SlopeCamera, render_slope_photo, render_slope_video
 from ._throw import ThrowCamera, render_throw_frames, render_throw_photo
 
 __all__ = [
     "BounceCamera", "BounceMotion", "BounceRun", "Motion", "PileCamera", "PileProfile",
-    "PileRun", "SlopeCamera", "SlopeMotion", "SlopeRun", "StalkShape", "ThrowCamera",
+    "PileRun", "RollCamera", "RollMotion", "RollRun", "SlopeCamera", "SlopeMotion", "SlopeRun", "StalkShape", "ThrowCamera",
     "ThrowRun", "ballistic_range_mm", "bounce_background", "bounce_motion", "bounce_truth",
     "default_campaign", "pile_mask", "random_shape", "render_bounce", "render_pile",
-    "render_run", "render_slope_photo", "render_slope_video", "render_throw_frames",
+    "render_roll_video", "render_run", "roll_motion", "render_slope_photo", "render_slope_video", "render_throw_frames",
     "render_throw_photo", "run_rng", "slope_motion", "speed_for_range", "throw_motion",
     "throw_truth", "write_lab",
 ]

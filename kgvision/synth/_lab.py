@@ -22,6 +22,7 @@ from ._bounce import BounceCamera, render_bounce
 from ._motion import (Motion, PileProfile, SlopeMotion, StalkShape, bounce_motion,
                       bounce_truth, slope_motion, speed_for_range, throw_motion, throw_truth)
 from ._pile import PileCamera, render_pile
+from ._roll import RollCamera, RollMotion, render_roll_video, roll_motion
 from ._slope import SlopeCamera, render_slope_photo, render_slope_video
 from ._throw import ThrowCamera, render_throw_frames, render_throw_photo
 
@@ -29,7 +30,8 @@ RUNS_COLUMNS = ("run_id", "test", "media", "surface", "fps", "grid_mm", "release
                 "angle_deg", "orientation", "rpm", "mm_per_px", "outlet_x_px", "outlet_y_px",
                 "floor_y_px")
 TRUTH_COLUMNS = ("run_id", "H0_mm", "H1_mm", "e", "angle_left_deg", "angle_right_deg",
-                 "angle_deg", "distance_mm", "launch_speed_mps", "launch_angle_deg", "mu")
+                 "angle_deg", "distance_mm", "launch_speed_mps", "launch_angle_deg", "mu",
+                 "roll_onset_deg")
 # media kinds: a video container (codec), a frame folder (image extension) or one image
 VIDEO_KINDS = {"avi": ("MJPG", ".avi"), "mp4": ("mp4v", ".mp4")}
 FRAME_KINDS = {"png": ".png", "jpg": ".jpg"}
@@ -107,7 +109,27 @@ class SlopeRun:
     test = "slope"
 
 
-Run = BounceRun | PileRun | ThrowRun | SlopeRun
+@dataclass(frozen=True)
+class RollRun:
+    """A rolling-onset trial (docs/lab_format.md, test ``roll``): a video of the tilting plate
+    with one marked stalk across it on ``surface`` (steel, or stalk rails). ``motion`` given
+    (e.g. from the DEM) is rendered as it is, its truth its ``t_onset_s``'s plate angle;
+    otherwise ``roll_motion(onset_deg)``."""
+
+    run_id: str
+    surface: str = "steel"
+    onset_deg: float = 26.9
+    diameter_mm: float = 18.3
+    slides: bool = False
+    motion: RollMotion | None = None
+    camera: RollCamera | None = None
+    media: str = "avi"
+    extra: dict = field(default_factory=dict)
+
+    test = "roll"
+
+
+Run = BounceRun | PileRun | ThrowRun | SlopeRun | RollRun
 
 
 def run_rng(seed: int, run_id: str) -> np.random.Generator:
@@ -292,8 +314,25 @@ def _render_slope(run: SlopeRun, out: Path, rng):
                    "fps": cam.fps if run.media in FRAME_KINDS else ""}, truth
 
 
+def _render_roll(run: RollRun, out: Path, rng):
+    cam = run.camera or RollCamera(hinge_x_px=float(rng.uniform(680, 700)),
+                                   hinge_y_px=float(rng.uniform(375, 390)),
+                                   light_strength=float(rng.uniform(0.2, 0.4)))
+    motion = run.motion or roll_motion(run.onset_deg, rate_dps=float(rng.uniform(1.8, 2.2)),
+                                       start_deg=max(run.onset_deg - 6.0, 0.0),
+                                       pre_s=float(rng.uniform(0.3, 0.6)),
+                                       diameter_mm=run.diameter_mm, slides=run.slides)
+    # a stalk that slides has no rolling onset: its truth is blank (the run must fail)
+    truth = {"roll_onset_deg": math.nan if run.slides else
+             float(np.interp(motion.t_onset_s, motion.t_s, motion.plate_angle_deg))}
+    frames = render_roll_video(motion, run.surface, run.diameter_mm, cam, rng)
+    media = _write_frames(out / "roll" / run.run_id, frames, run.media, cam.fps)
+    return media, {"surface": run.surface,
+                   "fps": cam.fps if run.media in FRAME_KINDS else ""}, truth
+
+
 _RENDERERS = {"bounce": _render_bounce, "pile": _render_pile, "throw": _render_throw,
-              "slope": _render_slope}
+              "slope": _render_slope, "roll": _render_roll}
 
 
 def render_run(run: Run, out_dir, seed: int):

@@ -23,11 +23,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from kgvision.synth import (BounceMotion, BounceRun, Motion, PileRun, SlopeMotion, SlopeRun,
-                            StalkShape, ThrowCamera, ThrowRun, write_lab)
+from kgvision.synth import (BounceMotion, BounceRun, Motion, PileRun, RollMotion, RollRun,
+                            SlopeMotion, SlopeRun, StalkShape, ThrowCamera, ThrowRun, write_lab)
 from kgvision.synth._lab import RUNS_COLUMNS, TRUTH_COLUMNS
 
-ALL_TESTS = ("bounce", "slope", "pile", "throw")
+ALL_TESTS = ("bounce", "slope", "pile", "throw", "roll")
+# rolling-onset videos per surface of the quick lab (kgsim.experiments.roll: one free stalk
+# across the tilting plate, on steel and on stalk rails); the DEM's onset scatters ~0.03 deg
+# from one placement to the next, so a few trials pin the mean far below the vision's error
+QUICK_ROLL_TRIALS = 3
 # truth.csv columns beyond the contract's (the observables of docs/lab_format.md, "Observables
 # beyond the paper's"): the DEM's values seen by its ideal camera
 BOUNCE_TRUTH_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
@@ -127,6 +131,26 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 runs.append(SlopeRun(run_id=rid, orientation=o, mu=rec.mu, video=True,
                                      motion=motion, shape=StalkShape(24.0, pv["diameter_mm"])))
                 truths[rid] = {"angle_deg": rec.angle_deg, "mu": rec.mu}
+        nr = QUICK_ROLL_TRIALS if quick else 1
+        for surf, j in [(sf, j) for sf in ("steel", "stalk") for j in range(nr)
+                        if "roll" in tests]:
+            rid = f"dem_roll_{surf}_{k * nr + j + 1}"
+            s_lab = int(np.random.SeedSequence([seed, k, j, 97 if surf == "steel" else 96])
+                        .generate_state(1)[0])
+            # roll on for the camera: a quarter turn after the onset shows it in many frames
+            cfg = dataclasses.replace(X.config_for("roll", {"surface": surf}, quick, params),
+                                      stop_roll_deg=90.0, stop_travel_mm=30.0)
+            rec = X.run_roll(cfg, params, seed=s_lab, run_id=rid)
+            recs.append(rec)
+            if not rec:         # it slid or never rolled: no onset (dem_params.json lists it)
+                continue
+            pv = rec.provenance
+            motion = RollMotion(np.asarray(rec.t_s), np.asarray(rec.plate_angle_deg),
+                                np.clip(np.asarray(pv["travel_mm"]), 0, None),
+                                np.asarray(pv["turn_deg"]), t_onset_s=rec.t_onset_s)
+            runs.append(RollRun(run_id=rid, surface=surf, motion=motion,
+                                diameter_mm=float(pv["diameter_mm"])))
+            truths[rid] = {"roll_onset_deg": rec.roll_onset_deg}
         npile = QUICK_PILE_TRIALS if quick else 1
         for jp in range(npile if "pile" in tests else 0):
             rid = f"dem_pile_{k * npile + jp + 1}"

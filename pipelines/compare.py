@@ -30,6 +30,7 @@ QUANTITIES = {
     "slope": ["angle_deg", "mu"],
     "pile": ["angle_deg", "angle_left_deg", "angle_right_deg"],
     "throw": ["distance_mm"],
+    "roll": ["roll_onset_deg"],
 }
 # conditions that define a group of repeats, per test
 CONDITION_COLUMNS = {
@@ -37,6 +38,7 @@ CONDITION_COLUMNS = {
     "slope": ["orientation"],
     "pile": [],
     "throw": ["rpm"],
+    "roll": ["surface"],
 }
 
 

@@ -324,17 +324,21 @@ _GP_PINNED = re.compile(r"^gp: (?P<name>\w+) = \S+ \+- \S+ pinned by (?P<by>.+)$
 def pinned_by(result, campaign=None) -> dict:
     """{parameter: the observable(s) that pinned it} for the pinned parameters of ``result``.
     The joint calibrator (method ``gp``) names them itself, from each observable's Fisher
-    information at the estimate (its ``pinned by`` notes, ``tables/gp_pinned_by.csv``); for
+    information at the estimate, in each estimate's ``pinned_by`` (calibration.json; also
+    ``tables/gp_pinned_by.csv``); for
     the sequential campaign it is the lab value the parameter's step inverted or optimised
     (the step's test, observable and condition in ``campaign``: a path, a dict or None for
     ``pipelines/data/campaign_dem.toml``)."""
     pars = result.parameters
-    if result.method == "gp":
-        found = {}
-        for w in result.warnings:
-            m = _GP_PINNED.match(w)
-            if m and m["name"] in pars and pars[m["name"]].pinned_by_data:
-                found[m["name"]] = m["by"]
+    # the calibrator's own record (ParamEstimate.pinned_by, calibration.json "pinned_by")
+    found = {n: p.pinned_by for n, p in pars.items()
+             if p.pinned_by_data and getattr(p, "pinned_by", "")}
+    if found or result.method == "gp":
+        if not found:       # a result from before the field: the calibrator's notes
+            for w in result.warnings:
+                m = _GP_PINNED.match(w)
+                if m and m["name"] in pars and pars[m["name"]].pinned_by_data:
+                    found[m["name"]] = m["by"]
         return found
     from pipelines import calibration as C
     from pipelines.campaign import load_campaign

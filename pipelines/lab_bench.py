@@ -75,7 +75,7 @@ class LabDEMBench:
     # mean wall seconds of one quick run of each test on one core (the demo's 197 runs,
     # 2026-12-18): only their order matters, for the runner's longest-first queue
     # (pipelines.campaign.runner.Runner._longest_first) before the store has its own
-    TYPICAL_WALL_S = {"pile": 27.0, "throw": 11.0, "bounce": 2.5, "slope": 1.0}
+    TYPICAL_WALL_S = {"pile": 27.0, "throw": 11.0, "bounce": 2.5, "roll": 5.0, "slope": 1.0}
 
     def expected_wall_s(self, spec) -> float:
         """About how long ``spec`` runs (seconds; 0 for a test given to the stand-in)."""

@@ -19,12 +19,17 @@ class ParamEstimate:
     pinned_by_data: bool
     interval: tuple[float, float]
     source: str = ""            # the step (or calibrator) that set it
+    # the observable(s) that pinned it (a pinned parameter: the joint calibrator's account
+    # from each observable's Fisher information, or the sequential step's lab value); ""
+    # where not pinned or not known
+    pinned_by: str = ""
 
     def to_dict(self) -> dict:
         f = lambda v: None if v is None or not math.isfinite(v) else float(v)  # noqa: E731
         return {"value": f(self.value), "uncertainty": f(self.uncertainty),
                 "pinned_by_data": bool(self.pinned_by_data),
-                "interval": [f(self.interval[0]), f(self.interval[1])], "source": self.source}
+                "interval": [f(self.interval[0]), f(self.interval[1])], "source": self.source,
+                "pinned_by": self.pinned_by}
 
 
 @dataclass

@@ -612,6 +612,8 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                                          pinned_sd)
     for n in names:
         if est[n].pinned_by_data:
+            # kept in the estimate itself (calibration.json "pinned_by"), and said in words
+            est[n].pinned_by = str(pinned_by[n])
             warnings.append(f"gp: {n} = {est[n].value:.3f} +- {est[n].uncertainty:.3f} pinned "
                             f"by {pinned_by[n]}")
     fit_rows = []

@@ -97,6 +97,21 @@ class AnalyticBench:
             t = (v * math.sin(th) + math.sqrt((v * math.sin(th)) ** 2 + 2 * G * h)) / G
             out = {"distance_mm": 1000 * v * math.cos(th) * t, "launch_speed_mps": v,
                    "launch_angle_deg": math.degrees(th)}
+        elif spec.test == "roll":
+            # the quick DEM's rolling onset (kgsim.experiments.roll, docs/virtual_tests.md):
+            # tan(theta) = a + b mu_r, the four-lobed stalk's tipping offset a and its
+            # rolling-friction slope b on steel and on the stalk rails; it slides instead
+            # (a failed run, as in the DEM) where the static friction is below tan(theta)
+            steel = c.get("surface", "steel") == "steel"
+            a, b = ROLL_ONSET_FIT["steel" if steel else "stalk"]
+            mu_r = _p(p, "stalk_steel_crf" if steel else "stalk_stalk_crf")
+            tan_on = a + b * mu_r
+            if _p(p, "stalk_steel_csf" if steel else "stalk_stalk_csf") < tan_on:
+                raise RuntimeError(f"roll run could not be measured: the stalk slides instead "
+                                   f"of rolling (static friction below tan(onset) = "
+                                   f"{tan_on:.3f})")
+            out = {"roll_onset_deg": math.degrees(math.atan(tan_on))
+                   + (0.03 if steel else 0.5) * z[0]}
         else:
             raise ValueError(f"analytic bench has no test {spec.test!r}")
         if self.log_path:
@@ -107,6 +122,12 @@ class AnalyticBench:
             finally:
                 os.close(fd)
         return out
+
+
+# (a, b) of the quick DEM's rolling onset tan(theta) = a + b mu_r per surface, from the sweep
+# of docs/virtual_tests.md ("Rolling onset"): steel 24.42 deg at mu_r 0.05, 31.68 at 0.35;
+# rails 23.86 at 0.01, 26.28 at 0.20
+ROLL_ONSET_FIT = {"steel": (0.427, 0.543), "stalk": (0.439, 0.274)}
 
 
 # the lab measurements the paper's campaign uses: (test, observable, condition)

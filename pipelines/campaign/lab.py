@@ -181,7 +181,7 @@ class LabSummary:
 # condition columns of runs.csv that define a lab target, per test (docs/lab_format.md);
 # slope orientations are pooled, as the paper averages its three orientations (22.40 deg)
 GROUP_BY = {"bounce": ("surface", "release_height_mm"), "slope": (), "pile": (),
-            "throw": ("rpm",)}
+            "throw": ("rpm",), "roll": ("surface",)}
 # the throw: what its launch shows (speed and angle at the outlet, set by the stalk's contacts
 # with the plate and the chamber) is calibration data per plate speed; the distance, where
 # the flight adds the air's drag, is held back to verify the calibrated model (the paper's

@@ -29,7 +29,10 @@ TABLE = "data/sensitivity_dem_quick.csv"
 # a throw's landing point ~10 mm; launch speed/angle from the first frames)
 VISION_SD = {"angle_deg": 0.05, "H1_mm": 2.0, "rebound_spin_deg_s": 30.0,
              "distance_mm": 10.0, "launch_speed_mps": 0.05, "launch_angle_deg": 1.0,
-             "funnel_empty_s": 1 / 240, "height_ratio": 0.01}
+             "funnel_empty_s": 1 / 240, "height_ratio": 0.01,
+             # the rolling onset from a video of a marked stalk: rms 0.06 deg against the
+             # DEM's own onset over a quick DEM-made lab's six trials (tests/test_roll.py)
+             "roll_onset_deg": 0.06}
 IGNORED_KEYS = ("release_height_mm",)      # the sensitivity scales with it (H1 ~ H0)
 # a drop whose measured release tilt the simulation replays (pipelines.lab_bench, orientation
 # "lab"): the lab's drop-to-drop scatter is the tilts' and is replayed, so it is not noise;
@@ -183,18 +186,18 @@ def trial_scatter(test: str, observable: str, conditions: dict) -> float:
     return float(g["noise"]) * scale
 
 
-# Benches a lab could add that pin the rolling frictions directly. kgsim's rolling friction is
-# the constant directional torque ``tau = mu_r R* F_n`` against the rolling direction
-# (``kgsim.contact.rolling.cdt_torque``, EDEM "type A" / LIGGGHTS ``cdt``). A stalk (radius R)
-# laid across a tilting plate, free to roll, starts to roll when the gravity torque about its
-# contact line, ``m g sin(theta) R``, exceeds the resisting torque ``mu_r R* m g cos(theta)``:
-# on steel ``R* = R`` (a sphere on a plane), so ``tan(theta) = mu_r``; on two parallel stalks
-# glued to the plate as rails (sphere on sphere of the same radius, ``R* = R / 2``) ``tan(theta)
-# = mu_r / 2``. The onset angle's sensitivity is ``d theta / d mu_r = k cos^2(theta)`` rad per
-# unit (k = 1 or 1/2). Neither bench is in the paper (its slope test pins two stalks together
-# so that they cannot roll: kgsim.experiments.slope), kgsim.experiments has no such trial yet,
-# and the trial scatter is assumed, not measured (a hand placement's ~0.3 deg, the slope
-# videos' angle uncertainty; the rails' sphere chain adds bumps a cylinder would not have).
+# The rolling-onset bench (test ``roll``: kgsim.experiments.roll, measured by
+# kgvision.measure.roll): one free stalk across the tilting plate, on steel and on two stalk
+# rails. kgsim's rolling friction is the constant directional torque ``tau = mu_r R* F_n``
+# against the rolling direction (``kgsim.contact.rolling.cdt_torque``, EDEM "type A" /
+# LIGGGHTS ``cdt``). A smooth cylinder (radius R) would start to roll at ``tan(theta) = k
+# mu_r`` (k = R*/R: 1 on steel, 1/2 on rails), the gradient ``k cos^2(theta)`` rad per unit
+# that ``roll_onset_rows`` gives. The multi-sphere stalk is a four-lobed body that tips over
+# a lobe: the quick DEM gives ``tan(theta) = 0.427 + 0.543 mu_r`` on steel and ``0.439 + 0.274
+# mu_r`` on the rails (docs/virtual_tests.md, "Rolling onset"), and the sensitivity table
+# holds the DEM's measured rows (``bench/sensitivity_prior.py``: 26.0 deg per unit on steel,
+# 13.2 on the rails, scatter 0.005 and 0.48 deg per trial). ``roll_onset_rows`` stays as the
+# analytic cylinder's planning rows, labelled so (source "analytic: ..."), for comparison.
 ROLL_BENCHES = (("surface=steel", "stalk_steel_crf", 1.0), ("surface=stalk", "stalk_stalk_crf", 0.5))
 ROLL_ONSET_SD_DEG = 0.3
 

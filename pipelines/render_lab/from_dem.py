@@ -29,9 +29,12 @@ from kgvision.synth._lab import RUNS_COLUMNS, TRUTH_COLUMNS
 
 ALL_TESTS = ("bounce", "slope", "pile", "throw", "roll")
 # rolling-onset videos per surface of the quick lab (kgsim.experiments.roll: one free stalk
-# across the tilting plate, on steel and on stalk rails); the DEM's onset scatters ~0.03 deg
-# from one placement to the next, so a few trials pin the mean far below the vision's error
-QUICK_ROLL_TRIALS = 3
+# across the tilting plate, on steel and on stalk rails). On steel the DEM's onset scatters
+# 0.005-0.03 deg from one placement to the next, far below the vision's 0.06; on the rails
+# 0.48 deg (how the stalk's lobes come to rest on the rails' spheres) against 13.2 deg per unit
+# of stalk-stalk rolling friction: twelve trials bring the mean's sd to 0.011 of it
+# (pipelines.campaign.plan.pinning_report; a tilt costs the lab a few seconds)
+QUICK_ROLL_TRIALS = {"steel": 3, "stalk": 12}
 # truth.csv columns beyond the contract's (the observables of docs/lab_format.md, "Observables
 # beyond the paper's"): the DEM's values seen by its ideal camera
 BOUNCE_TRUTH_EXTRAS = ("release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2")
@@ -131,9 +134,10 @@ def dem_runs(tests=ALL_TESTS, quick: bool = True, params=None, seed: int = 0,
                 runs.append(SlopeRun(run_id=rid, orientation=o, mu=rec.mu, video=True,
                                      motion=motion, shape=StalkShape(24.0, pv["diameter_mm"])))
                 truths[rid] = {"angle_deg": rec.angle_deg, "mu": rec.mu}
-        nr = QUICK_ROLL_TRIALS if quick else 1
-        for surf, j in [(sf, j) for sf in ("steel", "stalk") for j in range(nr)
-                        if "roll" in tests]:
+        for surf, j, nr in [(sf, j, QUICK_ROLL_TRIALS[sf] if quick else 1)
+                            for sf in ("steel", "stalk")
+                            for j in range(QUICK_ROLL_TRIALS[sf] if quick else 1)
+                            if "roll" in tests]:
             rid = f"dem_roll_{surf}_{k * nr + j + 1}"
             s_lab = int(np.random.SeedSequence([seed, k, j, 97 if surf == "steel" else 96])
                         .generate_state(1)[0])

@@ -144,6 +144,12 @@ def test_the_joint_calibrators_pinned_parameters_name_their_observables(tmp_path
     pinned = [n for n, p in res.parameters.items() if p.pinned_by_data]
     by = pinned_by(res)
     assert pinned and set(by) == set(pinned)
+    # the calibrator keeps it in each estimate (calibration.json "pinned_by"), not only in
+    # its warnings' text
+    import json
+    written = json.loads((tmp_path / "calibration.json").read_text())["parameters"]
+    assert {n: written[n]["pinned_by"] for n in pinned} == by
+    assert all(written[n]["pinned_by"] == "" for n in written if n not in pinned)
     # the slope angle is the one observable of stalk-steel static friction
     assert "stalk_steel_csf" in pinned and "slope angle_deg" in by["stalk_steel_csf"]
     lines = pinned_lines(res, dict(CALIBRATED))

@@ -20,6 +20,7 @@ CONDITIONS = {
     "slope": ["orientation"],
     "pile": [],
     "throw": ["rpm"],
+    "roll": ["surface"],
 }
 
 
@@ -30,7 +31,8 @@ VALUE_COLUMNS = list(dict.fromkeys(c for cols in TRUTH_COLUMNS.values() for c in
 
 
 TEST_TITLES = {"bounce": "Bounce (restitution)", "slope": "Slope (static friction)",
-               "pile": "Stacking (pile angle)", "throw": "Throwing"}
+               "pile": "Stacking (pile angle)", "throw": "Throwing",
+               "roll": "Rolling onset (rolling friction)"}
 
 
 # CSVs whose having no rows is a result, not a defect (kg measure writes failures.csv always)

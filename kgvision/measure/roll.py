@@ -6,7 +6,8 @@ drawn on the stalk's end face: per frame the plate's edge lines and the stalk ab
 edge (``kgvision.measure.slope.PlateTracker``, the slope test's tracker), the stalk's centre
 (centroid of its pixels above the plate line) and the mark's direction (centroid of the dark
 pixels within 0.7 of the end face's radius, seen from the centre). The turn is the mark's
-unwrapped angle from its median over the first frames; the onset is where the turn first
+unwrapped angle less the plate's (a stalk at rest turns with the plate), from its median
+over the first frames; the onset is where the turn first
 passes ``threshold_deg`` (3 deg, the DEM's ``kgsim.experiments.roll.RollConfig``) and stays
 past it, linearly interpolated between the two frames, and the plate angle (a local linear fit
 of the per-frame angle in time) there. The DEM's onset has the same definition on its exact
@@ -42,22 +43,45 @@ def _mark_angle(frame_gray, tracker: PlateTracker, m: dict):
     above = yy < (at + bt * xx) - 2.5
     if above.sum() < 30:
         return None
-    xs, ys = xx[above], yy[above]
     # the end face is a pale pith in a rind ring (the pith may not stand out from the wall):
-    # its centre and radius from the smallest circle round the blob's pixels, which the cap
-    # cut off at the plate line does not change
-    (cx, cy), r_px = cv2.minEnclosingCircle(np.column_stack([xs, ys]).astype(np.float32))
-    cx, cy, r_px = float(cx), float(cy), float(r_px) + 0.5
+    # the stalk is the largest blob above the plate line with its holes filled; its centre
+    # the filled blob's centroid (the cap cut off at the plate line moves with the stalk, so
+    # it shifts the centre by the same amount in every frame until the stalk moves)
     h, w_ = frame_gray.shape[:2]
+    mask = np.zeros((h, w_), np.uint8)
+    mask[yy[above], xx[above]] = 1
+    cnts, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not cnts:
+        return None
+    cnt = max(cnts, key=cv2.contourArea)
+    filled = np.zeros_like(mask)
+    cv2.drawContours(filled, [cnt], -1, 1, thickness=-1)
+    # the centre and radius: a least-squares circle (Kasa 1976, IEEE Trans. Instrum. Meas.
+    # 25:8) through the blob's outline where it is clear of the plate line (a centroid would
+    # move with the pixels the line's staircase cuts off as the plate turns)
+    pts = cnt[:, 0, :].astype(float)
+    clear = pts[:, 1] < (at + bt * pts[:, 0]) - 6.0
+    if clear.sum() < 12:
+        return None
+    px, py = pts[clear, 0], pts[clear, 1]
+    A = np.column_stack([px, py, np.ones_like(px)])
+    sol, *_ = np.linalg.lstsq(A, -(px ** 2 + py ** 2), rcond=None)
+    cx, cy = -sol[0] / 2, -sol[1] / 2
+    r2 = cx ** 2 + cy ** 2 - sol[2]
+    if not r2 > 25:
+        return None
+    r_px = math.sqrt(r2)
     y0, y1 = max(int(cy - r_px), 0), min(int(cy + r_px) + 2, h)
     x0, x1 = max(int(cx - r_px), 0), min(int(cx + r_px) + 2, w_)
-    ys, xs = (a.ravel() for a in np.mgrid[y0:y1, x0:x1])
+    ys, xs = (g.ravel() for g in np.mgrid[y0:y1, x0:x1])
     ratio = frame_gray[ys, xs].astype(np.float32) / tracker.field[ys, xs]
     inner = np.hypot(xs - cx, ys - cy) < 0.7 * r_px
     if inner.sum() < 10:
         return None
     med = float(np.median(ratio[inner]))
-    w = np.clip((0.55 * med - ratio) / (0.3 * med), 0.0, 1.0) * inner
+    # weights linear in the mark's coverage of a pixel (its darkness below the pith's), so
+    # that the thin line's centroid does not jump with its sub-pixel position
+    w = np.clip(0.92 * med - ratio, 0.0, None) * inner
     if w.sum() < 3:
         return None
     mx, my = float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())
@@ -99,10 +123,14 @@ def measure_roll_video(frames, fps: float, run_id: str = "", conditions=None,
                                   "line is needed to see it turn)", run_id)
     phi = np.full(n, np.nan)
     phi[has] = np.degrees(np.unwrap(np.radians([mk[0] for mk in marks if mk is not None])))
-    first = np.flatnonzero(has)
-    base = float(np.median(phi[first[:5]]))
-    noise = float(np.std(phi[first[:10]], ddof=1)) if len(first) >= 10 else 1.0
-    turn = phi - base
+    # the turn relative to the plate: a stalk at rest on it turns with it in the image. A
+    # plate rising to the left (its line's raw angle negative: sign -1) turns it clockwise
+    # on screen, the image angle's sense (y down); one rising to the right, the other way
+    rel = phi + sign * ang
+    first = np.flatnonzero(has & np.isfinite(rel))
+    base = float(np.median(rel[first[:5]]))
+    noise = float(np.std(rel[first[:10]], ddof=1)) if len(first) >= 10 else 1.0
+    turn = rel - base
     r_px = float(np.median([mk[3] for mk in marks if mk is not None]))
     # travel down the plate: the centre's position along the plate's top line from the hinge
     lines = [p["top"] for p in per if p is not None]
@@ -149,6 +177,12 @@ def measure_roll_video(frames, fps: float, run_id: str = "", conditions=None,
     if not prev or i - first[0] < 3:
         return MeasurementFailure("the stalk is already rolling in the first frames", run_id, prov)
     j = prev[0]
+    # the mark's noise over all the frames before the onset (the plate moves in them, and the
+    # pixel grid's phase with it): its robust sd
+    pre = turn[first[(first < j - 1)]]
+    if len(pre) >= 5:
+        noise = max(noise, float(1.4826 * np.median(np.abs(pre - np.median(pre)))))
+        prov["mark_noise_deg"] = noise
     a0, a1 = abs(turn[j]), abs(turn[i])
     w = (thr_turn - a0) / (a1 - a0) if a1 > a0 else 1.0
     t_on = float(t[j] + w * (t[i] - t[j]))

@@ -114,9 +114,10 @@ def render_roll_frame(angle_deg, travel_mm, turn_deg, surface, diameter_mm, mark
     a = R.coverage(rr - r)[..., None]
     col = np.where((rr < 0.82 * r)[..., None], PITH_BGR, R.STALK_BGR * 0.9).astype(np.float32)
     patch[:] = patch * (1 - a) + col * a
-    # the mark: a line from the centre to 0.85 r at the image angle mark0 + turn (the image's
-    # y points down, so a stalk rolling to the right turns clockwise on screen: + angle)
-    phi = math.radians(mark0_deg + turn_deg)
+    # the mark: a line from the centre to 0.85 r. The stalk turns with the plate (its left end
+    # rising turns it clockwise on screen: + image angle, y pointing down) and by its own turn
+    # (rolling to the right, downhill: clockwise too)
+    phi = math.radians(mark0_deg + angle_deg + turn_deg)
     ux, uy = math.cos(phi), math.sin(phi)
     along = (xx - px) * ux + (yy - py) * uy
     across = np.abs(-(xx - px) * uy + (yy - py) * ux)

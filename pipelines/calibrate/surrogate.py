@@ -35,7 +35,9 @@ observable to the simulated one it is compared with (``sim_observables``), set i
 ``initial_points`` and ``points_per_round`` (0: its design and the confirmation only), and a
 ``stage`` (default 1): a family of a later stage is designed after the earlier ones have run,
 over their posterior's mean +- ``stage_sd`` (4) sd per parameter (``gp_design_stages.csv``),
-so an expensive bench does not spend its design on what the cheap ones already pin.
+so an expensive bench does not spend its design on what the cheap ones already pin; and
+``fixed`` parameters ({name: value}) its runs take whatever the estimate (the rolling onset's
+static friction, at which the stalk rolls instead of sliding).
 """
 from __future__ import annotations
 
@@ -238,8 +240,16 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
 
     def run_points(f, P, conds, tag):
         specs = []
+        # a family's ``fixed`` parameters: the values its runs need whatever the estimate (the
+        # rolling onset's static friction, high enough that the stalk rolls; the onset does
+        # not depend on it while it does: docs/virtual_tests.md, "Rolling onset")
+        fixed = {k: float(v) for k, v in fam_cfg[f.name].get("fixed", {}).items()}
+        bad = [k for k in fixed if k not in names or k in f.params]
+        if bad:
+            raise UserError(f"{campaign.source}: [tests.{f.name}] fixed: {', '.join(bad)} is "
+                            "not a campaign parameter outside the family's parameters")
         for p, c in zip(P, conds):
-            params = dict(zip(names, (lo + span * np.clip(p, 0, 1)).tolist()))
+            params = dict(zip(names, (lo + span * np.clip(p, 0, 1)).tolist())) | fixed
             cd = {**f.conditions, **dict(zip(f.cond_inputs, c))}
             specs.append(RunSpec(f.test, cd, params, seed0 + n_spec[0], opts))
             n_spec[0] += 1

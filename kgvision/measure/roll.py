@@ -59,9 +59,11 @@ def _mark_angle(frame_gray, tracker: PlateTracker, m: dict):
     # the centre and radius: a least-squares circle (Kasa 1976, IEEE Trans. Instrum. Meas.
     # 25:8) through the blob's outline where it is clear of the plate line (a centroid would
     # move with the pixels the line's staircase cuts off as the plate turns)
-    pts = cnt[:, 0, :].astype(float)
+    # the outline: the convex hull of the blob (the pith may fall below the threshold, and a
+    # ring cut open at the plate line would give its inner edge to the outline too)
+    pts = cv2.convexHull(cnt)[:, 0, :].astype(float)
     clear = pts[:, 1] < (at + bt * pts[:, 0]) - 6.0
-    if clear.sum() < 12:
+    if clear.sum() < 8:
         return None
     px, py = pts[clear, 0], pts[clear, 1]
     A = np.column_stack([px, py, np.ones_like(px)])
@@ -81,7 +83,7 @@ def _mark_angle(frame_gray, tracker: PlateTracker, m: dict):
     med = float(np.median(ratio[inner]))
     # weights linear in the mark's coverage of a pixel (its darkness below the pith's), so
     # that the thin line's centroid does not jump with its sub-pixel position
-    w = np.clip(0.92 * med - ratio, 0.0, None) * inner
+    w = np.clip(0.6 * med - ratio, 0.0, None) * inner
     if w.sum() < 3:
         return None
     mx, my = float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())
@@ -131,6 +133,14 @@ def measure_roll_video(frames, fps: float, run_id: str = "", conditions=None,
     base = float(np.median(rel[first[:5]]))
     noise = float(np.std(rel[first[:10]], ddof=1)) if len(first) >= 10 else 1.0
     turn = rel - base
+    # a running median of three frames: a frame whose mark the plate line's pixels disturb
+    # (a spike of a few degrees) is not a turn; on a monotonic turn it changes nothing
+    tm = turn.copy()
+    fin = np.flatnonzero(np.isfinite(turn))
+    if len(fin) >= 3:
+        v = turn[fin]
+        tm[fin[1:-1]] = np.median(np.stack([v[:-2], v[1:-1], v[2:]]), axis=0)
+    turn = tm
     r_px = float(np.median([mk[3] for mk in marks if mk is not None]))
     # travel down the plate: the centre's position along the plate's top line from the hinge
     lines = [p["top"] for p in per if p is not None]

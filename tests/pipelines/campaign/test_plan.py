@@ -226,23 +226,33 @@ def test_pinning_report_says_which_observable_pins_which_parameter_and_what_stay
     assert 0.55 < r100.loc["stalk_stalk_crf", "p_within"] < 0.75
 
 
-def test_a_rolling_onset_bench_would_pin_both_rolling_frictions():
-    # CDT rolling onset tan(theta) = k mu_r: d theta / d mu_r = k cos^2(theta) rad per unit
+def test_the_rolling_onset_bench_pins_both_rolling_frictions():
+    # the DEM's measured rows (bench/sensitivity_prior.py --tests roll): the onset moves
+    # 25.97 deg per unit of stalk-steel rolling friction on steel, 13.23 per unit of
+    # stalk-stalk on the rails, not the smooth cylinder's k cos^2(theta) (roll_onset_rows)
     from pipelines.campaign.config import load_campaign
     from pipelines.campaign.plan import pinning_report, roll_onset_rows, sensitivity_table
+    from pipelines.render_lab import from_dem as FD
     bounds = load_campaign("joint", quick=True).bounds()
+    tab = sensitivity_table()
+    roll = tab[tab.test == "roll"].set_index(["condition", "parameter"])["per_unit"]
+    assert roll["surface=steel", "stalk_steel_crf"] == pytest.approx(25.97, abs=0.01)
+    assert roll["surface=stalk", "stalk_stalk_crf"] == pytest.approx(13.23, abs=0.01)
+    assert abs(roll["surface=steel", "stalk_steel_csf"]) < 0.01
+    # the analytic cylinder's rows stay available, labelled so
     rows = roll_onset_rows(bounds, at={"stalk_steel_crf": 0.15, "stalk_stalk_crf": 0.07})
     g = rows[rows.per_unit != 0].set_index("parameter")["per_unit"]
     assert g["stalk_steel_crf"] == pytest.approx(math.degrees(1 / (1 + 0.15 ** 2)))
-    assert g["stalk_stalk_crf"] == pytest.approx(math.degrees(0.5 / (1 + 0.035 ** 2)))
-    table = pd.concat([sensitivity_table(), roll_onset_rows(bounds)], ignore_index=True)
-    lab = {**_quick_lab_trials(), ("roll", "surface=steel"): 3, ("roll", "surface=stalk"): 3}
-    r = pinning_report(bounds, lab, budgets=(100,), table=table).set_index("parameter")
+    assert rows["source"].str.startswith("analytic").all()
+    lab = {**_quick_lab_trials(), ("roll", "surface=steel"): FD.QUICK_ROLL_TRIALS["steel"],
+           ("roll", "surface=stalk"): FD.QUICK_ROLL_TRIALS["stalk"]}
+    r = pinning_report(bounds, lab, budgets=(100,)).set_index("parameter")
     for p, bench in (("stalk_steel_crf", "roll[surface=steel]"),
                      ("stalk_stalk_crf", "roll[surface=stalk]")):
         assert r.loc[p, "pinned_halfwidth"] and r.loc[p, "pinned_most_by"].startswith(bench)
-    # the stalk row's restitution and the stalk-stalk static friction stay open: the lab's
-    # 40 stalk-row drops and six piles bound them
+    assert r.loc["stalk_steel_crf", "sd"] < 0.002
+    assert 0.010 < r.loc["stalk_stalk_crf", "sd"] < 0.0153
+    # the stalk row's restitution and the stalk-stalk static friction stay open
     assert not r.loc["stalk_stalk_cr", "pinned_halfwidth"]
     assert not r.loc["stalk_stalk_csf", "pinned_halfwidth"]
 

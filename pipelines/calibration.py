@@ -190,7 +190,11 @@ def fit_campaign_to_lab(camp, lab) -> tuple[list[str], list[str]]:
                     [dict(step.get("conditions", {}))]
             step["confirm_conditions"] = cc
         kept.append(step)
-    if not kept:
+    # a campaign whose calibrators are the joint ones fits its [tests.*] families, not its
+    # steps: a lab of a test no step uses (the rolling onset) is still calibrated
+    fam_tests = {t.get("test", n) for n, t in camp.tests.items()}
+    joint_only = "sequential" not in list(camp.calibrators)
+    if not kept and not (joint_only and fam_tests & set(by_test)):
         raise UserError(f"{lab.source}: the lab measured nothing the campaign's steps use")
     camp.steps[:] = kept
     camp.raw["steps"] = camp.steps

@@ -30,9 +30,9 @@ TABLE = "data/sensitivity_dem_quick.csv"
 VISION_SD = {"angle_deg": 0.05, "H1_mm": 2.0, "rebound_spin_deg_s": 30.0,
              "distance_mm": 10.0, "launch_speed_mps": 0.05, "launch_angle_deg": 1.0,
              "funnel_empty_s": 1 / 240, "height_ratio": 0.01,
-             # the rolling onset from a video of a marked stalk: rms 0.06 deg against the
-             # DEM's own onset over a quick DEM-made lab's six trials (tests/test_roll.py)
-             "roll_onset_deg": 0.06}
+             # the rolling onset from a video of a marked stalk: rms 0.019 deg (at most
+             # 0.034) against the DEM's own onset over a quick DEM-made lab's 14 trials
+             "roll_onset_deg": 0.02}
 IGNORED_KEYS = ("release_height_mm",)      # the sensitivity scales with it (H1 ~ H0)
 # a drop whose measured release tilt the simulation replays (pipelines.lab_bench, orientation
 # "lab"): the lab's drop-to-drop scatter is the tilts' and is replayed, so it is not noise;

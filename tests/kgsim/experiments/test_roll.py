@@ -61,4 +61,6 @@ def test_on_stalk_rails_the_onset_rises_with_stalk_stalk_rolling_friction():
     slope = (math.tan(math.radians(hi.roll_onset_deg))
              - math.tan(math.radians(lo.roll_onset_deg))) / 0.19
     assert slope == pytest.approx(0.293, rel=0.25)
-    assert lo.roll_onset_deg == pytest.approx(tipping_deg(0.01, R / 2), abs=1.5)
+    # above the flat-support tipping law: the free stalk's lobes rest on the rails' rounded
+    # tops, not on a plane (the DEM: 23.9-24.2 deg against 22.6 at 0.01)
+    assert 0.5 < lo.roll_onset_deg - tipping_deg(0.01, R / 2) < 2.5

@@ -37,3 +37,17 @@ def test_the_rolling_frictions_are_pinned_by_the_rolling_onsets(tmp_path):
     written = json.loads((tmp_path / "calibration.json").read_text())["parameters"]
     assert written["stalk_stalk_crf"]["pinned_by"] == stalk.pinned_by
     assert res.simulations <= 100
+
+
+def test_a_fixed_parameter_that_the_family_fits_is_a_clear_error(tmp_path):
+    from pathlib import Path
+
+    from kgvision.errors import UserError
+    from pipelines.campaign.config import load_campaign
+    raw = copy.deepcopy(tomllib.loads(Path(load_campaign("joint").source).read_text()))
+    raw["tests"]["roll_steel"]["fixed"] = {"stalk_steel_crf": 0.2}
+    lab = synthetic_lab(truth=dict(CALIBRATED, stalk_steel_csf=0.62),
+                        targets=[("roll", "roll_onset_deg", {"surface": "steel"})], n=3)
+    with pytest.raises(UserError, match=r"\[tests.roll_steel\] fixed: stalk_steel_crf"):
+        run_campaign(lab, AnalyticBench(), raw, tmp_path, workers=0, progress=False,
+                     quick=True)

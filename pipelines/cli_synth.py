@@ -26,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "'none' for the baseline model (see pipelines.render_lab.hidden)")
     p.add_argument("--from-dem", action="store_true",
                    help="simulate the tests in the DEM (kgsim.experiments) and render them; "
-                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem)")
+                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem); "
+                        "the default --tests add the rolling onset (roll)")
     p.add_argument("--quick", action="store_true",
                    help="with --from-dem: quick sizes (a few runs, about a minute each)")
     p.add_argument("--params", metavar="FILE", default=None,

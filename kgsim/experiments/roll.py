@@ -19,8 +19,9 @@ section is a rounded square that rests on two lobes. Tipping over the downhill l
 ``tan(theta) = (a + mu_r r*) / h`` with ``a = d sin 45``, ``h = r + d cos 45``, and r* the
 contact's effective radius (r on steel, r/2 on a stalk): an offset of tan(22.5 deg) = 0.414
 and a slope 0.586 (steel) or 0.293 (stalk) in mu_r, not tan(theta) = k mu_r. What the DEM
-gives is measured, not assumed (docs/virtual_tests.md, "Rolling onset"; tests/test_roll.py):
-the sweep there is the calibration's sensitivity.
+gives is measured, not assumed: tan(theta) = 0.427 + 0.543 mu_r on steel, 0.439 + 0.274 mu_r
+on the rails (docs/virtual_tests.md, "Rolling onset"; tests/kgsim/experiments/test_roll.py);
+the sensitivity table's roll rows are the DEM's (bench/sensitivity_prior.py).
 
 It rolls only where the contact's static friction holds it: ``mu_s > tan(theta_roll)`` (the
 tangential force of a body at rest on a slope is ``m g sin(theta)`` against at most

@@ -486,13 +486,17 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                         "(after fixing the model, or with --simulator mixed to give the pile "
                         "and throw to the analytic stand-in).") from None
     t_cal = time.perf_counter() - t1
-    if skipped:
+    # the sequential campaign's steps set the parameters; the joint calibrators fit every
+    # parameter a [tests.*] family with lab data sees (their own pinned flags say what the
+    # data pin), so a step the lab lacks leaves nothing at its start value there
+    if skipped and result.method == "sequential":
         result.warnings.append("not calibrated (no lab data for their step): "
                                + ", ".join(skipped) + "; they keep the campaign's start values")
         for n in skipped:
             if n in result.parameters:
                 p = result.parameters[n]
                 p.pinned_by_data = False
+                p.pinned_by = ""
                 p.source = "start value (no lab data)"
     result.warnings[:0] = notes
     if simulator == "mixed":

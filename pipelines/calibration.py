@@ -190,7 +190,11 @@ def fit_campaign_to_lab(camp, lab) -> tuple[list[str], list[str]]:
                     [dict(step.get("conditions", {}))]
             step["confirm_conditions"] = cc
         kept.append(step)
-    if not kept:
+    # a campaign whose calibrators are the joint ones fits its [tests.*] families, not its
+    # steps: a lab of a test no step uses (the rolling onset) is still calibrated
+    fam_tests = {t.get("test", n) for n, t in camp.tests.items()}
+    joint_only = "sequential" not in list(camp.calibrators)
+    if not kept and not (joint_only and fam_tests & set(by_test)):
         raise UserError(f"{lab.source}: the lab measured nothing the campaign's steps use")
     camp.steps[:] = kept
     camp.raw["steps"] = camp.steps
@@ -482,13 +486,17 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                         "(after fixing the model, or with --simulator mixed to give the pile "
                         "and throw to the analytic stand-in).") from None
     t_cal = time.perf_counter() - t1
-    if skipped:
+    # the sequential campaign's steps set the parameters; the joint calibrators fit every
+    # parameter a [tests.*] family with lab data sees (their own pinned flags say what the
+    # data pin), so a step the lab lacks leaves nothing at its start value there
+    if skipped and result.method == "sequential":
         result.warnings.append("not calibrated (no lab data for their step): "
                                + ", ".join(skipped) + "; they keep the campaign's start values")
         for n in skipped:
             if n in result.parameters:
                 p = result.parameters[n]
                 p.pinned_by_data = False
+                p.pinned_by = ""
                 p.source = "start value (no lab data)"
     result.warnings[:0] = notes
     if simulator == "mixed":

@@ -26,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "'none' for the baseline model (see pipelines.render_lab.hidden)")
     p.add_argument("--from-dem", action="store_true",
                    help="simulate the tests in the DEM (kgsim.experiments) and render them; "
-                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem)")
+                        "truth.csv holds the DEM's own values (pipelines.render_lab.from_dem); "
+                        "the default --tests add the rolling onset (roll)")
     p.add_argument("--quick", action="store_true",
                    help="with --from-dem: quick sizes (a few runs, about a minute each)")
     p.add_argument("--params", metavar="FILE", default=None,
@@ -50,6 +51,9 @@ def _run_from_dem(args, out) -> int:
     from pipelines.render_lab.from_dem import ALL_TESTS, write_dem_lab
 
     tests = tuple(t.strip() for t in str(args.tests).split(",") if t.strip())
+    if set(tests) == set(V.TESTS):
+        # the default --tests (kgvision's four): a DEM-made lab carries the rolling onset too
+        tests = tests + ("roll",)
     bad = [t for t in tests if t not in ALL_TESTS]
     if bad or not tests:
         raise UserError(f"--tests: unknown test(s) {', '.join(bad) or '(none given)'}; "

@@ -18,8 +18,8 @@ the mean angle difference against the seed-to-seed standard deviation: a change 
 moves round-off leaves the mean difference well inside that scatter.
 
 Last line: ``pile_speed old_cpu_s=<median> new_cpu_s=<median> speed_cpu=<old/new>
-speed_wall=<old/new> [speed_wall_threads=...] identical=<True|False> [old_hash=... new_hash=...
-d_angle_deg=<new - old>] [seeds=... mean_d_angle_deg=... sd_angle_deg=...] other_cpu_s=<CPU
+speed_wall=<old/new> [speed_wall_threads=...] identical=<True|False> [speed_cpu_per_step=...
+old_hash=... new_hash=... d_angle_deg=<new - old>] [seeds=... mean_d_angle_deg=... sd_angle_deg=...] other_cpu_s=<CPU
 other processes used during the timed runs>``. A busy machine shows in other_cpu_s; wall ratios
 count on a quiet one.
 """
@@ -113,7 +113,9 @@ def main() -> int:
         line += f" speed_wall_threads{args.threads}={med['old'][1] / med['new_threads'][1]:.2f}"
     line += f" identical={same}"
     if not same:
-        line += (f" old_hash={res['old'][0]['hash']} new_hash={res['new'][0]['hash']}"
+        # another trajectory can need another number of steps to come to rest: CPU per step too
+        st = {n: statistics.median(float(r["cpu_s"]) / int(r["steps"]) for r in res[n]) for n in ("old", "new")}
+        line += (f" speed_cpu_per_step={st['old'] / st['new']:.2f} old_hash={res['old'][0]['hash']} new_hash={res['new'][0]['hash']}"
                  f" d_angle_deg={float(res['new'][0]['angle']) - float(res['old'][0]['angle']):+.4f}")
     if args.seeds:
         ks = sorted(seeds["old"])

@@ -23,8 +23,8 @@ H = 7   # history per contact: tangential overlap (3), EPSD rolling torque (3), 
 # ---------------------------------------------------------------- quaternions (scalar)
 @njit(cache=True)
 def qmat(q0, q1, q2, q3):
-    """Rotation matrix of the unit quaternion (q0; q1, q2, q3), row by row (e.g. Kuipers,
-    Quaternions and Rotation Sequences, 1999, eq. 7.14)."""
+    """Rotation matrix of the unit quaternion (q0; q1, q2, q3), row by row (the matrix of
+    v -> q v q*, e.g. Kuipers, Quaternions and Rotation Sequences, 1999)."""
     return (1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 - q0 * q3), 2.0 * (q1 * q3 + q0 * q2),
             2.0 * (q1 * q2 + q0 * q3), 1.0 - 2.0 * (q1 * q1 + q3 * q3), 2.0 * (q2 * q3 - q0 * q1),
             2.0 * (q1 * q3 - q0 * q2), 2.0 * (q2 * q3 + q0 * q1), 1.0 - 2.0 * (q1 * q1 + q2 * q2))

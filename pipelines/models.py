@@ -4,9 +4,10 @@
 (the contract of ``pipelines.diagnose``) returning ``test, condition, quantity, predicted,
 predicted_u`` for the observables of a lab folder:
 
-* throws: each run's MEASURED launch state (position and velocity at the first frame, from a
-  quadratic fit of x(t) and y(t) over the first frames) is replayed in free flight with gravity
-  and the body-force effects on (``kgsim.effects`` kernels: drag, air jet, ...). A stalk in
+* throws: each run's MEASURED launch state (position and velocity at the first frame, read
+  from the first frames with the replay's own acceleration: gravity and the candidate's body
+  forces, ``launch_state``; not a free quadratic, which spends the frames on an acceleration
+  the model predicts) is replayed in free flight with gravity and the body-force effects on (``kgsim.effects`` kernels: drag, air jet, ...). A stalk in
   free flight under forces that do not depend on its orientation moves its centroid as a point
   mass, ``m dv/dt = m g + F(x, v)`` (Newton-Euler: the centroid equation does not couple to the
   rotation), so the replay integrates that equation with the effect kernels themselves (RK4,
@@ -199,6 +200,9 @@ class ThrowObs:
     stations: tuple
     measured: dict = field(default_factory=dict)     # quantity -> (value, u)
     t_distance: np.ndarray | None = None  # the frames the lab's quadratic for the distance kept
+    # the launch frames (t s, x mm, y mm) the launch state is read from, the replay's own
+    # acceleration taken (``launch_state``); None: the state as given
+    launch: np.ndarray | None = None
 
 
 def _local_fit(x, y, at, half=90.0, deg=2, sigma=math.nan):
@@ -213,15 +217,6 @@ def _local_fit(x, y, at, half=90.0, deg=2, sigma=math.nan):
         A = np.vander(xs, deg + 1)
         var = max(var, sigma ** 2 * float(np.linalg.inv(A.T @ A)[-1, -1]))
     return float(c[-1]), float(math.sqrt(max(var, 0.0)))
-
-
-def _pooled_cov(ts, cov, sigma):
-    """A polynomial fit's covariance with the residual variance raised to ``sigma^2``."""
-    if not np.isfinite(sigma):
-        return cov
-    A = np.vander(ts, cov.shape[0])
-    pooled = sigma ** 2 * np.linalg.inv(A.T @ A)
-    return pooled if pooled[-1, -1] > cov[-1, -1] else cov
 
 
 # a velocity step counts as a collision where it stands out of its neighbours' frame-to-frame
@@ -323,6 +318,11 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
     # error that the launch fit and the station fits divide by (pipelines.uncertainty)
     sig_x, sig_y = track_sigma(traj[traj["run_id"].isin(tt["run_id"])]) if len(tt) else \
         (math.nan, math.nan)
+    # and how that error is correlated from frame to frame (a tumbling silhouette's centroid
+    # wobbles at twice the spin: neighbouring frames err alike), which the launch fit's
+    # covariance takes (``_launch_fit``)
+    rho_x, rho_y = track_autocorrelation(traj[traj["run_id"].isin(tt["run_id"])],
+                                         N_LAUNCH_POINTS)
     for _, row in tt.iterrows():
         rid = row["run_id"]
         g = traj[(traj["run_id"] == rid)].sort_values("t_s")
@@ -337,23 +337,14 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
         mmpp = float(row.get("mm_per_px", 1.0) or 1.0)
         floor = 0.5 * mmpp if u_floor_mm is None else u_floor_mm
         drop = (float(row["floor_y_px"]) - float(row["outlet_y_px"])) * mmpp
-        # launch state at the first frame: quadratic x(t), y(t) over the first frames
+        # launch state at the first frame: a straight line in x(t) and a parabola of the
+        # model's own curvature (-g) in y(t) through the first frames (``_launch_fit``); a
+        # candidate's own forces are taken by ``launch_state`` per model call
         n = N_LAUNCH_POINTS
-        ts = t[:n] - t[0]
-        cx, covx = np.polyfit(ts, x[:n], 2, cov=True)
-        cy, covy = np.polyfit(ts, y[:n], 2, cov=True)
-        # the larger of the run's own residual variance and the folder's pooled one (six
-        # points leave three degrees of freedom: the run's own estimate is often far too small)
-        covx = _pooled_cov(ts, covx, sig_x)
-        covy = _pooled_cov(ts, covy, sig_y)
-        sx2 = max(covx[2, 2], (floor / 2) ** 2)
-        sy2 = max(covy[2, 2], (floor / 2) ** 2)
-        # (x0 mm, y0 mm, vx m/s, vy m/s): the slopes' variances from (mm/s)^2 to (m/s)^2
-        cov = np.diag([sx2, sy2, covx[1, 1] / 1e6, covy[1, 1] / 1e6])
-        cov[0, 2] = cov[2, 0] = covx[1, 2] / 1e3
-        cov[1, 3] = cov[3, 1] = covy[1, 2] / 1e3
-        o = ThrowObs(rid, float(row["rpm"]), float(t[0]), float(cx[2]), float(cy[2]),
-                     float(cx[1]) / 1000, float(cy[1]) / 1000, cov, t, drop, tuple(stations))
+        th, cov = _launch_fit(t[:n], x[:n], y[:n], (sig_x, sig_y), (rho_x, rho_y), floor)
+        o = ThrowObs(rid, float(row["rpm"]), float(t[0]), float(th[0]), float(th[1]),
+                     float(th[2]), float(th[3]), cov, t, drop, tuple(stations),
+                     launch=np.stack([t[:n], x[:n], y[:n]], 1))
         for X in stations:
             if X <= x[n - 1] + 20:
                 continue
@@ -380,6 +371,114 @@ def throw_observations(traj: pd.DataFrame, table: pd.DataFrame,
             o.t_distance = t[distance_points(x, y, drop)]
         out.append(o)
     return out
+
+
+def track_autocorrelation(traj: pd.DataFrame, nlag: int, deg: int = 4,
+                          min_points: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """The track points' residual autocorrelation at frame lags 0 .. nlag - 1, ``(rho_x,
+    rho_y)``, pooled over the runs: the residuals about the smooth fit of
+    ``pipelines.uncertainty.track_sigma`` (a polynomial of degree ``deg`` in t per run),
+    rho_k = sum r_i r_(i+k) / sum r_i^2 (the biased estimator, whose Toeplitz matrix is
+    positive semi-definite; Box, Jenkins & Reinsel 2008 sec. 2.1.5). White noise: (1, 0, ...);
+    no runs long enough: that too."""
+    num = np.zeros((2, nlag))
+    for _, g in traj.groupby("run_id"):
+        g = g[np.isfinite(pd.to_numeric(g["t_s"], errors="coerce"))]
+        g = g[np.isfinite(g["x_mm"]) & np.isfinite(g["y_mm"])].sort_values("t_s")
+        if len(g) < max(min_points, deg + 3, nlag + 1):
+            continue
+        t = g["t_s"].to_numpy(float)
+        t = (t - t.mean()) / max(t.std(), 1e-9)
+        for c, col in enumerate(("x_mm", "y_mm")):
+            v = g[col].to_numpy(float)
+            r = v - np.polyval(np.polyfit(t, v, deg), t)
+            num[c] += [float(r[:len(r) - k] @ r[k:]) for k in range(nlag)]
+    out = []
+    for c in range(2):
+        if num[c, 0] > 0:
+            out.append(num[c] / num[c, 0])
+        else:
+            out.append(np.r_[1.0, np.zeros(nlag - 1)])
+    return out[0], out[1]
+
+
+def _launch_design(ts) -> np.ndarray:
+    """The launch frames' design for (position mm, velocity m/s) of one coordinate at the
+    first frame: position + 1000 v t."""
+    ts = np.asarray(ts, float)
+    return np.stack([np.ones(len(ts)), 1000.0 * ts], 1)
+
+
+def _launch_fit(t, x, y, sigma=(math.nan, math.nan), rho=(None, None), floor: float = 0.0):
+    """Launch state (x0 mm, y0 mm, vx m/s, vy m/s) at the first of the frames ``t`` and its
+    4x4 covariance, the acceleration taken from the model (gravity; a candidate's own forces
+    are added by :func:`launch_state`), not fitted.
+
+    A free quadratic through six frames spends them on an acceleration the replay predicts:
+    its velocity's sd is about three times that of the line fitted with the acceleration known
+    (on held-out labs with nothing missing, 0.07-0.11 m/s against 0.02-0.04 m/s), and the
+    launch term dominates every station's u. Least squares of x - 0 and y + g t^2 / 2 on
+    (1, t). The covariance is the least-squares sandwich (A'A)^-1 A' S A (A'A)^-1 with S the
+    frames' error covariance (White 1980; Newey & West 1987 for serially correlated errors):
+    the folder's pooled track sd ``sigma`` (or the run's own residual variance, if larger),
+    correlated between frames as the folder's residuals are (``rho``, Toeplitz). A position's
+    variance is never below (floor / 2)^2."""
+    t = np.asarray(t, float)
+    ts = t - t[0]
+    A = _launch_design(ts)
+    P = np.linalg.solve(A.T @ A, A.T)
+    n = len(ts)
+    th = np.zeros(4)
+    cov = np.zeros((4, 4))
+    for c, (z, s, r) in enumerate(((np.asarray(x, float), sigma[0], rho[0]),
+                                   (np.asarray(y, float) + 500.0 * G * ts ** 2, sigma[1], rho[1]))):
+        b = P @ z
+        res = z - A @ b
+        own = float(res @ res) / max(n - 2, 1)
+        s2 = max(own, s ** 2) if np.isfinite(s) else own
+        r = np.r_[1.0, np.zeros(n - 1)] if r is None else np.asarray(r, float)
+        R = np.array([[r[abs(i - j)] if abs(i - j) < len(r) else 0.0 for j in range(n)]
+                      for i in range(n)])
+        C = s2 * P @ R @ P.T
+        C[0, 0] = max(C[0, 0], (floor / 2) ** 2)
+        th[[c, c + 2]] = b
+        cov[np.ix_([c, c + 2], [c, c + 2])] = C
+    return th, cov
+
+
+LAUNCH_TOL = 1e-4      # the launch fit's iteration stops at this share of the state's sd
+
+
+def launch_state(o: ThrowObs, effects: list, m: float, iters: int = 8) -> np.ndarray:
+    """The throw's launch state under ``effects``: the replay's own acceleration over the
+    launch frames (gravity and the body forces of the candidate, as it predicts them).
+
+    The state solves the least-squares estimating equations of :func:`_launch_fit` with the
+    replay in place of the parabola, A'(z - f(th)) = 0 (A the ballistic design; a
+    method-of-moments estimator with A as its instruments, Hansen 1982), by the fixed-point
+    step th += (A'A)^-1 A'(z - f(th)): one step is exact under constant forces, and a body
+    force that changes the track's response to its start by a few per cent over the launch
+    frames converges in two or three. The covariance stays :func:`_launch_fit`'s (the
+    sensitivities differ by those few per cent). Without launch frames: the state as given."""
+    th = np.array([o.x0, o.y0, o.vx, o.vy], float)
+    if o.launch is None or not any(_kind(n) == "body" and n != "gravity" for n, _ in effects):
+        return th
+    tl, xl, yl = o.launch[:, 0], o.launch[:, 1], o.launch[:, 2]
+    A = _launch_design(tl - tl[0])
+    P = np.linalg.solve(A.T @ A, A.T)
+    sd = np.sqrt(np.maximum(np.diag(o.cov), 1e-18))
+    nmax = int((tl[-1] - o.t0) / DT_FLIGHT) + 3
+    for _ in range(iters):
+        r = _run_flight(effects, m, th[0] / 1000, th[1] / 1000, th[2], th[3], o.t0, 0.0,
+                        -1e3, DT_FLIGHT, nmax, False)
+        fx = np.interp(tl, r[:, 0], r[:, 1]) * 1000.0
+        fy = np.interp(tl, r[:, 0], r[:, 2]) * 1000.0
+        dx, dy = P @ (xl - fx), P @ (yl - fy)
+        step = np.array([dx[0], dy[0], dx[1], dy[1]])
+        th = th + step
+        if np.max(np.abs(step) / sd) < LAUNCH_TOL:
+            break
+    return th
 
 
 def _throw_predict(o: ThrowObs, effects: list, m: float, state=None) -> dict:
@@ -457,14 +556,15 @@ def quadratic_crossing(x_mm, y_mm, drop_mm: float) -> float:
     return float(abs(roots[np.argmax(roots * direction)]))
 
 
-def _launch_jacobian(o: ThrowObs, effects: list, m: float):
-    """d(observables)/d(launch state) at the measured launch state (central differences of
-    one launch-state sd): ``(keys, J)``."""
-    J = _throw_predicted_u(o, effects, m, jacobian=True)
+def _launch_jacobian(o: ThrowObs, effects: list, m: float, base=None):
+    """d(observables)/d(launch state) at the launch state ``base`` (default the measured one;
+    central differences of one launch-state sd): ``(keys, J)``."""
+    J = _throw_predicted_u(o, effects, m, jacobian=True, base=base)
     return list(o.measured), J
 
 
-def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps: int = 6):
+def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps: int = 6,
+               th_m=None):
     """The throw's prediction linearized about its most probable launch state instead of the
     measured one: ``(f(th*) + J (th_m - th*), th*)``.
 
@@ -480,7 +580,8 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
     keys = list(o.measured)
     y = np.array([o.measured[k][0] for k in keys], float)
     w = 1.0 / np.array([max(o.measured[k][1], 1e-9) for k in keys], float) ** 2
-    th_m = np.array([o.x0, o.y0, o.vx, o.vy], float)
+    # the launch state read under these effects (``launch_state``), else the measured one
+    th_m = np.array([o.x0, o.y0, o.vx, o.vy] if th_m is None else th_m, float)
     Ci = np.linalg.inv(o.cov)
 
     def at(th):
@@ -522,9 +623,11 @@ def _recentred(o: ThrowObs, effects: list, m: float, J: np.ndarray, start, steps
     return {k: float(v) for k, v in zip(keys, out)}, th
 
 
-def _throw_predicted_u(o: ThrowObs, effects: list, m: float, jacobian: bool = False):
-    """First-order propagation of the launch-state covariance (central differences)."""
-    base = np.array([o.x0, o.y0, o.vx, o.vy])
+def _throw_predicted_u(o: ThrowObs, effects: list, m: float, jacobian: bool = False,
+                       base=None):
+    """First-order propagation of the launch-state covariance (central differences) about
+    the launch state ``base`` (default the measured one)."""
+    base = np.array([o.x0, o.y0, o.vx, o.vy] if base is None else base, float)
     steps = np.sqrt(np.maximum(np.diag(o.cov), 1e-12))
     keys = list(o.measured)
     J = np.zeros((len(keys), 4))
@@ -819,10 +922,12 @@ class LabModel:
         rows = []
         speed = float((base_params or {}).get("launch_speed_factor", 1.0))
         for o in self.throws:
-            state = (o.x0, o.y0, o.vx * speed, o.vy * speed)
+            # the launch frames read with these effects' own acceleration (``launch_state``)
+            th = launch_state(o, effects, self._m)
+            state = (th[0], th[1], th[2] * speed, th[3] * speed)
             key = (o.run_id, tuple(o.measured))
             if key not in self._u_cache:
-                self._u_cache[key] = _throw_predicted_u(o, effects, self._m)
+                self._u_cache[key] = _throw_predicted_u(o, effects, self._m, base=th)
             if self.recentre and speed == 1.0 and o.measured:
                 # the sensitivities the error model's launch covariance uses (those of the
                 # first call, the baseline's): the offset J (th_m - th*) and the covariance
@@ -830,9 +935,10 @@ class LabModel:
                 # mode warm-started from the last call
                 jk = key
                 if jk not in self._J:
-                    self._J[jk] = _launch_jacobian(o, effects, self._m)[1]
+                    self._J[jk] = _launch_jacobian(o, effects, self._m, th)[1]
                 pred, self._mode[jk] = _recentred(o, effects, self._m, self._J[jk],
-                                                  self._mode.get(jk) if self.warm else None)
+                                                  self._mode.get(jk) if self.warm else None,
+                                                  th_m=th)
             else:
                 pred = _throw_predict(o, effects, self._m, state)
             pu = self._u_cache[key][0]

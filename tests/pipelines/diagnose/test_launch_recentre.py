@@ -1,10 +1,10 @@
 """The throw replay linearized about the most probable launch state (``pipelines.models
 ._recentred``), and DEM-made labs with nothing missing.
 
-A throw's launch state comes from its first frames; one 1-2 sd off moves the landing by
-50-100 mm, and the error model's first-order launch term, taken about that state with the
-sensitivities of the first model call (the baseline's), is then tens of mm off: a misfit of the distance that the true effect cannot remove. Taken about the
-launch state's posterior mode, the true effect leaves the distance within its noise.
+A throw's launch state comes from its first frames (read with the replay's own acceleration,
+``pipelines.models.launch_state``); the error model's first-order launch term is taken about
+it with the sensitivities of the first model call (the baseline's). Taken about the launch
+state's posterior mode, the true effect leaves the distance within its noise.
 """
 import numpy as np
 
@@ -31,12 +31,15 @@ def _distance_misfit(recentre: bool) -> np.ndarray:
 
 def test_recentred_launch_leaves_the_true_effects_distance_within_its_noise():
     err, u = _distance_misfit(True)
-    # every throw's distance within 4 of its u (0.6-0.8 mm) once the launch state is fitted
+    # every throw's distance within 4 of its u (0.9-2.9 mm) once the launch state is fitted
     assert np.all(err < 4 * u), err
     old, _ = _distance_misfit(False)
-    # about the first frames' state, with the launch sensitivities of the baseline's first
-    # call, the farthest throws miss by 7-9 mm
-    assert old.max() > 5.0 and old.max() > 3 * err.max()
+    # the launch frames read with the replay's own acceleration (pipelines.models
+    # .launch_state) fix the state well enough that the first frames' state alone leaves
+    # the distances within 4 u too (largest 1.4 mm; from a free quadratic the farthest
+    # throws missed by 7-9 mm), and the most probable state still halves the rms miss
+    assert np.all(old < 4 * u), old
+    assert np.sqrt(np.mean(err ** 2)) < 0.75 * np.sqrt(np.mean(old ** 2))
 
 
 def test_dem_made_labs_with_nothing_missing_say_so():

@@ -197,3 +197,45 @@ def test_measurements_are_reused_only_for_the_same_folder(tmp_path):
     os.utime(lab / "throw" / "t1.mp4", ns=(1, 1))
     with pytest.raises(UserError):
         measure_or_reuse(lab, out, progress=False)
+
+
+def test_launch_state_read_with_the_replays_own_acceleration():
+    """The launch state is read from the first frames with the model's acceleration
+    (``pipelines.models.launch_state``): exact on a flight with drag when the drag is the
+    model's, biased when it is not; and its covariance covers the truth on held-out labs,
+    with a velocity error about a third of a free quadratic's."""
+    from pipelines.heldout import heldout_lab
+    from pipelines.models import ThrowObs, _launch_fit, launch_state, stalk_mass
+
+    m = stalk_mass()
+    effect = [("quadratic_drag", {"cd": 3.0})]
+    tr = flight(effect, 15.0, 4.0, 3.4, 1.1, t0=0.004, z_end_mm=-300.0, m=m)
+    tl = 0.004 + np.arange(6) / 120.0
+    xl, yl = np.interp(tl, tr[:, 0], tr[:, 1]), np.interp(tl, tr[:, 0], tr[:, 2])
+    th0, cov = _launch_fit(tl, xl, yl)
+    o = ThrowObs("r", 500.0, 0.004, *th0, cov + np.eye(4) * 1e-6, tl, 300.0, (),
+                 launch=np.stack([tl, xl, yl], 1))
+    assert launch_state(o, effect, m) == pytest.approx([15.0, 4.0, 3.4, 1.1], abs=1e-5)
+    # read as gravity alone, the drag's deceleration over the six frames biases the speed
+    assert abs(launch_state(o, [], m)[2] - 3.4) > 2e-3
+
+    z, err_v = [], []
+    for su in "ac":
+        for seed in range(4):
+            table, traj, truth = heldout_lab(None, su, 60 + seed)
+            trt = truth.set_index("run_id")
+            for o in throw_observations(traj, table):
+                r = trt.loc[o.run_id]
+                if abs(r["nf_t0_s"] - o.t0) > 1e-9:
+                    continue                     # a track cut at a collision: other frame
+                d = np.array([o.x0 - r["nf_x0_mm"], o.y0 - r["nf_y0_mm"], o.vx - r["nf_vx"],
+                              o.vy - r["nf_vy"]])
+                z.append(d / np.sqrt(np.diag(o.cov)))
+                err_v.append(d[2:])
+    z, err_v = np.array(z), np.array(err_v)
+    assert len(z) > 50
+    # the sandwich covariance with the folder's frame-to-frame correlation: rms z near 1
+    # (the white-noise covariance gave 1.1-1.2 on the velocities of these set-ups)
+    assert np.all((0.8 < np.sqrt(np.mean(z ** 2, 0))) & (np.sqrt(np.mean(z ** 2, 0)) < 1.2))
+    # the velocity to 0.02-0.03 m/s rms (a free quadratic: 0.07-0.09 m/s on these set-ups)
+    assert np.sqrt(np.mean(err_v ** 2)) < 0.04

@@ -182,16 +182,21 @@ def test_constant_restitution_is_nothing_missing():
     assert g["group"] == "bounce:e" and g["measured_u"] > 0.004
 
 
-def test_a_fixed_form_mimicking_part_of_a_lift_is_not_found(diagnosed):
-    # a Magnus lift of gain 4 (set-up a, seed 900): the library's air jet takes over 79 % of
-    # its misfit beyond the noise with very strong evidence, but leaves a discrepancy the data
-    # support (likelihood ratio far above the chi2 quantile): the rest is not noise
+def test_a_candidate_with_strong_evidence_on_a_lift_is_not_found(diagnosed):
+    # a Magnus lift of gain 8 (set-up a, seed 900), outside the library: the jet family
+    # earns very strong evidence (delta BIC -23) by taking a sliver of it (3 % of the misfit
+    # beyond the noise, its shape on the edges of its ranges) and leaves a discrepancy the data
+    # support (likelihood ratio ~2000 against the chi2 quantile 16.3): the rest is not noise.
+    # The fixed air jet, which took 79 % of a lift's misfit while the launch state was a free
+    # quadratic (the launch state absorbed the rest), earns no strong evidence now
     from pipelines.heldout import DEFAULTS, Hidden
 
-    table, traj, _ = heldout_lab(Hidden("lift", {**DEFAULTS["lift"], "gain": 4.0}), "a", 900)
+    table, traj, _ = heldout_lab(Hidden("lift", {**DEFAULTS["lift"], "gain": 8.0}), "a", 900)
     d = run_diagnosis(table, traj, Params())[0]
     assert d.status == "none_explains", d.verdict
+    fam = next(r for r in d.ranked if r["effect"] == "outlet_jet")
+    assert fam["delta_bic"] < -10 and fam["misfit_removed_frac"] < 0.5
+    assert not fam["rest_is_noise"] and not fam["explains"] and not fam["explains_with_mismatch"]
+    assert fam["discrepancy_lr"] > 10 * d.baseline["discrepancy_critical"]
     jet = next(r for r in d.ranked if r["effect"] == "air_jet")
-    assert jet["delta_bic"] < -10 and jet["misfit_removed_frac"] > 0.5
-    assert not jet["rest_is_noise"] and not jet["explains"]
-    assert jet["discrepancy_lr"] > 10 * d.baseline["discrepancy_critical"]
+    assert jet["delta_bic"] > -10 and not jet["explains"]

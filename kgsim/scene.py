@@ -113,6 +113,7 @@ class Scene:
             self.set_effect("gravity", gx=gravity[0], gy=gravity[1], gz=gravity[2])
         self._run = None
         self._run_key = None
+        self._prep_key = None       # _prepare's memo (_prepare_key)
         self.n_free_steps = 0       # steps done by kgsim.freeflight (run_sampled), of self.step
         H = K.H
         z3 = np.zeros((0, 3))
@@ -286,12 +287,66 @@ class Scene:
             best = min(best, rayleigh_time(r, mt.density, mt.shear_modulus, mt.poisson))
         return best
 
+    def _prepare_key(self) -> tuple:
+        """Everything ``_prepare_setup`` computes from, so it is redone only when one of them
+        changed: the sphere radii and materials (by identity: ``add_bodies`` replaces the
+        arrays; the key holds them, so an id is not reused), the materials and the effects
+        (by value: a ``MaterialSet`` or an effect's value list can be changed in place), the
+        settings, and what the set-up wrote (the global parameters but the time, the rolling
+        model, the pair table and the effect parameters by identity), so a write from outside
+        is seen as well. Walls are not in it: the set-up does not read them (a wall's
+        material enters through the pair table, its motion through the step loop). Nor is
+        the step count: once the run has begun the set-up keeps the time step it wrote, which
+        an unchanged key still holds."""
+        a = self.a
+        m = self.materials
+        gp, ip = a["gp"], a["ip"]
+        g = gp.tolist()
+        g[K.GP_TIME] = 0.0          # the step loop writes it
+        objs = (a, a["s_rad"], a["s_mat"], a["pp"], a["EP"], gp, ip, m)
+        return (tuple(map(id, objs)), objs, self.dt_user, self.dt_fraction, self.skin_user,
+                self.overlap_limit, self.vmax, self.ke_limit, self.allow_unsafe_dt,
+                self.threads, tuple(m.materials.items()), tuple(m.pairs.items()), m.rolling,
+                m.damping_map, m.rolling_damping,
+                tuple((n, tuple(v)) for n, v in self.effects.items()),
+                int(ip[K.IP_ROLL]), tuple(g))
+
     def _prepare(self) -> None:
         a = self.a
         if len(a.get("pl_mask", ())) != len(a["s_rad"]):
             # a checkpoint written before the plane candidates: every plane is one until the
             # next rebuild (the earlier engine's behaviour)
             a["pl_mask"] = np.full(len(a["s_rad"]), -1, np.int64)
+        # the set-up below is a function of _prepare_key alone: done again only when that
+        # changed (a run of many short run_steps calls, e.g. a callback every few steps,
+        # would otherwise redo it on every call); the same numbers either way
+        if self.threads > 1:
+            # numba's thread count is global to the process: set on every call (another scene
+            # may have changed it)
+            from kgsim.fastpath._threads import select_layer, set_threads
+            select_layer()
+            set_threads(self.threads)
+        old = getattr(self, "_prep_key", None)
+        # the ids first (a tuple of ints), the objects themselves are only held
+        if old is None or old[0] != (key := self._prepare_key())[0] or old[2:] != key[2:]:
+            self._prepare_setup()
+            self._prep_key = self._prepare_key()
+        nch = max(self.threads, 1)
+        if "cbuf" not in a:     # a checkpoint from before the threaded loop's contact buffer
+            a["cbuf"] = np.zeros((1, 10))
+        if a["scr"].shape[0] != nch:
+            a["scr"] = np.zeros((nch,) + a["scr"].shape[1:])
+        ns = len(a["s_rad"])
+        for key_, cap in (("nl_j", max(64, 8 * ns)), ("wl_f", max(64, 2 * ns))):
+            if len(a[key_]) < cap:
+                self._grow(key_, cap)
+        if len(a["cell_head"]) < 2 * ns + 64:
+            a["cell_head"] = np.zeros(2 * ns + 64, np.int64)
+
+    def _prepare_setup(self) -> None:
+        """The time step (checked against the Rayleigh time), the global parameters, the pair
+        table, the effect parameters and the compiled step function."""
+        a = self.a
         tr = self.rayleigh_time()
         dt = self.dt_user if self.dt_user is not None else self.dt_fraction * tr
         if a["ip"][K.IP_STEP] > 0 and a["gp"][K.GP_DT] != 0.0:
@@ -305,7 +360,7 @@ class Scene:
                             f"{self.MAX_FRACTION * tr:.3g} s or pass allow_unsafe_dt=True")
         if frac > self.WARN_FRACTION:
             warnings.warn(f"kgsim: time step {dt:.3g} s is {100 * frac:.0f} % of the Rayleigh time {tr:.3g} s",
-                          stacklevel=3)
+                          stacklevel=4)
         gp = a["gp"]
         gp[K.GP_DT] = dt
         gp[K.GP_SKIN] = self.skin_user if self.skin_user is not None else 0.5 * a["s_rad"].min()
@@ -330,24 +385,9 @@ class Scene:
         names = sorted(self.effects, key=lambda n: list(EFFECTS).index(n))
         a["EP"] = np.array([v for n in names for v in self.effects[n]] or [0.0])
         key = (tuple(names), self.threads > 1)
-        if self.threads > 1:
-            from kgsim.fastpath._threads import select_layer, set_threads
-            select_layer()
-            set_threads(self.threads)
         if self._run_key != key:
             self._run = step_function([EFFECTS[n] for n in names], self.threads)
             self._run_key = key
-        nch = max(self.threads, 1)
-        if "cbuf" not in a:     # a checkpoint from before the threaded loop's contact buffer
-            a["cbuf"] = np.zeros((1, 10))
-        if a["scr"].shape[0] != nch:
-            a["scr"] = np.zeros((nch,) + a["scr"].shape[1:])
-        ns = len(a["s_rad"])
-        for key_, cap in (("nl_j", max(64, 8 * ns)), ("wl_f", max(64, 2 * ns))):
-            if len(a[key_]) < cap:
-                self._grow(key_, cap)
-        if len(a["cell_head"]) < 2 * ns + 64:
-            a["cell_head"] = np.zeros(2 * ns + 64, np.int64)
 
     def _grow(self, which: str, need: int) -> None:
         a = self.a

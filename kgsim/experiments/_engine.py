@@ -242,7 +242,14 @@ class Bench:
 
     def sphere_positions(self, k) -> np.ndarray:
         sc = self.scene
-        return sc.sphere_positions[sc.sphere_body == k]
+        # body k's sphere indices, kept while the sphere array is the same (add_bodies
+        # replaces it): a callback reading them every sample need not mask all spheres
+        sb = sc.sphere_body
+        memo = self.__dict__.setdefault("_sphere_index", {})
+        hit = memo.get(k)
+        if hit is None or hit[0] is not sb:
+            hit = memo[k] = (sb, np.flatnonzero(sb == k))
+        return sc.sphere_positions[hit[1]]
 
     def sphere_arrays(self):
         return self.scene.sphere_positions.copy(), self.scene.sphere_radii.copy()

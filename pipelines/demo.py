@@ -62,6 +62,12 @@ def tiny_runs(lab: Path) -> tuple:
     return (steel[0], slope[0])
 
 
+def _lab_tests(lab: Path) -> set:
+    """The tests of the lab's runs (runs.csv's ``test`` column)."""
+    with (lab / "runs.csv").open(newline="") as f:
+        return {r.get("test", "") for r in csv.DictReader(f)}
+
+
 def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
     """A lab folder holding only ``run_ids`` of ``lab`` (runs.csv rows, media, truth rows, and
     the file naming the parameters a synthetic lab was made with)."""
@@ -173,7 +179,17 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     stages = _Stages()
     stages.start("measure")
     _stage(1, n, f"measure {lab}")
-    C.measure_into(lab, out, None, progress, workers=workers)
+    # the DEM's kernels compiled (or loaded) once beside the measurement, not in each
+    # campaign worker at once (pipelines.campaign.dem.start_warm_up)
+    warm = None
+    if simulator != "analytic" and workers != 0:
+        from pipelines.campaign.dem import start_warm_up
+        warm = start_warm_up(_lab_tests(lab) if simulator == "dem" else ("slope", "bounce"))
+    try:
+        C.measure_into(lab, out, None, progress, workers=workers)
+    finally:
+        from pipelines.campaign.dem import finish_warm_up
+        finish_warm_up(warm)
 
     stages.start("calibrate")
     if calibrator not in CALIBRATORS:

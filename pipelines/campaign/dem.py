@@ -62,3 +62,35 @@ def with_extras(rec):
     row = as_result(rec)
     row.update(extras(rec))
     return row
+
+
+def start_warm_up(tests=None):
+    """Start ``kgsim.experiments.warm.warm_up`` (a tiny trial of each of ``tests``, default
+    all four) in a process of its own, so that numba compiles the bench tests' kernels once,
+    beside another stage (the lab's measurement), instead of in every worker of the campaign
+    at once on cold caches; on warm caches it only loads them (a second or two of CPU).
+    Returns the process; ``finish_warm_up`` waits for it. The records do not change: the
+    compiled code is the same whoever compiles it."""
+    import multiprocessing
+    from kgsim.experiments.warm import TESTS
+    tests = tuple(t for t in TESTS if tests is None or t in tests)
+    ctx = multiprocessing.get_context("spawn")
+    proc = ctx.Process(target=_warm_up_main, args=(tests,), name="kgsim-warm-up", daemon=True)
+    proc.start()
+    return proc
+
+
+def _warm_up_main(tests) -> None:
+    from kgsim.experiments.warm import warm_up
+    warm_up(tests)
+
+
+def finish_warm_up(proc, timeout_s: float = 600.0) -> None:
+    """Wait for ``start_warm_up``'s process (at most ``timeout_s``: then it is stopped; the
+    campaign's workers compile what it had not)."""
+    if proc is None:
+        return
+    proc.join(timeout_s)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()

@@ -68,21 +68,45 @@ def start_warm_up(tests=None):
     """Start ``kgsim.experiments.warm.warm_up`` (a tiny trial of each of ``tests``, default
     all four) in a process of its own, so that numba compiles the bench tests' kernels once,
     beside another stage (the lab's measurement), instead of in every worker of the campaign
-    at once on cold caches; on warm caches it only loads them (a second or two of CPU).
-    Returns the process; ``finish_warm_up`` waits for it. The records do not change: the
+    at once on cold caches. Where the cache was warmed for these tests before
+    (``_warm_marker``) nothing is started and None returned; else the process, which
+    ``finish_warm_up`` waits for. The records do not change: the
     compiled code is the same whoever compiles it."""
     import multiprocessing
     from kgsim.experiments.warm import TESTS
     tests = tuple(t for t in TESTS if tests is None or t in tests)
+    marker = _warm_marker(tests)
+    if marker is not None and marker.is_file():
+        return None             # this cache was warmed for these tests: nothing to compile
     ctx = multiprocessing.get_context("spawn")
     proc = ctx.Process(target=_warm_up_main, args=(tests,), name="kgsim-warm-up", daemon=True)
     proc.start()
     return proc
 
 
+def _warm_marker(tests):
+    """The file that says numba's cache folder (``NUMBA_CACHE_DIR``, named by the sources:
+    ``kgvision._numba_cache``) holds the kernels of ``tests``, written once ``warm_up`` has
+    run there; None where there is no such folder or the generated step loops' folder
+    (``kgsim.engine.codegen.cache_dir``) is empty (their machine code would not be found)."""
+    import os
+    from pathlib import Path
+    from kgsim.engine.codegen import cache_dir
+    d = os.environ.get("NUMBA_CACHE_DIR")
+    if not d or not any(cache_dir().glob("kgsim_step_*.py")):
+        return None
+    return Path(d) / f"kgsim-warm-{'-'.join(sorted(tests))}.done"
+
+
 def _warm_up_main(tests) -> None:
     from kgsim.experiments.warm import warm_up
     warm_up(tests)
+    marker = _warm_marker(tests)
+    if marker is not None:
+        try:
+            marker.write_text("kgsim.experiments.warm.warm_up ran with this cache\n")
+        except OSError:
+            pass
 
 
 def finish_warm_up(proc, timeout_s: float = 600.0) -> None:

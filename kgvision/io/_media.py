@@ -1,9 +1,8 @@
 """Media: videos (anything OpenCV reads: AVI/MJPG, MP4/MOV with H.264 or MPEG-4), Phantom
 ``.cine`` files, multi-page TIFF stacks, frame folders (natural sort) and single images.
 
-Frames are streamed one at a time (generators); ``sample_frames`` holds a few frames at once,
-for background models. A video is decoded once per process while it is the last one read (its
-frames are kept, up to ``DECODED_BYTES``: a run's measurement reads its video several times).
+Frames are streamed one at a time (generators), so memory does not grow with the number of
+frames; only ``sample_frames`` holds a few frames at once, for background models.
 
 What the measurements get (``iter_frames``, ``sample_frames``, ``read_image``): 8-bit frames,
 (H, W) grey or (H, W, 3) BGR. Deeper frames (12-bit cine, 16-bit PNG/TIFF) are mapped to 8 bits
@@ -332,34 +331,9 @@ _SEEK_GAP = 250
 EXACT_COUNT_EXT = (".avi", ".mp4", ".mov", ".m4v")
 
 
-# A run's measurement reads its video several times (background samples, a second sample
-# where the scene moves, the tracking pass, a second pass against a cleaned background): the
-# last video's decoded frames are kept whole, in this process, so it is decoded once
-# (``_VideoSource.decoded``), and its checked header (``_VIDEO_INFO``), so it is checked
-# once. Keyed by the file's path, size and modification time; at most ``DECODED_BYTES`` of
-# frames, one video at a time. The frames are the decoder's same output read from the
-# start: what a stream from frame 0 reads, and what a seek reads (the ``sample`` note).
-DECODED_BYTES = 384 * 2 ** 20
-_DECODED: dict = {}
-_VIDEO_INFO: dict = {}
-
-
-def _file_stamp(path: Path) -> tuple:
-    st = path.stat()
-    return (str(path.resolve()), st.st_size, st.st_mtime_ns)
-
-
 class _VideoSource(_Source):
     def __init__(self, path: Path):
         self.path = path
-        try:
-            self.stamp = _file_stamp(path)
-        except OSError:
-            self.stamp = None
-        known = _VIDEO_INFO.get(self.stamp) if self.stamp is not None else None
-        if known is not None:
-            self.info, self.exact = known
-            return
         msg = _integrity.check_file(path)
         if msg:
             raise MediaError(msg)
@@ -379,44 +353,6 @@ class _VideoSource(_Source):
         self.exact = path.suffix.lower() in EXACT_COUNT_EXT and n > 0
         self.info = MediaInfo(path, "video", max(n, 1), frame.shape[1], frame.shape[0], fps,
                               8, not _is_grey_bgr(frame), "opencv")
-        if self.stamp is not None:
-            if len(_VIDEO_INFO) > 4096:
-                _VIDEO_INFO.clear()
-            _VIDEO_INFO[self.stamp] = (self.info, self.exact)
-
-    def decoded(self, gray: bool) -> list | None:
-        """Every frame of the video, read from the start (``_DECODED``: decoded once per
-        process while it is the last video read), or None where they are not kept: a video
-        over ``DECODED_BYTES``, one that cannot be opened, or a frame of another size (the
-        stream then reads and names the fault as before)."""
-        if self.stamp is None:
-            return None
-        key = (self.stamp, bool(gray))
-        if _DECODED.get("key") == key:
-            return _DECODED["frames"]
-        info = self.info
-        if info.n_frames * info.width * info.height * (1 if gray else 3) > DECODED_BYTES:
-            return None
-        cap, raw = _open_video(self.path, gray)
-        frames, size = [], 0
-        try:
-            if not cap.isOpened():
-                return None
-            while True:
-                ok, frame = cap.read()
-                if not ok or frame is None:
-                    break
-                if frame.shape[:2] != (info.height, info.width):
-                    return None
-                frames.append(frame if raw or not gray else _to_gray(frame))
-                size += frames[-1].nbytes
-                if size > DECODED_BYTES:
-                    return None
-        finally:
-            cap.release()
-        _DECODED.clear()
-        _DECODED.update(key=key, frames=frames)
-        return frames
 
     def _missing(self, i: int) -> MediaError:
         n = self.info.n_frames
@@ -424,21 +360,6 @@ class _VideoSource(_Source):
                           f"container lists {n} frames; the file is cut short or corrupt)")
 
     def stream(self, start, stop, gray):
-        frames = self.decoded(gray) if start == 0 else None
-        if frames is not None:
-            # what the read loop below does from frame 0, on the frames read once: a copy of
-            # each (a caller may draw on it), and the same end where the decoder stops early
-            n = self.info.n_frames
-            i = 0
-            while stop is None or i < stop:
-                if i >= len(frames):
-                    short = n - i if stop is None else min(stop, n) - i
-                    if short > (0 if self.exact else max(2, n // 100)):
-                        raise self._missing(i)
-                    break
-                yield frames[i].copy()
-                i += 1
-            return
         cap, raw = _open_video(self.path, gray)
         if not cap.isOpened():
             raise MediaError(f"video {self.path} is unreadable")
@@ -464,9 +385,6 @@ class _VideoSource(_Source):
             cap.release()
 
     def frame(self, i, gray):
-        frames = self.decoded(gray)
-        if frames is not None and 0 <= int(i) < len(frames):
-            return frames[int(i)].copy()
         cap, raw = _open_video(self.path, gray)
         try:
             cap.set(cv2.CAP_PROP_POS_FRAMES, int(i))
@@ -485,10 +403,6 @@ class _VideoSource(_Source):
         # copy out; sample_media's 93 videos, 459 s of seeking against 62 s). The pictures
         # are the decoder's same output either way (tests/kgvision/io/test_sample_frames.py
         # compares them with a seek per frame).
-        idx = [int(j) for j in idx]
-        frames = self.decoded(gray)
-        if frames is not None and all(0 <= i < len(frames) for i in idx):
-            return [frames[i].copy() for i in idx]
         cap, raw = _open_video(self.path, gray)
         out = []
         pos = 0                       # the frame the next read returns (-1: unknown)

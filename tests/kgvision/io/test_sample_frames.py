@@ -1,7 +1,6 @@
 """``sample_frames`` reads a video forward (seeking only across long gaps): the frames it
 gives are the ones a frame-by-frame read gives at those indices, with or without the seeks.
-A video read again is not decoded again (its frames are kept): the same frames. And
-``measure_lab(workers=2)`` gives the records a serial measurement gives, in order."""
+And ``measure_lab(workers=2)`` gives the records a serial measurement gives, in order."""
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,6 @@ CLIP = ROOT / "sample_media" / "dem" / "bounce" / "dem_bounce_steel_350_1.mp4"
 
 
 def test_sampled_frames_are_the_streamed_frames(monkeypatch):
-    monkeypatch.setattr(_media, "DECODED_BYTES", 0)     # the decoder's paths, nothing kept
     frames = list(iter_frames(CLIP))
     n = len(frames)
     assert n > 200                      # long enough for gaps between the sampled frames
@@ -30,8 +28,7 @@ def test_sampled_frames_are_the_streamed_frames(monkeypatch):
     assert np.array_equal(idx2, idx) and np.array_equal(got2, got)
 
 
-def test_frames_past_the_end_are_left_out(monkeypatch):
-    monkeypatch.setattr(_media, "DECODED_BYTES", 0)
+def test_frames_past_the_end_are_left_out():
     src = _media.open_media(CLIP)
     try:
         n = src.info.n_frames
@@ -39,40 +36,6 @@ def test_frames_past_the_end_are_left_out(monkeypatch):
     finally:
         src.close()
     assert out[0] is not None and out[1] is None and out[2] is None
-
-
-def _reads(clip):
-    """The frames a measurement asks for: a stream, two samples (one a window), one frame."""
-    src = _media.open_media(clip)
-    try:
-        single = src.frame(40, True)
-    finally:
-        src.close()
-    return (list(iter_frames(clip)), sample_frames(clip, n=15, return_index=True),
-            sample_frames(clip, n=21, start=117, stop=250, return_index=True), single)
-
-
-def test_a_video_read_again_is_decoded_once_with_the_same_frames(monkeypatch):
-    monkeypatch.setattr(_media, "DECODED_BYTES", 0)
-    ref = _reads(CLIP)
-    monkeypatch.setattr(_media, "DECODED_BYTES", 384 * 2 ** 20)
-    _media._DECODED.clear()
-    opened = []
-    real = _media._open_video
-    monkeypatch.setattr(_media, "_open_video", lambda p, g: opened.append(p) or real(p, g))
-    got = _reads(CLIP)
-    again = list(iter_frames(CLIP))
-    assert len(opened) == 1                 # one decode for all the reads
-    assert len(got[0]) == len(ref[0]) > 200
-    assert all(np.array_equal(a, b) for a, b in zip(got[0], ref[0]))
-    assert all(np.array_equal(a, b) for a, b in zip(again, ref[0]))
-    for k in (1, 2):
-        assert np.array_equal(got[k][0], ref[k][0]) and np.array_equal(got[k][1], ref[k][1])
-    assert np.array_equal(got[3], ref[3])
-    # a frame handed out is a copy: drawing on it does not change the next read
-    again[3][:] = 0
-    assert np.array_equal(next(iter_frames(CLIP)), ref[0][0])
-    assert np.array_equal(list(iter_frames(CLIP, stop=4))[3], ref[0][3])
 
 
 def test_measure_lab_in_workers_gives_the_serial_records(tmp_path):

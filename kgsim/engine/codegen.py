@@ -90,7 +90,7 @@ _PARALLEL = '''
 import numpy as np  # noqa: E402
 from numba import prange  # noqa: E402
 
-from kgsim.engine.kernels import body_matrices, drift_rotate_range, place_spheres_disp_range  # noqa: E402
+from kgsim.engine.kernels import drift_rotate_range, place_spheres_disp_range  # noqa: E402
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -133,9 +133,8 @@ def _place_parallel(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
     nch = 16
     cs = (ns + nch - 1) // nch
     m = np.zeros(nch)
-    R = body_matrices(b_q)
     for c in prange(nch):
-        m[c] = place_spheres_disp_range(min(ns, c * cs), min(ns, (c + 1) * cs), s_body, s_off, s_pos, b_pos, R,
+        m[c] = place_spheres_disp_range(min(ns, c * cs), min(ns, (c + 1) * cs), s_body, s_off, s_pos, b_pos, b_q,
                                         s_pos0)
     return m.max()
 

@@ -22,37 +22,14 @@ H = 7   # history per contact: tangential overlap (3), EPSD rolling torque (3), 
 
 # ---------------------------------------------------------------- quaternions (scalar)
 @njit(cache=True)
-def qmat(q0, q1, q2, q3):
-    """Rotation matrix of the unit quaternion (q0; q1, q2, q3), row by row (the matrix of
-    v -> q v q*, e.g. Kuipers, Quaternions and Rotation Sequences, 1999)."""
-    return (1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 - q0 * q3), 2.0 * (q1 * q3 + q0 * q2),
-            2.0 * (q1 * q2 + q0 * q3), 1.0 - 2.0 * (q1 * q1 + q3 * q3), 2.0 * (q2 * q3 - q0 * q1),
-            2.0 * (q1 * q3 - q0 * q2), 2.0 * (q2 * q3 + q0 * q1), 1.0 - 2.0 * (q1 * q1 + q2 * q2))
-
-
-@njit(cache=True)
-def mrot(r0, r1, r2, r3, r4, r5, r6, r7, r8, x, y, z):
-    return r0 * x + r1 * y + r2 * z, r3 * x + r4 * y + r5 * z, r6 * x + r7 * y + r8 * z
-
-
-@njit(cache=True)
 def qrot(q0, q1, q2, q3, x, y, z):
-    # v' = q v q* as the rotation matrix times v: every caller rotates with the same
-    # arithmetic as the step loop, which forms each body's matrix once a step and applies it
-    # to the body's spheres (place_spheres_disp: 15 operations a sphere instead of 27)
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = qmat(q0, q1, q2, q3)
-    return mrot(r0, r1, r2, r3, r4, r5, r6, r7, r8, x, y, z)
-
-
-@njit(cache=True)
-def body_matrices(b_q):
-    """qmat of every body, one row of 9 per body."""
-    nb = b_q.shape[0]
-    R = np.empty((nb, 9))
-    for b in range(nb):
-        (R[b, 0], R[b, 1], R[b, 2], R[b, 3], R[b, 4], R[b, 5], R[b, 6], R[b, 7],
-         R[b, 8]) = qmat(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3])
-    return R
+    # v' = q v q*, expanded (e.g. Kuipers, Quaternions and Rotation Sequences, 1999)
+    tx = 2.0 * (q2 * z - q3 * y)
+    ty = 2.0 * (q3 * x - q1 * z)
+    tz = 2.0 * (q1 * y - q2 * x)
+    return (x + q0 * tx + (q2 * tz - q3 * ty),
+            y + q0 * ty + (q3 * tx - q1 * tz),
+            z + q0 * tz + (q1 * ty - q2 * tx))
 
 
 @njit(cache=True)
@@ -280,17 +257,15 @@ def place_spheres_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q):
 def place_spheres_disp(ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
     """place_spheres, returning max_displacement2 of the new centres (the rebuild test's
     figure, found while the centres are in registers instead of in a second pass)."""
-    return place_spheres_disp_range(0, ns, s_body, s_off, s_pos, b_pos, body_matrices(b_q), s_pos0)
+    return place_spheres_disp_range(0, ns, s_body, s_off, s_pos, b_pos, b_q, s_pos0)
 
 
 @njit(cache=True)
-def place_spheres_disp_range(i0, i1, s_body, s_off, s_pos, b_pos, R, s_pos0):
-    """R: body_matrices (the same numbers as qrot sphere by sphere)."""
+def place_spheres_disp_range(i0, i1, s_body, s_off, s_pos, b_pos, b_q, s_pos0):
     m = 0.0
     for i in range(i0, i1):
         b = s_body[i]
-        rx, ry, rz = mrot(R[b, 0], R[b, 1], R[b, 2], R[b, 3], R[b, 4], R[b, 5], R[b, 6], R[b, 7], R[b, 8],
-                          s_off[i, 0], s_off[i, 1], s_off[i, 2])
+        rx, ry, rz = qrot(b_q[b, 0], b_q[b, 1], b_q[b, 2], b_q[b, 3], s_off[i, 0], s_off[i, 1], s_off[i, 2])
         x = b_pos[b, 0] + rx
         y = b_pos[b, 1] + ry
         z = b_pos[b, 2] + rz

@@ -230,25 +230,6 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             if abs(dpl) > Ri * (1.0 + 1e-9):
                 scr[r, 0] = 0.0
                 continue
-            if fa_type[f] == 1:
-                # a rectangle's inside (both in-plane coordinates within the half edges; the
-                # edges are orthogonal, Scene.add_wall): the closest point is the foot of the
-                # normal, at |dpl| along the facet's unit normal. The same contact as the
-                # clamped projection below, without its two divisions, root and three
-                # divisions (the pile's plate carries most of a settled pile's wall contacts)
-                rx, ry, rz = xi - fa_cur[f, 0], yi - fa_cur[f, 1], zi - fa_cur[f, 2]
-                ru = rx * fa_cur[f, 3] + ry * fa_cur[f, 4] + rz * fa_cur[f, 5]
-                rv = rx * fa_cur[f, 6] + ry * fa_cur[f, 7] + rz * fa_cur[f, 8]
-                uu = fa_cur[f, 3] * fa_cur[f, 3] + fa_cur[f, 4] * fa_cur[f, 4] + fa_cur[f, 5] * fa_cur[f, 5]
-                vv = fa_cur[f, 6] * fa_cur[f, 6] + fa_cur[f, 7] * fa_cur[f, 7] + fa_cur[f, 8] * fa_cur[f, 8]
-                if abs(ru) <= uu and abs(rv) <= vv:
-                    ad = abs(dpl)
-                    scr[r, 0] = 0.0
-                    if ad < Ri and ad > 1e-12 * Ri:
-                        sg = -1.0 if dpl > 0.0 else 1.0     # n from the sphere towards the facet
-                        scr[r, 0] = 1.0
-                        scr[r, 1], scr[r, 2], scr[r, 3], scr[r, 4] = Ri - ad, sg * fa_cur[f, 9], sg * fa_cur[f, 10], sg * fa_cur[f, 11]
-                    continue
             qx, qy, qz, reg = closest_on_facet_s(fa_type[f], fa_cur[f, 0], fa_cur[f, 1], fa_cur[f, 2], fa_cur[f, 3],
                                                  fa_cur[f, 4], fa_cur[f, 5], fa_cur[f, 6], fa_cur[f, 7],
                                                  fa_cur[f, 8], xi, yi, zi)

@@ -29,7 +29,7 @@ import numpy as np
 from kgvision.errors import MeasurementFailure
 from kgvision.records import RollRecord
 
-from .slope import PlateTracker, _pivot
+from .slope import PlateTracker, _pivot, plate_angle_series
 
 THRESHOLD_DEG = 3.0
 
@@ -108,17 +108,11 @@ def measure_roll_video(frames, fps: float, run_id: str = "", conditions=None,
         marks.append(None if m is None else _mark_angle(g, tracker, m))
     if tracker is None:
         return MeasurementFailure("video has no frames", run_id)
+    series = plate_angle_series(per, fps, run_id)
+    if isinstance(series, MeasurementFailure):
+        return series
+    t, ang, ok, sign = series
     n = len(per)
-    ok = np.array([p is not None for p in per])
-    if ok.sum() < 5:
-        return MeasurementFailure("tilting plate not found in the frames", run_id)
-    t = np.arange(n) / fps
-    ang = np.full(n, np.nan)
-    for i, p in enumerate(per):
-        if p is not None:
-            ang[i] = math.degrees(math.atan(-p["bottom"][1]))
-    sign = 1.0 if np.nanmedian(ang[-max(n // 4, 1):]) >= 0 else -1.0
-    ang = ang * sign
     has = np.array([mk is not None for mk in marks])
     if has.sum() < 10:
         return MeasurementFailure("no marked stalk found on the plate (the end face's radial "

@@ -116,6 +116,25 @@ def _pivot(lines):
     return p[:2]
 
 
+def plate_angle_series(per, fps: float, run_id: str = ""):
+    """Times (s), the plate's angle (deg, rising positive; NaN where the plate was not
+    found), the found-frames mask and the sign that made the angle rising-positive, from
+    ``PlateTracker.measure`` results (None where not found); a failure when fewer than 5
+    frames show the plate."""
+    n = len(per)
+    ok = np.array([p is not None for p in per])
+    if ok.sum() < 5:
+        return MeasurementFailure("tilting plate not found in the frames", run_id)
+    t = np.arange(n) / fps
+    # the upper edge is the sliding surface; its angle (y down: rising to the right = -slope)
+    ang = np.full(n, np.nan)
+    for i, p in enumerate(per):
+        if p is not None:
+            ang[i] = math.degrees(math.atan(-p["bottom"][1]))
+    sign = 1.0 if np.nanmedian(ang[-max(n // 4, 1):]) >= 0 else -1.0
+    return t, ang * sign, ok, sign
+
+
 def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
                         provenance=None, threshold_px: float = 2.0
                         ) -> SlopeRecord | MeasurementFailure:
@@ -128,18 +147,11 @@ def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
         per.append(tracker.measure(f))
     if tracker is None:
         return MeasurementFailure("video has no frames", run_id)
+    series = plate_angle_series(per, fps, run_id)
+    if isinstance(series, MeasurementFailure):
+        return series
+    t, ang, ok, sign = series
     n = len(per)
-    ok = np.array([p is not None for p in per])
-    if ok.sum() < 5:
-        return MeasurementFailure("tilting plate not found in the frames", run_id)
-    t = np.arange(n) / fps
-    # the upper edge is the sliding surface; its angle (y down: rising to the right = -slope)
-    ang = np.full(n, np.nan)
-    for i, p in enumerate(per):
-        if p is not None:
-            ang[i] = math.degrees(math.atan(-p["bottom"][1]))
-    sign = 1.0 if np.nanmedian(ang[-max(n // 4, 1):]) >= 0 else -1.0
-    ang = ang * sign
     has = np.array([p is not None and p["stalk"] is not None for p in per])
     if has.sum() < 5:
         return MeasurementFailure("no stalk found on the plate", run_id)

@@ -19,6 +19,31 @@ def _lsq(A: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(A, z, rcond=None)[0]
 
 
+def nanmedian_axis0(a: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(a, axis=0)`` of a float array, the same values bit for bit, several
+    times faster for the short first axis of a stack of samples. For fewer than 600 values
+    along the axis numpy takes the median of a masked array (its ``_nanmedian_small``): the
+    values sorted, the NaNs last, and the mean of the two middle valid values, ``(lo + hi) /
+    2`` in the array's dtype (the middle one twice for an odd count). That is done here on a
+    sort along the last axis of a contiguous copy instead of numpy.ma's; a pixel without a
+    valid value is NaN (numpy warns there: callers that keep such pixels catch it)."""
+    a = np.asarray(a)
+    if a.ndim < 1 or a.shape[0] >= 600 or a.dtype.kind != "f" or a.shape[0] == 0:
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmedian(a, axis=0)
+    s = np.sort(np.moveaxis(a, 0, -1), axis=-1)          # NaNs sort last
+    k = a.shape[0] - np.count_nonzero(np.isnan(s), axis=-1)
+    h = k // 2
+    lo = np.take_along_axis(s, np.maximum(np.where(k % 2 == 1, h, h - 1), 0)[..., None],
+                            -1)[..., 0]
+    hi = np.take_along_axis(s, np.minimum(h, a.shape[0] - 1)[..., None], -1)[..., 0]
+    m = np.true_divide(lo + hi, 2.0, dtype=s.dtype)
+    m[k == 0] = np.nan
+    return m
+
+
 def flatten_illumination(gray: np.ndarray, order: int = 2, step: int = 8,
                          iters: int = 4) -> tuple[np.ndarray, float]:
     """Divide out a smooth illumination field; returns (relative contrast image, noise).

@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from kgvision.errors import MeasurementFailure
+from kgvision.measure._common import nanmedian_axis0
 from kgvision.records import BounceRecord
 
 G_MPS2 = 9.80665
@@ -446,15 +447,13 @@ def clean_background(samples: np.ndarray, frame_index, track: Track, bg: Backgro
     img = np.empty((h, w), np.uint8)
     xx = np.arange(w)[None, :]
     band = _band_rows(n, w)
-    import warnings
     for r0 in range(0, h, band):
         norm = s[:, r0:r0 + band].astype(np.float32) / gains[:, None, None]
         yy = np.arange(r0, r0 + norm.shape[1])[:, None]
         for j, xc, yc, r in discs:
             norm[j][(xx - xc) ** 2 + (yy - yc) ** 2 <= r * r] = np.nan
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN pixels: kept below
-            med = np.nanmedian(norm, axis=0)
+        # np.nanmedian(norm, axis=0), the same values (all-NaN pixels: kept below)
+        med = nanmedian_axis0(norm)
         old = bg.image[r0:r0 + band]
         img[r0:r0 + band] = np.where(np.isfinite(med), np.clip(med + 0.5, 0, 255), old)
     changed = cv2.absdiff(img, bg.image) > bg.threshold

@@ -48,27 +48,61 @@ class _Ctx:
 
 
 def _confirm(ctx, step, idx, params, conditions_list):
-    """Runs at the calibrated set, mean and relative error against the lab per condition."""
+    """Runs at the calibrated set, mean and relative error against the lab per condition.
+
+    No later step reads them (each step's design takes the calibrated values, not its
+    confirmation), so the runs are only submitted here (``Runner.submit``: every condition
+    at once) and the table is made at the end of the campaign (``_finish_confirmations``),
+    while the next steps' runs go on beside them. The table and the rows keep their places
+    in ``ctx.tables`` and ``ctx.confirmation``: the same result as running them here."""
     reps = int(step.get("confirm_repeats", 3))
-    rows = []
+    runner = ctx.runner
+    subs = []
     for cond in conditions_list:
         specs = [RunSpec(step["test"], dict(cond), dict(params),
                          ctx.seed + CONFIRM_SEED_OFFSET + r, ctx.options) for r in range(reps)]
-        vals = np.array([_value(r, step["observable"])
-                         for r in _run(ctx, specs, f"{step['name']} confirm")])
-        lab = ctx.lab.find(step["test"], step["observable"], cond, required=False)
-        m = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
-        row = {"step": step["name"], "test": step["test"], "observable": step["observable"],
-               "condition": format_condition(cond), "sim_mean": m,
-               "sim_std": float(np.nanstd(vals, ddof=1)) if np.isfinite(vals).sum() > 1 else 0.0,
-               "n_sim": int(np.isfinite(vals).sum()),
-               "lab_mean": lab.mean if lab else math.nan, "lab_u": lab.u if lab else math.nan,
-               "rel_error_pct": 100 * abs(m - lab.mean) / abs(lab.mean) if lab else math.nan}
-        rows.append(row)
-    df = pd.DataFrame(rows)
-    ctx.tables[f"{idx}_{step['name']}_confirm"] = df
-    ctx.confirmation.extend(df.to_dict("records"))
-    return df
+        desc = f"{step['name']} confirm"
+        subs.append((cond, specs, runner.submit(specs, desc=desc)
+                     if hasattr(runner, "submit") else None))
+        ctx.keys.update(runner.sim.key(s) for s in specs)
+    name = f"{idx}_{step['name']}_confirm"
+
+    def finish():
+        rows = []
+        for cond, specs, batch in subs:
+            res = runner.wait(batch) if batch is not None else \
+                runner.run(specs, desc=f"{step['name']} confirm")
+            vals = np.array([_value(r, step["observable"]) for r in res])
+            lab = ctx.lab.find(step["test"], step["observable"], cond, required=False)
+            m = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+            rows.append({
+                "step": step["name"], "test": step["test"], "observable": step["observable"],
+                "condition": format_condition(cond), "sim_mean": m,
+                "sim_std": float(np.nanstd(vals, ddof=1)) if np.isfinite(vals).sum() > 1
+                else 0.0,
+                "n_sim": int(np.isfinite(vals).sum()),
+                "lab_mean": lab.mean if lab else math.nan, "lab_u": lab.u if lab else math.nan,
+                "rel_error_pct": 100 * abs(m - lab.mean) / abs(lab.mean) if lab else math.nan})
+        df = pd.DataFrame(rows)
+        ctx.tables[name] = df
+        return df.to_dict("records")
+
+    ctx.tables[name] = None                 # its place among the tables
+    ctx.confirmation.append(_Pending(finish))
+
+
+@dataclass
+class _Pending:
+    """A step's confirmation rows, made once its runs are done (``_confirm``)."""
+    finish: object
+
+
+def _finish_confirmations(ctx) -> None:
+    """Wait for the confirmation runs ``_confirm`` submitted and put their rows in place."""
+    rows = []
+    for c in ctx.confirmation:
+        rows.extend(c.finish() if isinstance(c, _Pending) else [c])
+    ctx.confirmation[:] = rows
 
 
 def _sweep_step(ctx, step, idx, params, estimates):
@@ -255,6 +289,7 @@ def calibrate_sequential(lab, runner, campaign, options: dict | None = None,
     estimates: dict[str, ParamEstimate] = {}
     for i, step in enumerate(campaign.steps, start=1):
         STEP_KINDS[step["kind"]](ctx, step, i, params, estimates)
+    _finish_confirmations(ctx)
     bounds = campaign.bounds()
     for n, v in params.items():
         if n not in estimates:

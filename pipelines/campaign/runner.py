@@ -8,11 +8,13 @@ killed process, a lost cluster) resumes where it stopped.
 """
 from __future__ import annotations
 
+import heapq
+import itertools
 import multiprocessing
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 from .spec import RunSpec, Simulator, as_simulator, canonical_spec
@@ -63,6 +65,16 @@ class RunStats:
     failed: int = 0
 
 
+@dataclass
+class Batch:
+    """Runs submitted together (``Runner.submit``): their keys in the order of the specs,
+    the specs by key, and the results once ``Runner.wait`` has them."""
+    keys: list
+    unique: dict
+    desc: str = "runs"
+    results: dict | None = None
+
+
 class Runner:
     """Execute run specs with a store in front.
 
@@ -92,6 +104,14 @@ class Runner:
         self._pool = None
         self._client = None
         self._own_client = False
+        # the local pool's queue and runs in flight (submit / wait)
+        self._heap: list = []
+        self._seq = itertools.count()
+        self._queued: dict = {}
+        self._inflight: dict = {}
+        self._inflight_keys: set = set()
+        self._env_errors: dict = {}
+        self._seen = None
 
     # -- lifecycle -------------------------------------------------------------------------
     def __enter__(self):
@@ -127,11 +147,70 @@ class Runner:
     # -- running ---------------------------------------------------------------------------
     def run(self, specs: list[RunSpec], desc: str = "runs") -> list[dict]:
         """Results of ``specs`` in their order (a finished run is taken from the store)."""
+        return self.wait(self.submit(specs, desc))
+
+    def submit(self, specs: list[RunSpec], desc: str = "runs") -> "Batch":
+        """Start ``specs`` and return at once; ``wait(batch)`` gives their results. With local
+        worker processes the runs of every submitted batch share one queue, longest expected
+        runs first (``_longest_first``), so the short runs of a batch nobody waits for yet
+        (a step's confirmation) fill the cores the long runs of the next one leave idle; a
+        run asked for by two batches runs once. Without a local pool (``workers=0``, Dask)
+        the batch runs here and now. Only when a run executes changes: each result is a
+        function of its spec alone, stored under its key, and ``wait`` returns them in the
+        order of ``specs``."""
         # the simulator gets the spec as its key sees it (spec.canonical_spec)
         specs = [canonical_spec(s) for s in specs]
         keys = [self.sim.key(s) for s in specs]
         self.used.update(keys)
         unique = dict(zip(keys, specs))
+        batch = Batch(keys, unique, desc)
+        self._seen = None            # the store's mean wall per test, read again (_cost)
+        if self.scheduler is not None or self.workers == 0:
+            batch.results = self._run_now(unique, desc)
+            return batch
+        done = self._lookup(unique)
+        todo = {k: sp for k, sp in unique.items() if k not in done and k not in self._queued
+                and k not in self._inflight_keys}
+        for key, spec in self._longest_first(todo).items():
+            self._queued[key] = spec
+            heapq.heappush(self._heap, (-self._cost(spec), next(self._seq), key))
+        self._dispatch()
+        return batch
+
+    def wait(self, batch: "Batch") -> list[dict]:
+        """The results of ``batch`` (``submit``) in the order of its specs, once all are
+        done; runs of other batches that finish meanwhile are stored as they come."""
+        if batch.results is None:
+            need = [k for k in batch.unique if k in self._queued or k in self._inflight_keys]
+            bar = None
+            if self.progress and need:
+                from tqdm import tqdm
+                bar = tqdm(total=len(batch.unique), initial=len(batch.unique) - len(need),
+                           desc=batch.desc, unit="run", dynamic_ncols=True, leave=False)
+            left = set(need)
+            try:
+                while left:
+                    for key in self._collect():
+                        if key in left:
+                            left.discard(key)
+                            if bar is not None:
+                                bar.update(1)
+            except BaseException:
+                # Ctrl-C or an error: drop queued runs; finished ones are already stored
+                self._abandon()
+                raise
+            finally:
+                if bar is not None:
+                    bar.close()
+            errs = [self._env_errors.pop(k) for k in batch.unique if k in self._env_errors]
+            if errs:
+                self._raise_env(errs, batch.desc)
+            batch.results = self.store.get_many(batch.unique)
+        return [batch.results[k] for k in batch.keys]
+
+    def _lookup(self, unique: dict) -> dict:
+        """The runs of ``unique`` finished in the store (failed ones deleted first with
+        ``retry_failed``); counted as reused."""
         done = self.store.get_many(unique)
         if self.retry_failed:
             failed = [k for k, r in done.items() if r.get("_status") == "failed"]
@@ -139,6 +218,27 @@ class Runner:
             for k in failed:
                 del done[k]
         self.stats.reused += len(done)
+        return done
+
+    def _store(self, key, spec, result, err, wall, env) -> None:
+        if env:          # not the trial's failure: not stored (ENVIRONMENT_ERRORS)
+            self._env_errors[key] = (spec, err)
+            return
+        self.store.put(key, spec, result, status="failed" if err else "ok",
+                       error=err, wall_s=wall)
+        self.stats.simulated += 1
+        self.stats.failed += bool(err)
+
+    def _raise_env(self, env_errors, desc) -> None:
+        spec, err = env_errors[0]
+        raise RunEnvironmentError(
+            f"{len(env_errors)} {desc} run(s) failed for a reason of the machine, not "
+            f"of the trial (first: {spec.test} seed {spec.seed}: {err.splitlines()[0]});"
+            " they are not stored, a rerun resumes and tries them again")
+
+    def _run_now(self, unique: dict, desc: str) -> dict:
+        """Run ``unique`` to the end here (in this process or on Dask); their results."""
+        done = self._lookup(unique)
         todo = self._longest_first({k: s for k, s in unique.items() if k not in done})
         if todo:
             bar = None
@@ -146,29 +246,68 @@ class Runner:
                 from tqdm import tqdm
                 bar = tqdm(total=len(unique), initial=len(done), desc=desc, unit="run",
                            dynamic_ncols=True, leave=False)
-            env_errors = []
             try:
                 for key, spec, (result, err, wall, env) in self._iter_results(todo):
-                    if env:          # not the trial's failure: not stored (ENVIRONMENT_ERRORS)
-                        env_errors.append((spec, err))
-                        continue
-                    self.store.put(key, spec, result, status="failed" if err else "ok",
-                                   error=err, wall_s=wall)
-                    self.stats.simulated += 1
-                    self.stats.failed += bool(err)
-                    done[key] = self.store.get(key)
+                    self._store(key, spec, result, err, wall, env)
                     if bar is not None:
                         bar.update(1)
             finally:
                 if bar is not None:
                     bar.close()
-            if env_errors:
-                spec, err = env_errors[0]
-                raise RunEnvironmentError(
-                    f"{len(env_errors)} {desc} run(s) failed for a reason of the machine, not "
-                    f"of the trial (first: {spec.test} seed {spec.seed}: {err.splitlines()[0]});"
-                    " they are not stored, a rerun resumes and tries them again")
-        return [done[k] for k in keys]
+            errs = [self._env_errors.pop(k) for k in todo if k in self._env_errors]
+            if errs:
+                self._raise_env(errs, desc)
+            done.update(self.store.get_many(k for k in todo if k not in done))
+        return done
+
+    # the local pool's queue: every submitted run not yet handed to a worker, longest first
+    # (then in submission order); a worker is given a run only as one frees, so a long run
+    # submitted later still goes before the short ones waiting
+    def _cost(self, spec) -> float:
+        hint = getattr(self.sim.fn, "expected_wall_s", None)
+        if self._seen is None:
+            self._seen = self.store.mean_wall_s()
+        if spec.test in self._seen:
+            return self._seen[spec.test]
+        return float(hint(spec)) if hint is not None else 0.0
+
+    def _dispatch(self) -> None:
+        """Hand queued runs to the pool while fewer than ``workers + 1`` are in flight (one
+        waiting in the pool, so a worker that finishes need not wait for this process)."""
+        pool = None
+        while self._heap and len(self._inflight) < self.workers + 1:
+            _, _, key = heapq.heappop(self._heap)
+            spec = self._queued.pop(key)
+            pool = pool or self._get_pool()
+            self._inflight[pool.submit(_execute, self.sim, spec)] = (key, spec)
+            self._inflight_keys.add(key)
+
+    def _collect(self):
+        """Wait for at least one run in flight to finish; store what finished, refill the
+        pool, and yield the finished keys."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+        if not self._inflight:
+            raise RuntimeError("campaign runner: waiting for runs that were never started")
+        fin, _ = wait(list(self._inflight), return_when=FIRST_COMPLETED)
+        keys = []
+        for fut in fin:
+            key, spec = self._inflight.pop(fut)
+            self._inflight_keys.discard(key)
+            self._store(key, spec, *fut.result())
+            keys.append(key)
+        self._dispatch()
+        return keys
+
+    def _abandon(self) -> None:
+        for f in self._inflight:
+            f.cancel()
+        self._inflight.clear()
+        self._inflight_keys.clear()
+        self._heap.clear()
+        self._queued.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
     def _longest_first(self, todo: dict[str, RunSpec]) -> dict[str, RunSpec]:
         """``todo`` in the order the workers should take it: the runs expected to take
@@ -190,25 +329,12 @@ class Runner:
         return dict(order)
 
     def _iter_results(self, todo: dict[str, RunSpec]):
+        """``_run_now``'s runs: on Dask, or one after another in this process."""
         if self.scheduler is not None:
             yield from self._iter_dask(todo)
-        elif self.workers == 0:
+        else:
             for key, spec in todo.items():
                 yield key, spec, _execute(self.sim, spec)
-        else:
-            pool = self._get_pool()
-            futs = {pool.submit(_execute, self.sim, spec): key for key, spec in todo.items()}
-            try:
-                for fut in as_completed(futs):
-                    key = futs[fut]
-                    yield key, todo[key], fut.result()
-            except BaseException:
-                # Ctrl-C or an error: drop queued runs; finished ones are already stored
-                for f in futs:
-                    f.cancel()
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
-                raise
 
     def _iter_dask(self, todo: dict[str, RunSpec]):
         from distributed import as_completed as dask_as_completed

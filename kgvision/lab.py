@@ -325,7 +325,8 @@ def measure_run(run: kio.Run, keep_details: bool = False):
 
 
 def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
-                keep_details: bool = False, on_run=None, workers: int = 1) -> MeasureResult:
+                keep_details: bool = False, on_run=None, workers: int = 1,
+                pool=None) -> MeasureResult:
     """Measure every run of a lab folder (runs.csv + media, docs/lab_format.md).
 
     Raises UserError (listing every problem) if the folder does not pass ``check_lab``.
@@ -336,7 +337,10 @@ def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
     ``workers`` > 1 measures that many runs at once in worker processes (each run is measured
     alone, so the records are the same, in the same order); ``on_run`` then runs in the
     worker, and must be picklable (a module-level function, or a ``functools.partial`` of
-    one). ``keep_details`` measures in this process (the details hold frames).
+    one). ``keep_details`` measures in this process (the details hold frames). ``pool``: a
+    ``concurrent.futures`` process pool of ``workers`` processes to measure in instead of
+    one started here (its caller's, kept open: ``kg demo`` hands the same processes on to
+    its campaign).
     """
     runs = kio.read_manifest(Path(lab_dir))
     res = MeasureResult(runs=runs)
@@ -345,7 +349,7 @@ def measure_lab(lab_dir: str | os.PathLike, progress: bool = False,
         from tqdm import tqdm
         bar = tqdm(total=len(runs), desc="measure", unit="run")
     if workers > 1 and len(runs) > 1 and not keep_details:
-        recs = _measure_in_workers(runs, min(int(workers), len(runs)), on_run, bar)
+        recs = _measure_in_workers(runs, min(int(workers), len(runs)), on_run, bar, pool)
         for rec in recs:
             (res.records if rec else res.failures).append(rec)
     else:
@@ -375,7 +379,7 @@ def _measure_task(run: kio.Run, on_run):
     return rec
 
 
-def _measure_in_workers(runs: list, workers: int, on_run, bar) -> list:
+def _measure_in_workers(runs: list, workers: int, on_run, bar, pool=None) -> list:
     """The records of ``runs`` in their order, measured ``workers`` at a time in "spawn"
     processes (safe beside the OpenCV and OpenMP threads of this one). The largest media
     go first, so a long video does not start last while the other workers idle."""
@@ -392,13 +396,19 @@ def _measure_in_workers(runs: list, workers: int, on_run, bar) -> list:
 
     order = sorted(range(len(runs)), key=lambda i: -size(runs[i]))
     out: list = [None] * len(runs)
-    with ProcessPoolExecutor(max_workers=workers,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+    own = pool is None
+    if own:
+        pool = ProcessPoolExecutor(max_workers=workers,
+                                   mp_context=multiprocessing.get_context("spawn"))
+    try:
         futs = {pool.submit(_measure_task, runs[i], on_run): i for i in order}
         for fut in as_completed(futs):
             out[futs[fut]] = fut.result()
             if bar is not None:
                 bar.update(1)
+    finally:
+        if own:
+            pool.shutdown(wait=True, cancel_futures=True)
     return out
 
 
@@ -410,17 +420,18 @@ def _draw_overlay(out_dir: Path, run, rec, details) -> None:
 
 def write_measurements(lab_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
                        overlays: bool = True, progress: bool = False,
-                       workers: int = 1) -> MeasureResult:
+                       workers: int = 1, pool=None) -> MeasureResult:
     """Measure a lab folder (``measure_lab``; ``workers`` runs at once) and write what
     ``kg measure`` writes into ``out_dir`` (created): ``measurements.csv``,
     ``trajectories.csv``, ``summary.csv``, ``failures.csv`` and, with ``overlays``,
     ``overlays/<run_id>.png`` (what was detected, drawn on the media). Returns the result;
-    its ``.failures`` are the runs that could not be measured."""
+    its ``.failures`` are the runs that could not be measured. ``pool``: as
+    ``measure_lab``'s."""
     import functools
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     draw = functools.partial(_draw_overlay, out) if overlays else None
-    res = measure_lab(lab_dir, progress=progress, on_run=draw, workers=workers)
+    res = measure_lab(lab_dir, progress=progress, on_run=draw, workers=workers, pool=pool)
     res.table().to_csv(out / "measurements.csv", index=False)
     res.trajectories().to_csv(out / "trajectories.csv", index=False)
     res.summary().to_csv(out / "summary.csv", index=False)

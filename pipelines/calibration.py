@@ -65,11 +65,12 @@ def lab_stamp(lab: Path) -> str:
 
 
 def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
-                 overlays: bool = True, workers: int | None = None) -> dict:
+                 overlays: bool = True, workers: int | None = None, pool=None) -> dict:
     """``OUT/measurements.csv`` (+ trajectories, summary, failures, overlays): measured now
     (``workers`` runs at once, default one per core; 0 or 1: in this process; the same
-    records either way), copied from ``measurements``' folder, or reused from a previous run
-    on the same lab. Returns {"how": ..., "seconds": ...}."""
+    records either way; ``pool``: a process pool of that many workers to measure in,
+    ``kgvision.lab.measure_lab``), copied from ``measurements``' folder, or reused from a
+    previous run on the same lab. Returns {"how": ..., "seconds": ...}."""
     import pandas as pd
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -116,7 +117,7 @@ def measure_into(lab: Path, out: Path, measurements: str | None, progress: bool,
     print(f"[measure] measuring {lab} ...", flush=True)
     nw = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     rc = print_measured(write_measurements(lab, out, overlays=overlays, progress=progress,
-                                           workers=nw), out)
+                                           workers=nw, pool=pool), out)
     from pipelines.campaign.fingerprint import vision_fingerprint
     stamp.write_text(json.dumps({"lab": str(lab.resolve()), "runs_sha1": sha1,
                                  "runs_csv_sha256": digest, "kgvision_src": vision_fingerprint()}))
@@ -369,7 +370,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                   simulator: str = "dem", bounce_orientation: str = "lab",
                   calibrators: list | None = None, progress: bool = True,
                   report: bool = True, overlays: bool = True, effects: tuple = (),
-                  confirm: dict | None = None):
+                  confirm: dict | None = None, pool=None):
     """Calibrate the six contact parameters from the lab folder ``lab`` into ``out`` (the
     whole of ``kg calibrate``: see the module docstring for the stages and what is written).
 
@@ -394,6 +395,10 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         kgsim effects switched on in every run (``parse_effects`` makes them from text).
     confirm : dict or None
         ``confirm_until``, ``confirm_seeds``, ``refine_rounds`` of the stacking confirmation.
+    pool : concurrent.futures process pool or None
+        Worker processes (``workers`` of them, "spawn") to measure and simulate in instead
+        of pools started and stopped here; the caller closes it (``kg demo``: one set of
+        processes for both stages).
 
     Returns
     -------
@@ -420,7 +425,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
         if k in confirm and confirm[k] < low:
             raise UserError(f"--{k.replace('_', '-')}: expected {low} or more, got {confirm[k]}")
     t0 = time.perf_counter()
-    m_info = measure_into(lab, out, measurements, progress, overlays, workers)
+    m_info = measure_into(lab, out, measurements, progress, overlays, workers, pool)
     meas = pd.read_csv(out / "measurements.csv")
     traj_f = out / "trajectories.csv"
     traj = pd.read_csv(traj_f) if traj_f.is_file() else None
@@ -474,7 +479,7 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
     try:
         result = run_campaign(summary, sim, camp, out_dir=out, scheduler=scheduler,
                               quick=quick, workers=workers, progress=progress,
-                              calibrators=calibrators, log=print)
+                              calibrators=calibrators, log=print, pool=pool)
     except (UserError, KeyboardInterrupt):
         raise
     except Exception as exc:        # noqa: BLE001 - explain a campaign stopped by failed runs

@@ -150,6 +150,18 @@ _CALIBRATOR_SAYS = {
 }
 
 
+def worker_pool(workers: int | None):
+    """The demo's worker processes ("spawn", one per core or ``workers``), shared by the
+    measurement and the campaign (``measure_into`` and ``calibrate_lab``'s ``pool``); None
+    for ``workers`` 0 or 1, where both run in this process."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n <= 1:
+        return None
+    return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+
+
 def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
              workers: int | None = None, progress: bool = True,
              calibrator: str = DEFAULT_CALIBRATOR) -> Path:
@@ -185,8 +197,15 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
     if simulator != "analytic" and workers != 0:
         from pipelines.campaign.dem import start_warm_up
         warm = start_warm_up(_lab_tests(lab) if simulator == "dem" else ("slope", "bounce"))
+    # one set of worker processes measures the lab and then runs the campaign (started
+    # once: the campaign's first runs need not wait for new processes and their imports)
+    pool = worker_pool(workers)
     try:
-        C.measure_into(lab, out, None, progress, workers=workers)
+        C.measure_into(lab, out, None, progress, workers=workers, pool=pool)
+    except BaseException:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        raise
     finally:
         from pipelines.campaign.dem import finish_warm_up
         finish_warm_up(warm)
@@ -209,7 +228,9 @@ def run_demo(out, *, lab=None, tiny: bool = False, simulator: str = "dem",
         campaign["quick"].update(sweep_levels=3, confirm_repeats=1)
     result, info = C.calibrate_lab(lab, out, quick=True, workers=workers,
                                    simulator=simulator, progress=progress,
-                                   report=False, campaign=campaign)
+                                   report=False, campaign=campaign, pool=pool)
+    if pool is not None:        # (a failed calibration ends the demo, and the pool with it)
+        pool.shutdown(wait=True)
 
     stages.start("verify")
     _stage(3, n, "verify (the campaign's throw step: simulation at the calibrated set "

@@ -103,7 +103,7 @@ def merge_provenance(out: Path, **entries) -> Path:
 def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler=None,
                  quick: bool = False, *, workers: int | None = None, progress: bool = True,
                  calibrators: list[str] | None = None, options: dict | None = None,
-                 log=None):
+                 log=None, pool=None):
     """Run a calibration campaign and write ``OUT/calibration.json``, the tables, the store.
 
     Parameters
@@ -124,6 +124,9 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
         ``["sequential"]``, ``["joint"]``, ``["gp"]`` (Gaussian-process surrogates and MCMC,
         ``pipelines.calibrate.surrogate``) or several (default: the campaign's ``calibrators``);
         the first one's values go to ``calibration.json``'s ``parameters``.
+    pool : concurrent.futures process pool, optional
+        The local worker processes to run in (``workers`` of them, "spawn"), kept open
+        (``Runner``'s ``pool``); default: a pool started and closed here.
     log : callable, optional
         Receives the lines of the identifiability plan, computed before any run
         (``pipelines.campaign.plan.plan_for_lab``; also in ``calibration.json``).
@@ -167,7 +170,8 @@ def run_campaign(lab_summary, simulator, campaign=None, out_dir="out", scheduler
     for line in pinning_lines(pins) if pins is not None else []:
         (log or (lambda s: None))(f"[identifiability] {line}")
     with ResultStore(out / STORE_NAME, session=started) as store, \
-            Runner(sim, store, scheduler=scheduler, workers=workers, progress=progress) as runner:
+            Runner(sim, store, scheduler=scheduler, workers=workers, progress=progress,
+                   pool=pool) as runner:
         tables: dict = {}
         warn, flags, screen_keys = screen_identifiability(lab, runner, camp, opts, tables)
         results = {}

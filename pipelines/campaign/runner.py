@@ -88,10 +88,13 @@ class Runner:
     retry_failed : run again the runs stored as failed (default: a failure is a result too,
         so a deterministic blow-up is not repeated on every resume)
     mp_context : start method of the local workers ("spawn": safe with threads and numba)
+    pool : a ``concurrent.futures`` process pool of ``workers`` processes to run in instead of
+        one started here; it is the caller's to close (``kg demo`` measures in the same)
     """
 
     def __init__(self, simulator, store: ResultStore, scheduler=None, workers: int | None = None,
-                 progress: bool = True, mp_context: str = "spawn", retry_failed: bool = False):
+                 progress: bool = True, mp_context: str = "spawn", retry_failed: bool = False,
+                 pool=None):
         self.sim = as_simulator(simulator)
         self.store = store
         self.scheduler = scheduler
@@ -101,7 +104,8 @@ class Runner:
         self.retry_failed = retry_failed
         self.stats = RunStats()
         self.used: set[str] = set()     # keys of every run asked for (the virtual trials used)
-        self._pool = None
+        self._pool = pool
+        self._own_pool = pool is None
         self._client = None
         self._own_client = False
         # the local pool's queue and runs in flight (submit / wait)
@@ -121,9 +125,9 @@ class Runner:
         self.close()
 
     def close(self) -> None:
-        if self._pool is not None:
+        if self._pool is not None and self._own_pool:
             self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        self._pool = None
         if self._client is not None and self._own_client:
             self._client.close()
         self._client = None
@@ -305,7 +309,7 @@ class Runner:
         self._inflight_keys.clear()
         self._heap.clear()
         self._queued.clear()
-        if self._pool is not None:
+        if self._pool is not None and self._own_pool:
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
 

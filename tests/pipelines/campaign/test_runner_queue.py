@@ -40,3 +40,43 @@ def test_without_a_pool_submit_runs_at_once(tmp_path):
         batch = r.submit(a)
         assert st.count() == 6 and r.stats.simulated == 6
         assert r.wait(batch) == r.run(a)
+
+
+class _InlinePool:
+    """A pool that runs each submitted call at once (its future is done) and records the
+    order the runner handed the runs over in."""
+
+    def __init__(self):
+        self.order = []
+
+    def submit(self, fn, sim, spec):
+        from concurrent.futures import Future
+        self.order.append((spec.test, spec.seed))
+        f = Future()
+        f.set_result(fn(sim, spec))
+        return f
+
+
+class _Timed:
+    """A pile 'takes' 30 s, a slope 1 s (``expected_wall_s``: the runner's queue order)."""
+    version = "timed-1"
+
+    def expected_wall_s(self, spec):
+        return {"pile": 30.0, "slope": 1.0}[spec.test]
+
+    def __call__(self, spec):
+        return {"angle_deg": 30.0 + spec.seed}
+
+
+def test_a_long_run_submitted_later_goes_before_the_short_ones_waiting(tmp_path):
+    short = [RunSpec("slope", {}, P, s) for s in range(6)]
+    long_ = [RunSpec("pile", {}, P, s) for s in range(2)]
+    pool = _InlinePool()
+    with ResultStore(tmp_path / "r.sqlite") as st, \
+            Runner(_Timed(), st, workers=2, progress=False, pool=pool) as r:
+        a = r.submit(short, "confirm")          # 3 handed over (2 workers + 1 waiting)
+        b = r.submit(long_, "design")
+        assert [x["angle_deg"] for x in r.wait(b)] == [30.0, 31.0]
+        assert [x["angle_deg"] for x in r.wait(a)] == [30.0 + i for i in range(6)]
+    assert pool.order == [("slope", 0), ("slope", 1), ("slope", 2), ("pile", 0), ("pile", 1),
+                          ("slope", 3), ("slope", 4), ("slope", 5)]

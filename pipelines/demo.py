@@ -292,7 +292,8 @@ def stage_table(out) -> list[str]:
     into its simulations (this session's runs in ``OUT/runs.sqlite``: each run's wall time in
     its worker, by test; its CPU on a quiet machine) and the worker time with no run (workers
     x wall - the runs: worker start-up, waiting for the fits between steps or for a step's
-    last run)."""
+    last run). The workers' CPU counts when they are reaped: with the demo's one pool
+    (``worker_pool``) the measurement's worker CPU shows in the calibrate row."""
     import json
     out = Path(out)
     prov = json.loads((out / "provenance.json").read_text())

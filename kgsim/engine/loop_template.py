@@ -31,6 +31,8 @@ def _body_effects(ep, t, nb, b_pos, b_vel, b_q, b_omega, b_mass, b_force, b_torq
 # ---- TEMPLATE ----
 import math  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 from kgsim.contact.normal import effective_radius, effective_mass  # noqa: E402
 from kgsim.contact.hertz_mindlin import hertz_mindlin_rt  # noqa: E402
 from kgsim.contact.tangential import tangential_force  # noqa: E402
@@ -88,18 +90,22 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
     with rec, written to cbuf instead, one row per pair, sphere-plane and facet candidate
     (flag, force on i, torque on i, torque on j), for _sum_contacts to add in this order."""
     t = gp[GP_TIME]
-    P0 = nl_j.shape[0]                       # cbuf rows: pairs, then sphere x plane, then facets
-    W0 = P0 + s_pos.shape[0] * pl_cur.shape[0]
+    # every index below is unsigned (U): numba indexes with a signed integer through a
+    # negative-index fix-up (a sign test, the axis length loaded, an add) per array and axis,
+    # which in this loop of some thirty arrays also costs registers; the same elements are read
+    U = np.uint64
+    P0 = U(nl_j.shape[0])                    # cbuf rows: pairs, then sphere x plane, then facets
+    W0 = P0 + U(s_pos.shape[0]) * U(pl_cur.shape[0])
     dt = gp[GP_DT]
     roll = ip[IP_ROLL]
     eta_r = gp[GP_ETAR]
     ofrac = gp[GP_OVERLAP]
-    for i in range(i0, i1):
-        xi, yi, zi, Ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], s_body[i]
+    for i in range(U(i0), U(i1)):
+        xi, yi, zi, Ri, bi = s_pos[i, 0], s_pos[i, 1], s_pos[i, 2], s_rad[i], U(s_body[i])
         mi = b_mass[bi]
         # sphere-sphere
-        for k in range(nl_start[i], nl_start[i + 1]):
-            j = nl_j[k]
+        for k in range(U(nl_start[i]), U(nl_start[i + U(1)])):
+            j = U(nl_j[k])
             dx = s_pos[j, 0] - xi
             dy = s_pos[j, 1] - yi
             dz = s_pos[j, 2] - zi
@@ -120,7 +126,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             nx, ny, nz = dx / d, dy / d, dz / d
             a = Ri - 0.5 * delta
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
-            bj = s_body[j]
+            bj = U(s_body[j])
             rix, riy, riz = cx - b_pos[bi, 0], cy - b_pos[bi, 1], cz - b_pos[bi, 2]
             rjx, rjy, rjz = cx - b_pos[bj, 0], cy - b_pos[bj, 1], cz - b_pos[bj, 2]
             wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
@@ -128,7 +134,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             vrx = (b_vel[bi, 0] + wiy * riz - wiz * riy) - (b_vel[bj, 0] + wjy * rjz - wjz * rjy)
             vry = (b_vel[bi, 1] + wiz * rix - wix * riz) - (b_vel[bj, 1] + wjz * rjx - wjx * rjz)
             vrz = (b_vel[bi, 2] + wix * riy - wiy * rix) - (b_vel[bj, 2] + wjx * rjy - wjy * rjx)
-            mi_, mj_ = s_mat[i], s_mat[j]
+            mi_, mj_ = U(s_mat[i]), U(s_mat[j])
             mbi = 0.0 if b_flags[bi] & 1 else mi
             mbj = 0.0 if b_flags[bj] & 1 else b_mass[bj]
             (Fx, Fy, Fz, tx, ty, tz, nl_h[k, 0], nl_h[k, 1], nl_h[k, 2], nl_h[k, 3], nl_h[k, 4], nl_h[k, 5],
@@ -166,11 +172,11 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         bpx, bpy, bpz = b_pos[bi, 0], b_pos[bi, 1], b_pos[bi, 2]
         bvx, bvy, bvz = b_vel[bi, 0], b_vel[bi, 1], b_vel[bi, 2]
         wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
-        smi = s_mat[i]
+        smi = U(s_mat[i])
         msk = pl_mask[i]
         npl = pl_cur.shape[0]
         for p in range(npl):
-            rp = P0 + i * npl + p
+            rp = P0 + i * U(npl) + U(p)
             if rec:
                 cbuf[rp, 0] = 0.0
             elif npl <= 63 and (msk >> p) == 0:
@@ -189,7 +195,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             nx, ny, nz = -pl_cur[p, 3], -pl_cur[p, 4], -pl_cur[p, 5]
             a = Ri - 0.5 * delta
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
-            w = pl_wall[p]
+            w = U(pl_wall[p])
             vx, vy, vz, wx, wy, wz = wall_point_velocity_s(
                 t, w_kin[w, 0], w_kin[w, 1], w_kin[w, 2], w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], w_kin[w, 6],
                 w_kin[w, 7], w_kin[w, 8], w_kin[w, 9], w_kin[w, 10], w_kin[w, 11], cx, cy, cz)
@@ -197,7 +203,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             vrx = bvx + wiy * riz - wiz * riy - vx
             vry = bvy + wiz * rix - wix * riz - vy
             vrz = bvz + wix * riy - wiy * rix - vz
-            mb = w_mat[w]
+            mb = U(w_mat[w])
             (Fx, Fy, Fz, tx, ty, tz, sp_h[i, p, 0], sp_h[i, p, 1], sp_h[i, p, 2], sp_h[i, p, 3], sp_h[i, p, 4],
              sp_h[i, p, 5], sp_h[i, p, 6]) = _contact(
                 ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,
@@ -218,10 +224,10 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             b_torque[bi, 2] += rix * Fy - riy * Fx + tz
         # facets (triangles, rectangles): two-sided; an edge/vertex contact that repeats the
         # normal of another contact with the same wall (a mesh seam) is dropped
-        k0 = wl_start[i]
-        k1 = wl_start[i + 1]
+        k0 = U(wl_start[i])
+        k1 = U(wl_start[i + U(1)])
         for k in range(k0, k1):
-            f = wl_f[k]
+            f = U(wl_f[k])
             r = k - k0
             # the distance to the facet's plane bounds the distance to the facet from below:
             # farther than Ri from the plane (with a margin for round-off) is no contact, the
@@ -242,10 +248,10 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
         for k in range(k0, k1):
             r = k - k0
             if scr[r, 0] == 2.0:
-                w = fa_wall[wl_f[k]]
+                w = fa_wall[U(wl_f[k])]
                 for k2 in range(k0, k1):
                     r2 = k2 - k0
-                    if k2 != k and scr[r2, 0] > 0.0 and fa_wall[wl_f[k2]] == w and (scr[r2, 0] == 1.0 or k2 < k):
+                    if k2 != k and scr[r2, 0] > 0.0 and fa_wall[U(wl_f[k2])] == w and (scr[r2, 0] == 1.0 or k2 < k):
                         if scr[r, 2] * scr[r2, 2] + scr[r, 3] * scr[r2, 3] + scr[r, 4] * scr[r2, 4] > 1.0 - 1e-6:
                             scr[r, 0] = 0.0
                             break
@@ -264,7 +270,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             nx, ny, nz = scr[r, 2], scr[r, 3], scr[r, 4]
             a = Ri - 0.5 * delta
             cx, cy, cz = xi + a * nx, yi + a * ny, zi + a * nz
-            w = fa_wall[wl_f[k]]
+            w = U(fa_wall[U(wl_f[k])])
             vx, vy, vz, wx, wy, wz = wall_point_velocity_s(
                 t, w_kin[w, 0], w_kin[w, 1], w_kin[w, 2], w_kin[w, 3], w_kin[w, 4], w_kin[w, 5], w_kin[w, 6],
                 w_kin[w, 7], w_kin[w, 8], w_kin[w, 9], w_kin[w, 10], w_kin[w, 11], cx, cy, cz)
@@ -272,7 +278,7 @@ def _forces(ep, ip, gp, info, i0, i1, b_pos, b_vel, b_omega, b_mass, b_inertia, 
             vrx = bvx + wiy * riz - wiz * riy - vx
             vry = bvy + wiz * rix - wix * riz - vy
             vrz = bvz + wix * riy - wiy * rix - vz
-            mb = w_mat[w]
+            mb = U(w_mat[w])
             (Fx, Fy, Fz, tx, ty, tz, wl_h[k, 0], wl_h[k, 1], wl_h[k, 2], wl_h[k, 3], wl_h[k, 4],
              wl_h[k, 5], wl_h[k, 6]) = _contact(
                 ep, delta, nx, ny, nz, vrx, vry, vrz, wix - wx, wiy - wy, wiz - wz, Ri, 0.0, mi, 0.0, 1,

@@ -72,9 +72,11 @@ for a in ([rec.angle_deg, rec.angle_left_deg, rec.angle_right_deg, rec.angle_deg
 # height and base width of the silhouette (mm): the record's, else from its profile (the
 # columns above a tenth of the peak)
 x, hh = np.asarray(rec.profile_x, float), np.asarray(rec.profile_h, float)
-H = rec.height_mm if np.isfinite(rec.height_mm) else float(np.nanmax(hh))
+H = getattr(rec, "height_mm", float("nan"))        # older records have no height or width
+H = H if np.isfinite(H) else float(np.nanmax(hh))
 on = x[hh > 0.1 * np.nanmax(hh)]
-W = rec.base_width_mm if np.isfinite(rec.base_width_mm) else (float(on.max() - on.min()) if len(on) else float("nan"))
+W = getattr(rec, "base_width_mm", float("nan"))
+W = W if np.isfinite(W) else (float(on.max() - on.min()) if len(on) else float("nan"))
 print(f"pile cpu_s={cpu:.3f} wall_s={wall:.3f} angle={rec.angle_deg!r} steps={pv['engine']['steps']} "
       f"fill_cached={pv['fill_cached']} hash={h.hexdigest()[:16]} height_mm={H!r} width_mm={W!r}")
 '''

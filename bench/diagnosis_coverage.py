@@ -43,7 +43,8 @@ other processes used during the run (kgsim.sysload).
 
     PYTHONPATH=$PWD python3 bench/diagnosis_coverage.py [--seeds 1] [--truth-seeds 12]
         [--media-labs 6] [--marks 25] [--realistic 8] [--quick]
-        [--slope-seeds 8] [--piles 1] [--realistic-seed 700] [--realistic-share K/N]
+        [--slope-seeds 8] [--slope-seed 700] [--piles 1] [--pile-seed 700] [--pile-store DIR]
+        [--realistic-seed 700] [--realistic-share K/N]
         [--parts heldout,media,realistic,slope,pile] [--tests throw,bounce]
         [--tables-from a.csv,b.csv]
 """
@@ -410,7 +411,7 @@ def _slope_cameras():
                               hinge_y_px=200.7, fps=25.0, noise_sigma=0.02, jpeg_quality=70)}
 
 
-def slope_part(n_seeds, log):
+def slope_part(n_seeds, log, seed0=SEED0):
     """DEM slopes (kgsim.experiments.run_slope, the quick lab's protocol: a tilt of 3 deg/s
     from 3 deg below the friction angle, the pair sliding 40 mm) rendered as videos by two
     other cameras and measured by the vision; truth: the DEM's onset angle."""
@@ -427,7 +428,7 @@ def slope_part(n_seeds, log):
             for j, o in enumerate(("transverse", "longitudinal", "oblique")):
                 rid = f"slope_{o}_{k}"
                 # the hand's placement from a seed of this bench's own
-                s_lab = int(np.random.SeedSequence([SEED0, k, j, 97]).generate_state(1)[0])
+                s_lab = int(np.random.SeedSequence([seed0, k, j, 97]).generate_state(1)[0])
                 cfg = dataclasses.replace(X.config_for("slope", {"orientation": o}, True,
                                                        params), stop_slide_mm=40.0)
                 rec = X.run_slope(cfg, params, seed=s_lab, run_id=rid)
@@ -493,11 +494,34 @@ def _pile_cameras(prof):
     return out, funnel
 
 
-def pile_part(n_piles, log):
-    """Quick DEM piles (kgsim.experiments pile, the quick lab's protocol) photographed from
-    each of their views by two other cameras, their funnel's outlet filmed by two other
-    cameras, measured by the vision; truth: what the pile code measures on the DEM's exact
-    silhouette (pipelines.render_lab.from_dem.DemPileProfile) and the DEM's emptying time."""
+def _dem_pile(seed, store, log):
+    """The quick DEM pile of ``seed`` (kgsim.experiments.simulate), kept in ``store`` (a
+    folder; pickled) and taken from there where an earlier sitting left it: a pile costs
+    minutes of CPU, its photos seconds."""
+    import pickle
+    from kgsim import experiments as X
+
+    path = Path(store) / f"pile_{seed}.pkl" if store else None
+    if path is not None and path.exists():
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    rec = X.simulate("pile", {}, X.Params(), seed=seed, quick=True, run_id=f"pile_s{seed}")
+    if path is not None and rec:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as f:
+            pickle.dump(rec, f)
+    return rec
+
+
+def pile_part(n_piles, log, seed0=SEED0, store=None):
+    """Quick DEM piles (kgsim.experiments pile, the quick lab's protocol; seeds from
+    ``seed0``, kept in ``store``) photographed from each of their views by two other
+    cameras, their funnel's outlet filmed by two other cameras, measured by the vision;
+    truth: what the pile code measures on the DEM's exact silhouette
+    (pipelines.render_lab.from_dem.DemPileProfile) and the DEM's emptying time. The DEM's
+    silhouette is itself read to its own pixel (``provenance["mm_per_px"]``, 0.5 mm): the
+    interval compared is the measurement's u and that pixel's (a uniform, 1/sqrt(12) of it)
+    in quadrature for the heights, widths and flank distances."""
     from kgsim import experiments as X
     from kgvision.lab import measure_lab
     from kgvision.measure.extras import PILE_SHAPE, pile_shape
@@ -508,10 +532,10 @@ def pile_part(n_piles, log):
     rows = []
     with tempfile.TemporaryDirectory(prefix="kg_cov_p_") as tmp:
         lab = Path(tmp) / "pile"
-        runs, truth, funnels = [], {}, []
+        runs, truth, funnels, dem_px = [], {}, [], {}
         for k in range(n_piles):
             pid = f"pile{k}"
-            rec = X.simulate("pile", {}, X.Params(), seed=SEED0 + k, quick=True, run_id=pid)
+            rec = _dem_pile(seed0 + k, store, log)
             if not rec:
                 log(f"  pile {pid}: the DEM run failed ({rec})")
                 continue
@@ -526,6 +550,7 @@ def pile_part(n_piles, log):
                         funnels.append((rec, fcams[cname], extra["funnel_media"], rid))
                     runs.append(PileRun(run_id=rid, profile=prof, camera=cam, extra=extra))
                     shape = pile_shape(prof.x_mm, prof.h_mm, 1.0, cam.mm_per_px)[0]
+                    dem_px[rid] = float(rec.provenance.get("mm_per_px", 0.5))
                     truth[rid] = {"angle_left_deg": prof.angle_left_deg,
                                   "angle_right_deg": prof.angle_right_deg,
                                   "angle_deg": 0.5 * (prof.angle_left_deg
@@ -548,6 +573,9 @@ def pile_part(n_piles, log):
             for q in PILE_QUANTITIES:
                 v, uq = getattr(r, q, math.nan), getattr(r, q + "_u", math.nan)
                 tv = truth[r.run_id].get(q, math.nan)
+                if q.endswith("_mm"):
+                    # the DEM silhouette's own pixel: the truth is read to it
+                    uq = math.hypot(uq, dem_px.get(r.run_id, 0.5) / math.sqrt(12.0))
                 if all(map(math.isfinite, (v, uq, tv))):
                     rows.append(_row("dem_pile", "truth", f"dem_pile:{r.run_id}",
                                      f"pile:{q}", f"{q}@{cname}", v - tv, uq))
@@ -594,6 +622,12 @@ def main(argv=None) -> int:
     ap.add_argument("--piles", type=int, default=1,
                     help="quick DEM piles (each photographed from its 16 views by two "
                     "cameras; minutes of CPU each)")
+    ap.add_argument("--pile-seed", type=int, default=SEED0,
+                    help="the first DEM pile's seed (default %(default)s)")
+    ap.add_argument("--pile-store", help="keep the DEM piles here (pickled) and take them "
+                    "from here where an earlier sitting left them")
+    ap.add_argument("--slope-seed", type=int, default=SEED0,
+                    help="the seed that draws the DEM slopes' placements (default %(default)s)")
     ap.add_argument("--parts", default="heldout,media,realistic,slope,pile",
                     help="which data to score, comma-separated (heldout, media, realistic, "
                     "slope, pile)")
@@ -650,9 +684,9 @@ def main(argv=None) -> int:
         if a.save_runs:
             pd.DataFrame(runs_out).to_csv(a.save_runs, index=False)
     if a.slope_seeds and "slope" in parts:
-        rows += slope_part(a.slope_seeds, log)
+        rows += slope_part(a.slope_seeds, log, a.slope_seed)
     if a.piles and "pile" in parts:
-        rows += pile_part(a.piles, log)
+        rows += pile_part(a.piles, log, a.pile_seed, a.pile_store)
     df = pd.DataFrame(rows)
     if a.save:
         df.to_csv(a.save, index=False)

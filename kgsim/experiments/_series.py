@@ -96,15 +96,34 @@ def bounce_heights(t_s, z_m, gap_m) -> BounceHeights | MeasurementFailure:
 
 def onset_of_sliding(t_s, angle_deg, slip_mm, threshold_mm: float = 0.5,
                      fit_mm: tuple = (0.01, 2.0)):
-    """Plate angle at the onset of sliding.
+    """Plate angle at the onset of sliding: the instant the static friction is exceeded.
 
-    On a plane tilting at a constant rate past the friction angle, Coulomb sliding starts from
-    rest with an acceleration growing linearly in time (a = g (sin a - mu cos a) ~ g rate
-    (t - t0)), so the slip grows as (t - t0)^3 and ``slip^(1/3)`` is a straight line in t that
-    crosses zero at the onset t0. The line is fitted to the samples with slip in ``fit_mm``
-    (after the slip first exceeds ``threshold_mm``, so creep of the tangential springs before
-    sliding is not mistaken for it); the angle is interpolated at t0. A threshold-only onset
-    (the lab's "they begin to slide") lags by the time the slip needs to reach the threshold.
+    The paper defines the friction angle as the inclination at which the stalks begin to
+    slide, mu = tan(angle) (Eq. 1), the static friction being "the maximum static friction
+    force" over the normal force: the onset is the instant the tangential load first exceeds
+    the friction the contacts can hold. Up to that instant the slip is the elastic creep of
+    the tangential springs (smooth, sub-micrometre, growing with the load); from it the
+    pair accelerates. So the onset is where the slip leaves its creep trend, read on the
+    record's own series:
+
+    1. a first estimate from the slide (Coulomb sliding from rest on a plane tilting at a
+       constant rate: a = g (sin a - mu cos a) grows linearly, the slip as (t - t0)^3, so
+       ``slip^(1/3)`` is a line in t; fitted to the samples with slip in ``fit_mm`` after the
+       slip first exceeds ``threshold_mm``, so creep is not mistaken for sliding). A DEM slide
+       starts more smoothly than the rigid law (its contacts give way over some 20-30 ms),
+       so this line crosses zero some 25 ms after the load exceeds the friction;
+    2. the creep's rate: the median slip rate between two and one slide times (threshold
+       crossing minus the first estimate) before the first estimate;
+    3. the onset: the slip rate's excess over the creep's, followed back from the first
+       estimate to where it last was under ``eps`` (5e-3 mm/s, or three times the creep's
+       largest excess where that is larger), and its growth from there (a power law
+       A (t - t0)^p fitted to the samples with excess from ``eps`` to ``30 eps``) extrapolated
+       to zero. On kgsim's quick slopes the angle lands 0.015-0.025 deg under atan(mu_s)
+       (one sample of the 200 Hz series is 0.015 deg at 3 deg/s), where the rule of step 1
+       read 0.075 deg over it.
+
+    Where the series allows none of this (too short a creep, no clean departure), the first
+    estimate is returned; without a slide of the cube-root law, the threshold crossing.
 
     Returns ``(t_onset_s, angle_deg)`` or a ``MeasurementFailure``.
     """
@@ -133,9 +152,56 @@ def onset_of_sliding(t_s, angle_deg, slip_mm, threshold_mm: float = 0.5,
         if c[0] > 0:
             t0 = -c[1] / c[0]
             if t[0] <= t0 <= t[i]:
-                return float(t0), float(np.interp(t0, t, a))
+                t1 = _departure(t, s, t0, t[i] - t0)
+                t_on = t0 if t1 is None else t1
+                return float(t_on), float(np.interp(t_on, t, a))
     w = (threshold_mm - s[i - 1]) / (s[i] - s[i - 1])
     return float(t[i - 1] + w * (t[i] - t[i - 1])), float(a[i - 1] + w * (a[i] - a[i - 1]))
+
+
+def _departure(t, s, t_first, slide_s, eps_min_mm_s: float = 5e-3):
+    """Where the slip leaves its creep (``onset_of_sliding`` steps 2-3), on the slip's rate:
+    the creep's rate is under 1e-3 mm/s and changes in small steps as single contacts give
+    way (so a displacement trend fitted over a window bends), the slide's grows from zero
+    at the onset. None where the series does not show it cleanly."""
+    from scipy.optimize import least_squares
+
+    tm = 0.5 * (t[1:] + t[:-1])
+    v = np.diff(s) / np.diff(t)
+    cw = (tm >= t_first - 2.0 * slide_s) & (tm <= t_first - slide_s)
+    if cw.sum() < 5:
+        return None
+    vc = float(np.median(v[cw]))
+    xv = v - vc
+    eps = max(eps_min_mm_s, 3.0 * float(np.max(np.abs(xv[cw]))))
+    j = int(np.searchsorted(tm, t_first))
+    j = min(max(j, 1), len(tm) - 1)
+    if xv[j] <= eps:
+        # the rate is still under eps at the first estimate: forward to where it is not
+        up = np.flatnonzero((np.arange(len(tm)) > j) & (xv > eps))
+        if up.size == 0:
+            return None
+        j = int(up[0])
+    while j > 0 and xv[j - 1] > eps:
+        j -= 1
+    if j == 0 or tm[j] < t_first - slide_s:
+        return None
+    te = tm[j - 1] + (eps - xv[j - 1]) / (xv[j] - xv[j - 1]) * (tm[j] - tm[j - 1])
+    # the rate's growth from eps to 30 eps (a power of the time since the onset: 1 for a
+    # jump of the acceleration, 2 for the rigid law's linear growth), extrapolated to zero
+    g = np.arange(j, len(tm))
+    g = g[(xv[g] >= eps) & (xv[g] <= 30.0 * eps)]
+    g = g[g - j == np.arange(len(g))]            # the run of samples right after j
+    if len(g) >= 4:
+        dt = float(np.median(np.diff(t)))
+
+        def res(q):
+            return q[0] + q[1] * np.log(np.maximum(tm[g] - q[2], 1e-12)) - np.log(xv[g])
+        sol = least_squares(res, [math.log(eps / dt), 1.5, te - 0.5 * dt],
+                            bounds=([-np.inf, 0.5, te - 10 * dt], [np.inf, 4.0, te]))
+        if sol.success:
+            return float(sol.x[2])
+    return float(te)
 
 
 def disc_mask(xc_mm, zc_mm, r_mm, *, mm_per_px: float, x0_mm: float, z0_mm: float,

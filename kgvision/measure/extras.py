@@ -281,8 +281,18 @@ def _span(x, h, level):
 
 
 EDGE_BAND = 0.125       # rows within +-12.5 % of the height around a level
-TERRACE_PX = 3.0        # rows either side of a level whose edges bound it
+# rows either side of a level whose edges bound it, in units of the level's own u (the
+# height's, HEIGHT_U_PX): the level is read to that, so the edge can lie on any row the level
+# may be on, ~1.2 px. (Three rows either side made the flanks' u four to eight times their
+# errors on DEM piles photographed by two cameras: a flank's bumps were counted as if the
+# level could move three rows.)
+TERRACE_PX = 3.0
 EDGE_QUANTILE = 0.10    # an inner quantile: what sticks out of a pile sticks out only outward
+# the height's reading, px: the plate's surface anywhere in its first row (uniform,
+# kgvision.measure.pile.SURFACE_U_PX) and the top's sub-pixel row from one pixel's contrast
+# (0.25 px: its spread about the rendered top over the 30 columns about the peak of twelve
+# DEM-pile photos at 0.30 and 0.65 mm/px, 0.06-0.34 px), in quadrature
+HEIGHT_U_PX = math.hypot(1.0 / math.sqrt(12.0), 0.25)
 
 
 def _edge(x, h, level, top, side: str, px_units: float):
@@ -294,11 +304,15 @@ def _edge(x, h, level, top, side: str, px_units: float):
     (``kgvision.measure.pile._quantile_line``, the flank fit's; Koenker & Bassett 1978),
     evaluated at the level: a stalk end that sticks out of the flank moves it little, where
     the outermost edge of the level's own row would jump by the stalk's length. ``u``: the
-    line's standard error at the level (iid form, Koenker 2005 sec. 3.2), the edge read to
-    half a pixel and the level's own uncertainty (the top row's, 0.7 px) carried along the
-    flank by its run over rise, and where a terrace crosses the level (the rows within
-    ``TERRACE_PX`` of it end far apart about the line: a layer of stalks, a shoulder) the
-    range of those edges about the line as a uniform spread, in quadrature."""
+    line's standard error at the level (iid form, Koenker 2005 sec. 3.2; the residuals'
+    spread, never below a whole-column edge's 1/sqrt(12) px, carries the edges' reading),
+    the level's own uncertainty (the height's, ``HEIGHT_U_PX``) carried along the flank by its
+    run over rise, and where a terrace crosses the level (the rows within ``TERRACE_PX`` level u of it
+    end far apart about the line: a layer of stalks, a shoulder) the range of those edges
+    about the line as a uniform spread, in quadrature. (It held half a pixel for the edge's
+    reading beside the standard error, and 0.7 px for the level, while the top was read to
+    whole rows: on DEM piles photographed by two cameras the flanks' and base's u were two to
+    four times their errors.)"""
     from kgvision.measure.pile import _quantile_line
     z = np.arange(max(level - EDGE_BAND * top, 0.5 * px_units),
                   min(level + EDGE_BAND * top, top) + 1e-9, px_units)
@@ -314,7 +328,7 @@ def _edge(x, h, level, top, side: str, px_units: float):
     a, b, _se_b, _w = _quantile_line(zs, es, 1 if left else -1, EDGE_QUANTILE, 0.5)
     lv = level / px_units
     r = es - (a + b * zs)
-    sig = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 0.5)
+    sig = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1.0 / math.sqrt(12.0))
     from scipy.stats import norm
     zq = float(norm.ppf(1.0 - EDGE_QUANTILE))      # the normal quantile of the line's tau
     f0 = math.exp(-0.5 * zq * zq) / (math.sqrt(2 * math.pi) * sig)
@@ -324,9 +338,9 @@ def _edge(x, h, level, top, side: str, px_units: float):
     # a terrace at the level (a layer of stalks, a shoulder): the rows within TERRACE_PX
     # of it end far apart about the line, and the level's edge is anywhere between (uniform
     # over their range)
-    near = np.abs(zs - lv) <= TERRACE_PX
+    near = np.abs(zs - lv) <= TERRACE_PX * HEIGHT_U_PX
     spread = float(np.ptp(r[near])) if near.sum() > 1 else 0.0     # about the line
-    u = math.sqrt(se * se + 0.25 + (0.7 * b) ** 2 + spread ** 2 / 12.0)
+    u = math.sqrt(se * se + (HEIGHT_U_PX * b) ** 2 + spread ** 2 / 12.0)
     return float((a + b * lv) * px_units), u * px_units
 
 
@@ -348,9 +362,8 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     line through the rows' outermost edges, robust to stalk ends sticking out).
 
     The mm values need the scale (``unit_mm``; NaN without it), the ratio does not. Returns
-    ``(values, uncertainties, reason)``: uncertainties are the pixel's (each edge and the top
-    and base rows read to +-0.5 px, uniform: ``pixel_mm / sqrt(12)`` each) combined with the
-    scale's relative uncertainty; ``reason`` is non-empty where physics rules the silhouette
+    ``(values, uncertainties, reason)``: uncertainties are the reading's (the height's
+    ``HEIGHT_U_PX``, each edge's ``_edge`` u) combined with the scale's relative uncertainty; ``reason`` is non-empty where physics rules the silhouette
     out (a height or width not above zero)."""
     vals = {k: math.nan for k in PILE_SHAPE}
     us = {k: math.nan for k in PILE_SHAPE}
@@ -360,7 +373,6 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     top = float(np.max(h))
     if not top > 0:
         return vals, us, f"physically impossible pile: height {top:g} <= 0"
-    q = 1.0 / math.sqrt(12.0)
     # a pixel in the profile's units (the profile's own column spacing without a scale)
     pxu = (pixel_mm / unit_mm if math.isfinite(pixel_mm) and math.isfinite(unit_mm)
            else float(np.median(np.diff(np.sort(x)))) if len(x) > 1 else 1.0)
@@ -372,7 +384,7 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     if half15 > 0:
         # the top and base rows; the half width's two edges
         us["height_ratio"] = vals["height_ratio"] * math.hypot(
-            math.sqrt(2) * q * pxu / top, 0.5 * math.hypot(u15l, u15r) / half15)
+            HEIGHT_U_PX * pxu / top, 0.5 * math.hypot(u15l, u15r) / half15)
     if not (math.isfinite(unit_mm) and unit_mm > 0):
         return vals, us, ""
     px = pxu * unit_mm
@@ -381,7 +393,7 @@ def pile_shape(x, h, unit_mm: float = math.nan, pixel_mm: float = math.nan,
     if not vals["base_width_mm"] > 0:
         return ({k: math.nan for k in PILE_SHAPE}, us,
                 f"physically impossible pile: base width {vals['base_width_mm']:g} mm <= 0")
-    us["height_mm"] = math.hypot(math.sqrt(2) * q * px, vals["height_mm"] * scale_u_rel)
+    us["height_mm"] = math.hypot(HEIGHT_U_PX * px, vals["height_mm"] * scale_u_rel)
     us["base_width_mm"] = math.hypot(math.hypot(ul, ur) * unit_mm,
                                      vals["base_width_mm"] * scale_u_rel)
     u_axis = 0.5 * math.hypot(ul, ur)

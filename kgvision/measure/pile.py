@@ -147,6 +147,53 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
     return mask | holes
 
 
+def _coverage(c_edge, c_out, c_in):
+    """The fraction of an edge pixel the object covers, from its contrast between the
+    outside's and the inside's (the render's and a lens' anti-aliasing are linear in the
+    coverage)."""
+    d = c_in - c_out
+    return np.where(d > 1e-6, np.clip((c_edge - c_out) / np.maximum(d, 1e-6), 0.0, 1.0), 0.5)
+
+
+def _surface_row(c, mask, base, pile_cols):
+    """The plate's top surface as a row (pixel centres at whole rows): the upper boundary of
+    its first row, ``base - 0.5``. Not read sub-pixel from the contrast: the plate's top face
+    is seen nearly edge-on as a strip brighter than its front (a highlight), so the first
+    row's contrast does not say how much of it the plate covers; the surface is anywhere in
+    that row (``SURFACE_U_PX``, a uniform over one pixel)."""
+    return float(base) - 0.5
+
+
+SURFACE_U_PX = 1.0 / math.sqrt(12.0)
+TOP_U_PX = 0.25          # the top's covered fraction read from one pixel's contrast
+
+
+def _top_rows(c, thr, top, cols, reach: int = 3):
+    """Each column's top edge as a sub-pixel row: the silhouette's first row over the
+    contrast threshold ``thr`` (up to ``reach`` rows above the opened profile's ``top``: the
+    openings, the mask's 3 x 3 and the profile's disc, shave a narrow peak by a row or
+    two), less the row's covered fraction (``_coverage``: the
+    contrast between the row above, outside, and the median of the two below, inside) plus
+    half a pixel. Where that fails (the photo's first rows), ``top - 0.5``."""
+    h = c.shape[0]
+    top = np.asarray(top, int).copy()
+    out = top.astype(float) - 0.5
+    cols = np.asarray(cols, int)
+    for _ in range(reach):
+        up = (top >= 2) & (c[np.maximum(top - 1, 0), cols] > thr)
+        if not up.any():
+            break
+        top = np.where(up, top - 1, top)
+    ok = (top >= 1) & (top + 2 < h)
+    if not ok.any():
+        return out
+    t, k = top[ok], cols[ok]
+    c_in = np.median(np.stack([c[t + 1, k], c[t + 2, k]]), axis=0)
+    cov = _coverage(c[t, k], c[t - 1, k], c_in)
+    out[ok] = t + 0.5 - cov
+    return out
+
+
 def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = None,
                  provenance: dict | None = None, band=(0.15, 0.85),
                  polarity: int | None = None, open_px: int | None = None,
@@ -264,13 +311,17 @@ def measure_pile(image: np.ndarray, run_id: str = "", conditions: dict | None = 
     u = 0.5 * math.hypot(uL, uR)
     if abs(aL - aR) > 5:
         flags.append("asymmetric_pile")
-    # per-column profile: pile height (px) above the plate (protrusions removed)
+    # per-column profile: pile height (px) above the plate (protrusions removed), both ends
+    # sub-pixel (``_surface_row``, ``_top_rows``): whole rows read the height to a pixel,
+    # and the mask's threshold sits below half the pile's contrast, so the row count was not
+    # the height (0.2-0.3 mm low on DEM piles photographed at 0.30 and 0.65 mm/px)
     px = np.flatnonzero(cols_any)
-    prof_h = (base - top_col[px]).astype(float)
+    base_sp = _surface_row(c, mask, base, px)
+    prof_h = base_sp - _top_rows(c, thr, top_col[px], px)
     return PileRecord(
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
         provenance=dict(provenance or {}) | {
-            "base_row": base, "top_row": top, "rows_fit": (r0, r1),
+            "base_row": base, "base_row_subpx": base_sp, "top_row": top, "rows_fit": (r0, r1),
             "left_line": out["left"][2], "right_line": out["right"][2],
             "inlier_frac": (float(out["left"][3].mean()), float(out["right"][3].mean())),
             "open_px": r_open, "apex_col": apex,

@@ -7,9 +7,9 @@ points, Theil-Sen + inlier least squares; the stalk on the plate is an outlier o
 edge), and locate the stalk as the foreground above the plate's upper edge.  The plate rotates
 about its hinge, found as the least-squares intersection of the plate lines of all frames; the
 stalk's position along the plate is measured from it.  The onset of sliding is where the
-displacement along the plate starts: a power law d = A (t - t0)^p (p in [1.5, 3.5]: p = 2 for
-a finite initial acceleration, 3 when it grows from zero, kinetic = static friction) fitted to
-the first part of the slide gives t0 off the frame grid; the plate angle is interpolated there.
+displacement along the plate starts (``onset_fit``): the instant the load exceeds the static
+friction (the paper's sliding angle, Eq. 1), off the frame grid; the plate angle is
+interpolated there.
 """
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ import math
 
 import cv2
 import numpy as np
-from scipy import optimize
 
 from kgvision.errors import MeasurementFailure
 from kgvision.measure._common import flatten_illumination, robust_line
@@ -135,6 +134,116 @@ def plate_angle_series(per, fps: float, run_id: str = ""):
     return t, ang * sign, ok, sign
 
 
+P_GRID = np.arange(2.0, 3.001, 0.125)
+
+
+def _lin_fit(A, y, lo, hi):
+    """Least squares of ``A q = y`` with each q within [lo, hi] (few columns: the bounds are
+    met by dropping a column held at its bound and refitting, which is exact where at most one
+    bound is active, as for the onset models). Returns (rss, q)."""
+    q = np.linalg.lstsq(A, y, rcond=None)[0]
+    bad = (q < lo) | (q > hi)
+    if bad.any():
+        fix = np.where(q < lo, lo, hi)
+        keep = ~bad
+        q = np.where(bad, fix, 0.0)
+        if keep.any():
+            q[keep] = np.linalg.lstsq(A[:, keep], y - A[:, ~keep] @ q[~keep], rcond=None)[0]
+        q = np.clip(q, lo, hi)
+    r = A @ q - y
+    return float(r @ r), q
+
+
+def _profile(tw, dw, grid, design, lo, hi):
+    """The residual sum of squares profiled over the onset ``grid`` (the other parameters at
+    their best for each onset)."""
+    out = np.empty(len(grid))
+    for k, t0 in enumerate(grid):
+        best = math.inf
+        for A in design(np.clip(tw - t0, 0.0, None)):
+            best = min(best, _lin_fit(A, dw, lo[:A.shape[1]], hi[:A.shape[1]])[0])
+        out[k] = best
+    return out
+
+
+def onset_fit(tw, dw, t_first, t_moved, fps: float, noise_px: float, thr_px: float) -> dict:
+    """The onset of sliding from the displacement ``dw`` (px along the plate, from a local
+    baseline) at times ``tw`` around the start of the slide.
+
+    What the onset is: the instant the load along the plate exceeds the static friction
+    (the paper's definition of the sliding angle: mu = tan(angle) at the onset, Eq. 1). From it
+    the stalk accelerates as g (sin th - mu_k cos th); on a plate tilting at a constant rate
+    the acceleration grows linearly from zero where kinetic friction equals static (the
+    displacement as (t - t0)^3) and jumps to a finite value where it is lower ((t - t0)^2 at
+    first). Two models of the start:
+
+    * ``power``: d = c0 + A (t - t0)^p, p in [2, 3] (the two Coulomb cases and between; a
+      p up to 4, a start smoother than the rigid law's, put the onsets of 30 fps videos of
+      the DEM's slides 0.3-0.6 deg early: at a low frame rate the exponent is free to trade
+      with the onset);
+    * ``accel``: d = c0 + a (t - t0)^2 / 2 + b (t - t0)^3 / 6, a, b >= 0 (a jump of the
+      acceleration and its growth).
+
+    Each is profiled over t0 (its other parameters linear, at their best for each t0; c0
+    within +-``thr_px``) and the estimate is ``power``'s best. Its u combines
+
+    * the profile-likelihood interval (Delta chi^2 = 3.84, the residual variance or the
+      tracking noise where larger; Venzon & Moolgavkar 1988): half its width over 1.96;
+    * the onset model's own uncertainty: where the slide starts smoothly the data below the
+      tracking noise do not decide between a smooth start and an abrupt later one, and the
+      two models' onsets differ (the ``accel`` model takes part of a smooth start as a
+      later jump); their difference is taken as the half-width of a rectangular
+      distribution (GUM 4.3.7: bounds with nothing more known), u = |dt| / sqrt(3). Where the
+      start is abrupt both models find it and the term is small;
+    * the start under the noise: the fitted slide needs tau_h to reach twice the tracking
+      noise, and a start smoother than either model's (a DEM slide lags the rigid law by
+      0.3-0.4 mm over its first 20-30 ms, its contacts giving way one by one) can begin
+      anywhere in that time unseen: tau_h / 2 as the half-width of a uniform.
+    """
+    lo_t, hi_t = float(t_first), float(t_moved)
+    coarse = np.arange(lo_t, hi_t + 1e-12, 0.25 / fps)
+    if len(coarse) < 2:
+        coarse = np.array([lo_t, hi_t])
+
+    def power(tau):
+        one = np.ones_like(tau)
+        return [np.column_stack([one, tau ** p]) for p in P_GRID]
+
+    def accel(tau):
+        return [np.column_stack([np.ones_like(tau), 0.5 * tau ** 2, tau ** 3 / 6.0])]
+
+    lo = np.array([-thr_px, 0.0, 0.0])
+    hi = np.array([thr_px, np.inf, np.inf])
+    out = {}
+    for name, design in (("power", power), ("accel", accel)):
+        rss = _profile(tw, dw, coarse, design, lo, hi)
+        k = int(np.argmin(rss))
+        fine = np.arange(coarse[max(k - 1, 0)], coarse[min(k + 1, len(coarse) - 1)] + 1e-12,
+                         0.02 / fps)
+        rf = _profile(tw, dw, fine, design, lo, hi)
+        kf = int(np.argmin(rf))
+        grid = np.concatenate([coarse, fine])
+        rs = np.concatenate([rss, rf])
+        s2 = max(rf[kf] / max(len(tw) - 4, 1), noise_px ** 2)
+        inside = grid[(rs - rf[kf]) / s2 <= 3.84]
+        out[name] = (float(fine[kf]), float(inside.min()), float(inside.max()), rf[kf])
+    t0, l0, h0, r0 = out["power"]
+    tau = np.clip(tw - t0, 0.0, None)
+    fits = [_lin_fit(A, dw, lo[:2], hi[:2]) for A in power(tau)]
+    kp = int(np.argmin([f[0] for f in fits]))
+    p_best, amp = float(P_GRID[kp]), float(fits[kp][1][1])
+    u_prof = max(t0 - l0, h0 - t0) / 1.959963984540054
+    u_model = abs(out["accel"][0] - t0) / math.sqrt(3.0)
+    # the start under the noise: the fitted slide takes tau_h to reach twice the tracking
+    # noise, and a start smoother than the model's (contacts giving way one by one) can
+    # begin anywhere in that time unseen; half of it as the half-width of a uniform
+    tau_h = (2.0 * noise_px / amp) ** (1.0 / p_best) if amp > 0 else (hi_t - lo_t)
+    u_hide = 0.5 * float(min(tau_h, hi_t - lo_t)) / math.sqrt(3.0)
+    u = max(math.sqrt(u_prof ** 2 + u_model ** 2 + u_hide ** 2), 0.1 / fps)
+    return {"t0": t0, "t0_u": u, "p": p_best, "t0_power": t0, "t0_accel": out["accel"][0],
+            "u_profile": u_prof, "u_model": u_model, "u_hidden": u_hide}
+
+
 def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
                         provenance=None, threshold_px: float = 2.0
                         ) -> SlopeRecord | MeasurementFailure:
@@ -200,33 +309,9 @@ def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
            if np.isfinite(sdisp[i]) and sdisp[i] < 20 * thr]
     tw, dw = t[win], sdisp[win]
 
-    def model(q, tt):
-        al, be, t0_, c0 = q
-        tau = np.clip(tt - t0_, 0, None)
-        return c0 + 0.5 * al * tau ** 2 + be * tau ** 3 / 6.0
-
-    t_guess = t[im] - 2.0 / fps
-    a_guess = 2 * thr / (2.0 / fps) ** 2
-    best = None
-    for tg in (t_guess, t[im] - 5.0 / fps, t[im] - 0.5 / fps):
-        tg = min(max(tg, t[i0]), t[im])
-        sol_ = optimize.least_squares(
-            lambda q: model(q, tw) - dw, [a_guess, 0.0, tg, 0.0],
-            bounds=([0, 0, t[i0], -thr], [np.inf, np.inf, t[im], thr]),
-            x_scale=[a_guess, a_guess * fps, 1.0 / fps, thr])
-        if best is None or sol_.cost < best.cost:
-            best = sol_
-    sol = best
-    t0 = float(sol.x[2])
-    try:
-        covq = np.linalg.inv(sol.jac.T @ sol.jac) * max(float(sol.fun @ sol.fun) /
-                                                         max(len(tw) - 4, 1), noise ** 2)
-        t0_u = math.sqrt(max(covq[2, 2], 0.0))
-    except np.linalg.LinAlgError:
-        t0_u = 1.0 / fps
-    if not math.isfinite(t0_u) or t0_u > 5.0 / fps:
-        t0_u = 5.0 / fps    # degenerate covariance (a bound active): a conservative frame count
-    t0_u = max(t0_u, 0.1 / fps)
+    sig = max(noise, 0.02)
+    fit = onset_fit(tw, dw, t[i0], t[im], fps, sig, thr)
+    t0, t0_u = fit["t0"], fit["t0_u"]
     # plate angle at t0: local linear fit of angle vs time (the plate tilts smoothly)
     near = np.flatnonzero(ok & (np.abs(t - t0) <= 10.0 / fps))
     if len(near) < 3:
@@ -247,7 +332,9 @@ def measure_slope_video(frames, fps: float, run_id: str = "", conditions=None,
         run_id=run_id, conditions=dict(conditions or {}), flags=tuple(flags),
         provenance=dict(provenance or {}) | {
             "method": "video", "hinge_px": None if hinge is None else tuple(map(float, hinge)),
-            "onset_accel": (float(sol.x[0]), float(sol.x[1])), "slide_px": disp,
+            "onset_power": fit["p"], "onset_t0_models_s": (fit["t0_power"], fit["t0_accel"]),
+            "onset_u_parts_s": (fit["u_profile"], fit["u_model"], fit["u_hidden"]),
+            "slide_px": disp,
             "fit_window": (int(win[0]), int(win[-1])), "frame_moved": im,
             "lines": [None if p is None else p["bottom"] for p in per],
             "stalk_px": [None if p is None or p["stalk"] is None else p["stalk"][:2]

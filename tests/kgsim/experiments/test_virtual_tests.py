@@ -80,7 +80,10 @@ def test_flat_stalk_bounce_and_tilted_stalk_bounce():
 def test_pinned_pair_slides_at_friction_angle(mu, orientation):
     rec = simulate("slope", {"orientation": orientation}, Params(stalk_steel_csf=mu), seed=2,
                    quick=True)
-    assert rec.angle_deg == pytest.approx(math.degrees(math.atan(mu)), abs=0.5)
+    # the onset is the instant the load exceeds the static friction (paper Eq. 1): a rigid
+    # pinned pair under Coulomb friction at tan(angle) = mu; the record reads it from its
+    # slip (kgsim.experiments._series.onset_of_sliding) to a few 200 Hz samples
+    assert rec.angle_deg == pytest.approx(math.degrees(math.atan(mu)), abs=0.05)
     assert rec.mu == pytest.approx(math.tan(math.radians(rec.angle_deg)))
 
 

@@ -124,10 +124,13 @@ def test_pile_shape_of_a_cone():
         for side in ("left", "right"):
             assert v[f"flank_{side}_h{q}_mm"] == pytest.approx((1 - q / 100) * half, abs=s)
     assert v["height_ratio"] == pytest.approx(80.0 / (0.85 * half), rel=0.01)
-    # an edge's u: the line's, half a pixel and the level's 0.7 px along the flank's run
-    # over rise: a gentler flank reads its edge less well
+    # an edge's u: the line's (its residuals' spread, at least a whole column's 1/sqrt(12)
+    # px) and the level's (the height's HEIGHT_U_PX) along the flank's run over rise: a
+    # gentler flank reads its edge less well
+    from kgvision.measure.extras import HEIGHT_U_PX
     run = 1 / math.tan(math.radians(30.0))
-    assert s * math.hypot(0.5, 0.7 * run) <= u["flank_left_h50_mm"] < 3 * s
+    assert s * HEIGHT_U_PX * run <= u["flank_left_h50_mm"] < 1.5 * s
+    assert u["height_mm"] == pytest.approx(HEIGHT_U_PX * s)
     x2, h2, _ = cone(s=s, angle=50.0)
     u2 = pile_shape(x2, h2, s, s)[1]
     assert u2["flank_left_h50_mm"] < u["flank_left_h50_mm"]

@@ -40,3 +40,29 @@ def test_equal_static_and_kinetic_friction_has_honest_uncertainty(draw):
     rec2 = measure_slope_video(iter(frames2), 30.0)
     assert abs(rec.angle_deg - 24.0) < 0.5
     assert rec.angle_deg_u > rec2.angle_deg_u
+
+
+@pytest.mark.parametrize("law", ["jump", "rigid"])
+def test_onset_fit_recovers_the_onset_within_its_u(law):
+    # Coulomb sliding from rest on a plate tilting at 3 deg/s (px along the plate, 60 fps,
+    # 0.05 px of tracking noise): "jump" kinetic friction below static (the acceleration
+    # jumps to a finite value, d ~ tau^2 at first), "rigid" the two equal (d ~ tau^3)
+    import numpy as np
+    from kgvision.measure.slope import onset_fit
+    fps, t0 = 60.0, 1.2345
+    t = np.arange(0.6, 1.9, 1 / fps)
+    tau = np.clip(t - t0, 0, None)
+    b = 780.0                                    # px/s^3: g w / cos(th) at 0.7 mm/px
+    d = (0.5 * 60.0 * tau ** 2 if law == "jump" else 0.0) + b * tau ** 3 / 6.0
+    errs = []
+    for seed in range(4):
+        dw = d + np.random.default_rng(seed).normal(0, 0.05, len(t))
+        im = int(np.flatnonzero(dw > 2.0)[0])
+        lo = im - 20
+        win = [i for i in range(lo, min(len(t), im + 40)) if dw[i] < 40.0]
+        fit = onset_fit(t[win], dw[win], t[0], t[im], fps, 0.05, 2.0)
+        errs.append((fit["t0"] - t0) / fit["t0_u"])
+        # the u: the profile's, the two start models' difference and the time the start
+        # can hide under the noise (some 25 ms here: 0.075 deg at 3 deg/s)
+        assert 0.015 < fit["t0_u"] < 0.04
+    assert max(abs(z) for z in errs) < 2.0

@@ -447,7 +447,7 @@ def slope_part(n_seeds, log, seed0=SEED0):
                                          shape=StalkShape(24.0, pv["diameter_mm"])))
                     truth[f"{rid}_{cname}"] = rec.angle_deg
         lab = Path(tmp) / "slope"
-        write_lab(lab, runs, seed=SEED0)
+        write_lab(lab, runs, seed=seed0)     # the videos' noise and clock: the seed's own
         res = measure_lab(lab, progress=False)
         for r in res.records:
             if r.test != "slope":

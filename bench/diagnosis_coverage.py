@@ -522,7 +522,6 @@ def pile_part(n_piles, log, seed0=SEED0, store=None):
     silhouette is itself read to its own pixel (``provenance["mm_per_px"]``, 0.5 mm): the
     interval compared is the measurement's u and that pixel's (a uniform, 1/sqrt(12) of it)
     in quadrature for the heights, widths and flank distances."""
-    from kgsim import experiments as X
     from kgvision.lab import measure_lab
     from kgvision.measure.extras import PILE_SHAPE, pile_shape
     from kgvision.synth import PileRun, write_lab

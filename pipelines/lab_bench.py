@@ -59,9 +59,12 @@ class LabDEMBench:
         # bounce records take the lab's parabola definition of first contact, fitted on free
         # flight only, with the not-measurable flags (docs/lab_format.md)
         v += ":bounce-def=parabola-mm-freeflight"
-        # pile rows carry the views-mean estimator, the quick bench of 3191585 and the
-        # quantile flank fit (docs/pile_measurement.md)
-        v += ":pile=views-mean-q200-quantile"
+        # pile rows carry the views-mean estimator, the quick bench of 3191585, the
+        # quantile flank fit and the sub-pixel top (docs/pile_measurement.md)
+        v += ":pile=views-mean-q200-quantile-subpixel-top"
+        # slope records take the onset where the slip leaves the springs' creep
+        # (kgsim.experiments._series.onset_of_sliding), not the cube-root line's zero
+        v += ":slope=onset-departure"
         if self.orientation == "lab" and self.bounce_tilts:
             h = hashlib.sha256(json.dumps(self.bounce_tilts).encode()).hexdigest()[:12]
             v += f":bounce=lab-tilts-{h}"

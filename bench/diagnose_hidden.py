@@ -38,7 +38,7 @@ a restitution candidate first (viscoelastic_restitution or power_restitution).
 
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py [--seeds 2] [--setups abc] [--seed0 900]
         [--effects drag,jet,restitution,lift,none,none_bounce] [--quick] [--strengths 'k_shape=3;gain=6']
-        [--candidates air_jet --lift-gains 1,2,3]
+        [--candidates air_jet --lift-gains 1,2,3] [--user-effects bench/jet_rungs.py --each]
     PYTHONPATH=$PWD python3 bench/diagnose_hidden.py --realistic 8 [--realistic-hidden
         restitution] [--heights 150,300,500] [--repeats 2]
 """
@@ -76,8 +76,12 @@ EXPECT = {"drag": "found", "jet": "found", "restitution": "found", "lift": "none
 
 
 def heldout_case(effect: str, values: dict, setup: str, seed: int,
-                 candidates: list | None = None) -> dict:
-    """Diagnose one held-out lab; returns the row the table prints."""
+                 candidates: list | None = None, extra: dict | None = None,
+                 each: bool = False) -> dict:
+    """Diagnose one held-out lab; returns the row the table prints. ``extra``: user
+    candidates (``pipelines.diagnosis.load_user_effects``); ``each``: also, in ``row["each"]``,
+    every ranked candidate's delta BIC, parameters and its ``mod-`` and ``own-`` shares (what
+    each candidate would remove were it named)."""
     from kgsim.experiments import Params
     from pipelines.diagnosis import run_diagnosis
     from pipelines.heldout import (Hidden, heldout_lab, own_launch_error, true_launch_error,
@@ -86,7 +90,8 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int,
     bounce = effect in ("restitution", "none_bounce")
     hid = None if effect.startswith("none") else Hidden(effect, dict(values))
     table, traj, truth = heldout_lab(hid, setup, seed, ("bounce",) if bounce else ("throw",))
-    d, _, model, _ = run_diagnosis(table, traj, Params(), candidate_names=candidates)
+    d, _, model, _ = run_diagnosis(table, traj, Params(), candidate_names=candidates,
+                                   extra=extra)
     best = d.ranked[0] if d.ranked else None
     row = {"effect": effect, "setup": setup, "seed": seed, "status": d.status,
            "right": d.status == EXPECT[effect], "best": best["effect"] if best else "-",
@@ -121,6 +126,18 @@ def heldout_case(effect: str, values: dict, setup: str, seed: int,
         ob, oa = tb, ta
     row["own_before"], row["own_after"] = ob, oa
     row["own_removed"] = 1 - oa / ob if ob > 0 else float("nan")
+    if each and not bounce:
+        row["each"] = []
+        for r in d.ranked:
+            ta = true_launch_error(model, d.error_keys, truth, r["effect"], r["parameters"],
+                                   r["refitted_baseline"])
+            oa = own_launch_error(model, d.error_keys, truth, r["effect"], r["parameters"],
+                                  r["refitted_baseline"])
+            row["each"].append({
+                "effect": r["effect"], "dbic": r["delta_bic"], "explains": r["explains"],
+                "mismatch": r["explains_with_mismatch"], "parameters": r["parameters"],
+                "model_removed": 1 - ta / tb if tb > 0 else float("nan"),
+                "own_removed": 1 - oa / ob if ob > 0 else float("nan")})
     if effect in PHYSICS:
         row["first"] = bool(best) and best["physics"] == PHYSICS[effect]
         row["shape"] = (best or {}).get("shape", "")
@@ -135,6 +152,10 @@ def _heldout(a) -> int:
     b0, c0, t0 = busy_cpu_s(), time.process_time(), time.perf_counter()
     effects = [e.strip() for e in a.effects.split(",") if e.strip()]
     cands = [c.strip() for c in a.candidates.split(",") if c.strip()] if a.candidates else None
+    extra = None
+    if a.user_effects:
+        from pipelines.diagnosis import load_user_effects
+        extra = load_user_effects([f for f in a.user_effects.split(",") if f.strip()])
     if a.lift_gains:
         STRENGTHS["lift"] = [(f"gain={g:g}", {"gain": g})
                              for g in (float(v) for v in a.lift_gains.split(","))]
@@ -150,7 +171,7 @@ def _heldout(a) -> int:
             for setup in a.setups:
                 for k in range(a.seeds):
                     seed = a.seed0 + 17 * k + (3 if setup == "b" else 7 if setup == "c" else 0)
-                    r = heldout_case(effect, values, setup, seed, cands)
+                    r = heldout_case(effect, values, setup, seed, cands, extra, a.each)
                     r["strength"] = label
                     rows.append(r)
                     pct = lambda v: "   -" if not math.isfinite(v) else f"{100 * v:4.0f}%"
@@ -166,6 +187,12 @@ def _heldout(a) -> int:
                           f"{100 * r['truth_after']:.3g} %, physical "
                           f"{100 * r['phys_before']:.3g} -> {100 * r['phys_after']:.3g} %  "
                           f"{r['shape'][:70]}", flush=True)
+                    for c in r.get("each", []):
+                        ps = ", ".join(f"{k}={v:.4g}" for k, v in c["parameters"].items())
+                        print(f"    {c['effect']:<24} dBIC {c['dbic']:7.1f} "
+                              f"{'explains' if c['explains'] else 'mismatch' if c['mismatch'] else '-':<8} "
+                              f"mod- {pct(c['model_removed']):>5} own- {pct(c['own_removed']):>5}  {ps}",
+                              flush=True)
     right = sum(r["right"] for r in rows)
     inlib = [r for r in rows if r["effect"] in PHYSICS]
     first = sum(r.get("first", False) for r in inlib)
@@ -347,6 +374,12 @@ def main(argv=None) -> int:
                     help="only these library candidates (e.g. air_jet for the lift's detection "
                          "limit: a status other than nothing_missing is a detection)")
     ap.add_argument("--lift-gains", default=None, help="the lift's gains, e.g. 1,2,3")
+    ap.add_argument("--user-effects", default=None,
+                    help="Python files of user effects, comma-separated, made candidates as "
+                         "kg diagnose --effects does (e.g. bench/jet_rungs.py)")
+    ap.add_argument("--each", action="store_true",
+                    help="print every ranked candidate's delta BIC, mod- and own- under each "
+                         "lab (what it would remove were it named)")
     ap.add_argument("--realistic", type=int, default=0,
                     help="realistic bounce video labs with nothing hidden (instead of the "
                     "held-out labs)")

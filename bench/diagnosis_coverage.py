@@ -321,7 +321,8 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
     from kgvision.io import read_manifest
     from kgvision.lab import measure_run
     from kgvision.synth import realistic as RS
-    from pipelines.models import bounce_e_interval, bounce_measured_table
+    from pipelines.models import (bounce_e_interval, bounce_measured_table,
+                                  second_bounce_intervals)
 
     rows = []
     trials = realistic_trials(n_per_setup, seed)
@@ -388,10 +389,23 @@ def realistic_part(n_per_setup, log, lab=None, keep=None, seed=SEED0, runs_out=N
             # the ideal camera reads them from the rendered motion, kgvision.measure.extras)
             tru = {"H0_mm": truth.loc[run.run_id, "H0_mm"],
                    "H1_mm": truth.loc[run.run_id, "H1_mm"]} | extras_truth.get(run.run_id, {})
+            # the second bounce's interval as the first bounce's e: with its contact's
+            # height, rectangular (pipelines.models.second_bounce_intervals)
+            sb = dict(zip(("H2_mm", "e2"), second_bounce_intervals(
+                rec.H2_mm, rec.H2_mm_u, rec.e2, rec.e2_u,
+                rec.provenance.get("second_fall_mm", math.nan))))
             for q in ("H0_mm", "H1_mm", "release_tilt_deg", "rebound_vx_mps", "H2_mm", "e2"):
                 v, uq, tv = (getattr(rec, q, math.nan), getattr(rec, q + "_u", math.nan),
                              tru.get(q, math.nan))
-                if all(map(math.isfinite, (v, uq, tv))):
+                if not all(map(math.isfinite, (v, uq, tv))):
+                    continue
+                if q in sb and all(map(math.isfinite, sb[q])):
+                    rows.append(_row("realistic", "truth", f"realistic:{run.run_id}",
+                                     f"bounce:{q}", f"{q}@{setup}", v - tv, *sb[q]))
+                    # beside it, the vision's own u alone
+                    rows.append(_row("realistic", "truth_vision_u", f"realistic:{run.run_id}",
+                                     f"bounce:{q}", f"{q}@{setup}", v - tv, uq))
+                else:
                     rows.append(_row("realistic", "truth", f"realistic:{run.run_id}",
                                      f"bounce:{q}", f"{q}@{setup}", v - tv, uq))
     return rows

@@ -1014,6 +1014,26 @@ def bounce_e_interval(e, e_u, H0_mm, H1_mm, p: float = 0.95) -> tuple[float, flo
     a = abs(e / 2 * CONTACT_HALF_MM * (1 / h1 - 1 / h0))
     return math.hypot(e_u, a / math.sqrt(3.0)), coverage_halfwidth(e_u, a, p)
 
+
+def second_bounce_intervals(H2_mm, H2_mm_u, e2, e2_u, H1p_mm, p: float = 0.95):
+    """``((u, half_width) of H2, (u, half_width) of e2)``: the second bounce's as the first
+    bounce's e (``bounce_e_interval``): the vision's u (normal) and the second contact's
+    height, the crossing of the second fall's and rebound's parabolas, rectangular of
+    half-width ``CONTACT_HALF_MM``; it moves H2 one for one and e2 = sqrt(H2 / H1p) through
+    de2/dz_c = e2/2 (1/H2 - 1/H1p). ``H1p_mm``: the second fall, from the first apex to the
+    second contact (``kgvision.measure.extras``, provenance ``second_fall_mm``). NaNs where
+    a value is missing."""
+    from pipelines.uncertainty import coverage_halfwidth
+
+    v = [float(x) for x in (H2_mm, H2_mm_u, e2, e2_u, H1p_mm)]
+    nan2 = (math.nan, math.nan)
+    if not all(map(math.isfinite, v[:2])):
+        return nan2, nan2
+    h2 = (math.hypot(v[1], CONTACT_U_MM), coverage_halfwidth(v[1], CONTACT_HALF_MM, p))
+    if not all(map(math.isfinite, v)) or v[4] <= 0 or v[0] <= 0:
+        return h2, nan2
+    return h2, bounce_e_interval(v[2], v[3], v[4], v[0], p)
+
 # runs whose e the vision itself marks unreliable (a rebound the parabola does not fit, or a
 # release it did not see) and those whose H1 is not measurable at all (the calibration leaves
 # those out too: kgvision.measure.bounce.NOT_MEASURABLE_FLAGS): left out of the comparison,

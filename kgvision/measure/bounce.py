@@ -680,6 +680,101 @@ def _rebound_flight(t, y, region, j_top: int, a: float, tol_px: float):
     return region[lo:hi]
 
 
+# the nested extensions of the joint model whose lack of fit the heights' u carries
+# (analyse_track, term (4)): a cubic term in the fall, a cubic term in the rebound, and the
+# rebound's own curvature
+LACK_OF_FIT_MODELS = (("fall_cubic",), ("rebound_cubic",), ("own_curvature",))
+
+
+def _poly_events(q, t1m: float, t2m: float, terms) -> np.ndarray:
+    """(y_release, y_contact, y_apex) rows of the joint model extended by ``terms``
+    (``LACK_OF_FIT_MODELS``): the fall's and the rebound's polynomials, the release and the
+    apex where each is stationary and the contact where they meet, each the root nearest the
+    quadratic model's event."""
+    a, b1, c1, b2, c2 = (float(v) for v in q[:5])
+    k, d1, d2, da = 5, 0.0, 0.0, 0.0
+    if "fall_cubic" in terms:
+        d1, k = float(q[k]), k + 1
+    if "rebound_cubic" in terms:
+        d2, k = float(q[k]), k + 1
+    if "own_curvature" in terms:
+        da, k = float(q[k]), k + 1
+    P1 = np.poly1d([a, b1, c1]) + d1 * np.poly1d([1.0, -t1m]) ** 3
+    P2 = np.poly1d([a + da, b2, c2]) + d2 * np.poly1d([1.0, -t2m]) ** 3
+
+    def nearest(P, t0):
+        r = np.atleast_1d(P.r)
+        r = r[np.abs(r.imag) < 1e-9 * max(1.0, abs(t0))].real
+        if not len(r):
+            return math.nan
+        return float(r[np.argmin(np.abs(r - t0))])
+
+    t_r = nearest(P1.deriv(), -b1 / (2 * a))
+    t_a = nearest(P2.deriv(), -b2 / (2 * (a + da)))
+    t_c = nearest(P2 - P1, (c2 - c1) / (b1 - b2) if b1 != b2 else math.nan)
+    if not all(map(math.isfinite, (t_r, t_a, t_c))):
+        return np.full(3, math.nan)
+    return np.array([P1(t_r), P1(t_c), P2(t_a)])
+
+
+def lack_of_fit(t1, y1, t2, y2, keep, terms) -> tuple[np.ndarray, np.ndarray]:
+    """``(d, v)``: the change of (H0 px, H1 px, e) from the joint model (one curvature, a
+    parabola per segment) to its extension by ``terms``, both fitted by least squares to
+    the kept frames, and the change's variance under the joint model, ``var_ext - var_joint``
+    (each from its own white-noise covariance and a numerical Jacobian: GUM 5.1). A nested
+    model's estimate differs from the smaller one's by no more than its sampling error
+    where the smaller one holds (Hausman 1978, Econometrica 46, 1251: the variance of the
+    difference of an efficient and a consistent estimator is the difference of their
+    variances), so ``d^2 - v`` beyond zero estimates the squared bias the missing term
+    leaves: the fall's or the rebound's path bent away from a parabola by what moves the
+    centroid smoothly (shading and shadow that change with the height, the rows' mapping,
+    a rolling shutter), or a curvature that differs between the two flights. NaNs where a
+    fit has no events."""
+    A = _design(t1, t2)
+    n1 = len(t1)
+    t1m, t2m = float(np.mean(t1)), float(np.mean(t2))
+    cols = []
+    if "fall_cubic" in terms:
+        c = np.zeros(len(A))
+        c[:n1] = (t1 - t1m) ** 3
+        cols.append(c)
+    if "rebound_cubic" in terms:
+        c = np.zeros(len(A))
+        c[n1:] = (t2 - t2m) ** 3
+        cols.append(c)
+    if "own_curvature" in terms:
+        c = np.zeros(len(A))
+        c[n1:] = t2 ** 2
+        cols.append(c)
+    yy = np.concatenate([y1, y2])[keep]
+    nan3 = np.full(3, math.nan)
+
+    def hv(X, tt):
+        if X.shape[0] <= X.shape[1] + 1:
+            return None
+        q, *_ = np.linalg.lstsq(X, yy, rcond=None)
+        res = yy - X @ q
+        C = float(res @ res) / (X.shape[0] - X.shape[1]) * np.linalg.pinv(X.T @ X)
+
+        def f(qq):
+            y_r, y_c, y_a = _poly_events(qq, t1m, t2m, tt)
+            h0, h1 = y_c - y_r, y_c - y_a
+            return np.array([h0, h1, math.sqrt(h1 / h0) if h0 > 0 and h1 > 0 else math.nan])
+        v0 = f(q)
+        J = np.zeros((3, len(q)))
+        for k in range(len(q)):
+            dq = np.zeros(len(q))
+            dq[k] = 1e-6 * max(abs(q[k]), 1e-3)
+            J[:, k] = (f(q + dq) - f(q - dq)) / (2 * dq[k])
+        return v0, np.einsum("ij,jk,ik->i", J, C, J)
+
+    base = hv(A[keep], ())
+    ext = hv(np.column_stack([A] + cols)[keep], terms)
+    if base is None or ext is None:
+        return nan3, nan3
+    return ext[0] - base[0], ext[1] - base[1]
+
+
 def _block_length(r: np.ndarray) -> int:
     """Block length for the residual bootstrap: twice the lag where the residuals'
     autocorrelation falls below 1/e (at least 3, at most a quarter of the segment)."""
@@ -1056,7 +1151,28 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
         u0_px = math.hypot(u0_px, float(np.hypot(*dh[:, 0])))
         u1_px = math.hypot(u1_px, float(np.hypot(*dh[:, 1])))
         e_u = math.hypot(e_u, float(np.hypot(*dh[:, 2])))
-    # (4) the pixel scale: a common factor of H0 and H1 (fully correlated), so it cancels in
+    # (4) lack of fit, type A from the run's own frames: the joint model (one curvature,
+    # a parabola per flight) extended in turn by a cubic term in the fall, a cubic term in
+    # the rebound and the rebound's own curvature (LACK_OF_FIT_MODELS); what each moves the
+    # heights and e beyond its sampling error, d^2 - (var_ext - var_joint) floored at 0
+    # (lack_of_fit: Hausman 1978), estimates the squared bias of a path the parabolas do not
+    # describe, added in quadrature (the terms taken as independent). Where the release is
+    # extrapolated over many frames (a release cut by the view or hidden by the holder) a
+    # fall bent by a smooth centroid drift moves the extrapolated vertex far more than any
+    # residual shows (the wander term above sees only the drift's frame-to-frame part); at a
+    # phone's rolling shutter the fall's and the rebound's curvatures differ (the rows are
+    # read while the object moves across them: curvature a / (1 - tau v)^3 for a line time
+    # tau and a row speed v, larger falling than rising). The same as the throw distance's
+    # quadratic-against-cubic term (kgvision.measure.throw)
+    lof = np.zeros(3)
+    for terms in LACK_OF_FIT_MODELS:
+        d, v = lack_of_fit(t[fall], y[fall], t[seg], y[seg], keep, terms)
+        if np.all(np.isfinite(d)) and np.all(np.isfinite(v)):
+            lof += np.maximum(d ** 2 - v, 0.0)
+    u0_px = math.hypot(u0_px, math.sqrt(lof[0]))
+    u1_px = math.hypot(u1_px, math.sqrt(lof[1]))
+    e_u = math.hypot(e_u, math.sqrt(lof[2]))
+    # (5) the pixel scale: a common factor of H0 and H1 (fully correlated), so it cancels in
     # e = sqrt(H1/H0) exactly and adds its relative uncertainty to each height
     rel_s = mm_per_px_u / s if s > 0 else 0.0
     H0_u = math.hypot(u0_px * s, H0 * rel_s)
@@ -1108,6 +1224,7 @@ def analyse_track(track: Track, fps: float, mm_per_px: float, mm_per_px_u: float
                                               "flight_fraction": flight_fraction,
                                               "centroid_wander_px": (float(wander[0]),
                                                                      float(wander[1])),
+                                              "lack_of_fit_e": float(math.sqrt(lof[2])),
                                               "silhouette_elongation": elong,
                                               "axis_withheld": axis_withheld},
         H0_mm=H0, H0_mm_u=H0_u, H1_mm=H1, H1_mm_u=H1_u, e=e, e_u=e_u,

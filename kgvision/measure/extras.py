@@ -217,6 +217,20 @@ def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
     # rebound's x is taken less k h, and k's standard error enters the u through the rise
     k, k_se = fall_drift(tf, hf, xf, i_low)
     vx, vx_u = rebound_vx(tf, xf - k * hf, float(tf[i_low]), float(tf[i_apex]))
+    # the line's standard error from its own residuals has n - 2 degrees of freedom: at a
+    # phone's 30 fps four to seven rebound frames, two to five, and an sd from so few is
+    # often far below the noise (its chi-square spread). The same centroid noise shows in
+    # every frame of the track: its third differences (zero for free flight, 20 sigma^2 for
+    # white noise; robust sd, the contact's kink left out by the median) estimate it with
+    # many degrees of freedom, and the larger of the two standard errors is taken
+    sel = (tf >= float(tf[i_low]) + AFTER_CONTACT_S) & (tf <= float(tf[i_apex])) & np.isfinite(xf)
+    xx = xf[np.isfinite(xf)]
+    if math.isfinite(vx) and len(xx) >= 8:
+        d3 = np.diff(xx, 3)
+        sig = 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
+        sxx = float(np.sum((tf[sel] - tf[sel].mean()) ** 2))
+        if sxx > 0:
+            vx_u = max(vx_u, sig / math.sqrt(sxx) / 1000.0)
     rise = (float(hf[i_apex] - hf[i_low]) / float(tf[i_apex] - tf[i_low]) / 1000.0
             if tf[i_apex] > tf[i_low] else 0.0)
     vx_u = math.hypot(vx_u, k_se * rise)
@@ -234,8 +248,11 @@ def bounce_extras(t_s, height_mm, x_mm, orientation_deg, mm_per_px: float,
     # the second bounce on the full clock (NaN where not seen), from the first apex's frame
     fps = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else math.nan
     j_apex = int(np.flatnonzero(ok)[i_apex])
-    _h1p, H2, H2_u, e2, e2_u, why = second_bounce(t, h, j_apex, mm_per_px, fps)
+    h1p, H2, H2_u, e2, e2_u, why = second_bounce(t, h, j_apex, mm_per_px, fps)
     out["H2_mm"], out["e2"], out["e2_u"] = H2, e2, e2_u
+    # the second bounce's fall (first apex to second contact): its e2 = sqrt(H2 / H1p), and a
+    # comparison propagates the second contact's height through both (as the first's)
+    out["H1p_mm"] = h1p
     out["H2_mm_u"] = math.hypot(H2_u, H2 * rel) if math.isfinite(H2) else math.nan
     if why:
         reasons["H2_mm"] = reasons["e2"] = why
@@ -261,7 +278,7 @@ def with_bounce_extras(rec):
         ex["reasons"]["release_tilt_deg"] = withheld
     kw = {k: ex[k] for k in BOUNCE_EXTRAS} | {k + "_u": ex[k + "_u"] for k in BOUNCE_EXTRAS}
     return rec.replace(**kw, provenance=dict(rec.provenance) | {
-        "extras_reasons": dict(ex["reasons"])})
+        "extras_reasons": dict(ex["reasons"]), "second_fall_mm": ex.get("H1p_mm", math.nan)})
 
 
 # ---------------------------------------------------------------------------------------

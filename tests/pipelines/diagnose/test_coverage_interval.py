@@ -31,3 +31,18 @@ def test_bounce_e_interval_is_the_normal_one_without_a_contact_term_and_shorter_
     u0, h0 = bounce_e_interval(0.6, 0.0, 350.0, 126.0)
     assert h0 == pytest.approx(0.95 * math.sqrt(3) * u0, rel=1e-6)
     assert all(math.isnan(v) for v in bounce_e_interval(0.6, 0.002, -1.0, 126.0))
+
+
+def test_second_bounce_interval_is_the_first_bounces_construction():
+    from pipelines.models import second_bounce_intervals
+
+    (uh, hh), (ue, he) = second_bounce_intervals(60.0, 0.05, 0.55, 0.001, 198.0)
+    # H2: the vision's u and the second contact's height (rectangular), one for one
+    assert uh == pytest.approx(math.hypot(0.05, CONTACT_U_MM))
+    assert hh == pytest.approx(coverage_halfwidth(0.05, CONTACT_HALF_MM))
+    assert 0.95 * math.sqrt(3) * uh < hh < 1.96 * uh
+    # e2: exactly the first bounce's e interval through the second fall and rebound
+    assert (ue, he) == pytest.approx(bounce_e_interval(0.55, 0.001, 198.0, 60.0))
+    # without the second fall: H2's interval alone
+    (uh2, _), (ue2, he2) = second_bounce_intervals(60.0, 0.05, 0.55, 0.001, math.nan)
+    assert uh2 == pytest.approx(uh) and math.isnan(ue2) and math.isnan(he2)

@@ -973,8 +973,9 @@ class LabModel:
 
 # A run's e uncertainty: the vision's own e_u (kgvision.measure.bounce.analyse_track: the
 # fit, its correlated residuals, each flight's centroid offset sized from the centroid's
-# wander in that run, the scale) and, in quadrature, the height of the first contact: the
-# crossing of the fall's and the rebound's parabolas, known to CONTACT_U_MM, propagated
+# wander in that run, the joint parabola model's lack of fit, the scale) and, in
+# quadrature, the height of the first contact: the crossing of the fall's and the
+# rebound's parabolas, known to CONTACT_U_MM, propagated
 # through the run's own heights (GUM, JCGM 100:2008, 5.1.2: H0 and H1 are both measured from
 # the crossing z_c, so de/dz_c = e/2 (1/H1 - 1/H0)). The model's e is the DEM's centre of
 # mass read by an ideal camera (kgsim.experiments.bounce.lab_analysis), the lab's a

@@ -768,8 +768,11 @@ def lack_of_fit(t1, y1, t2, y2, keep, terms) -> tuple[np.ndarray, np.ndarray]:
             J[:, k] = (f(q + dq) - f(q - dq)) / (2 * dq[k])
         return v0, np.einsum("ij,jk,ik->i", J, C, J)
 
-    base = hv(A[keep], ())
-    ext = hv(np.column_stack([A] + cols)[keep], terms)
+    try:
+        base = hv(A[keep], ())
+        ext = hv(np.column_stack([A] + cols)[keep], terms)
+    except (ZeroDivisionError, np.linalg.LinAlgError, ValueError):
+        return nan3, nan3                   # an extension without a curvature or events
     if base is None or ext is None:
         return nan3, nan3
     return ext[0] - base[0], ext[1] - base[1]

@@ -53,7 +53,7 @@ from kgvision.errors import UserError
 from pipelines.campaign.lab import LabSummary, format_condition
 from pipelines.campaign.spec import RunSpec
 
-from pipelines.campaign.plan import trial_scatter
+from pipelines.campaign.plan import trial_correlation, trial_scatter
 
 from .joint import _families
 from .result import CalibrationResult, ParamEstimate
@@ -448,12 +448,16 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                 # correlated (the largest it can be)
                 M, V = m @ A.T, (np.sqrt(v) @ A.T) ** 2
                 per = np.full((nw, ne), g.noise_sd ** 2)
+                tsl = np.zeros((nw, ne))
                 if f.tilts:
                     dt = np.zeros(C.shape[1])
                     dt[-1] = TILT_SD_DEG / cond_scale(f)[1][-1]
                     mp = g.mean(np.hstack([P_, np.tile(C + dt, (nw, 1))]))
                     mm = g.mean(np.hstack([P_, np.tile(C - dt, (nw, 1))]))
-                    per = per + (0.5 * (mp - mm).reshape(nw, ne)) ** 2
+                    # each lab drop's replayed-tilt error moves all its observables at once
+                    # (signed: the cross terms of ``family_blocks``)
+                    tsl = 0.5 * (mp - mm).reshape(nw, ne)
+                    per = per + tsl ** 2
                 per_v = per @ A.T
                 if f.tilts:
                     # the lab's own drops say how much scatter the tilts leave: their variance
@@ -465,8 +469,69 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
                     v_tilt = (dm ** 2) @ (A > 0).T.astype(float) / k_
                     per_v = np.maximum(per_v, np.maximum(lab_var(tg)[None, :] - v_tilt, 0.0))
                 per_v = np.maximum(per_v, floor[None, :])
-                U2 = base[None, :] + np.where(n_nug > 0, per_v / np.maximum(n_nug, 1), 0.0)
-                out.append((f, o, tg, M, V, ys, U2))
+                q = np.where(n_nug > 0, per_v / np.maximum(n_nug, 1), 0.0)
+                U2 = base[None, :] + q
+                # what the per-drop part's correlation with another observable's needs
+                nug = np.maximum(g.noise_sd ** 2, floor)
+                out.append((f, o, tg, M, V, ys, U2,
+                            {"q": q, "nug": nug, "tsl": tsl, "A": A, "n_nug": n_nug}))
+        return out
+
+    def family_blocks(items):
+        """The terms of ``terms`` grouped by family, each as (residuals, variances, S): S is
+        None where the family's values are independent, else the covariance (walkers x K x
+        K) of its values: two observables of the same lab drops (the same condition and
+        number of drops) share their per-drop scatter, the DEM's at a fixed tilt with the
+        correlation the quick DEM shows from one drop to the next
+        (``pipelines.campaign.plan.trial_correlation``: on the stalk row, where the stalk
+        lands moves its H1 and its horizontal speed together) and the replayed tilt's error
+        through each observable's slope in the tilt (fully correlated, signed). Its
+        correlation coefficient scales the per-drop parts' product (``q``, the diagonal's)."""
+        by: dict = {}
+        for it in items:
+            by.setdefault(it[0].name, []).append(it)
+        out = []
+        for fname, its in by.items():
+            r = np.hstack([m - ys[None, :] for _, _, _, m, _, ys, _, _ in its])
+            s2 = np.hstack([u2 + v for _, _, _, _, v, _, u2, _ in its])
+            vals = [(k, j) for k, it in enumerate(its) for j in range(len(it[2]))]
+            S = None
+            for a in range(len(vals)):
+                ka, ja = vals[a]
+                fa, oa, tga, *_, xa = its[ka]
+                if xa["n_nug"][ja] <= 0:
+                    continue
+                for b in range(a + 1, len(vals)):
+                    kb, jb = vals[b]
+                    _, ob, tgb, *_, xb = its[kb]
+                    if (kb == ka or xb["n_nug"][jb] != xa["n_nug"][ja]
+                            or tgb[jb].conditions != tga[ja].conditions):
+                        continue
+                    rho = trial_correlation(fa.test, oa, ob, tga[ja].conditions)
+                    # the same drops: the same lab tilts, in the same order
+                    ta = xa["tsl"][:, xa["A"][ja] > 0]
+                    tb = xb["tsl"][:, xb["A"][jb] > 0]
+                    if ta.shape != tb.shape:
+                        continue
+                    tt = np.mean(ta * tb, axis=1)
+                    ta2, tb2 = np.mean(ta ** 2, axis=1), np.mean(tb ** 2, axis=1)
+                    num = rho * math.sqrt(xa["nug"][ja] * xb["nug"][jb]) + tt
+                    if not np.any(num) and rho == 0:
+                        continue
+                    den = np.sqrt((xa["nug"][ja] + ta2) * (xb["nug"][jb] + tb2))
+                    c = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+                    cov = np.clip(c, -1.0, 1.0) * np.sqrt(xa["q"][:, ja] * xb["q"][:, jb])
+                    # the surrogates' own errors: their runs' scatter goes together as the
+                    # lab's does (each run's observables are of one drop), so their latent
+                    # variances are taken as correlated with the DEM's rho (exact for two
+                    # GPs with the same weights, a fair approximation for similar kernels)
+                    cov = cov + rho * np.sqrt(its[ka][4][:, ja] * its[kb][4][:, jb])
+                    if S is None:
+                        S = np.zeros((len(r), len(vals), len(vals)))
+                    S[:, a, b] = S[:, b, a] = cov
+            if S is not None:
+                S[:, np.arange(len(vals)), np.arange(len(vals))] = s2
+            out.append((r, s2, S))
         return out
 
     def log_prob(gps):
@@ -474,9 +539,15 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             TH = np.atleast_2d(TH)
             inside = np.all((TH >= 0) & (TH <= 1), axis=1)
             total = np.zeros(len(TH))
-            for _, _, _, m, v, ys, u2 in terms(gps, np.clip(TH, 0, 1)):
-                s2 = u2 + v                    # u2 holds the surrogate's resolution floor
-                total += np.sum(-0.5 * (m - ys[None, :]) ** 2 / s2 - 0.5 * np.log(s2), axis=1)
+            # u2 holds the surrogate's resolution floor
+            for r, s2, S in family_blocks(terms(gps, np.clip(TH, 0, 1))):
+                if S is None:
+                    total += np.sum(-0.5 * r ** 2 / s2 - 0.5 * np.log(s2), axis=1)
+                else:
+                    L = np.linalg.cholesky(S)
+                    z = np.linalg.solve(L, r[:, :, None])[:, :, 0]
+                    total += (-0.5 * np.sum(z ** 2, axis=1)
+                              - np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1))
             return np.where(inside, total, -np.inf)
         return lp
 
@@ -490,8 +561,10 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
         top = cand[np.argsort(-lp(cand), kind="stable")[:4]]
 
         def resid(x):
-            return np.concatenate([((m - ys[None, :]) / np.sqrt(u2 + v))[0]
-                                   for _, _, _, m, v, ys, u2 in terms(gps, x[None, :])])
+            # standardised (whitened by the Cholesky factor where values correlate)
+            return np.concatenate([(r / np.sqrt(s2))[0] if S is None
+                                   else np.linalg.solve(np.linalg.cholesky(S[0]), r[0])
+                                   for r, s2, S in family_blocks(terms(gps, x[None, :]))])
         fits = [least_squares(resid, x0, bounds=(0.0, 1.0), method="trf") for x0 in top]
         best = min(fits, key=lambda r: r.cost)
         J = best.jac
@@ -559,7 +632,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             if npr <= 0:            # a family that takes no runs after its design
                 continue
             score = np.zeros(len(cand))
-            for ff, o, tg, m, v, ys, u2 in terms(gps, cand):
+            for ff, o, tg, m, v, ys, u2, _ in terms(gps, cand):
                 if ff is f:
                     score += np.sum(v / u2, axis=1)
             if score.max() < stop_ratio:
@@ -627,7 +700,7 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
             warnings.append(f"gp: {n} = {est[n].value:.3f} +- {est[n].uncertainty:.3f} pinned "
                             f"by {pinned_by[n]}")
     fit_rows = []
-    for f, o, tg, m, v, ys, u2 in terms(gps, theta[None, :]):
+    for f, o, tg, m, v, ys, u2, _ in terms(gps, theta[None, :]):
         g = gps[(f.name, o)]
         for j, t in enumerate(tg):
             fit_rows.append({"family": f.name, "test": f.test, "observable": o,
@@ -664,7 +737,7 @@ def pinned_by_table(terms_fn, theta, names, span, pinned_sd, h: float = 1e-3):
     TH = np.vstack([theta + s * h * np.eye(k)[i] for i in range(k) for s in (1.0, -1.0)])
     shifted = terms_fn(TH)
     infos = []
-    for (f, o, tg, m, v, ys, u2), (_, _, _, ms, _, _, _) in zip(at, shifted):
+    for (f, o, tg, m, v, ys, u2, *_), (_, _, _, ms, *_) in zip(at, shifted):
         G = np.array([(ms[2 * i] - ms[2 * i + 1]) / (2 * h) for i in range(k)])  # k x values
         F = np.zeros((k, k))
         for j in range(len(tg)):

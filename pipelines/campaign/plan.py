@@ -13,6 +13,7 @@ docs/virtual_tests.md).
 """
 from __future__ import annotations
 
+import functools
 import math
 from importlib import resources
 
@@ -24,6 +25,12 @@ from pipelines.identifiability import PlannedObservable, plan_identifiability
 from .lab import format_condition, parse_condition
 
 TABLE = "data/sensitivity_dem_quick.csv"
+NOISE_CORR = "data/noise_corr_dem_quick.csv"
+TILT_PARAMETER = "release_tilt_deg"
+# one standard uncertainty of a measured release tilt (deg): pipelines.calibrate.surrogate's
+# TILT_SD_DEG (0.47 deg rms over a quick DEM-made lab's 26 drops), repeated here because the
+# calibrator imports this module
+TILT_SD_DEG = 0.5
 # one trial's vision uncertainty per observable (docs/status.md, vision accuracy: slope angle
 # 0.014 deg worst; a pile photo's angle 0.89 deg worst; a bounce apex ~1-2 mm at 0.5 mm/px;
 # a throw's landing point ~10 mm; launch speed/angle from the first frames)
@@ -49,14 +56,77 @@ def sensitivity_table() -> pd.DataFrame:
         return pd.read_csv(f, keep_default_na=False)
 
 
+@functools.lru_cache(maxsize=1)
+def noise_correlation() -> dict:
+    """{(test, condition): {(observable_a, observable_b): rho}}: how the quick DEM's scatter
+    of one trial's observables goes together from one trial to the next at fixed parameters
+    (``pipelines/data/noise_corr_dem_quick.csv``, ``bench/sensitivity_prior.py``: on the
+    stalk row, where the stalk lands on the crest moves its rebound height and its
+    horizontal speed together, rho 0.68 over 16 drops at one tilt); a pair it lacks is
+    taken as uncorrelated."""
+    out: dict = {}
+    with resources.files("pipelines").joinpath(NOISE_CORR).open() as f:
+        tab = pd.read_csv(f, keep_default_na=False)
+    for r in tab.itertuples():
+        rho = float(r.corr) if str(r.corr) != "" else math.nan
+        if math.isfinite(rho):
+            d = out.setdefault((r.test, r.condition), {})
+            d[(r.observable_a, r.observable_b)] = d[(r.observable_b, r.observable_a)] = rho
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _table_groups() -> tuple:
+    """``_groups`` of the packaged table, read once (the calibrator asks per likelihood)."""
+    return tuple(_groups(sensitivity_table()))
+
+
 def _groups(table: pd.DataFrame) -> list[dict]:
     out = []
     for (test, cond, obs), g in table.groupby(["test", "condition", "observable"], sort=True):
+        grad = {p: float(v) for p, v in zip(g["parameter"], g["per_unit"])}
+        # a row ``parameter = release_tilt_deg``: the observable's rms slope in the release
+        # tilt (per degree), which turns the replayed tilt's measurement error into scatter
+        tilt = grad.pop(TILT_PARAMETER, None)
         out.append({"test": test, "condition": cond, "observable": obs,
                     "cond": parse_condition(cond), "noise": float(g["noise_sd"].iloc[0]),
-                    "gradient": {p: float(v) for p, v in zip(g["parameter"], g["per_unit"])},
+                    "gradient": grad, "tilt_slope": tilt,
                     "source": str(g["source"].iloc[0])})
     return out
+
+
+def _tilt_sd(g) -> float:
+    """One replayed drop's error from its tilt's measurement error: the measured slope in
+    the tilt times ``TILT_SD_DEG`` where the table has it, else ``REPLAYED_TILT_SD``."""
+    if g.get("tilt_slope") is not None and math.isfinite(g["tilt_slope"]):
+        return TILT_SD_DEG * abs(g["tilt_slope"])
+    return REPLAYED_TILT_SD.get(g["observable"], 0.0)
+
+
+def _whitened(rows: list[dict], names, nl: int, ns: int, corr: dict, replayed: bool):
+    """The bench's sensitivities (observables x parameters) whitened by the covariance of
+    its lab-versus-model differences: per observable pair ``rho_ab n_a n_b (1 / nl + 1 / ns)``
+    (the DEM's trial scatter ``n``, correlated from one trial to the next as
+    ``noise_correlation`` says, over the lab's ``nl`` and the simulated ``ns`` trials) plus,
+    on the diagonal, the vision's and the replayed tilt's error over the lab's trials. The
+    Fisher information of the bench is then ``Gw^T Gw`` (Bates and Watts 1988, sec. 2.1, for
+    correlated errors through the Cholesky factor). None where ``ns`` is 0."""
+    if not rows or ns <= 0:
+        return None
+    k = len(rows)
+    n = np.array([r["noise"] for r in rows], float)
+    R = np.eye(k)
+    for i in range(k):
+        for j in range(k):
+            if i != j:
+                R[i, j] = corr.get((rows[i]["observable"], rows[j]["observable"]), 0.0)
+    extra = np.array([VISION_SD.get(r["observable"], 0.0) ** 2
+                      + (_tilt_sd(r) ** 2 if replayed else 0.0) for r in rows])
+    S = R * np.outer(n, n) * (1.0 / nl + 1.0 / ns) + np.diag(extra / nl)
+    S += np.diag(np.maximum(np.diag(S), 1e-24) * 1e-12 + 1e-24)
+    L = np.linalg.cholesky(S)
+    G = np.array([[r["gradient"].get(p, 0.0) for p in names] for r in rows], float)
+    return np.linalg.solve(L, G.reshape(k, len(names)))
 
 
 def _match(groups, test, obs, cond: dict):
@@ -135,21 +205,14 @@ def trials_to_pin(bounds: dict, lab_trials: dict, *, target_sd: float = 0.03 / 1
     rows = {b: [g for g in groups if (g["test"], g["condition"]) == b] for b in benches}
     p0 = _box_prior_sd(bounds, names)
 
+    corr = noise_correlation()
+
     def sds(nsim):
-        G, sd = [], []
-        for b in benches:
-            nl = max(int(lab_trials[b]), 1)
-            for g in rows[b]:
-                noise = g["noise"]
-                lab2 = noise ** 2 + VISION_SD.get(g["observable"], 0.0) ** 2
-                if replayed_tilts and b[0] == "bounce":
-                    lab2 += REPLAYED_TILT_SD.get(g["observable"], 0.0) ** 2
-                s2 = lab2 / nl + (noise ** 2 / nsim[b] if nsim[b] else math.inf)
-                if not math.isfinite(s2) or not s2 > 0:
-                    s2 = math.inf if not nsim[b] else 1e-12
-                G.append([g["gradient"].get(p, 0.0) for p in names])
-                sd.append(math.sqrt(s2))
-        C, _ = _posterior(np.array(G).reshape(len(G), len(names)), np.array(sd), p0)
+        Gw = [_whitened(rows[b], names, max(int(lab_trials[b]), 1), nsim[b],
+                        corr.get(b, {}), replayed_tilts and b[0] == "bounce") for b in benches]
+        Gw = [g for g in Gw if g is not None]
+        G = np.vstack(Gw) if Gw else np.zeros((0, len(names)))
+        C, _ = _posterior(G, np.ones(len(G)), p0)
         return np.sqrt(np.diag(C))
 
     nsim = {b: 1 for b in benches}
@@ -177,13 +240,24 @@ def trial_scatter(test: str, observable: str, conditions: dict) -> float:
     """The quick DEM's run-to-run scatter of one trial of ``observable`` at ``conditions``
     (the table's ``noise_sd``, scaled with the release height like the sensitivities), 0
     where the table has no row."""
-    g = _match(_groups(sensitivity_table()), test, observable, conditions)
+    g = _match(_table_groups(), test, observable, conditions)
     if g is None:
         return 0.0
     scale = 1.0
     if "release_height_mm" in conditions and "release_height_mm" in g["cond"]:
         scale = float(conditions["release_height_mm"]) / float(g["cond"]["release_height_mm"])
     return float(g["noise"]) * scale
+
+
+def trial_correlation(test: str, observable_a: str, observable_b: str,
+                      conditions: dict) -> float:
+    """The correlation of the quick DEM's trial scatter of two observables of one trial at
+    ``conditions`` (``noise_correlation``), 0 where the table has no such pair."""
+    g = _match(_table_groups(), test, observable_a, conditions)
+    if g is None:
+        return 0.0
+    return float(noise_correlation().get((g["test"], g["condition"]), {})
+                 .get((observable_a, observable_b), 0.0))
 
 
 # The rolling-onset bench (test ``roll``: kgsim.experiments.roll, measured by
@@ -244,28 +318,37 @@ def pinning_report(bounds: dict, lab_trials: dict, budgets=(100, 400), *,
     rows = []
     for budget in budgets:
         r = trials_to_pin(bounds, lab_trials, target_sd=1e-9, max_sims=int(budget), table=tab)
-        G, sd, label = [], [], []
-        for g in groups:
-            b = (g["test"], g["condition"])
-            if b not in lab_trials:
-                continue
-            nl, ns = max(int(lab_trials[b]), 1), r["sims"].get(b, 0)
-            lab2 = g["noise"] ** 2 + VISION_SD.get(g["observable"], 0.0) ** 2
-            if b[0] == "bounce":
-                lab2 += REPLAYED_TILT_SD.get(g["observable"], 0.0) ** 2
-            s2 = lab2 / nl + (g["noise"] ** 2 / ns if ns else math.inf)
-            if not math.isfinite(s2):
-                continue
-            G.append([g["gradient"].get(p, 0.0) for p in names])
-            sd.append(math.sqrt(max(s2, 1e-24)))
-            label.append(f"{g['test']}[{g['condition']}] {g['observable']}" if g["condition"]
-                         else f"{g['test']} {g['observable']}")
-        G, sd = np.array(G).reshape(len(G), len(names)), np.array(sd)
+        corr = noise_correlation()
+        benches = sorted({(g["test"], g["condition"]) for g in groups
+                          if (g["test"], g["condition"]) in lab_trials})
+        brow = {b: [g for g in groups if (g["test"], g["condition"]) == b] for b in benches}
         p0 = _box_prior_sd(bounds, names)
-        C, _ = _posterior(G, sd, p0)
-        without = np.array([np.sqrt(np.diag(_posterior(np.delete(G, i, axis=0),
-                                                       np.delete(sd, i), p0)[0]))
-                            for i in range(len(G))]).reshape(len(G), len(names))
+
+        def info(drop=None):
+            """The posterior covariance of every bench's whitened sensitivities, without
+            the observable ``drop`` (a (bench, index) pair)."""
+            Gw = []
+            for b in benches:
+                rr = [g for i, g in enumerate(brow[b]) if (b, i) != drop]
+                w = _whitened(rr, names, max(int(lab_trials[b]), 1), r["sims"].get(b, 0),
+                              corr.get(b, {}), b[0] == "bounce")
+                if w is not None:
+                    Gw.append(w)
+            G = np.vstack(Gw) if Gw else np.zeros((0, len(names)))
+            return _posterior(G, np.ones(len(G)), p0)[0]
+
+        C = info()
+        label, drops = [], []
+        for b in benches:
+            if not r["sims"].get(b, 0):
+                continue
+            for i, g in enumerate(brow[b]):
+                label.append(f"{g['test']}[{g['condition']}] {g['observable']}"
+                             if g["condition"] else f"{g['test']} {g['observable']}")
+                drops.append((b, i))
+        without = np.array([np.sqrt(np.diag(info(d))) for d in drops]).reshape(
+            len(drops), len(names))
+        G = without
         for j, p in enumerate(names):
             s = float(np.sqrt(C[j, j]))
             top = int(np.argmax(without[:, j])) if len(G) else -1

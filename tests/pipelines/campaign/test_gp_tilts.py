@@ -108,3 +108,79 @@ def test_a_design_short_of_finished_runs_gets_more_points(tmp_path):
     assert len(runs) > 4 + 1 + 1                 # design + one round + confirmation
     assert ok.sum() >= 5
     assert abs(res.parameters["stalk_steel_cr"].value - TRUE_CR) < 0.05
+
+
+# A stalk-row drop: where the stalk lands on the crest (the "aim", drawn from the seed and
+# not measured) moves its rebound height and its horizontal speed together, while the
+# restitution moves the height alone. The lab's drops and the runs each have their own aims.
+ROW_TILTS = tuple(float(t) for t in np.linspace(-12.0, 12.0, 12))
+ROW_CR = 0.64
+ROW_RHO = 0.8
+
+
+def _aim(seed):
+    z = np.random.default_rng(int(seed)).standard_normal(2)
+    return float(z[0]), float(ROW_RHO * z[0] + math.sqrt(1 - ROW_RHO ** 2) * z[1])
+
+
+def _row(cr, tilt, seed):
+    a, b = _aim(seed)
+    return {"H1_mm": h1(cr, tilt) + 20.0 * a, "rebound_vx_mps": 0.3 + 0.002 * tilt + 0.1 * b,
+            "H0_mm": 350.0}
+
+
+@dataclass(frozen=True)
+class RowBench(TiltBench):
+    bounce_tilts: tuple = (("stalk", 350.0, ROW_TILTS),)
+    version: str = "row-stand-in-1"
+
+    def lab_tilts(self, conditions):
+        return list(ROW_TILTS)
+
+    def tilt_for(self, conditions, seed):
+        return ROW_TILTS[int(seed) % len(ROW_TILTS)]
+
+    def __call__(self, spec):
+        return _row(spec.params["stalk_stalk_cr"], self.tilt_for(spec.conditions, spec.seed),
+                    spec.seed)
+
+
+def _row_lab():
+    rows = [_row(ROW_CR, t, 100 + i) for i, t in enumerate(ROW_TILTS)]
+    out = []
+    for o in ("H1_mm", "rebound_vx_mps"):
+        v = [r[o] for r in rows]
+        out.append({"test": "bounce", "observable": o,
+                    "condition": "release_height_mm=350;surface=stalk",
+                    "mean": float(np.mean(v)), "std": float(np.std(v, ddof=1)), "n": len(v),
+                    "u_instr": 0.0})
+    return pd.DataFrame(out)
+
+
+def _row_campaign():
+    raw = _campaign()
+    raw["tests"] = {"bounce_stalk": {"test": "bounce", "conditions": {"surface": "stalk"},
+                                     "parameters": ["stalk_stalk_cr"]}}
+    steps = tomllib.loads(default_campaign_path().read_text())["steps"]
+    raw["steps"] = [s for s in steps if s["name"] == "bounce_stalk"]
+    raw["gp"].update(max_simulations=30, initial_points=24, rounds=1)
+    return raw
+
+
+def test_observables_whose_drop_scatter_goes_together_are_compared_jointly(tmp_path,
+                                                                            monkeypatch):
+    # the drops' scatter of H1 and of the horizontal speed correlates (ROW_RHO): the speed
+    # then says how much of the lab's mean H1 is its drops' aim, and the restitution is
+    # tighter than with the two compared as independent; both intervals cover the truth
+    import pipelines.calibrate.surrogate as S
+    monkeypatch.setattr(S, "trial_correlation", lambda t, a, b, c: ROW_RHO
+                        if {a, b} == {"H1_mm", "rebound_vx_mps"} else 0.0)
+    joint = run_campaign(_row_lab(), RowBench(), _row_campaign(), tmp_path / "j", workers=0,
+                         progress=False).parameters["stalk_stalk_cr"]
+    monkeypatch.setattr(S, "trial_correlation", lambda t, a, b, c: 0.0)
+    indep = run_campaign(_row_lab(), RowBench(), _row_campaign(), tmp_path / "i", workers=0,
+                         progress=False).parameters["stalk_stalk_cr"]
+    print(joint, indep)
+    for p in (joint, indep):
+        assert p.interval[0] <= ROW_CR <= p.interval[1], p
+    assert joint.uncertainty < 0.85 * indep.uncertainty, (joint, indep)

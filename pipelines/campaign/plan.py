@@ -184,11 +184,13 @@ def plan_for_lab(lab, bounds: dict, *, n_trials: int = 3, halfwidth: float = 0.0
 
 def trials_to_pin(bounds: dict, lab_trials: dict, *, target_sd: float = 0.03 / 1.96,
                   max_sims: int = 1000, replayed_tilts: bool = True,
-                  table: pd.DataFrame | None = None) -> dict:
+                  table: pd.DataFrame | None = None, spend_all: bool = False) -> dict:
     """The fewest virtual trials, bench by bench, for which every parameter's posterior sd is
     at most ``target_sd`` (default: a 95 % half-width of 0.03) with the lab's trial counts
     ``lab_trials`` ({(test, condition): n}, the table's condition strings), by greedy
-    allocation (one more trial where it lowers the worst sd/target most).
+    allocation (one more trial where it leaves the fewest parameters above the target, then
+    the least excess over it, then the lowest worst sd/target; ``spend_all``: on to
+    ``max_sims`` once every parameter is at the target)
 
     A lower bound on what a surrogate needs: each bench's simulated mean is taken as known to
     its run-to-run scatter over its trials (a surrogate must also learn how the observables
@@ -215,19 +217,27 @@ def trials_to_pin(bounds: dict, lab_trials: dict, *, target_sd: float = 0.03 / 1
         C, _ = _posterior(G, np.ones(len(G)), p0)
         return np.sqrt(np.diag(C))
 
+    def objective(sd):
+        # first as few parameters above the target as can be, then the least excess over
+        # it, then the worst ratio: a parameter the lab's own trials hold above the target
+        # (the six piles' stalk-stalk static friction) does not take every trial from one
+        # that more trials would pin
+        r = sd / target_sd
+        above = r > 1.0 + 1e-12
+        return (int(above.sum()), round(float(np.sum(np.where(above, r * r, 0.0))), 12),
+                round(float(r.max()), 12))
+
     nsim = {b: 1 for b in benches}
     while True:
-        cur = sds(nsim)
-        worst = float(np.max(cur / target_sd))
-        if worst <= 1.0 or sum(nsim.values()) >= max_sims:
+        cur = objective(sds(nsim))
+        if (cur[0] == 0 and not spend_all) or sum(nsim.values()) >= max_sims:
             break
         best = None
         for b in benches:
-            trial = {**nsim, b: nsim[b] + 1}
-            w = float(np.max(sds(trial) / target_sd))
-            if best is None or w < best[0]:
-                best = (w, b)
-        if best[0] >= worst - 1e-12:       # no bench helps any more: the lab's trials limit
+            o = objective(sds({**nsim, b: nsim[b] + 1}))
+            if best is None or o < best[0]:
+                best = (o, b)
+        if not best[0] < cur:               # no bench helps any more: the lab's trials limit
             break
         nsim[best[1]] += 1
     cur = sds(nsim)
@@ -317,7 +327,8 @@ def pinning_report(bounds: dict, lab_trials: dict, budgets=(100, 400), *,
     groups = _groups(tab)
     rows = []
     for budget in budgets:
-        r = trials_to_pin(bounds, lab_trials, target_sd=1e-9, max_sims=int(budget), table=tab)
+        r = trials_to_pin(bounds, lab_trials, target_sd=halfwidth / 1.96,
+                          max_sims=int(budget), table=tab, spend_all=True)
         corr = noise_correlation()
         benches = sorted({(g["test"], g["condition"]) for g in groups
                           if (g["test"], g["condition"]) in lab_trials})

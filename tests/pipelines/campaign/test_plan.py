@@ -137,12 +137,13 @@ def test_the_quick_lab_cannot_pin_all_six_however_many_simulations():
     from pipelines.campaign.plan import trials_to_pin
     bounds = load_campaign(default_campaign_path(), quick=True).bounds()
     # a 95 % interval no wider than 0.15 (sd 0.038): the one pile's pile-to-pile scatter
-    # (2.6 deg against 39 deg per unit of stalk-stalk rolling friction) leaves that
-    # parameter's sd above it at any number of virtual trials
+    # (2.6 deg against 39 deg per unit of stalk-stalk rolling friction, 37 of its static
+    # friction) leaves those two parameters' sd above it at any number of virtual trials
     r = trials_to_pin(bounds, QUICK_LAB, target_sd=0.15 / 3.92, max_sims=300)
     assert not r["reached"]
-    assert max(r["sd"], key=r["sd"].get) == "stalk_stalk_crf"
+    assert max(r["sd"], key=r["sd"].get) in ("stalk_stalk_crf", "stalk_stalk_csf")
     assert r["sd"]["stalk_stalk_crf"] > 0.15 / 3.92
+    assert r["sd"]["stalk_stalk_csf"] > 0.15 / 3.92
     # four piles in the lab: reachable, and most of the virtual trials go to the stalk row
     # and the pile (a lower bound: a surrogate needs more)
     r4 = trials_to_pin(bounds, {**QUICK_LAB, ("pile", ""): 4}, target_sd=0.15 / 3.92,
@@ -160,10 +161,11 @@ def test_trial_scatter_is_the_tables_run_to_run_scatter():
     from pipelines.campaign.plan import trial_scatter
     assert trial_scatter("pile", "angle_deg", {}) == pytest.approx(2.6)
     stalk = {"surface": "stalk", "release_height_mm": 350}
-    assert trial_scatter("bounce", "H1_mm", stalk) == pytest.approx(18.943, abs=1e-3)
+    # 16 drops at one tilt (bench/sensitivity_prior.py: where the stalk lands on the crest)
+    assert trial_scatter("bounce", "H1_mm", stalk) == pytest.approx(23.756, abs=1e-3)
     # scaled with the release height like the sensitivities; none where the table has none
     assert trial_scatter("bounce", "H1_mm", dict(stalk, release_height_mm=700)) == \
-        pytest.approx(2 * 18.943, abs=1e-3)
+        pytest.approx(2 * 23.756, abs=1e-3)
     assert trial_scatter("bounce", "H2_mm", stalk) == 0.0
 
 
@@ -252,9 +254,51 @@ def test_the_rolling_onset_bench_pins_both_rolling_frictions():
         assert r.loc[p, "pinned_halfwidth"] and r.loc[p, "pinned_most_by"].startswith(bench)
     assert r.loc["stalk_steel_crf", "sd"] < 0.002
     assert 0.010 < r.loc["stalk_stalk_crf", "sd"] < 0.0153
-    # the stalk row's restitution and the stalk-stalk static friction stay open
-    assert not r.loc["stalk_stalk_cr", "pinned_halfwidth"]
+    # the stalk row's restitution is pinned by its drops (their H1 with their horizontal
+    # speed, correlated from drop to drop); the stalk-stalk static friction stays open
+    assert r.loc["stalk_stalk_cr", "pinned_halfwidth"]
+    assert r.loc["stalk_stalk_cr", "pinned_most_by"].startswith("bounce[surface=stalk")
     assert not r.loc["stalk_stalk_csf", "pinned_halfwidth"]
+
+
+def _quick_lab_with_roll():
+    from pipelines.render_lab import from_dem as FD
+    return {**_quick_lab_trials(), ("roll", "surface=steel"): FD.QUICK_ROLL_TRIALS["steel"],
+            ("roll", "surface=stalk"): FD.QUICK_ROLL_TRIALS["stalk"]}
+
+
+def test_the_stalk_rows_correlated_observables_pin_its_restitution(monkeypatch):
+    # bench/sensitivity_prior.py, 16 stalk-row drops at one tilt and the start values: where
+    # the stalk lands on the crest moves H1 and the rebound's horizontal speed together
+    # (rho 0.68) and H1 against the spin (-0.47); the speed then says how much of a mean
+    # H1 is its drops' aim, and the restitution is pinned at 100 virtual trials. Compared as
+    # independent values the same observables leave it at sd 0.025
+    import pipelines.campaign.plan as P
+    from pipelines.campaign.config import load_campaign
+    corr = P.noise_correlation()[("bounce", "surface=stalk;release_height_mm=350")]
+    assert corr[("H1_mm", "rebound_vx_mps")] == pytest.approx(0.684, abs=1e-3)
+    assert corr[("rebound_vx_mps", "H1_mm")] == corr[("H1_mm", "rebound_vx_mps")]
+    assert P.trial_correlation("bounce", "H1_mm", "rebound_spin_deg_s",
+                               {"surface": "stalk", "release_height_mm": 350}) == \
+        pytest.approx(-0.474, abs=1e-3)
+    assert P.trial_correlation("bounce", "H1_mm", "rebound_vx_mps", {"surface": "steel"}) == 0
+    bounds = load_campaign("joint", quick=True).bounds()
+    r = P.pinning_report(bounds, _quick_lab_with_roll(), budgets=(100, 400)).set_index(
+        ["budget", "parameter"])
+    assert r.loc[(100, "stalk_stalk_cr"), "sd"] < 0.03 / 1.96
+    # the stalk-stalk static friction: the six piles' funnel time above all, their own
+    # scatter the limit (sd 0.017 at 400 virtual trials)
+    assert r.loc[(100, "stalk_stalk_csf"), "pinned_most_by"] == "pile funnel_empty_s"
+    assert 0.0153 < r.loc[(400, "stalk_stalk_csf"), "sd"] < 0.018
+    monkeypatch.setattr(P, "noise_correlation", lambda: {})
+    ri = P.pinning_report(bounds, _quick_lab_with_roll(), budgets=(100,)).set_index(
+        "parameter")
+    assert ri.loc["stalk_stalk_cr", "sd"] > 0.022
+    # twelve piles in the lab would pin every parameter at 100 virtual trials (ten: 0.0154)
+    monkeypatch.undo()
+    r10 = P.pinning_report(bounds, {**_quick_lab_with_roll(), ("pile", ""): 12},
+                           budgets=(100,)).set_index("parameter")
+    assert r10["pinned_halfwidth"].all()
 
 
 def test_kg_calibrate_prints_which_observable_pins_which_parameter_before_any_run():

@@ -676,10 +676,25 @@ def calibrate_gp(lab, runner, campaign, options: dict | None = None) -> Calibrat
 
     cov = np.cov(S.T) * np.outer(span, span)
     corr = cov / np.outer(np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov)))
+    # a posterior that runs into its box's bound is cut there by the uniform prior: its sd
+    # and interval are then the box's, not the data's, and a small sd does not pin it (the
+    # data call for a value outside the box, or for one the model cannot reproduce)
+    m_n, sd_n = S.mean(axis=0), S.std(axis=0, ddof=1)
+    at_bound = [("lower" if m_n[i] - 2.0 * sd_n[i] < 0.0 else "upper")
+                if (m_n[i] - 2.0 * sd_n[i] < 0.0 or m_n[i] + 2.0 * sd_n[i] > 1.0) else ""
+                for i in range(len(names))]
     est = {}
     for i, n in enumerate(names):
-        est[n] = ParamEstimate(float(val[i]), float(sd[i]), bool(sd[i] <= pinned_sd),
+        est[n] = ParamEstimate(float(val[i]), float(sd[i]),
+                               bool(sd[i] <= pinned_sd and not at_bound[i]),
                                (float(q[0, i]), float(q[1, i])), "gp")
+        if at_bound[i] and sd[i] <= pinned_sd:
+            edge = lo[i] if at_bound[i] == "lower" else lo[i] + span[i]
+            warnings.append(f"gp: the posterior of {n} ({val[i]:.3f} +- {sd[i]:.3f}) runs "
+                            f"against the box's {at_bound[i]} bound {edge:g}: its interval is "
+                            "the box's, not the data's, so it is not pinned; the lab calls "
+                            "for a value outside the box or one the model cannot reproduce "
+                            "(see the confirmation table)")
     unpinned = [n for n in names if not est[n].pinned_by_data]
     if unpinned:
         warnings.append(f"gp: the lab data do not pin down {', '.join(unpinned)} (posterior "

@@ -86,12 +86,14 @@ def tiny_lab(lab: Path, dest: Path, run_ids=TINY_RUNS) -> Path:
         if name == "runs.csv":
             if len(keep) - 1 != len(run_ids):
                 raise UserError(f"{src}: --tiny needs the runs {', '.join(run_ids)}")
-            media = rows[0].index("media")
+            # the run's media and, for a pile, the video of its funnel (funnel_media)
+            cols = [rows[0].index(c) for c in ("media", "funnel_media") if c in rows[0]]
             for r in keep[1:]:
-                s, d = lab / r[media], dest / r[media]
-                d.parent.mkdir(parents=True, exist_ok=True)
-                (shutil.copytree(s, d, dirs_exist_ok=True) if s.is_dir()
-                 else shutil.copyfile(s, d))
+                for m in (r[i] for i in cols if i < len(r) and r[i].strip()):
+                    s, d = lab / m, dest / m
+                    d.parent.mkdir(parents=True, exist_ok=True)
+                    (shutil.copytree(s, d, dirs_exist_ok=True) if s.is_dir()
+                     else shutil.copyfile(s, d))
         with (dest / name).open("w", newline="") as f:
             csv.writer(f).writerows(keep)
     return dest

@@ -683,6 +683,7 @@ def _rebound_flight(t, y, region, j_top: int, a: float, tol_px: float):
 # (analyse_track, term (4)): a cubic term in the fall, a cubic term in the rebound, and the
 # rebound's own curvature
 LACK_OF_FIT_MODELS = (("fall_cubic",), ("rebound_cubic",), ("own_curvature",))
+MIN_LACK_OF_FIT_FRAMES = 5
 
 
 def _poly_events(q, t1m: float, t2m: float, terms) -> np.ndarray:
@@ -747,6 +748,17 @@ def lack_of_fit(t1, y1, t2, y2, keep, terms) -> tuple[np.ndarray, np.ndarray]:
         cols.append(c)
     yy = np.concatenate([y1, y2])[keep]
     nan3 = np.full(3, math.nan)
+    # an extension is tested only on a flight with two kept frames more than the flight's
+    # own parameters in the extended model (3: its slope, offset and the added term): with
+    # fewer it interpolates the flight's frames, and the Hausman difference of two estimates
+    # of which one is barely determined says nothing of a bias (a real 30 fps drop whose
+    # release is cut keeps 3 fall frames)
+    kp = np.asarray(keep, bool)
+    n_fall, n_reb = int(kp[:n1].sum()), int(kp[n1:].sum())
+    if ("fall_cubic" in terms and n_fall < MIN_LACK_OF_FIT_FRAMES) or (
+            ("rebound_cubic" in terms or "own_curvature" in terms)
+            and n_reb < MIN_LACK_OF_FIT_FRAMES):
+        return nan3, nan3
 
     def hv(X, tt):
         if X.shape[0] <= X.shape[1] + 1:

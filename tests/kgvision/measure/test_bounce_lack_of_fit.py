@@ -100,3 +100,20 @@ def test_rebound_speed_u_not_below_the_tracks_noise_at_30_fps():
     # and the intervals hold the truth about as often as they should
     cover = np.mean(np.abs(np.asarray(errs)) <= 1.96 * us)
     assert 0.85 <= cover <= 1.0
+
+
+def test_a_flight_of_too_few_frames_is_not_tested_for_lack_of_fit():
+    # a 30 fps drop whose release is cut: three fall frames (the real ping-pong clip keeps
+    # three), a cubic in the fall would interpolate them; its Hausman difference is noise
+    # about a barely determined estimate (it gave e a u of 0.21 on that clip), so no test
+    t1, y1, t2, y2, _ = _track(a=6.0, t_c=10.0, n_skip=6, n_reb=11)
+    assert len(t1) == 3
+    rng = np.random.default_rng(3)
+    y1 = y1 + 0.3 * rng.standard_normal(len(y1))
+    y2 = y2 + 0.3 * rng.standard_normal(len(y2))
+    p, cov, r, keep = _joint_fit(t1, y1, t2, y2)
+    d, v = lack_of_fit(t1, y1, t2, y2, keep, ("fall_cubic",))
+    assert np.all(np.isnan(d)) and np.all(np.isnan(v))
+    # the rebound's 11 frames are enough: its extensions are tested
+    d, v = lack_of_fit(t1, y1, t2, y2, keep, ("rebound_cubic",))
+    assert np.all(np.isfinite(d)) and np.all(np.isfinite(v))

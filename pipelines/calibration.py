@@ -515,6 +515,9 @@ def calibrate_lab(lab, out, *, quick: bool = False, scheduler=None, campaign=Non
                                "(the paper's fitted equations), not the DEM")
     result.warnings.extend(scatter_warnings(result, summary))
     result.warnings.extend(widen_single_trial_intervals(result, summary, camp))
+    if result.method == "sequential":
+        from pipelines.calibrate.sequential import fill_pinned_by
+        fill_pinned_by(result, camp)
     from pipelines.calibrate.result import write_calibration_json
     write_calibration_json(result, out / "calibration.json")
     write_verification(result, out)

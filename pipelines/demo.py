@@ -365,10 +365,10 @@ def pinned_by(result, campaign=None) -> dict:
     """{parameter: the observable(s) that pinned it} for the pinned parameters of ``result``.
     The joint calibrator (method ``gp``) names them itself, from each observable's Fisher
     information at the estimate, in each estimate's ``pinned_by`` (calibration.json; also
-    ``tables/gp_pinned_by.csv``); for
-    the sequential campaign it is the lab value the parameter's step inverted or optimised
-    (the step's test, observable and condition in ``campaign``: a path, a dict or None for
-    ``pipelines/data/campaign_dem.toml``)."""
+    ``tables/gp_pinned_by.csv``); the sequential campaign records the lab value the
+    parameter's step inverted or optimised (``pipelines.calibrate.sequential.fill_pinned_by``),
+    and a result written before it did is filled from the steps of ``campaign`` (a path, a
+    dict or None for ``pipelines/data/campaign_dem.toml``)."""
     pars = result.parameters
     # the calibrator's own record (ParamEstimate.pinned_by, calibration.json "pinned_by")
     found = {n: p.pinned_by for n, p in pars.items()
@@ -380,20 +380,17 @@ def pinned_by(result, campaign=None) -> dict:
                 if m and m["name"] in pars and pars[m["name"]].pinned_by_data:
                     found[m["name"]] = m["by"]
         return found
+    # a sequential result written before the calibrator recorded it: its steps, as the
+    # calibrator records them now (pipelines.calibrate.sequential.fill_pinned_by)
+    import copy
+
     from pipelines import calibration as C
+    from pipelines.calibrate.sequential import fill_pinned_by
     from pipelines.campaign import load_campaign
-    from pipelines.campaign.lab import format_condition
-    steps = {s["name"]: s for s in load_campaign(
-        campaign if campaign is not None else C.default_campaign(), quick=True).steps}
-    found = {}
-    for n, p in pars.items():
-        step = steps.get(p.source.split(":", 1)[1]) if p.source.startswith("sequential:") \
-            else None
-        if not p.pinned_by_data or step is None:
-            continue
-        cond = format_condition(step.get("conditions") or {})
-        found[n] = (f"{step['test']} {step['observable']}" + (f" [{cond}]" if cond else "")
-                    + f" (step {step['name']})")
+    filled = copy.deepcopy(result)
+    fill_pinned_by(filled, load_campaign(
+        campaign if campaign is not None else C.default_campaign(), quick=True))
+    found = {n: p.pinned_by for n, p in filled.parameters.items() if p.pinned_by}
     return found
 
 

@@ -298,3 +298,25 @@ def calibrate_sequential(lab, runner, campaign, options: dict | None = None,
                                 "is used")
     return CalibrationResult("sequential", estimates, len(ctx.keys), ctx.tables, ctx.warnings,
                              ctx.confirmation)
+
+
+def step_observable(step: dict) -> str:
+    """The lab value a sequential step inverts or optimises, in words: its test, observable
+    and condition, and the step's name (what ``pinned_by`` records for its parameters)."""
+    from pipelines.campaign.lab import format_condition
+    cond = format_condition(step.get("conditions") or {})
+    return (f"{step['test']} {step['observable']}" + (f" [{cond}]" if cond else "")
+            + f" (step {step['name']})")
+
+
+def fill_pinned_by(result, campaign) -> None:
+    """Each pinned estimate of a sequential ``result`` records the lab value its step pinned
+    it by (``ParamEstimate.pinned_by``, calibration.json "pinned_by"), as the joint
+    calibrators record their observables; an estimate left unpinned records none. Called
+    once the calibration's intervals are final (``pipelines.calibration`` widens a single
+    trial's, which can unpin a parameter)."""
+    steps = {s["name"]: s for s in campaign.steps}
+    for p in result.parameters.values():
+        step = (steps.get(p.source.split(":", 1)[1]) if p.source.startswith("sequential:")
+                else None)
+        p.pinned_by = step_observable(step) if p.pinned_by_data and step is not None else ""

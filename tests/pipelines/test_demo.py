@@ -82,6 +82,12 @@ def test_demo_tiny_end_to_end(tmp_path, capsys):
     pinned = next(ln for ln in text.splitlines() if ln.startswith("pinned down by the data:"))
     assert "stalk_steel_csf" in pinned and "stalk_steel_cr" in pinned
     assert "stalk_stalk_cr" not in pinned          # no stalk-row bounce in the tiny lab
+    # the sequential calibrator records which lab value pinned each (calibration.json), and
+    # leaves the unpinned ones empty
+    by = {n: p["pinned_by"] for n, p in cal["parameters"].items()}
+    assert by["stalk_steel_csf"].startswith("slope angle_deg")
+    assert by["stalk_steel_cr"].startswith("bounce H1_mm")
+    assert all(by[n] == "" for n in by if not cal["parameters"][n]["pinned_by_data"])
     # the two parameters the two runs pin land near the truth (0.45, 0.62): one slope video
     # (the placement by hand scatters the onset by ~0.2 deg) and one steel drop, its tilt replayed
     truth = json.loads((sample_media() / "params.json").read_text())

@@ -88,20 +88,14 @@ def _confirm(ctx, step, idx, params, conditions_list):
         return df.to_dict("records")
 
     ctx.tables[name] = None                 # its place among the tables
-    ctx.confirmation.append(_Pending(finish))
-
-
-@dataclass
-class _Pending:
-    """A step's confirmation rows, made once its runs are done (``_confirm``)."""
-    finish: object
+    ctx.confirmation.append(finish)         # its rows' place: made by _finish_confirmations
 
 
 def _finish_confirmations(ctx) -> None:
     """Wait for the confirmation runs ``_confirm`` submitted and put their rows in place."""
     rows = []
     for c in ctx.confirmation:
-        rows.extend(c.finish() if isinstance(c, _Pending) else [c])
+        rows.extend(c() if callable(c) else [c])
     ctx.confirmation[:] = rows
 
 
@@ -303,7 +297,6 @@ def calibrate_sequential(lab, runner, campaign, options: dict | None = None,
 def step_observable(step: dict) -> str:
     """The lab value a sequential step inverts or optimises, in words: its test, observable
     and condition, and the step's name (what ``pinned_by`` records for its parameters)."""
-    from pipelines.campaign.lab import format_condition
     cond = format_condition(step.get("conditions") or {})
     return (f"{step['test']} {step['observable']}" + (f" [{cond}]" if cond else "")
             + f" (step {step['name']})")
